@@ -1,0 +1,412 @@
+"""The one parameter schema shared by both models: a frozen, validated `Scene`.
+
+Everything is dimensionless (MODEL.md section 0): lengths in the flow scale l_f, times in the
+flow correlation time tau_f. A scene is a tree of frozen dataclasses; every field declares its
+type and allowed range, and bad input raises `SceneError` naming the field, the value and
+what is allowed. Nothing is coerced silently (an integer is accepted where a float is
+expected, since that loses nothing; nothing else is).
+
+    >>> scene = load_scene("quick")
+    >>> scene.updated({"aggregates.gamma": 9.0}).aggregates.gamma
+    9.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+__all__ = [
+    "SceneError",
+    "Particles",
+    "Aggregates",
+    "Flow",
+    "Run",
+    "MeanField",
+    "Scene",
+    "load_scene",
+    "scene_names",
+    "RULES",
+    "KERNELS",
+    "CLOSURES",
+    "GRIDS",
+    "SCENES_DIR",
+]
+
+SCENES_DIR = Path(__file__).parent / "scenes"
+
+RULES = ("large_scale", "erosion", "uniform")
+PREFACTORS = ("volume", "printed")
+KERNELS = ("shear", "settling", "additive", "quadrature", "ghost", "measured")
+CLOSURES = ("none", "formation", "renewal", "crossing", "measured")
+GRIDS = ("discrete", "sectional")
+SOLVERS = ("auto", "kvaerno5", "kencarp4", "bdf")
+
+
+class SceneError(ValueError):
+    """A scene value, key or file is not allowed; the message names the field."""
+
+
+def _spec(default, *, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
+          optional=False, doc=""):
+    """A dataclass field carrying its validation rule in metadata."""
+    meta = dict(kind=kind, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
+                optional=optional, doc=doc)
+    return field(default=default, metadata=meta)
+
+
+def _describe(meta) -> str:
+    kind = meta["kind"]
+    if meta["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    if kind == "bool":
+        return "true or false"
+    lo, hi = meta["lo"], meta["hi"]
+    noun = "an integer" if kind == "int" else "a finite number"
+    if lo is None and hi is None:
+        return noun
+    left = "(" if meta["lo_open"] else "["
+    right = ")" if meta["hi_open"] else "]"
+    lo_s = "-inf" if lo is None else repr(lo)
+    hi_s = "inf" if hi is None else repr(hi)
+    if lo is None:
+        left = "("
+    if hi is None:
+        right = ")"
+    return f"{noun} in {left}{lo_s}, {hi_s}{right}"
+
+
+def _check_value(path: str, value: Any, meta) -> Any:
+    """Validate one value against its field rule; returns the value (int -> float only)."""
+    kind = meta["kind"]
+    allowed = _describe(meta)
+    if value is None:
+        if meta["optional"]:
+            return None
+        raise SceneError(f"{path} = None is not allowed: must be {allowed}")
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
+        if meta["choices"] is not None and value not in meta["choices"]:
+            raise SceneError(f"{path} = {value!r} is unknown: must be {allowed}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
+    if kind == "int":
+        if not isinstance(value, int):
+            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed} "
+                             f"(write it without a decimal point or exponent)")
+    else:
+        if not math.isfinite(value):
+            raise SceneError(f"{path} = {value!r} is not finite: must be {allowed}")
+        value = float(value)
+    lo, hi = meta["lo"], meta["hi"]
+    if lo is not None and (value < lo or (meta["lo_open"] and value == lo)):
+        raise SceneError(f"{path} = {value!r} is out of range: must be {allowed}")
+    if hi is not None and (value > hi or (meta["hi_open"] and value == hi)):
+        raise SceneError(f"{path} = {value!r} is out of range: must be {allowed}")
+    return value
+
+
+class _Section:
+    """Validation and (de)serialisation shared by every section dataclass."""
+
+    _name = ""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            checked = _check_value(f"{self._name}.{f.name}", getattr(self, f.name), f.metadata)
+            object.__setattr__(self, f.name, checked)
+        self._check_relations()
+
+    def _check_relations(self):
+        pass
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]):
+        if not isinstance(data, Mapping):
+            raise SceneError(f"[{cls._name}] must be a table of keys, not {data!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise SceneError(f"{cls._name}.{unknown[0]} is an unknown key: "
+                             f"[{cls._name}] allows " + ", ".join(sorted(names)))
+        return cls(**dict(data))
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class Particles(_Section):
+    """Primary particles (paper Sec. 2.6)."""
+
+    _name = "particles"
+    N0: int = _spec(100_000, kind="int", lo=1, doc="number of primary particles")
+    r1: float = _spec(0.004, kind="float", lo=0.0, lo_open=True, doc="primary radius / l_f")
+    St1: float = _spec(1e-5, kind="float", lo=0.0, doc="Stokes number of a primary")
+    W1: float = _spec(0.1, kind="float", lo=0.0, doc="settling velocity of a primary")
+    density_ratio: float = _spec(0.4, kind="float", lo=0.0, hi=1.0, hi_open=True,
+                                 doc="rhoF / rho1")
+    a0: int = _spec(1, kind="int", lo=1, doc="initial size of every aggregate (primaries: 1)")
+
+    def _check_relations(self):
+        if self.N0 % self.a0:
+            raise SceneError(f"particles.a0 = {self.a0} does not divide particles.N0 = "
+                             f"{self.N0}: must be a divisor of N0")
+
+
+@dataclass(frozen=True)
+class Aggregates(_Section):
+    """Fractal structure and break-up (Eqs. 7, 10-12, 17, 19)."""
+
+    _name = "aggregates"
+    df: float = _spec(2.0, kind="float", lo=1.0, hi=3.0, lo_open=True, hi_open=True,
+                      doc="fractal dimension")
+    gamma: float = _spec(8.0, kind="float", lo=0.0, lo_open=True, doc="aggregate strength")
+    rule: str = _spec("large_scale", kind="str", choices=RULES, doc="fragmentation rule")
+    zeta: float | None = _spec(None, kind="float", lo=0.0, hi=1.0, hi_open=True,
+                               optional=True,
+                               doc="fracture distance / r_a (unset: 0, or 0.6 for erosion)")
+    sigma_F: float = _spec(0.2, kind="float", lo=0.0, lo_open=True,
+                           doc="spread of the Eq. 19 fragment fraction")
+    eq19_prefactor: str = _spec("volume", kind="str", choices=PREFACTORS,
+                                doc="Eq. 19 prefactor: volume = 3/4 (correct), printed = 4/3")
+
+    @property
+    def zeta_value(self) -> float:
+        """zeta with its rule default filled in (MODEL.md section 1)."""
+        if self.zeta is not None:
+            return self.zeta
+        return 0.6 if self.rule == "erosion" else 0.0
+
+    @property
+    def zeta_break(self) -> float:
+        """zeta used in the break condition Eq. 17 (the uniform rule uses 0 unless set)."""
+        return self.zeta_value
+
+
+@dataclass(frozen=True)
+class Flow(_Section):
+    """Synthetic Gaussian random flow (Eqs. 20-22)."""
+
+    _name = "flow"
+    L: float = _spec(4.0, kind="float", lo=0.0, lo_open=True, doc="period of the cube / l_f")
+    tau_f: float = _spec(1.0, kind="float", lo=0.0, lo_open=True, doc="OU correlation time")
+    mean_shear: float = _spec(1.0, kind="float", lo=0.0, lo_open=True, doc="<S> * tau_f")
+    beta: float = _spec(5.2, kind="float", lo=0.0, lo_open=True, doc="Kraichnan spectrum")
+    kmax2: int = _spec(3, kind="int", lo=1, hi=400, doc="largest |k|^2 of the mode set")
+
+
+@dataclass(frozen=True)
+class Run(_Section):
+    """Time stepping, output and process switches."""
+
+    _name = "run"
+    dt: float = _spec(0.01, kind="float", lo=0.0, lo_open=True, doc="time step / tau_f")
+    t_end: float = _spec(200.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
+    seed: int = _spec(0, kind="int", lo=0, doc="seed of the first flow realization")
+    realizations: int = _spec(5, kind="int", lo=1, doc="flow realizations (seeds)")
+    window: float = _spec(5.0, kind="float", lo=0.0, doc="running-mean window / tau_f")
+    output_interval: float = _spec(0.1, kind="float", lo=0.0, lo_open=True,
+                                   doc="spacing of the output time grid / tau_f")
+    aggregation: bool = _spec(True, kind="bool", doc="aggregation on contact")
+    fragmentation: bool = _spec(True, kind="bool", doc="shear break-up")
+
+    def _check_relations(self):
+        if self.dt > self.t_end:
+            raise SceneError(f"run.dt = {self.dt!r} is out of range: must not exceed "
+                             f"run.t_end = {self.t_end!r}")
+
+
+@dataclass(frozen=True)
+class MeanField(_Section):
+    """Smoluchowski model options (MODEL.md section 8)."""
+
+    _name = "meanfield"
+    kernel: str = _spec("shear", kind="str", choices=KERNELS, doc="aggregation kernel")
+    closure: str = _spec("formation", kind="str", choices=CLOSURES,
+                         doc="fragmentation closure: formation (F1), renewal (F2), "
+                             "crossing (F3), measured, none")
+    grid: str = _spec("discrete", kind="str", choices=GRIDS, doc="size grid")
+    max_size: int = _spec(2000, kind="int", lo=2, hi=10**8, doc="largest size on the grid")
+    grid_ratio: float = _spec(1.1, kind="float", lo=1.0, hi=2.0, lo_open=True,
+                              doc="sectional grid: ratio of neighbouring pivots")
+    discrete_below: int = _spec(32, kind="int", lo=1, doc="sectional grid: sizes kept exact")
+    renewal_time: float | None = _spec(None, kind="float", lo=0.0, lo_open=True,
+                                       optional=True,
+                                       doc="F2 decorrelation time of S (unset: from the flow)")
+    solver: str = _spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
+    rtol: float = _spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
+    atol: float = _spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
+
+
+_SECTIONS = {"particles": Particles, "aggregates": Aggregates, "flow": Flow, "run": Run,
+             "meanfield": MeanField}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A complete parameter point; both models take one of these and nothing else."""
+
+    name: str = "custom"
+    particles: Particles = field(default_factory=Particles)
+    aggregates: Aggregates = field(default_factory=Aggregates)
+    flow: Flow = field(default_factory=Flow)
+    run: Run = field(default_factory=Run)
+    meanfield: MeanField = field(default_factory=MeanField)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise SceneError(f"name = {self.name!r} has the wrong type: must be a non-empty "
+                             f"string")
+        for key, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, key), cls):
+                raise SceneError(f"[{key}] must be a {cls.__name__}, not "
+                                 f"{type(getattr(self, key)).__name__}")
+
+    # -- conversions -------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "Scene":
+        if not isinstance(data, Mapping):
+            raise SceneError(f"a scene must be a table of sections, not {type(data).__name__}")
+        allowed = ["name", *_SECTIONS]
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise SceneError(f"{unknown[0]} is an unknown key: a scene allows "
+                             + ", ".join(allowed))
+        kwargs = {key: sec.from_dict(data.get(key, {})) for key, sec in _SECTIONS.items()}
+        return cls(name=data.get("name", "custom"), **kwargs)
+
+    def to_dict(self) -> dict:
+        out: dict[str, Any] = {"name": self.name}
+        for key in _SECTIONS:
+            out[key] = getattr(self, key).to_dict()
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text: str) -> "Scene":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SceneError(f"scene JSON is corrupt: {exc}") from None
+        return cls.from_dict(data)
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_value(self.name)}", ""]
+        for key in _SECTIONS:
+            lines.append(f"[{key}]")
+            for name, value in getattr(self, key).to_dict().items():
+                if value is not None:  # TOML has no null: an unset optional is omitted
+                    lines.append(f"{name} = {_toml_value(value)}")
+            lines.append("")
+        return "\n".join(lines)
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "<string>") -> "Scene":
+        if not text.strip():
+            raise SceneError(f"scene file {source} is empty")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"scene file {source} is not valid TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the scene as TOML, atomically."""
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(self.to_toml())
+        tmp.replace(path)
+        return path
+
+    # -- derived -----------------------------------------------------------------------
+    def updated(self, changes: Mapping[str, Any]) -> "Scene":
+        """A new scene with dotted-path changes, e.g. {"aggregates.gamma": 9.0}."""
+        data = self.to_dict()
+        for dotted, value in changes.items():
+            if dotted == "name":
+                data["name"] = value
+                continue
+            section, _, key = dotted.partition(".")
+            if section not in _SECTIONS or not key:
+                raise SceneError(f"{dotted} is an unknown key: write section.field with a "
+                                 f"section among " + ", ".join(_SECTIONS))
+            if key not in data[section]:
+                names = ", ".join(data[section])
+                raise SceneError(f"{dotted} is an unknown key: [{section}] allows {names}")
+            data[section][key] = value
+        return Scene.from_dict(data)
+
+    def content_hash(self) -> str:
+        """Stable hash of the physics and numerics (the name is not part of it)."""
+        data = self.to_dict()
+        data.pop("name")
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def describe(self) -> str:
+        """A readable multi-line summary of every field."""
+        lines = [f"scene {self.name!r} (hash {self.content_hash()})"]
+        for key in _SECTIONS:
+            section = getattr(self, key)
+            lines.append(f"  [{key}]")
+            for f in dataclasses.fields(section):
+                value = getattr(section, f.name)
+                lines.append(f"    {f.name:<16} = {value!r:<14} # {f.metadata['doc']}")
+        agg = self.aggregates
+        lines.append(f"  zeta used: {agg.zeta_value}")
+        return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if "e" in text and "." not in text.split("e")[0]:
+            mantissa, exp = text.split("e")
+            text = f"{mantissa}.0e{exp}"
+        return text
+    if isinstance(value, str):
+        return json.dumps(value)
+    raise SceneError(f"cannot write {value!r} to TOML")
+
+
+def scene_names() -> list[str]:
+    """Names of the scenes that ship in compare/scenes/."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+
+
+def load_scene(name_or_path: str | Path) -> Scene:
+    """Load a named scene (compare/scenes/NAME.toml) or a TOML file by path."""
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    if path.suffix != ".toml" and not path.exists():
+        candidate = SCENES_DIR / f"{text_name}.toml"
+        if not candidate.exists():
+            raise SceneError(f"scene {text_name!r} is unknown: must be a path to a .toml file "
+                             f"or one of " + ", ".join(scene_names()))
+        path = candidate
+    if not path.is_file():
+        raise SceneError(f"scene file {text_name} does not exist")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"scene file {text_name} cannot be read: {exc}") from None
+    return Scene.from_toml(text, source=str(path))
