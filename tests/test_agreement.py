@@ -1,0 +1,67 @@
+"""The agreement tests must accept a matching case and detect a wrong one."""
+
+import numpy as np
+import pytest
+
+from compare import agreement as ag
+from compare.observables import Estimate
+
+
+def _geometric(mean, k):
+    p = 1.0 / mean
+    return p * (1 - p) ** (k - 1)
+
+
+K = np.arange(1, 200)
+
+
+def test_matching_distribution_is_accepted_at_the_nominal_rate():
+    q = _geometric(20.0, K)
+    rng = np.random.default_rng(11)
+    rejections = 0
+    trials = 60
+    for i in range(trials):
+        sample = rng.multinomial(500, q / q.sum())
+        test = ag.compare_distributions(sample, q, n_effective=500, n_boot=400, seed=i)
+        rejections += test.p_value < 0.01
+    # false rejections ~ Binomial(60, 0.01): 4 or more has probability < 0.3 %
+    assert rejections <= 3
+
+
+def test_wrong_distribution_is_detected():
+    q = _geometric(20.0, K)
+    wrong = _geometric(26.0, K)          # a 30 % larger mean size
+    rng = np.random.default_rng(12)
+    sample = rng.multinomial(500, wrong / wrong.sum())
+    test = ag.compare_distributions(sample, q, n_effective=500, n_boot=1000, seed=1)
+    v = ag.distribution_verdict("steady distribution", test)
+    assert v.verdict == ag.DISAGREE
+    assert test.ci[0] > 0.05
+
+
+def test_too_few_aggregates_is_undecided():
+    q = _geometric(20.0, K)
+    sample = np.random.default_rng(0).multinomial(10, q / q.sum())
+    test = ag.compare_distributions(sample, q, n_effective=10, n_boot=200)
+    assert ag.distribution_verdict("d", test).verdict == ag.UNDECIDED
+
+
+def test_scalar_verdicts():
+    mf = Estimate(30.0, 0.0, 1)
+    assert ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), mf).verdict == ag.AGREE
+    assert ag.compare_scalars("alpha", Estimate(36.0, 1.0, 5), mf).verdict == ag.DISAGREE
+    unsteady = Estimate(31.0, 1.0, 5, steady=False)
+    assert ag.compare_scalars("alpha", unsteady, mf).verdict == ag.UNDECIDED
+    few = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), mf, n_aggregates=8)
+    assert few.verdict == ag.UNDECIDED
+
+
+def test_mismatched_bins_are_refused():
+    with pytest.raises(ValueError, match="different bins"):
+        ag.compare_distributions(np.ones(3), np.ones(4), n_effective=10)
+
+
+def test_table_has_a_row_per_verdict():
+    v = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), Estimate(30.0, 0.0, 1))
+    text = ag.table([v, v])
+    assert text.count("\n| alpha") == 2
