@@ -1,0 +1,16 @@
+"""Benchmarks: `make bench` runs every module here; each prints ratios measured in one run."""
+
+from __future__ import annotations
+
+import importlib
+
+MODULES = ("particle", "smoluchowski")
+
+
+def run_all(only: str | None = None, out_dir=None) -> None:
+    for name in MODULES:
+        if only and name != only:
+            continue
+        module = importlib.import_module(f"reports.benchmarks.{name}")
+        print(f"== benchmark: {name}", flush=True)
+        module.main(out_dir)
