@@ -6,8 +6,9 @@ se2^2) + rel_tol * m, with the standard errors from block averages (block length
 running-mean window, at least `min_blocks` blocks per half), and it is at least
 `min_fraction` of the run long. Among the candidate starts t_s that pass, a noisy series
 takes the one with the most effective samples var/se^2 (the relaxing start inflates se, so
-this keeps it out of the mean); a smooth series (an ODE solution) takes the earliest. A series with no steady window raises
-`NotSteadyWarning` and is returned flagged `steady = False` with its last `min_fraction`.
+this keeps it out of the mean); a smooth series (an ODE solution) takes the earliest. A
+series with no steady window raises `NotSteadyWarning` and is returned flagged
+`steady = False` with its last `min_fraction`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import xarray as xr
 
 from compare.physics import names
 
@@ -30,6 +32,7 @@ __all__ = [
     "alpha_inf",
     "tau_inf",
     "relaxation",
+    "stack_realizations",
     "radius_bins",
     "distribution_by_radius",
     "fragments_histogram",
@@ -145,6 +148,14 @@ class Estimate:
     def __format__(self, spec):
         spec = spec or ".4g"
         return f"{self.value:{spec}} ± {self.stderr:{spec}}"
+
+
+def stack_realizations(runs) -> xr.Dataset:
+    """One Dataset with mean_size(realization, time) from several runs on the same grid."""
+    runs = list(runs)
+    ys = [r[names.MEAN_SIZE] for r in runs]
+    stacked = xr.concat(ys, dim=names.REALIZATION, join="inner")
+    return stacked.to_dataset(name=names.MEAN_SIZE).assign_attrs(runs[0].attrs)
 
 
 def _series(ds):

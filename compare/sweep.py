@@ -88,17 +88,34 @@ def run_point(scene_json: str, model: str, seed: int | None, path: str) -> str:
     return path
 
 
-def plan(spec: SweepSpec, root: Path, base: Scene | None = None):
-    """Every task of the sweep: (rule, value, model, seed, scene, path)."""
+@dataclass(frozen=True)
+class Task:
+    """One stored result: a model run on a scene (particle runs: one per seed)."""
+
+    model: str
+    scene: Scene
+    seed: int | None
+    path: Path
+    labels: tuple = ()
+
+
+def tasks_for(scene: Scene, root: Path, *, models=("particle", "smoluchowski"),
+              realizations: int | None = None, labels: tuple = ()) -> list[Task]:
+    n_real = realizations or scene.run.realizations
+    out = []
+    for model in models:
+        seeds = [scene.run.seed + i for i in range(n_real)] if model == "particle" else [None]
+        out += [Task(model, scene, seed, point_path(root, model, scene, seed), labels)
+                for seed in seeds]
+    return out
+
+
+def plan(spec: SweepSpec, root: Path, base: Scene | None = None) -> list[Task]:
+    """Every task of the sweep, labelled (rule, value)."""
     tasks = []
     for rule, value, scene in spec.scenes(base):
-        n_real = spec.realizations or scene.run.realizations
-        for model in spec.models:
-            seeds = [scene.run.seed + i for i in range(n_real)] if model == "particle" \
-                else [None]
-            for seed in seeds:
-                tasks.append((rule, value, model, seed, scene,
-                              point_path(root, model, scene, seed)))
+        tasks += tasks_for(scene, root, models=spec.models, realizations=spec.realizations,
+                           labels=(rule, value))
     return tasks
 
 
@@ -116,61 +133,85 @@ def _client(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
-def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
-              workers: int | None = None, out_dir: Path | None = None,
-              progress: bool = True, base: Scene | None = None,
-              point_fn=run_point) -> Path:
-    """Run every missing point of a sweep and write the summary; returns its path."""
-    from dask.distributed import as_completed
+def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int | None = None,
+              progress: bool = True, local: bool = False, desc: str = "points",
+              point_fn=run_point) -> None:
+    """Run the tasks whose result file is missing: in this process (`local`), on a local
+    cluster, or on the cluster at `scheduler`."""
     from tqdm.auto import tqdm
 
-    spec = get_sweep(spec) if isinstance(spec, str) else spec
-    root = Path(out_dir) if out_dir else DEFAULT_ROOT / spec.name
-    tasks = plan(spec, root, base)
-    todo = [t for t in tasks if not t[5].exists()]
-    if todo:
+    todo = [t for t in tasks if not t.path.exists()]
+    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
+               desc=desc, unit="point")
+    if todo and local:
+        for t in todo:
+            point_fn(t.scene.to_json(), t.model, t.seed, str(t.path))
+            bar.update(1)
+    elif todo:
+        from dask.distributed import as_completed
+
         client, cluster = _client(scheduler, workers)
         try:
-            futures = [client.submit(point_fn, t[4].to_json(), t[2], t[3], str(t[5]),
-                                     pure=False, key=f"{t[5].stem}") for t in todo]
-            bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
-                       desc=f"sweep {spec.name}", unit="point")
+            futures = [client.submit(point_fn, t.scene.to_json(), t.model, t.seed,
+                                     str(t.path), pure=False, key=t.path.stem) for t in todo]
             for fut in as_completed(futures):
                 fut.result()  # re-raises a failed point here
                 bar.update(1)
-            bar.close()
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+    bar.close()
+
+
+def load_results(tasks: list[Task]) -> dict:
+    """{scene hash: {"scene": Scene, "particle": [Dataset per seed], "smoluchowski": ds}}"""
+    out: dict = {}
+    for t in tasks:
+        entry = out.setdefault(t.scene.content_hash(), {"scene": t.scene, "particle": []})
+        ds = read_dataset(t.path)
+        if t.model == "particle":
+            entry["particle"].append(ds)
+        else:
+            entry[t.model] = ds
+    return out
+
+
+def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
+              workers: int | None = None, out_dir: Path | None = None,
+              progress: bool = True, base: Scene | None = None, local: bool = False,
+              point_fn=run_point) -> Path:
+    """Run every missing point of a sweep and write the summary; returns its path."""
+    spec = get_sweep(spec) if isinstance(spec, str) else spec
+    root = Path(out_dir) if out_dir else DEFAULT_ROOT / spec.name
+    tasks = plan(spec, root, base)
+    run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress, local=local,
+              desc=f"sweep {spec.name}", point_fn=point_fn)
     return write_dataset(summarise(spec, tasks), root / f"sweep_{spec.name}.nc")
 
 
-def summarise(spec: SweepSpec, tasks) -> xr.Dataset:
+def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
     """alpha_inf and tau_inf of both models at every (rule, value)."""
     from compare import observables as ob
-    from compare.physics import names
 
-    rules = list(dict.fromkeys(t[0] for t in tasks))
-    values = list(dict.fromkeys(t[1] for t in tasks))
+    rules = list(dict.fromkeys(t.labels[0] for t in tasks))
+    values = list(dict.fromkeys(t.labels[1] for t in tasks))
     shape = (len(rules), len(values))
     data = {f"{q}_{m}{s}": np.full(shape, np.nan) for q in ("alpha", "tau")
             for m in spec.models for s in ("", "_se")}
-    for i, rule in enumerate(rules):
-        for j, value in enumerate(values):
-            for model in spec.models:
-                paths = [t[5] for t in tasks if (t[0], t[1], t[2]) == (rule, value, model)]
-                runs = [read_dataset(p) for p in paths]
-                if model == "particle":
-                    ds = xr.concat([r[[names.MEAN_SIZE]].assign_attrs(r.attrs) for r in runs],
-                                   dim=names.REALIZATION)
-                    a, t = ob.alpha_inf(ds), ob.tau_inf(ds)
-                    vals = (a.value, a.stderr, t.value, t.stderr)
-                else:
-                    r = runs[0]
-                    vals = (float(r.attrs["alpha_inf"]), 0.0, float(r.attrs["tau_inf"]), 0.0)
-                for key, v in zip(("alpha_{}", "alpha_{}_se", "tau_{}", "tau_{}_se"), vals):
-                    data[key.format(model)][i, j] = v
+    results = load_results(tasks)
+    for t in tasks:
+        entry = results[t.scene.content_hash()]
+        i, j = rules.index(t.labels[0]), values.index(t.labels[1])
+        if t.model == "particle":
+            ds = ob.stack_realizations(entry["particle"])
+            a, tau = ob.alpha_inf(ds), ob.tau_inf(ds)
+            vals = (a.value, a.stderr, tau.value, tau.stderr)
+        else:
+            r = entry[t.model]
+            vals = (float(r.attrs["alpha_inf"]), 0.0, float(r.attrs["tau_inf"]), 0.0)
+        for key, v in zip(("alpha_{}", "alpha_{}_se", "tau_{}", "tau_{}_se"), vals):
+            data[key.format(t.model)][i, j] = v
     coords = {"rule": rules, "value": np.asarray(values, float)}
     out = xr.Dataset({k: (("rule", "value"), v) for k, v in data.items()}, coords=coords)
     for k in out.data_vars:
