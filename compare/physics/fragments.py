@@ -33,6 +33,7 @@ __all__ = [
     "UNIFORM",
     "RULES",
     "PREFACTORS",
+    "MIN_ACCEPTANCE",
     "cap_fraction",
     "law_parameters",
     "law_parameters_from_scene",
@@ -328,6 +329,8 @@ def cascade_table(amax, m, rule, *, zeta=None, sigma=0.2, prefactor="volume", co
     piece larger than m breaks again at the same shear. Only k <= m can be nonzero, so
     compact=True returns the (amax, min(m, amax)) block holding every nonzero entry; the
     default returns the full (amax, amax) array. Cost O(amax^2 m) flops in BLAS products.
+    The uniform rule has E_m(a, k) = 2a / (m (m + 1)) for every k <= m < a (so a mean of
+    2a / (m + 1) fragments), a check the tests use.
     """
     amax, m = _check_size(amax, "amax"), _check_size(m, "m")
     code, c, sigma = _law(rule, zeta, sigma, prefactor)

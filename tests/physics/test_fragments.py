@@ -147,8 +147,10 @@ def literal_rule_numpy(a, c, sigma, size, rng):
     return out
 
 
-@pytest.mark.parametrize("a,rule,prefactor", [(3, "erosion", "volume"), (5, "large_scale", "printed"),
-                                              (50, "erosion", "volume"), (400, "large_scale", "volume")])
+@pytest.mark.parametrize("a,rule,prefactor", [(3, "erosion", "volume"),
+                                              (5, "large_scale", "printed"),
+                                              (50, "erosion", "volume"),
+                                              (400, "large_scale", "volume")])
 def test_pmf_against_literal_numpy_monte_carlo(a, rule, prefactor):
     code, c, sigma = fr.law_parameters(rule, prefactor=prefactor)
     draws = literal_rule_numpy(a, c, sigma, 40_000, np.random.default_rng(11))
@@ -402,7 +404,8 @@ def test_samplers_are_deterministic_for_a_seed():
     one = fr.draw_cascades(300, 10, "erosion", size=50, seed=4)
     two = fr.draw_cascades(300, 10, "erosion", size=50, seed=4)
     assert np.array_equal(one.sizes, two.sizes)
-    assert not np.array_equal(one.sizes, fr.draw_cascades(300, 10, "erosion", size=50, seed=5).sizes)
+    other = fr.draw_cascades(300, 10, "erosion", size=50, seed=5)
+    assert not np.array_equal(one.sizes, other.sizes)
 
 
 # -- timing (reported figures) ---------------------------------------------------------
