@@ -1,0 +1,73 @@
+"""The command line: bad input is one line naming the field, exit status 2, nothing written."""
+
+import subprocess
+import sys
+
+import pytest
+
+from compare import cli
+
+
+def _run(args, tmp_path):
+    """Run `compare` in a fresh process so nothing leaks between cases."""
+    proc = subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_scenes_lists_the_named_scenes(capsys):
+    assert cli.main(["scenes"]) == 0
+    out = capsys.readouterr().out
+    assert "paper" in out and "quick" in out
+
+
+def test_show_applies_overrides(capsys):
+    assert cli.main(["show", "paper", "--set", "aggregates.gamma=9.5",
+                     "--set", "aggregates.rule=erosion"]) == 0
+    out = capsys.readouterr().out
+    assert "9.5" in out and "'erosion'" in out and "zeta used: 0.6" in out
+
+
+BAD_TOML = {
+    "empty.toml": "",
+    "corrupt.toml": "[particles\nN0 = 3",
+    "nan.toml": "[aggregates]\ndf = nan\n",
+    "inf.toml": "[run]\ndt = inf\n",
+    "negative.toml": "[particles]\nN0 = -4\n",
+    "type.toml": '[aggregates]\ngamma = "strong"\n',
+    "unknown.toml": "[flow]\nviscosity = 1.0\n",
+}
+NEEDLES = {"empty.toml": "empty", "corrupt.toml": "not valid TOML",
+           "nan.toml": "aggregates.df", "inf.toml": "run.dt", "negative.toml": "particles.N0",
+           "type.toml": "aggregates.gamma", "unknown.toml": "flow.viscosity"}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_TOML))
+@pytest.mark.parametrize("command", ["show", "run"])
+def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tmp_path):
+    (tmp_path / name).write_text(BAD_TOML[name])
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    code, out, err = _run([command, name], tmp_path)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert NEEDLES[name] in lines[0]
+    assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["show", "no_such_scene"], "no_such_scene"),
+    (["show", "paper", "--set", "particles.N0=nan"], "particles.N0"),
+    (["show", "paper", "--set", "aggregates.df=-1"], "aggregates.df"),
+    (["show", "paper", "--set", "aggregates.shape=1"], "aggregates.shape"),
+    (["show", "paper", "--set", "gamma"], "section.field=value"),
+    (["run", "paper", "--set", "run.dt=0"], "run.dt"),
+    (["sweep", "no_such_sweep"], "no_such_sweep"),
+])
+def test_bad_arguments_are_one_line_errors(args, needle, tmp_path):
+    code, out, err = _run(args, tmp_path)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1, err
+    assert needle in err
+    assert list(tmp_path.iterdir()) == []
