@@ -1,0 +1,282 @@
+"""One particle run: the state, the step, and the loop (paper Sec. 2.6).
+
+A step of length h at time t = step * h:
+  1. the flow velocity at every aggregate (amplitudes u_k(t) frozen over the step);
+  2. break-up of the aggregates of the state at t (the end of the previous step): S at each
+     aggregate that may break (S_crit(a) below the box-wide bound of S), Eq. 17, cascade;
+  3. outputs at t when t is on the output grid;
+  4. motion over h (exact exponential update);
+  5. contacts along the straight-line motion of the step, merged in time order;
+  6. the exact OU update of the flow amplitudes to t + h.
+Doing the break-up of the state at t at the start of the next step is the paper's "after each
+step" order; the last step is followed by one more break-up pass and output at t_end.
+
+State (structure of arrays, capacity N0 since every aggregate holds >= 1 primary):
+x [n, 3] in [0, L), v [n, 3], a [n] int64, v_hat [M, 3] complex OU amplitudes. Randomness
+is drawn per step from (seed, purpose, step), so the state at a step boundary, the step index
+and the tallies determine the rest of the run: checkpoints need nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import cells, collide, flow, fragment, motion
+from ._jit import jit, pjit, prange
+from .tallies import Tallies
+
+__all__ = ["Plan", "Simulation"]
+
+# purposes of the random streams, the second word of every SeedSequence entropy
+_INIT, _OU, _BREAK = 0, 1, 2
+
+
+def _generator(seed: int, purpose: int, step: int = 0) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, purpose, step])))
+
+
+def _numba_seed(seed: int, step: int) -> int:
+    return int(np.random.SeedSequence([seed, _BREAK, step]).generate_state(1)[0])
+
+
+def _steps(length: float, h: float, what: str) -> int:
+    k = int(round(length / h))
+    if k < 1 or abs(k * h - length) > 1e-9 * max(length, h):
+        raise ValueError(f"{what} = {length!r} is not a whole number of steps run.dt = {h!r}")
+    return k
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The run's time grid, in steps of h = run.dt."""
+
+    h: float
+    n_steps: int
+    output_stride: int
+    snapshot_stride: int
+    average_from: int
+
+    @classmethod
+    def from_scene(cls, scene, *, t_end=None, average_from=None, snapshot_interval=None):
+        h = scene.run.dt
+        t_end = scene.run.t_end if t_end is None else float(t_end)
+        n_steps = _steps(t_end, h, "t_end")
+        out = _steps(scene.run.output_interval, h, "run.output_interval")
+        if snapshot_interval is None:
+            snap = max(out, int(round(n_steps / 20 / out)) * out)
+        else:
+            snap = _steps(snapshot_interval, h, "snapshot_interval")
+        if average_from is None:
+            avg = n_steps // 2
+        else:
+            avg = int(round(float(average_from) / h))
+            if not 0 <= avg < n_steps:
+                raise ValueError(f"average_from = {average_from!r} is out of range: must be in "
+                                 f"[0, t_end = {t_end!r})")
+        return cls(h=h, n_steps=n_steps, output_stride=out, snapshot_stride=snap,
+                   average_from=avg)
+
+    @property
+    def t_end(self) -> float:
+        return self.n_steps * self.h
+
+
+@jit
+def _initial_sizes(a, n, a0):
+    for i in range(n):
+        a[i] = a0
+
+
+@pjit
+def _wrap_positions(x, dx, n, L):
+    """x <- x + dx folded back into [0, L) (all aggregates alive)."""
+    for i in prange(n):
+        for d in range(3):
+            xi = x[i, d] + dx[i, d]
+            xi -= L * math.floor(xi / L)
+            x[i, d] = xi - L if xi >= L else xi
+
+
+@jit
+def _wrap_and_compact(x, dx, v, a, n, L):
+    """Like _wrap_positions, dropping the slots with a = 0 (absorbed); keeps the order."""
+    k = 0
+    for i in range(n):
+        if a[i] == 0:
+            continue
+        for d in range(3):
+            xi = x[i, d] + dx[i, d]
+            xi -= L * math.floor(xi / L)
+            x[k, d] = xi - L if xi >= L else xi
+            v[k, d] = v[i, d]
+        a[k] = a[i]
+        k += 1
+    return k
+
+
+class Simulation:
+    """A particle run of one scene and seed; `advance` moves it on, `dataset` reports it."""
+
+    def __init__(self, scene, *, seed=None, t_end=None, average_from=None,
+                 snapshot_interval=None, _empty=False):
+        self.scene = scene
+        self.seed = int(scene.run.seed if seed is None else seed)
+        self.plan = Plan.from_scene(scene, t_end=t_end, average_from=average_from,
+                                    snapshot_interval=snapshot_interval)
+        p = scene.particles
+        self.N0 = p.N0
+        self.L = scene.flow.L
+        self.modes = flow.modes_from_scene(scene)
+        self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0)
+        self.law = fragment.scene_law(scene)
+        self.aggregation = scene.run.aggregation
+        self.fragmentation = scene.run.fragmentation
+        cap = self.N0
+        self.x = np.zeros((cap, 3))
+        self.v = np.zeros((cap, 3))
+        self.a = np.zeros(cap, np.int64)
+        self.dx = np.zeros((cap, 3))
+        self.u = np.zeros((cap, 3))
+        self.e = np.zeros(cap)
+        self._spare = (np.zeros((cap, 3)), np.zeros((cap, 3)), np.zeros((cap, 3)),
+                       np.zeros(cap, np.int64), np.zeros(cap))
+        self.step = 0
+        self.done = False
+        self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
+        self._warned_big = False
+        if _empty:
+            return
+        # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
+        rng = _generator(self.seed, _INIT)
+        self.n = self.N0 // p.a0
+        self.x[: self.n] = rng.uniform(0.0, self.L, (self.n, 3))
+        self.v_hat = flow.stationary_amplitudes(self.modes, rng)
+        _initial_sizes(self.a, self.n, p.a0)
+        u_hat = flow.projected(self.modes, self.v_hat)
+        flow.velocity(self.modes, u_hat, self.x, out=self.v, lo=0, hi=self.n)
+        self.tallies = Tallies.start(self.N0, p.a0)
+
+    # -- the loop --------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.step * self.plan.h
+
+    def advance(self, to_step=None, *, progress=None, on_step=None) -> None:
+        """Run up to step `to_step` (default: the end, with its final break-up and output).
+
+        progress: a tqdm-like object updated once per step; on_step: called after every step
+        with the simulation (checkpointing)."""
+        end = self.plan.n_steps if to_step is None else min(int(to_step), self.plan.n_steps)
+        while self.step < end:
+            self._step()
+            if progress is not None:
+                progress.update(1)
+            if on_step is not None:
+                on_step(self)
+        if to_step is None and not self.done:
+            self._step(final=True)
+            self.done = True
+
+    def _step(self, final: bool = False) -> None:
+        clock = time.perf_counter
+        T = self.timers
+        plan, tal = self.plan, self.tallies
+        h, t, n = plan.h, self.time, self.n
+        t0 = clock()
+        u_hat = flow.projected(self.modes, self.v_hat)
+        flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=0, hi=n)
+        t1 = clock()
+        T["flow"] += t1 - t0
+        # bound of |grad u| over the box: of S (break-up) and of relative motion (contacts)
+        grad_bound = flow.shear_bound(self.modes, u_hat)
+        if self.fragmentation:
+            self._break_up(u_hat, grad_bound, t)
+            n = self.n
+        t2 = clock()
+        T["fragmentation"] += t2 - t1
+        s = self.step
+        if s % plan.output_stride == 0:
+            tal.record(s, n)
+        if s % plan.snapshot_stride == 0 or s == plan.n_steps:
+            tal.snapshot(s)
+        if s == plan.average_from:
+            tal.exposure_from = tal.closed_exposure(t)
+        t3 = clock()
+        T["other"] += t3 - t2
+        if final:
+            return
+        lipschitz = grad_bound * h < 0.5
+        lip = 1.0 / (1.0 - grad_bound * h) if lipschitz else 1.0
+        dx_max = motion.move(self.tables, self.a, self.v, self.u, h, self.dx, self.e, n,
+                             lipschitz=lipschitz)
+        t4 = clock()
+        T["motion"] += t4 - t3
+        if self.aggregation and n > 1:
+            self._collide(dx_max, lip, t)
+        else:
+            _wrap_positions(self.x, self.dx, n, self.L)
+        t5 = clock()
+        T["collisions"] += t5 - t4
+        self.v_hat = flow.ou_step(self.v_hat, self.modes, h, _generator(self.seed, _OU, s))
+        self.step += 1
+        T["other"] += clock() - t5
+
+    def _break_up(self, u_hat, bound, t) -> None:
+        n = self.n
+        s_crit = self.tables.s_crit
+        # smallest size that may break anywhere in the box now (S_crit falls with a)
+        a_min = 2 + int(np.searchsorted(-s_crit[2:], -bound, side="right"))
+        if a_min > self.tallies.a_max:
+            return
+        rows = np.flatnonzero(self.a[:n] >= a_min)
+        if rows.shape[0] == 0:
+            return
+        S = flow.shear(self.modes, u_hat, self.x, rows)
+        breaks = S > s_crit[self.a[rows]]
+        if not breaks.any():
+            return
+        tal = self.tallies
+        n_new, parents, n_frag, sizes = fragment.break_up(
+            self.law, rows[breaks], S[breaks], self.x, self.v, self.a, n, self.tables,
+            self.L, _numba_seed(self.seed, self.step), t, tal.count, tal.exposure, tal.last)
+        tal.add_breakups(parents, n_frag, sizes)
+        # fragments need the fluid velocity at their own positions for the coming step
+        flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=n, hi=n_new)
+        self.n = n_new
+
+    def _collide(self, dx_max: float, lip: float, t: float) -> None:
+        n, tal = self.n, self.tallies
+        if dx_max > 0.125 * self.L:
+            raise RuntimeError(f"aggregates move up to {dx_max:.3g} in one step, more than "
+                               f"L/8 = {self.L / 8:.3g}: reduce run.dt")
+        grid = cells.plan_grid(self.L, n, self.e, lip, dx_max)
+        if not self._warned_big and self.tables.r[tal.a_max] > 0.25 * self.L:
+            warnings.warn(f"an aggregate of radius {self.tables.r[tal.a_max]:.3g} exceeds "
+                          f"L/4 = {self.L / 4:.3g}: contacts across the box are taken at the "
+                          f"nearest image", RuntimeWarning, stacklevel=3)
+            self._warned_big = True
+        old = (self.x, self.dx, self.v, self.a, self.e)
+        start, (self.x, self.dx, self.v, self.a, self.e) = cells.sort_by_column(
+            grid, n, old, self._spare)
+        self._spare = old
+        ai, aj = collide.resolve(grid, start, self.x[:n], self.dx[:n], self.e[:n],
+                                 self.v[:n], self.a[:n], self.tables.r, t, self.plan.h,
+                                 tal.count, tal.exposure, tal.last)
+        if len(ai):
+            tal.add_collisions(ai, aj)
+            self.n = _wrap_and_compact(self.x, self.dx, self.v, self.a, n, self.L)
+        else:
+            _wrap_positions(self.x, self.dx, n, self.L)
+
+    # -- views -----------------------------------------------------------------------
+    @property
+    def state(self) -> dict:
+        """Copies of the live state: x [n, 3], v [n, 3], a [n], v_hat [M, 3]."""
+        n = self.n
+        return dict(x=self.x[:n].copy(), v=self.v[:n].copy(), a=self.a[:n].copy(),
+                    v_hat=self.v_hat.copy())

@@ -1,0 +1,119 @@
+"""Motion of inertial aggregates over one step (MODEL.md section 3; paper Eq. 1).
+
+dV/dt = (u(X, t) - V - W_a n) / St_a, dX/dt = V, n = +x2 (gravity along -x2). With u frozen
+over the step h the update is exact and unconditionally stable:
+
+    w = u - W_a n,  V' = w + (V - w) e^(-h/St),  X' = X + w h + St (V - w)(1 - e^(-h/St)).
+
+Per-size St and W come from tables indexed by the size a (`SizeTables`). Where h/St exceeds
+`INERTIALESS_RATIO`, e^(-h/St) is below 4e-18 and the aggregate is moved inertialess
+(V' = w, X' = X + w h) with no work on its velocity state. The scheme is first order in h
+(the fluid velocity is frozen at the start of the step): `ORDER`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from compare.physics import aggregates as laws
+
+from ._jit import pjit, prange
+
+__all__ = ["SizeTables", "move", "ORDER", "INERTIALESS_RATIO", "GRAVITY_AXIS"]
+
+ORDER = 1
+INERTIALESS_RATIO = 40.0
+GRAVITY_AXIS = 1  # index of x2, the paper's vertical (n = +x2)
+
+
+@dataclass(frozen=True)
+class SizeTables:
+    """Per-size laws of one scene at one step size h, indexed by a = 0..a_max (a = 0 unused).
+
+    r: radius (Eq. 7); W: settling velocity (Eq. 12); decay: e^(-h/St_a) (0 where inertialess);
+    lag: St_a (1 - e^(-h/St_a)) (0 where inertialess); inert: 1 where the velocity state is
+    needed; s_crit: break-up shear (Eq. 17, +inf for a = 1).
+    """
+
+    r: np.ndarray
+    W: np.ndarray
+    decay: np.ndarray
+    lag: np.ndarray
+    inert: np.ndarray
+    s_crit: np.ndarray
+
+    @classmethod
+    def build(cls, scene, h: float, a_max: int) -> "SizeTables":
+        p, g = scene.particles, scene.aggregates
+        a = np.arange(a_max + 1, dtype=float)
+        a[0] = 1.0
+        St = laws.stokes_number(a, p.St1, g.df, p.density_ratio)
+        ratio = np.divide(h, St, out=np.full_like(St, np.inf), where=St > 0)
+        inert = ratio <= INERTIALESS_RATIO
+        decay = np.where(inert, np.exp(-np.where(inert, ratio, 0.0)), 0.0)
+        lag = np.where(inert, St * -np.expm1(-np.where(inert, ratio, 0.0)), 0.0)
+        s_crit = laws.critical_shear(a, g.gamma, g.df, g.zeta_break)
+        s_crit[:2] = np.inf
+        return cls(r=laws.radius(a, p.r1, g.df), W=laws.settling_velocity(a, p.W1, g.df),
+                   decay=decay, lag=lag, inert=inert.astype(np.uint8), s_crit=s_crit)
+
+
+@pjit
+def _move_kernel(n, a, v, u, r, W, decay, lag, inert, h, lipschitz, dx, e):
+    """One exact step for aggregates 0..n-1: v updated in place, displacement into dx.
+
+    e receives each aggregate's extent for the contact search (`cells`): with `lipschitz`,
+    r + |dx - u h - W_1 n h| (its motion apart from the flow and a primary's settling),
+    else r + |dx|. Returns the largest |dx|."""
+    dmax = 0.0
+    W1 = W[1]
+    for i in prange(n):
+        s = a[i]
+        w0 = u[i, 0]
+        w1 = u[i, 1] - W[s]
+        w2 = u[i, 2]
+        if inert[s]:
+            c = decay[s]
+            f = lag[s]
+            d0 = v[i, 0] - w0
+            d1 = v[i, 1] - w1
+            d2 = v[i, 2] - w2
+            x0 = w0 * h + f * d0
+            x1 = w1 * h + f * d1
+            x2 = w2 * h + f * d2
+            v[i, 0] = w0 + d0 * c
+            v[i, 1] = w1 + d1 * c
+            v[i, 2] = w2 + d2 * c
+        else:
+            d0 = 0.0
+            d1 = 0.0
+            d2 = 0.0
+            f = 0.0
+            x0 = w0 * h
+            x1 = w1 * h
+            x2 = w2 * h
+            v[i, 0] = w0
+            v[i, 1] = w1
+            v[i, 2] = w2
+        dx[i, 0] = x0
+        dx[i, 1] = x1
+        dx[i, 2] = x2
+        step = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        if lipschitz:
+            q1 = (W1 - W[s]) * h + f * d1
+            e[i] = r[s] + math.sqrt(f * f * (d0 * d0 + d2 * d2) + q1 * q1)
+        else:
+            e[i] = r[s] + step
+        dmax = max(dmax, step)
+    return dmax
+
+
+def move(tables: SizeTables, a, v, u, h: float, dx, e, n=None, lipschitz=True) -> float:
+    """Advance the velocities v of aggregates of sizes a in the frozen flow u over h; write
+    their displacements to dx and contact-search extents to e; return max |dx|."""
+    n = a.shape[0] if n is None else n
+    return _move_kernel(n, a, v, u, tables.r, tables.W, tables.decay, tables.lag,
+                        tables.inert, h, lipschitz, dx, e)
