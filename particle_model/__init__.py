@@ -1,0 +1,36 @@
+"""Particle model of aggregation and fragmentation of fractal aggregates in a synthetic
+turbulent flow (Zahnow, Maerz, Feudel, Physica D 2011, Sec. 2; MODEL.md sections 2-7).
+
+    >>> from compare.scene import load_scene
+    >>> import particle_model
+    >>> ds = particle_model.run(load_scene("quick"), seed=0)      # doctest: +SKIP
+
+Modules: `flow` (synthetic flow at the aggregates), `motion` (exact inertial update),
+`cells` (column cells), `collide` (continuous contact detection and merging), `fragment`
+(shear break-up), `engine` (state, step, loop), `tallies`, `output` (Dataset), `checkpoint`.
+Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
+first use.
+"""
+
+from __future__ import annotations
+
+__all__ = ["run", "Simulation", "CheckpointError"]
+
+
+def run(scene, **options):
+    """Run the particle model on a scene; see `particle_model.api.run`."""
+    from .api import run as _run
+
+    return _run(scene, **options)
+
+
+def __getattr__(name):
+    if name == "Simulation":
+        from .engine import Simulation
+
+        return Simulation
+    if name == "CheckpointError":
+        from .checkpoint import CheckpointError
+
+        return CheckpointError
+    raise AttributeError(f"module 'particle_model' has no attribute {name!r}")

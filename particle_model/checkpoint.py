@@ -1,0 +1,153 @@
+"""Checkpoints of a particle run: one .npz file, written atomically (temp file + rename).
+
+The file holds the state at a step boundary (x, v, a for the live aggregates, the OU
+amplitudes), the step index and every tally; the per-step random streams are re-derived
+from (seed, step), so a resumed run continues bit for bit. A format tag and version, the
+scene hash, the seed, the run plan and a SHA-256 digest of the arrays guard against
+resuming from a corrupt file or from another run's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .tallies import PairTally, Tallies
+
+__all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "particle_model.checkpoint"
+FORMAT_VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is corrupt, of another format, or of another run."""
+
+
+def _plan_dict(plan) -> dict:
+    return dict(h=plan.h, n_steps=plan.n_steps, output_stride=plan.output_stride,
+                snapshot_stride=plan.snapshot_stride, average_from=plan.average_from)
+
+
+def _digest(arrays: dict) -> str:
+    sha = hashlib.sha256()
+    for key in sorted(arrays):
+        arr = np.ascontiguousarray(arrays[key])
+        sha.update(key.encode())
+        sha.update(str(arr.dtype).encode())
+        sha.update(str(arr.shape).encode())
+        sha.update(arr.tobytes())
+    return sha.hexdigest()
+
+
+def save(sim, path) -> Path:
+    """Write the state and tallies of `sim` (at a step boundary) to path, atomically."""
+    path = Path(path)
+    tal = sim.tallies
+    tal.collisions.compact()
+    tal.breakup_fragments.compact()
+    K = tal.a_max + 1
+    snap_sizes = [s for s, _ in tal.snapshots]
+    snap_counts = [c for _, c in tal.snapshots]
+    n = sim.n
+    arrays = {
+        "x": sim.x[:n].copy(), "v": sim.v[:n].copy(), "a": sim.a[:n].copy(),
+        "v_hat": sim.v_hat.copy(),
+        "count": tal.count[:K].copy(), "exposure": tal.exposure[:K].copy(),
+        "last": tal.last[:K].copy(), "breakups": tal.breakups[:K].copy(),
+        "fragments_per_event": tal.fragments_per_event[:K].copy(),
+        "collision_keys": tal.collisions.keys, "collision_counts": tal.collisions.counts,
+        "fragment_keys": tal.breakup_fragments.keys,
+        "fragment_counts": tal.breakup_fragments.counts,
+        "record_steps": np.asarray(tal.record_steps, np.int64),
+        "record_n": np.asarray(tal.record_n, np.int64),
+        "snapshot_steps": np.asarray(tal.snapshot_steps, np.int64),
+        "snapshot_lengths": np.asarray([len(s) for s in snap_sizes], np.int64),
+        "snapshot_sizes": (np.concatenate(snap_sizes) if snap_sizes
+                           else np.zeros(0, np.int64)).astype(np.int64),
+        "snapshot_counts": (np.concatenate(snap_counts) if snap_counts
+                            else np.zeros(0, np.int64)).astype(np.int64),
+        "exposure_from": (tal.exposure_from[:K].copy() if tal.exposure_from is not None
+                          else np.zeros(0)),
+    }
+    meta = dict(format=FORMAT, version=FORMAT_VERSION, scene_hash=sim.scene.content_hash(),
+                scene=sim.scene.to_json(), seed=sim.seed, plan=_plan_dict(sim.plan),
+                step=sim.step, done=sim.done, n=n, a_max=tal.a_max,
+                has_exposure_from=tal.exposure_from is not None, digest=_digest(arrays))
+    arrays["meta"] = np.array(json.dumps(meta))
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load(path, sim) -> None:
+    """Restore `sim` (a fresh Simulation of the same scene, seed and plan) from path."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {key: f[key] for key in f.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
+            json.JSONDecodeError) as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a checkpoint: "
+                              f"{exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
+    if meta.get("version") != FORMAT_VERSION:
+        raise CheckpointError(f"checkpoint {path} has format version {meta.get('version')}; "
+                              f"this engine reads version {FORMAT_VERSION}")
+    if meta.get("digest") != _digest(arrays):
+        raise CheckpointError(f"checkpoint {path} is corrupt: its arrays do not match "
+                              f"their digest")
+    if meta["scene_hash"] != sim.scene.content_hash():
+        raise CheckpointError(f"checkpoint {path} belongs to another scene (hash "
+                              f"{meta['scene_hash']}, this run {sim.scene.content_hash()})")
+    if meta["seed"] != sim.seed:
+        raise CheckpointError(f"checkpoint {path} belongs to seed {meta['seed']}, not "
+                              f"{sim.seed}")
+    if meta["plan"] != _plan_dict(sim.plan):
+        raise CheckpointError(f"checkpoint {path} was written for another run plan "
+                              f"{meta['plan']} (this run {_plan_dict(sim.plan)}): t_end, "
+                              f"average_from and snapshot_interval must match")
+    n, K = int(meta["n"]), int(meta["a_max"]) + 1
+    sim.n = n
+    sim.x[:n] = arrays["x"]
+    sim.v[:n] = arrays["v"]
+    sim.a[:n] = arrays["a"]
+    sim.v_hat = arrays["v_hat"].copy()
+    sim.step = int(meta["step"])
+    sim.done = bool(meta["done"])
+    tal = Tallies.start(sim.N0, 1)
+    for name in ("count", "exposure", "last", "breakups", "fragments_per_event"):
+        getattr(tal, name)[:] = 0
+        getattr(tal, name)[:K] = arrays[name]
+    tal.collisions = PairTally(sim.N0 + 1, arrays["collision_keys"],
+                               arrays["collision_counts"])
+    tal.breakup_fragments = PairTally(sim.N0 + 1, arrays["fragment_keys"],
+                                      arrays["fragment_counts"])
+    tal.record_steps = arrays["record_steps"].tolist()
+    tal.record_n = arrays["record_n"].tolist()
+    tal.snapshot_steps = arrays["snapshot_steps"].tolist()
+    ends = np.cumsum(arrays["snapshot_lengths"])
+    starts = ends - arrays["snapshot_lengths"]
+    tal.snapshots = [(arrays["snapshot_sizes"][s:e].copy(), arrays["snapshot_counts"][s:e].copy())
+                     for s, e in zip(starts, ends)]
+    if meta["has_exposure_from"]:
+        tal.exposure_from = np.zeros(sim.N0 + 1)
+        tal.exposure_from[:K] = arrays["exposure_from"]
+    tal.a_max = K - 1
+    sim.tallies = tal

@@ -1,0 +1,235 @@
+"""Contact detection and merging: the column search finds exactly the pairs and times of a
+brute-force test of all pairs; merging in time order matches a brute-force event-driven
+reference, conserving mass, momentum and the periodic centre of mass."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from compare.scene import load_scene
+from particle_model import cells, collide, flow, motion
+
+L = 4.0
+R_TABLE = 0.02 * np.arange(20001.0) ** 0.5  # r_a = a^(1/2) r1, r1 = 0.02
+
+
+def _sorted(grid, x0, dx, a, e, v=None):
+    n = a.shape[0]
+    v = np.zeros((n, 3)) if v is None else v
+    state = (x0.copy(), dx.copy(), v.copy(), a.copy(), e.copy())
+    spare = tuple(np.empty_like(s) for s in state)
+    start, (xs, dxs, vs, as_, es) = cells.sort_by_column(grid, n, state, spare)
+    return start, xs, dxs, vs, as_, es
+
+
+def _candidates_vs_brute_force(grid, x0, dx, a, e):
+    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e)
+    dyn = (np.arange(a.shape[0]) >= start[grid.nc ** 2]).astype(np.uint8)
+    s, i, j = collide.candidate_events(grid, start, xs, dxs, es, as_, R_TABLE, dyn)
+    bs, bi, bj = collide.brute_force_events(xs, dxs, as_, R_TABLE, L)
+    found = dict(zip(zip(i.tolist(), j.tolist()), s))
+    brute = dict(zip(zip(bi.tolist(), bj.tolist()), bs))
+    assert len(found) == len(s)  # every pair once
+    assert found.keys() == brute.keys()
+    for key, t in brute.items():
+        assert abs(found[key] - t) <= 1e-9
+    return len(brute), int(a.shape[0] - start[grid.nc ** 2])
+
+
+def _configuration(kind, rng, n=3000):
+    x0 = rng.uniform(0.0, L, (n, 3))
+    dx = rng.normal(0.0, 0.02, (n, 3))
+    a = rng.choice([1] * 40 + [2, 3, 5, 8, 40], n)
+    a[:6] = [200, 300, 5000, 700, 40, 1500]  # a few big ones, one larger than the columns
+    if kind == "corner":  # crowd the periodic corner so that pairs straddle every face
+        x0[:600] = rng.uniform(-0.15, 0.15, (600, 3)) % L
+    if kind == "top":
+        x0[:400, 2] = rng.uniform(L - 0.1, L, 400)
+        x0[400:800, 2] = rng.uniform(0.0, 0.1, 400)
+    return x0, dx, a
+
+
+@pytest.mark.parametrize("kind", ["uniform", "corner", "top", "three_columns", "all_pairs"])
+def test_column_search_finds_the_brute_force_contacts(kind):
+    rng = np.random.default_rng(hash(kind) % 2**32)
+    x0, dx, a = _configuration(kind, rng)
+    e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))  # plain bound: |w| <= |dx_i| + |dx_j|
+    dx_max = float(np.sqrt((dx ** 2).sum(1)).max())
+    grid = cells.plan_grid(L, a.shape[0], e, 1.0, dx_max)
+    if kind == "three_columns":
+        grid = cells.ColumnGrid(nc=3, e_cut=grid.e_cut, lip=1.0, dx_max=dx_max, L=L)
+    if kind == "all_pairs":
+        grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lip=1.0, dx_max=dx_max, L=L)
+    assert grid.all_pairs == (kind == "all_pairs")
+    contacts, big = _candidates_vs_brute_force(grid, x0, dx, a, e)
+    assert contacts > 300
+    assert big >= 6
+
+
+def test_column_search_with_the_flow_lipschitz_bound():
+    """Displacements from the synthetic flow: the search uses extents r + |dx - u h - W1 n h|
+    and the factor 1 / (1 - G h), G the box-wide bound of |grad u|."""
+    scene = load_scene("quick").updated({"particles.St1": 0.005})
+    modes = flow.modes_from_scene(scene)
+    rng = np.random.default_rng(7)
+    u_hat = flow.projected(modes, flow.stationary_amplitudes(modes, rng))
+    n = 4000
+    x0 = rng.uniform(0.0, L, (n, 3))
+    a = rng.choice([1] * 30 + [2, 4, 9], n)
+    a[:20] = 30
+    a[20:40] = 100
+    h = 0.05
+    G = flow.shear_bound(modes, u_hat)
+    assert G * h < 0.5
+    tables = motion.SizeTables.build(scene, h, int(a.max()))
+    u = flow.velocity(modes, u_hat, x0)
+    v = u + rng.normal(0.0, 0.1, (n, 3))  # inertial lags
+    dx = np.zeros((n, 3))
+    e = np.zeros(n)
+    dx_max = motion.move(tables, a, v, u, h, dx, e)
+    grid = cells.plan_grid(L, n, e, 1.0 / (1.0 - G * h), dx_max)
+    plain = cells.plan_grid(L, n, R_TABLE[a] + np.sqrt((dx ** 2).sum(1)), 1.0, dx_max)
+    assert grid.rho < plain.rho  # tighter than the plain bound
+    contacts, _ = _candidates_vs_brute_force(grid, x0, dx, a, e)
+    assert contacts > 50
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=6), st.floats(0.01, 0.2))
+def test_contact_fraction_is_the_first_approaching_contact(dw, R):
+    d, w = np.array(dw[:3]), np.array(dw[3:])
+    s = collide.contact_fraction(*d, *w, R, 1.0)
+    grid = np.linspace(0.0, 1.0, 20001)
+    dist = np.sqrt(((d[None] + grid[:, None] * w[None]) ** 2).sum(1))
+    approaching = (d[None] + grid[:, None] * w[None]) @ w < 0.0
+    touching = (dist <= R) & approaching
+    if s < 0.0:
+        assert not touching[:-1].any()
+    else:
+        at = d + s * w
+        assert np.dot(at, w) < 0.0 or np.dot(d, w) < 0.0
+        if np.dot(d, d) > R * R:
+            assert math.isclose(np.sqrt(np.dot(at, at)), R, rel_tol=1e-9)
+            assert not touching[grid < s - 1e-4].any()
+        else:
+            assert s == 0.0
+
+
+def test_touching_fragments_merge_only_while_approaching():
+    r = R_TABLE[1]
+    d = np.array([2 * r, 0.0, 0.0])
+    assert collide.contact_fraction(*d, 0.01, 0.0, 0.0, 2 * r, 1.0) == -1.0  # separating
+    assert collide.contact_fraction(*d, -0.01, 0.0, 0.0, 2 * r, 1.0) == 0.0  # approaching
+    assert collide.contact_fraction(*d, 0.0, 0.01, 0.0, 2 * r, 1.0) == -1.0  # grazing
+
+
+def _reference_resolve(x0, dx, v, a, L):
+    """Brute-force event-driven merging: repeatedly the earliest approaching contact among
+    all live pairs, from the current time on; ties by (i, j); lower slot keeps."""
+    x0, dx, v, a = x0.copy(), dx.copy(), v.copy(), a.copy()
+    alive = np.ones(a.shape[0], bool)
+    s_now = 0.0
+    merges = []
+    while True:
+        best = None
+        idx = np.flatnonzero(alive)
+        for p, i in enumerate(idx):
+            for j in idx[p + 1:]:
+                w = dx[j] - dx[i]
+                d = x0[j] - x0[i] + w * s_now
+                d -= L * np.round(d / L)
+                R = R_TABLE[a[i]] + R_TABLE[a[j]]
+                b = d @ w
+                if b >= 0:
+                    continue
+                c = d @ d - R * R
+                if c <= 0:
+                    s = s_now
+                else:
+                    disc = b * b - (w @ w) * c
+                    if disc < 0:
+                        continue
+                    s = s_now + (-b - math.sqrt(disc)) / (w @ w)
+                    if s > 1.0:
+                        continue
+                key = (s, i, j)
+                if best is None or key < best:
+                    best = key
+        if best is None:
+            return x0, dx, v, a, alive, merges
+        s, i, j = best
+        s_now = s
+        f = a[j] / (a[i] + a[j])
+        rel = x0[j] - x0[i] + (dx[j] - dx[i]) * s
+        rel -= L * np.round(rel / L)
+        dnew = dx[i] + f * (dx[j] - dx[i])
+        xv = x0[i] + dx[i] * s + f * rel - dnew * s
+        x0[i] = xv % L
+        dx[i] = dnew
+        v[i] = (a[i] * v[i] + a[j] * v[j]) / (a[i] + a[j])
+        merges.append((int(a[i]), int(a[j])))
+        a[i] += a[j]
+        alive[j] = False
+
+
+def test_merging_matches_brute_force_event_driven_reference_with_chains():
+    rng = np.random.default_rng(8)
+    n = 150
+    x0 = rng.uniform(0.0, 1.0, (n, 3))  # crowded in one corner of the box, across faces
+    x0 = (x0 - 0.5) % L
+    dx = rng.normal(0.0, 0.08, (n, 3))
+    v = rng.normal(size=(n, 3))
+    a = rng.choice([1, 1, 1, 2, 3, 7], n)
+    e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
+    grid = cells.plan_grid(L, n, e, 1.0, float(np.sqrt((dx ** 2).sum(1)).max()))
+    assert not grid.all_pairs
+    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e, v)
+    ref = _reference_resolve(xs, dxs, vs, as_, L)
+    M0, P0 = as_.sum(), (as_[:, None] * vs).sum(0)
+    K = 2 * as_.max() * n
+    count = np.zeros(K, np.int64)
+    np.add.at(count, as_, 1)
+    exposure, last = np.zeros(K), np.zeros(K)
+    ai, aj = collide.resolve(grid, start, xs, dxs, es, vs, as_, R_TABLE, 0.0, 1.0, count,
+                             exposure, last)
+    rx, rdx, rv, ra, ralive, rmerges = ref
+    assert len(rmerges) >= 20
+    assert sorted(zip(ai.tolist(), aj.tolist())) == sorted(rmerges)
+    assert np.array_equal(as_ > 0, ralive)
+    live = ralive
+    assert np.array_equal(as_[live], ra[live])
+    assert np.allclose(dxs[live], rdx[live], rtol=0, atol=1e-12)
+    assert np.allclose(vs[live], rv[live], rtol=0, atol=1e-12)
+    wrapped = (xs[live] - rx[live] + L / 2) % L - L / 2
+    assert np.abs(wrapped).max() < 1e-12
+    # chains: some aggregate merged more than once in the step
+    assert (as_[live] > 7).any()
+    # mass and momentum conserved; the size histogram follows the merges
+    assert as_.sum() == M0
+    assert np.allclose((as_[:, None] * vs).sum(0), P0, rtol=0, atol=1e-12 * np.abs(P0).max())
+    assert np.array_equal(count, np.bincount(as_[live], minlength=K))
+
+
+def test_merge_keeps_the_periodic_centre_of_mass():
+    n = 2
+    x0 = np.array([[L - 0.01, 1.0, 1.0], [0.02, 1.0, 1.0]])  # neighbours across the face
+    dx = np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]])
+    v = np.array([[1.0, 0.0, 0.0], [-2.0, 0.5, 0.0]])
+    a = np.array([3, 1], np.int64)
+    e = R_TABLE[a] + 0.05
+    grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lip=1.0, dx_max=0.05, L=L)
+    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e, v)
+    count = np.zeros(8, np.int64)
+    count[[1, 3]] = 1
+    ai, aj = collide.resolve(grid, start, xs, dxs, es, vs, as_, R_TABLE, 0.0, 1.0, count,
+                             np.zeros(8), np.zeros(8))
+    assert sorted(as_.tolist()) == [0, 4]
+    k = int(np.flatnonzero(as_)[0])
+    # centre of mass of the two lines at any time: start (3 (L - 0.01) + (L + 0.02)) / 4
+    assert math.isclose((xs[k, 0] - L) % L, (3 * -0.01 + 0.02) / 4 % L, abs_tol=1e-12)
+    assert np.allclose(dxs[k], (3 * dx[0] + dx[1]) / 4)
+    assert np.allclose(vs[k], (3 * v[0] + v[1]) / 4)
+    assert count[4] == 1 and count[1] == 0 and count[3] == 0
