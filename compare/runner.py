@@ -46,7 +46,7 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
 
 
 def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
-    """The main job: the shared physics page of the scene."""
-    from reports import physics
+    """The main job: both models on the scene, the agreement table and the figures."""
+    from reports import quick as quick_report
 
-    return physics.main(out_dir, scene)
+    return quick_report.main(out_dir, scene, progress=progress)

@@ -1,0 +1,28 @@
+"""Results behind the reports: run what is missing (cached by scene hash), load the rest."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from compare.comparison import SceneComparison, compare_scene
+from compare.scene import Scene
+from compare.sweep import load_results, run_tasks, tasks_for
+
+CACHE = Path("reports") / "out" / "cache"
+
+
+def comparisons(scenes: list[Scene], *, root: Path | None = None,
+                realizations: int | None = None, scheduler: str | None = None,
+                workers: int | None = None, local: bool = False, progress: bool = True,
+                desc: str = "points") -> list[SceneComparison]:
+    """Both models on every scene, compared; points already on disk are reused."""
+    root = Path(root) if root else CACHE
+    tasks = []
+    for scene in scenes:
+        tasks += tasks_for(scene, root, realizations=realizations)
+    run_tasks(tasks, scheduler=scheduler, workers=workers, local=local, progress=progress,
+              desc=desc)
+    results = load_results(tasks)
+    return [compare_scene(scene, results[scene.content_hash()]["particle"],
+                          results[scene.content_hash()].get("smoluchowski"))
+            for scene in scenes]

@@ -1,0 +1,91 @@
+"""The main job: one scene through both models, the agreement table and the figures.
+
+    python -m reports.quick [SCENE] [OUT_DIR]        (make quick: the `quick` scene)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from compare.scene import Scene, load_scene  # noqa: E402
+from reports import _plots, physics  # noqa: E402
+from reports._data import comparisons  # noqa: E402
+from reports._page import provenance, write_page  # noqa: E402
+
+
+def figures(comp, out: Path) -> list[Path]:
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _plots.mean_size(ax, comp)
+    ax.set_title(f"mean size, scene {comp.scene.name} (grey: steady window)")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "mean_size.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _plots.distribution(ax, comp)
+    ax.set_title("steady size distribution")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "distribution.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _plots.fragments(ax, comp.particle, label="particles")
+    ax.set_title("fragments per break-up event (paper Fig. 3)")
+    fig.tight_layout()
+    paths.append(out / "fragments.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = True,
+         local: bool = True, realizations: int | None = None) -> Path:
+    scene = scene or load_scene("quick")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    physics_page = physics.main(out, scene)
+    start = time.perf_counter()
+    (comp,) = comparisons([scene], root=out / "cache", local=local, progress=progress,
+                          realizations=realizations, desc=f"scene {scene.name}")
+    elapsed = time.perf_counter() - start
+    figs = figures(comp, out)
+    seeds = [int(r.attrs["seed"]) for r in comp.particle]
+    body = [
+        f"Scene `{scene.name}`: {scene.particles.N0} primaries, df = {scene.aggregates.df}, "
+        f"gamma = {scene.aggregates.gamma}, rule {scene.aggregates.rule}; mean field with "
+        f"kernel `{scene.meanfield.kernel}` and closure `{scene.meanfield.closure}`. "
+        f"Both models ran (or were read from the cache) in {elapsed:.0f} s.",
+        "",
+        "## Agreement",
+        "",
+        comp.table(),
+        "",
+        f"Particle statistics: {len(comp.particle)} realizations, "
+        f"{comp.n_aggregates:.0f} aggregates per box in the steady window, "
+        f"{comp.n_effective:.0f} effective independent aggregates; steady windows "
+        + ", ".join(f"[{w.start:.0f}, {w.end:.0f}]" for w in comp.windows) + ".",
+        "",
+        *(f"![{p.stem}]({p.name})\n" for p in figs),
+        f"The shared physics of this scene: [physics.md]({physics_page.name}).",
+    ]
+    return write_page(out / "report.md", f"Particles against mean field: scene '{scene.name}'",
+                      body, provenance(scene, command=f"python -m reports.quick {scene.name} "
+                                       f"{out}", seeds=seeds), scene=scene)
+
+
+if __name__ == "__main__":
+    scene_arg = sys.argv[1] if len(sys.argv) > 1 else "quick"
+    out_arg = sys.argv[2] if len(sys.argv) > 2 else f"reports/out/{scene_arg}"
+    print(main(out_arg, load_scene(scene_arg)))
