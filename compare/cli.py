@@ -89,7 +89,7 @@ def _cmd_sweep(args) -> int:
 
     result = sweep.run_sweep(args.name, scheduler=args.scheduler, workers=args.workers,
                              out_dir=Path(args.out) if args.out else None,
-                             progress=not args.quiet)
+                             progress=not args.quiet, scale=args.scale)
     print(f"wrote {result}")
     return 0
 
@@ -98,7 +98,7 @@ def _cmd_report(args) -> int:
     from reports import registry
 
     page = registry.run_report(args.name, out_dir=Path(args.out) if args.out else None,
-                               scheduler=args.scheduler)
+                               scheduler=args.scheduler, scale=args.scale)
     print(f"wrote {page}")
     return 0
 
@@ -138,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_quick)
 
     p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)")
-    p.add_argument("name", help="sweep name (see compare/sweep.py)")
+    p.add_argument("name", help="gamma, N0 or df")
+    p.add_argument("--scale", default="full", help="full, reduced or tiny (compare/sweep.py)")
     p.add_argument("--scheduler", help="address of an existing dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
     p.add_argument("--out", help="result folder")
@@ -146,7 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("report", help="regenerate a report page")
-    p.add_argument("name", help="report name")
+    p.add_argument("name", help="report name (paper, quick, benchmarks, or a figure)")
+    p.add_argument("--scale", default="reduced", help="full, reduced or tiny")
     p.add_argument("--out", help="output folder")
     p.add_argument("--scheduler", help="address of an existing dask scheduler")
     p.set_defaults(func=_cmd_report)

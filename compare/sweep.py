@@ -5,8 +5,8 @@ content hash, written atomically; a repeated or interrupted sweep skips the poin
 exists. By default a `LocalCluster` with one single-threaded worker per core runs the points;
 `scheduler=ADDRESS` sends the same work to an existing cluster.
 
-    compare sweep gamma --workers 2
-    compare sweep df --scheduler tcp://10.0.0.5:8786
+    compare sweep gamma --scale reduced --workers 2
+    compare sweep df --scheduler tcp://scheduler-host:8786
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import xarray as xr
 from compare.io import read_dataset, write_dataset
 from compare.scene import RULES, Scene, SceneError, load_scene
 
-DEFAULT_ROOT = Path("reports") / "out" / "sweeps"
+DEFAULT_ROOT = Path("reports") / "out" / "cache"   # one cache of points for sweeps and reports
 
 
 @dataclass(frozen=True)
@@ -29,39 +29,93 @@ class SweepSpec:
     """A one-parameter sweep: `parameter` over `values`, for each rule and realization."""
 
     name: str
-    base: str
+    base: Scene
     parameter: str
     values: tuple
     rules: tuple = RULES
     models: tuple = ("particle", "smoluchowski")
     realizations: int | None = None        # None: the base scene's run.realizations
-    overrides: dict = field(default_factory=dict)
 
-    def scenes(self, base: Scene | None = None) -> list[tuple[str, object, Scene]]:
+    def scenes(self) -> list[tuple[str, object, Scene]]:
         """(rule, value, scene) for every point of the sweep."""
-        base = base or load_scene(self.base)
-        if self.overrides:
-            base = base.updated(self.overrides)
         out = []
         for rule in self.rules:
             for value in self.values:
-                scene = base.updated({"aggregates.rule": rule, self.parameter: value,
-                                      "name": f"{self.name}_{rule}_{value}"})
+                scene = self.base.updated({"aggregates.rule": rule, self.parameter: value,
+                                           "name": f"{self.base.name}_{self.name}_{rule}_"
+                                                   f"{value:g}"})
                 out.append((rule, value, scene))
         return out
 
 
-SWEEPS = {
-    "gamma": SweepSpec("gamma", "paper", "aggregates.gamma", (4.0, 6.0, 8.0, 10.0, 12.0)),
-    "N0": SweepSpec("N0", "paper", "particles.N0", (25_000, 50_000, 100_000, 200_000)),
-    "df": SweepSpec("df", "paper", "aggregates.df", (1.5, 1.7, 1.9, 2.1, 2.3)),
+@dataclass(frozen=True)
+class Scale:
+    """The scenes behind the paper's sweeps at one scale.
+
+    - `full`: the paper's own parameters (scene `paper`, 5 realizations; hours on 2 cores,
+      meant for a cluster through `--scheduler`);
+    - `reduced`: the `quick` scene's denser, weaker system (about a minute per point) with
+      fewer values per sweep;
+    - `tiny`: a few hundred primaries for a few tau_f, for the test suite: it exercises every
+      code path, and its numbers mean nothing.
+    """
+
+    name: str
+    base: str
+    overrides: dict = field(default_factory=dict)
+    gamma_factors: tuple = (0.5, 0.75, 1.0, 1.25, 1.5)
+    N0_factors: tuple = (0.25, 0.5, 1.0, 2.0)
+    df_values: tuple = (1.5, 1.7, 1.9, 2.1, 2.3)
+    fig2_gamma: float | None = None      # the paper's Fig. 2 uses gamma = 9
+
+    def base_scene(self) -> Scene:
+        scene = load_scene(self.base)
+        return scene.updated(self.overrides) if self.overrides else scene
+
+
+SCALES = {
+    "full": Scale("full", "paper", fig2_gamma=9.0),
+    "reduced": Scale("reduced", "quick", {"particles.N0": 10_000, "run.t_end": 100.0},
+                     gamma_factors=(0.75, 1.0, 1.5), N0_factors=(0.5, 1.0, 2.0),
+                     df_values=(1.8, 2.0, 2.2)),
+    "tiny": Scale("tiny", "quick", {"particles.N0": 400, "particles.r1": 0.06,
+                                    "run.t_end": 4.0, "run.dt": 0.1, "run.realizations": 2,
+                                    "run.window": 1.0, "flow.kmax2": 2,
+                                    "meanfield.max_size": 200},
+                  gamma_factors=(1.0, 1.5), N0_factors=(0.5, 1.0), df_values=(1.9, 2.1)),
 }
+SWEEP_PARAMETERS = {"gamma": "aggregates.gamma", "N0": "particles.N0", "df": "aggregates.df"}
 
 
-def get_sweep(name: str) -> SweepSpec:
-    if name not in SWEEPS:
-        raise SceneError(f"sweep {name!r} is unknown: must be one of " + ", ".join(SWEEPS))
-    return SWEEPS[name]
+def get_scale(name: str) -> Scale:
+    if name not in SCALES:
+        raise SceneError(f"scale {name!r} is unknown: must be one of " + ", ".join(SCALES))
+    return SCALES[name]
+
+
+def get_sweep(name: str, scale: str | Scale = "full") -> SweepSpec:
+    """The gamma, N0 or df sweep (paper Figs. 4-9) at a scale."""
+    scale = get_scale(scale) if isinstance(scale, str) else scale
+    if name not in SWEEP_PARAMETERS:
+        raise SceneError(f"sweep {name!r} is unknown: must be one of "
+                         + ", ".join(SWEEP_PARAMETERS))
+    base = scale.base_scene()
+    if name == "gamma":
+        values = tuple(base.aggregates.gamma * f for f in scale.gamma_factors)
+    elif name == "N0":
+        values = tuple(int(round(base.particles.N0 * f)) for f in scale.N0_factors)
+    else:
+        values = tuple(scale.df_values)
+    return SweepSpec(name, base, SWEEP_PARAMETERS[name], values)
+
+
+def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, Scene]:
+    """The base scene of a scale for each fragmentation rule (paper Figs. 2 and 3)."""
+    scale = get_scale(scale) if isinstance(scale, str) else scale
+    base = scale.base_scene()
+    changes = {} if gamma is None else {"aggregates.gamma": gamma}
+    return {rule: base.updated({**changes, "aggregates.rule": rule,
+                                "name": f"{base.name}_{rule}"}) for rule in RULES}
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
@@ -110,10 +164,10 @@ def tasks_for(scene: Scene, root: Path, *, models=("particle", "smoluchowski"),
     return out
 
 
-def plan(spec: SweepSpec, root: Path, base: Scene | None = None) -> list[Task]:
+def plan(spec: SweepSpec, root: Path) -> list[Task]:
     """Every task of the sweep, labelled (rule, value)."""
     tasks = []
-    for rule, value, scene in spec.scenes(base):
+    for rule, value, scene in spec.scenes():
         tasks += tasks_for(scene, root, models=spec.models, realizations=spec.realizations,
                            labels=(rule, value))
     return tasks
@@ -179,15 +233,16 @@ def load_results(tasks: list[Task]) -> dict:
 
 def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
               workers: int | None = None, out_dir: Path | None = None,
-              progress: bool = True, base: Scene | None = None, local: bool = False,
+              progress: bool = True, scale: str = "full", local: bool = False,
               point_fn=run_point) -> Path:
     """Run every missing point of a sweep and write the summary; returns its path."""
-    spec = get_sweep(spec) if isinstance(spec, str) else spec
-    root = Path(out_dir) if out_dir else DEFAULT_ROOT / spec.name
-    tasks = plan(spec, root, base)
+    spec = get_sweep(spec, scale) if isinstance(spec, str) else spec
+    root = Path(out_dir) if out_dir else DEFAULT_ROOT
+    tasks = plan(spec, root)
     run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress, local=local,
               desc=f"sweep {spec.name}", point_fn=point_fn)
-    return write_dataset(summarise(spec, tasks), root / f"sweep_{spec.name}.nc")
+    return write_dataset(summarise(spec, tasks),
+                         root / f"sweep_{spec.name}_{spec.base.content_hash()}.nc")
 
 
 def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
@@ -219,5 +274,6 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
         unit = "primaries" if k.startswith("alpha") else "tau_f"
         out[k].attrs = {"units": unit, "long_name": f"{q}, {k.split('_', 1)[1]}"}
     out["value"].attrs = {"units": "1", "long_name": spec.parameter}
-    out.attrs = {"sweep": spec.name, "parameter": spec.parameter, "base": spec.base}
+    out.attrs = {"sweep": spec.name, "parameter": spec.parameter, "base": spec.base.name,
+                 "base_scene": spec.base.to_json()}
     return out

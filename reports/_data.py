@@ -6,9 +6,7 @@ from pathlib import Path
 
 from compare.comparison import SceneComparison, compare_scene
 from compare.scene import Scene
-from compare.sweep import load_results, run_tasks, tasks_for
-
-CACHE = Path("reports") / "out" / "cache"
+from compare.sweep import DEFAULT_ROOT, load_results, run_tasks, tasks_for
 
 
 def comparisons(scenes: list[Scene], *, root: Path | None = None,
@@ -16,7 +14,7 @@ def comparisons(scenes: list[Scene], *, root: Path | None = None,
                 workers: int | None = None, local: bool = False, progress: bool = True,
                 desc: str = "points") -> list[SceneComparison]:
     """Both models on every scene, compared; points already on disk are reused."""
-    root = Path(root) if root else CACHE
+    root = Path(root) if root else DEFAULT_ROOT
     tasks = []
     for scene in scenes:
         tasks += tasks_for(scene, root, realizations=realizations)

@@ -18,7 +18,7 @@ MEANFIELD = dict(color="tab:red", ls="--")
 def mean_size(ax, comp, *, label: str = "") -> None:
     """<a>(t): each realization's running mean, the realization mean, the mean field."""
     window = comp.scene.run.window
-    for i, run in enumerate(comp.particle):
+    for run in comp.particle:
         t = run[names.TIME].values
         y = ob.running_mean(t, run[names.MEAN_SIZE].values, window)
         ax.plot(t, y, lw=0.6, alpha=0.5, **PARTICLE)

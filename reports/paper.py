@@ -1,0 +1,205 @@
+"""The paper's figures with both models, the agreement tables, and its findings checked.
+
+    compare report paper --scale reduced        (make report: --scale full)
+
+Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both models:
+1. alpha_inf ordering: large-scale > uniform > erosion;
+2. tau_inf independent of gamma;
+3. alpha_inf nearly linear in N0, and tau_inf falling with N0;
+4. alpha_inf rising about 100-fold from df = 1.5 to 2.3 (at the scale's df range: the same
+   exponential rate, extrapolated);
+5. distribution shapes: large-scale a single peak at intermediate radii with an exponential
+   tail; erosion a maximum at the smallest size; uniform a plateau at small sizes;
+6. erosion gives the most fragments per break-up event.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from compare.physics import names
+from compare.sweep import get_scale
+from reports import _figures
+from reports._page import provenance, write_page
+
+
+def _fit_line(x, y):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    A = np.vstack([x, np.ones_like(x)]).T
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    pred = A @ coef
+    ss = ((y - y.mean()) ** 2).sum()
+    r2 = 1 - ((y - pred) ** 2).sum() / ss if ss > 0 else 1.0
+    return coef, r2
+
+
+def _mean_fragments(comp) -> float:
+    n = np.zeros(0)
+    ev = np.zeros(0)
+    for r in comp.particle:
+        n = np.concatenate([n, r[names.FRAGMENTS].values])
+        ev = np.concatenate([ev, r[names.FRAGMENTS_PER_EVENT].values])
+    return float((n * ev).sum() / ev.sum()) if ev.sum() > 0 else float("nan")
+
+
+def _shape(dist: np.ndarray) -> dict:
+    """Peak position and the log-linear fit of the right tail of a radius histogram."""
+    d = np.asarray(dist, float)
+    nz = np.flatnonzero(d > 0)
+    if nz.size < 3:
+        return {"peak": 0, "tail_r2": float("nan"), "plateau": float("nan")}
+    peak = int(np.argmax(d))
+    tail = np.arange(peak, nz[-1] + 1)
+    tail = tail[d[tail] > 0]
+    r2 = _fit_line(tail, np.log(d[tail]))[1] if tail.size >= 3 else float("nan")
+    head = d[: max(2, peak + 1)]
+    plateau = float(head.min() / head.max()) if head.max() > 0 else float("nan")
+    return {"peak": peak, "tail_r2": float(r2), "plateau": plateau}
+
+
+def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
+    """(finding, result per model, verdict) rows."""
+    rows = []
+    models = [("particles", "particle"), ("mean field", "meanfield")]
+
+    def est(comp, q, m):
+        e = getattr(comp, f"{q}_{m}")
+        return None if e is None else e.value
+
+    # 1. ordering
+    for label, m in models:
+        a = {r: est(c, "alpha", m) for r, c in rules.items()}
+        if None in a.values():
+            continue
+        ok = a["large_scale"] > a["uniform"] > a["erosion"]
+        rows.append((f"alpha_inf: large-scale > uniform > erosion ({label})",
+                     ", ".join(f"{r} {v:.3g}" for r, v in a.items()),
+                     "reproduced" if ok else "not reproduced"))
+    # 2. tau independent of gamma: fitted relative slope over the range below 25 %
+    if "gamma" in sweeps:
+        for label, m in models:
+            parts, ok_all = [], True
+            for rule, pts in sweeps["gamma"].items():
+                g = np.array([v for v, _ in pts], float)
+                tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
+                if np.isnan(tau).any():
+                    ok_all = False
+                    continue
+                (slope, _), _ = _fit_line(g, tau)
+                change = slope * (g.max() - g.min()) / tau.mean()
+                ok_all &= abs(change) < 0.25
+                parts.append(f"{rule} {change:+.0%}")
+            rows.append((f"tau_inf independent of gamma (change over the range < 25 %, "
+                         f"{label})", ", ".join(parts),
+                         "reproduced" if ok_all and parts else "not reproduced"))
+    # 3. alpha linear in N0, tau falling
+    if "N0" in sweeps:
+        for label, m in models:
+            parts, lin_ok, fall_ok = [], True, True
+            for rule, pts in sweeps["N0"].items():
+                n0 = np.array([v for v, _ in pts], float)
+                a = np.array([est(c, "alpha", m) or np.nan for _, c in pts])
+                tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
+                if np.isnan(a).any():
+                    lin_ok = fall_ok = False
+                    continue
+                _, r2 = _fit_line(n0, a)
+                lin_ok &= r2 > 0.9
+                fall_ok &= bool(np.all(np.diff(tau) < 0))
+                parts.append(f"{rule}: R^2 {r2:.3f}, tau {' > '.join(f'{t:.3g}' for t in tau)}")
+            rows.append((f"alpha_inf nearly linear in N0 (R^2 > 0.9), tau_inf falling "
+                         f"({label})", "; ".join(parts),
+                         "reproduced" if lin_ok and fall_ok and parts else "not reproduced"))
+    # 4. ~100-fold rise from df 1.5 to 2.3
+    if "df" in sweeps:
+        for label, m in models:
+            parts, ok = [], True
+            for rule, pts in sweeps["df"].items():
+                d = np.array([v for v, _ in pts], float)
+                a = np.array([est(c, "alpha", m) or np.nan for _, c in pts])
+                if np.isnan(a).any() or (a <= 0).any():
+                    ok = False
+                    continue
+                (rate, _), _ = _fit_line(d, np.log(a))
+                fold = float(np.exp(rate * 0.8))
+                ok &= 30 <= fold <= 300
+                parts.append(f"{rule} x{fold:.3g}")
+            rows.append(("alpha_inf rises ~100-fold from df 1.5 to 2.3 (30-300 accepted; "
+                         f"exp fit over the sweep, {label})", ", ".join(parts),
+                         "reproduced" if ok and parts else "not reproduced"))
+    # 5. shapes
+    for label, which in (("particles", "dist_particle"), ("mean field", "dist_meanfield")):
+        if any(getattr(c, which) is None for c in rules.values()):
+            continue
+        sh = {r: _shape(getattr(c, which)) for r, c in rules.items()}
+        checks = [("large-scale: peak at intermediate radius and exponential tail "
+                   "(log-linear R^2 > 0.9)",
+                   sh["large_scale"]["peak"] > 0 and sh["large_scale"]["tail_r2"] > 0.9,
+                   f"peak bin {sh['large_scale']['peak']}, tail R^2 "
+                   f"{sh['large_scale']['tail_r2']:.3f}"),
+                  ("erosion: maximum at the smallest size", sh["erosion"]["peak"] == 0,
+                   f"peak bin {sh['erosion']['peak']}"),
+                  ("uniform: plateau at small sizes (min/max up to the peak > 0.3)",
+                   sh["uniform"]["plateau"] > 0.3,
+                   f"min/max {sh['uniform']['plateau']:.2f}, peak bin {sh['uniform']['peak']}")]
+        for text, ok, numbers in checks:
+            rows.append((f"{text} ({label})", numbers,
+                         "reproduced" if ok else "not reproduced"))
+    # 6. fragments per event
+    mf = {r: _mean_fragments(c) for r, c in rules.items()}
+    ok = mf["erosion"] > max(mf["large_scale"], mf["uniform"])
+    rows.append(("erosion gives the most fragments per event (particles)",
+                 ", ".join(f"{r} {v:.3g}" for r, v in mf.items()),
+                 "reproduced" if ok else "not reproduced"))
+    return rows
+
+
+def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    rules = _figures.rule_comparisons(scale, **run_kwargs)
+    sweeps = {}
+    specs = {}
+    for which in ("gamma", "N0", "df"):
+        sweeps[which], specs[which] = _figures.sweep_comparisons(which, scale, **run_kwargs)
+    elapsed = time.perf_counter() - start
+    figs = [
+        _figures.mean_size_by_rule(rules, out / "fig2_mean_size.png"),
+        _figures.fragments_by_rule(rules, out / "fig3_fragments.png"),
+        _figures.alpha_tau_sweep(sweeps["gamma"], "gamma", out / "fig4_gamma.png"),
+        _figures.distributions_sweep(sweeps["gamma"], "gamma",
+                                     out / "fig5_distributions_gamma.png"),
+        _figures.alpha_tau_sweep(sweeps["N0"], "N0", out / "fig6_N0.png"),
+        _figures.distributions_sweep(sweeps["N0"], "N0", out / "fig7_distributions_N0.png"),
+        _figures.alpha_tau_sweep(sweeps["df"], "df", out / "fig8_df.png"),
+        _figures.distributions_sweep(sweeps["df"], "df", out / "fig9_distributions_df.png"),
+    ]
+    sc = get_scale(scale)
+    base = sc.base_scene()
+    body = [f"Scale `{scale}`: base scene `{sc.base}` with {sc.overrides or 'no changes'}; "
+            f"kernel `{base.meanfield.kernel}`, closure `{base.meanfield.closure}`. "
+            f"Points computed or read from the cache in {elapsed:.0f} s.", "",
+            "## Findings of the paper", "", "| finding | numbers | verdict |", "|---|---|---|"]
+    body += [f"| {f} | {n} | **{v}** |" for f, n, v in findings(rules, sweeps)]
+    body += ["", "## Agreement at the base point, per rule", ""]
+    for rule, comp in rules.items():
+        body += [f"### {rule}", "", comp.table(), ""]
+    body += ["## Sweeps: alpha_inf and tau_inf", "",
+             "| sweep | rule | value | alpha particles | alpha mean field | tau particles | "
+             "tau mean field | aggregates |", "|---|---|---|---|---|---|---|---|"]
+    for which, by_rule in sweeps.items():
+        for rule, pts in by_rule.items():
+            for value, c in pts:
+                am = f"{c.alpha_meanfield.value:.4g}" if c.alpha_meanfield else "-"
+                tm = f"{c.tau_meanfield.value:.4g}" if c.tau_meanfield else "-"
+                body.append(f"| {which} | {rule} | {value:g} | {c.alpha_particle} | {am} | "
+                            f"{c.tau_particle} | {tm} | {c.n_aggregates:.0f} |")
+    body += [""] + [f"![{p.stem}]({p.name})\n" for p in figs]
+    seeds = sorted({int(r.attrs[names.ATTR_SEED]) for c in rules.values() for r in c.particle})
+    return write_page(out / "report.md", f"The paper's findings, both models ({scale} scale)",
+                      body, provenance(base, command=f"compare report paper --scale {scale}",
+                                       seeds=seeds), scene=base)
