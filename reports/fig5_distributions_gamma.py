@@ -9,4 +9,5 @@ from reports import _figures
 
 def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
     by_rule, _ = _figures.sweep_comparisons("gamma", scale, **run_kwargs)
-    return _figures.distributions_sweep(by_rule, "gamma", Path(out_dir) / "fig5_distributions_gamma.png")
+    path = Path(out_dir) / "fig5_distributions_gamma.png"
+    return _figures.distributions_sweep(by_rule, "gamma", path)
