@@ -2,8 +2,9 @@
 
 A step of length h at time t = step * h:
   1. the flow velocity at every aggregate (amplitudes u_k(t) frozen over the step);
-  2. break-up of the aggregates of the state at t (the end of the previous step): S at each
-     aggregate that may break (S_crit(a) below the box-wide bound of S), Eq. 17, cascade;
+  2. break-up of the aggregates of the state at t (the end of the previous step; none at
+     t = 0): S at each aggregate that may break (S_crit(a) below the box-wide bound of S),
+     Eq. 17, cascade;
   3. outputs at t when t is on the output grid;
   4. motion over h (exact exponential update);
   5. contacts along the straight-line motion of the step, merged in time order;
@@ -194,7 +195,7 @@ class Simulation:
         T["flow"] += t1 - t0
         # bound of |grad u| over the box: of S (break-up) and of relative motion (contacts)
         grad_bound = flow.shear_bound(self.modes, u_hat)
-        if self.fragmentation:
+        if self.fragmentation and self.step > 0:
             self._break_up(u_hat, grad_bound, t)
             n = self.n
         t2 = clock()
