@@ -1,7 +1,8 @@
 """Checkpoints of a particle run: one .npz file, written atomically (temp file + rename).
 
-The file holds the state at a step boundary (x, v, a for the live aggregates, the OU
-amplitudes), the step index and every tally; the per-step random streams are re-derived
+The file holds the state at a step boundary (x, v, a for every slot, the OU amplitudes), the
+contact-search state (candidate list and drifts since its build), the step index and every
+tally; the per-step random streams are re-derived
 from (seed, step), so a resumed run continues bit for bit. A format tag and version, the
 scene hash, the seed, the run plan and a SHA-256 digest of the arrays guard against
 resuming from a corrupt file or from another run's.
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cells, neighbours
 from .tallies import PairTally, Tallies
 
 __all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
@@ -59,6 +61,11 @@ def save(sim, path) -> Path:
     arrays = {
         "x": sim.x[:n].copy(), "v": sim.v[:n].copy(), "a": sim.a[:n].copy(),
         "v_hat": sim.v_hat.copy(),
+        # contact-search state: the candidate list of the last build and the drifts since
+        "acc_e": sim.acc_e[:n].copy(), "acc_dx": sim.acc_dx[:n].copy(),
+        "dyn": sim.dyn[:n].copy(), "dyn_list": sim.dyn_list[:sim.n_dyn].copy(),
+        "nb_start": sim.nb.start, "nb_zkey": sim.nb.zkey, "nb_pairs_i": sim.nb.pairs_i,
+        "nb_pairs_j": sim.nb.pairs_j,
         "count": tal.count[:K].copy(), "exposure": tal.exposure[:K].copy(),
         "last": tal.last[:K].copy(), "breakups": tal.breakups[:K].copy(),
         "fragments_per_event": tal.fragments_per_event[:K].copy(),
@@ -78,7 +85,11 @@ def save(sim, path) -> Path:
     }
     meta = dict(format=FORMAT, version=FORMAT_VERSION, scene_hash=sim.scene.content_hash(),
                 scene=sim.scene.to_json(), seed=sim.seed, plan=_plan_dict(sim.plan),
-                step=sim.step, done=sim.done, n=n, a_max=tal.a_max,
+                step=sim.step, done=sim.done, n=n, n_live=sim.n_live, n_dyn=sim.n_dyn,
+                a_max=tal.a_max,
+                nb=dict(nc=sim.nb.grid.nc, e_cut=sim.nb.grid.e_cut, lam=sim.nb.grid.lam,
+                        n_build=sim.nb.n_build, first_big=sim.nb.first_big, P=sim.nb.P,
+                        steps=sim.nb.steps),
                 has_exposure_from=tal.exposure_from is not None, digest=_digest(arrays))
     arrays["meta"] = np.array(json.dumps(meta))
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
@@ -125,9 +136,24 @@ def load(path, sim) -> None:
                               f"average_from and snapshot_interval must match")
     n, K = int(meta["n"]), int(meta["a_max"]) + 1
     sim.n = n
+    sim.n_live = int(meta["n_live"])
     sim.x[:n] = arrays["x"]
     sim.v[:n] = arrays["v"]
     sim.a[:n] = arrays["a"]
+    sim.acc_e[:n] = arrays["acc_e"]
+    sim.acc_dx[:n] = arrays["acc_dx"]
+    sim.dyn[:] = 0
+    sim.dyn[:n] = arrays["dyn"]
+    sim.n_dyn = int(meta["n_dyn"])
+    sim.dyn_list[:sim.n_dyn] = arrays["dyn_list"]
+    g = meta["nb"]
+    sim.nb = neighbours.NeighbourList(
+        grid=cells.ColumnGrid(nc=int(g["nc"]), e_cut=float(g["e_cut"]), lam=float(g["lam"]),
+                              L=sim.L),
+        start=arrays["nb_start"].copy(), zkey=arrays["nb_zkey"].copy(),
+        n_build=int(g["n_build"]), first_big=int(g["first_big"]),
+        pairs_i=arrays["nb_pairs_i"].copy(), pairs_j=arrays["nb_pairs_j"].copy(),
+        P=float(g["P"]), steps=int(g["steps"]))
     sim.v_hat = arrays["v_hat"].copy()
     sim.step = int(meta["step"])
     sim.done = bool(meta["done"])

@@ -10,9 +10,9 @@ mass of the two lines (so mass, periodic centre of mass and momentum are conserv
 searched again against everybody for the rest of the step, so chain merges happen in the same
 step.
 
-Candidates come from the column sweep of `cells` for pairs of small aggregates, and from
-searches around each big one. Slots merged during the step and the big ones are "dynamic":
-found by brute force over the (short) dynamic list, everybody else through the columns.
+Candidates are the listed pairs of `cells` (small aggregates close at the last build) and the
+searches around each dynamic aggregate (big at the build, or merged, broken or created
+since): through the columns for listed aggregates, by brute force among the dynamic ones.
 """
 
 from __future__ import annotations
@@ -24,10 +24,8 @@ import numpy as np
 
 from ._jit import jit, pjit, prange
 
-__all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events"]
-
-# neighbour columns of the half stencil in (x1, x2): the column itself is swept separately
-_HALF = np.array([(0, 1), (1, -1), (1, 0), (1, 1)], dtype=np.int64)
+__all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events",
+           "retally"]
 
 
 @jit(inline="always")
@@ -37,16 +35,6 @@ def _wrap_delta(d, L):
     if d < -0.5 * L:
         return d + L
     return d
-
-
-@jit(inline="always")
-def _wrap_index(c, nc, L):
-    """Column index folded into 0..nc-1 and the shift to add to its members' positions."""
-    if c < 0:
-        return c + nc, -L
-    if c >= nc:
-        return c - nc, L
-    return c, 0.0
 
 
 @jit(inline="always")
@@ -83,98 +71,6 @@ def _pair_time(x0, dx, i, j, R, L, s0):
     return s0 + s
 
 
-@jit(inline="always")
-def _sweep_pair(x0, dx, e, a, r, i, j, s0, s1, s2, lip):
-    """Contact fraction of small aggregates i, j with j's position shifted by (s0, s1, s2);
-    pairs farther apart than (e_i + e_j) lip are rejected before the quadratic."""
-    d0 = x0[j, 0] + s0 - x0[i, 0]
-    d1 = x0[j, 1] + s1 - x0[i, 1]
-    d2 = x0[j, 2] + s2 - x0[i, 2]
-    far = (e[i] + e[j]) * lip
-    if d0 * d0 + d1 * d1 + d2 * d2 > far * far:
-        return -1.0
-    return contact_fraction(d0, d1, d2, dx[j, 0] - dx[i, 0], dx[j, 1] - dx[i, 1],
-                            dx[j, 2] - dx[i, 2], r[a[i]] + r[a[j]], 1.0)
-
-
-@jit(inline="always")
-def _record(s, i, j, cnt, cap, base, ev_s, ev_i, ev_j):
-    if s >= 0.0:
-        if cnt < cap:
-            ev_s[base + cnt] = s
-            ev_i[base + cnt] = min(i, j)
-            ev_j[base + cnt] = max(i, j)
-        return cnt + 1
-    return cnt
-
-
-@pjit
-def _sweep_events(nc, start, x0, dx, e, a, r, L, lip, rho, half, cap, ev_s, ev_i, ev_j,
-                  ev_n):
-    """Contacts between the small aggregates of each column and of its half-stencil
-    neighbours, by merge sweeps in x3 within the window rho (periodic in x3). One buffer of
-    `cap` events per chunk of columns; ev_n[chunk] > cap means the caller must retry."""
-    ncol = nc * nc
-    nch = ev_n.shape[0]
-    per = (ncol + nch - 1) // nch
-    for ch in prange(nch):
-        cnt = 0
-        base = ch * cap
-        for col in range(ch * per, min(ncol, (ch + 1) * per)):
-            i0 = start[col]
-            i1 = start[col + 1]
-            if i0 == i1:
-                continue
-            cx = col // nc
-            cy = col % nc
-            # the column with itself
-            for i in range(i0, i1):
-                zi = x0[i, 2]
-                j = i + 1
-                while j < i1 and x0[j, 2] - zi <= rho:
-                    cnt = _record(_sweep_pair(x0, dx, e, a, r, i, j, 0.0, 0.0, 0.0, lip),
-                                  i, j, cnt, cap, base, ev_s, ev_i, ev_j)
-                    j += 1
-                if zi < rho:
-                    j = i1 - 1
-                    while j > i and x0[j, 2] - L >= zi - rho:
-                        cnt = _record(_sweep_pair(x0, dx, e, a, r, i, j, 0.0, 0.0, -L, lip),
-                                      i, j, cnt, cap, base, ev_s, ev_i, ev_j)
-                        j -= 1
-            # with the four neighbour columns of the half stencil
-            for o in range(half.shape[0]):
-                nx, sx = _wrap_index(cx + half[o, 0], nc, L)
-                ny, sy = _wrap_index(cy + half[o, 1], nc, L)
-                col2 = nx * nc + ny
-                j0 = start[col2]
-                j1 = start[col2 + 1]
-                if j0 == j1:
-                    continue
-                lo = j0
-                for i in range(i0, i1):
-                    zi = x0[i, 2]
-                    while lo < j1 and x0[lo, 2] < zi - rho:
-                        lo += 1
-                    j = lo
-                    while j < j1 and x0[j, 2] <= zi + rho:
-                        cnt = _record(_sweep_pair(x0, dx, e, a, r, i, j, sx, sy, 0.0, lip),
-                                      i, j, cnt, cap, base, ev_s, ev_i, ev_j)
-                        j += 1
-                    if zi < rho:
-                        j = j1 - 1
-                        while j >= j0 and x0[j, 2] - L >= zi - rho:
-                            cnt = _record(_sweep_pair(x0, dx, e, a, r, i, j, sx, sy, -L, lip),
-                                          i, j, cnt, cap, base, ev_s, ev_i, ev_j)
-                            j -= 1
-                    if zi > L - rho:
-                        j = j0
-                        while j < j1 and x0[j, 2] + L <= zi + rho:
-                            cnt = _record(_sweep_pair(x0, dx, e, a, r, i, j, sx, sy, L, lip),
-                                          i, j, cnt, cap, base, ev_s, ev_i, ev_j)
-                            j += 1
-        ev_n[ch] = cnt
-
-
 @jit
 def _lower_bound(z, lo, hi, value):
     """First index k in [lo, hi) with z[k] >= value (z sorted there)."""
@@ -202,9 +98,10 @@ def _upper_bound(z, lo, hi, value):
 @jit
 def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, reach, out_s, out_k,
                    nout):
-    """Contacts of aggregate q from s0 on with every live non-dynamic aggregate whose start
-    lies within `reach` of q's line start (per axis); appended to out_* from index nout.
-    zkey holds the x3 of each row at sort time (the sort key of its column)."""
+    """Contacts of aggregate q from s0 on with every live listed aggregate whose position at
+    the build (zkey: its x3 then, the sort key of its column) lies within `reach` of q's line
+    start, per axis; appended to out_* from index nout. Returns the new count (which may
+    exceed the buffer)."""
     scale = nc / L
     m = int(math.ceil(reach * scale + 1e-9))
     full = 2 * m + 1 >= nc
@@ -222,6 +119,8 @@ def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, reach, o
             col = c0 * nc + c1
             k0 = start[col]
             k1 = start[col + 1]
+            if k0 == k1:
+                continue
             for part in range(3):
                 if whole:
                     if part > 0:
@@ -252,84 +151,97 @@ def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, reach, o
     return nout
 
 
+@jit(inline="always")
+def _push(s, i, j, nout, out_s, out_i, out_j):
+    if nout < out_s.shape[0]:
+        out_s[nout] = s
+        out_i[nout] = min(i, j)
+        out_j[nout] = max(i, j)
+    return nout + 1
+
+
 @jit
-def _dynamic_events(first_big, n, x0, dx, a, r, dyn, alive, nc, start, zkey, L, e_cut,
-                    dx_max, out_s, out_i, out_j):
-    """Contacts of the big aggregates (rows first_big..n-1) at the start of the step: with
-    the columns and among themselves. Returns the number of events (may exceed the buffer:
-    then the caller retries)."""
+def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                 e_cut, b_reach, out_s, out_i, out_j):
+    """Every first contact of the step among live aggregates: listed pairs of listed
+    aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
+    number of events (may exceed the buffers: then the caller retries)."""
     nout = 0
+    for p in range(pi.shape[0]):
+        i = pi[p]
+        j = pj[p]
+        if dyn[i] or dyn[j] or not alive[i] or not alive[j]:
+            continue
+        s = _pair_time(x0, dx, i, j, r[a[i]] + r[a[j]], L, 0.0)
+        if s >= 0.0:
+            nout = _push(s, i, j, nout, out_s, out_i, out_j)
     size = out_s.shape[0]
     ks = np.empty(size, dtype=np.int64)
     ss = np.empty(size)
-    for q in range(first_big, n):
-        dq = math.sqrt(dx[q, 0] ** 2 + dx[q, 1] ** 2 + dx[q, 2] ** 2)
-        nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                            r[a[q]] + dq + e_cut + dx_max, ss, ks, 0)
-        for k in range(min(nq, size)):
-            if nout < size:
-                out_s[nout] = ss[k]
-                out_i[nout] = min(q, ks[k])
-                out_j[nout] = max(q, ks[k])
-            nout += 1
-        nout += max(0, nq - size)
-        for k in range(q + 1, n):
+    # the live dynamic slots gathered into contiguous arrays, with their plain reach
+    inv_L = 1.0 / L
+    m = 0
+    live = np.empty(n_dyn, dtype=np.int64)
+    for p in range(n_dyn):
+        if alive[dyn_list[p]]:
+            live[m] = dyn_list[p]
+            m += 1
+    px = np.empty((m, 3))
+    reach = np.empty(m)
+    for p in range(m):
+        q = live[p]
+        for d in range(3):
+            px[p, d] = x0[q, d]
+        reach[p] = r[a[q]] + math.sqrt(dx[q, 0] ** 2 + dx[q, 1] ** 2 + dx[q, 2] ** 2)
+    for p in range(m):
+        q = live[p]
+        if nc > 0:
+            nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                reach[p] + e_cut + b_reach, ss, ks, 0)
+            for k in range(min(nq, size)):
+                nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
+            nout += max(0, nq - size)
+        for p2 in range(p + 1, m):
+            d0 = px[p2, 0] - px[p, 0]
+            d1 = px[p2, 1] - px[p, 1]
+            d2 = px[p2, 2] - px[p, 2]
+            d0 -= L * math.floor(d0 * inv_L + 0.5)  # branch-free minimum image
+            d1 -= L * math.floor(d1 * inv_L + 0.5)
+            d2 -= L * math.floor(d2 * inv_L + 0.5)
+            far = reach[p] + reach[p2]
+            if d0 * d0 + d1 * d1 + d2 * d2 > far * far:
+                continue
+            k = live[p2]
             s = _pair_time(x0, dx, q, k, r[a[q]] + r[a[k]], L, 0.0)
             if s >= 0.0:
-                if nout < size:
-                    out_s[nout] = s
-                    out_i[nout] = q
-                    out_j[nout] = k
-                nout += 1
+                nout = _push(s, q, k, nout, out_s, out_i, out_j)
     return nout
 
 
-def candidate_events(grid, start, x0, dx, e, a, r, dyn):
-    """Every first contact in the step between the n aggregates as they stand at its start
-    (before any merge), from arrays in the order of `cells.sort_by_column`: arrays
-    (s, i, j) with i < j, in no particular order."""
-    n = a.shape[0]
-    ncol = grid.nc ** 2
-    zkey = np.ascontiguousarray(x0[:, 2])
-    parts_s, parts_i, parts_j = [], [], []
-    if not grid.all_pairs:
-        nch = int(min(256, ncol))
-        cap = 64
-        while True:
-            ev_s = np.empty(nch * cap)
-            ev_i = np.empty(nch * cap, dtype=np.int64)
-            ev_j = np.empty(nch * cap, dtype=np.int64)
-            ev_n = np.zeros(nch, dtype=np.int64)
-            _sweep_events(grid.nc, start, x0, dx, e, a, r, grid.L, grid.lip, grid.rho, _HALF,
-                          cap, ev_s, ev_i, ev_j, ev_n)
-            if ev_n.max(initial=0) <= cap:
-                break
-            cap = int(2 * ev_n.max())
-        keep = (np.arange(cap)[None, :] < ev_n[:, None]).ravel()
-        parts_s, parts_i, parts_j = [ev_s[keep]], [ev_i[keep]], [ev_j[keep]]
-    first_big = int(start[ncol])
-    if first_big < n:
-        alive = np.ones(n, dtype=np.uint8)
-        size = 256
-        while True:
-            o_s = np.empty(size)
-            o_i = np.empty(size, dtype=np.int64)
-            o_j = np.empty(size, dtype=np.int64)
-            k = _dynamic_events(first_big, n, x0, dx, a, r, dyn, alive, grid.nc, start, zkey,
-                                grid.L, grid.e_cut, grid.dx_max, o_s, o_i, o_j)
-            if k <= size:
-                break
-            size = 2 * k
-        parts_s.append(o_s[:k])
-        parts_i.append(o_i[:k])
-        parts_j.append(o_j[:k])
-    if not parts_s:
-        return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    return np.concatenate(parts_s), np.concatenate(parts_i), np.concatenate(parts_j)
+def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach):
+    """Every first contact in the step between the live aggregates (a > 0) as they stand at
+    its start, before any merge: arrays (s, i, j) with i < j, in no particular order.
+
+    nb: the candidate list of the last build (`neighbours.NeighbourList`); dyn, dyn_list,
+    n_dyn: the dynamic slots; b_reach: the largest distance a listed aggregate can be from
+    its build position by the end of this step."""
+    alive = (a > 0).astype(np.uint8)
+    size = max(256, 2 * nb.pairs_i.shape[0] // 64 + 64)
+    nc = nb.grid.nc if not nb.grid.all_pairs else 0
+    while True:
+        out_s = np.empty(size)
+        out_i = np.empty(size, dtype=np.int64)
+        out_j = np.empty(size, dtype=np.int64)
+        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, dyn, alive,
+                         nc, nb.start, nb.zkey, nb.grid.L, nb.grid.e_cut, b_reach, out_s,
+                         out_i, out_j)
+        if k <= size:
+            return out_s[:k], out_i[:k], out_j[:k]
+        size = 2 * k
 
 
 @jit
-def _retally(count, exposure, last, size, delta, t):
+def retally(count, exposure, last, size, delta, t):
     """Change the number of aggregates of `size` by delta at time t, closing its exposure
     (time-integrated count) up to t first."""
     exposure[size] += count[size] * (t - last[size])
@@ -339,10 +251,12 @@ def _retally(count, exposure, last, size, delta, t):
 
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc, start, zkey,
-                    L, e_cut, dx_max, t0, h, count, exposure, last, coll_a, coll_b):
-    """Merge the contacts in time order, chaining; returns the number of merges."""
+                    L, e_cut, b_reach, t0, h, count, exposure, last, coll_a, coll_b):
+    """Merge the contacts in time order, chaining; returns (merges, dynamic count)."""
     n = a.shape[0]
-    alive = np.ones(n, dtype=np.uint8)
+    alive = np.empty(n, dtype=np.uint8)
+    for k in range(n):
+        alive[k] = 1 if a[k] > 0 else 0
     ver = np.zeros(n, dtype=np.int64)
     heap = [(0.0, 0, 0, 0, 0)]
     heap.pop()
@@ -369,12 +283,13 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
             dx[i, d] = dnew
             v[i, d] = (ai * v[i, d] + aj * v[j, d]) / anew
         a[i] = anew
+        a[j] = 0
         alive[j] = 0
         ver[i] += 1
         t = t0 + s * h
-        _retally(count, exposure, last, ai, -1, t)
-        _retally(count, exposure, last, aj, -1, t)
-        _retally(count, exposure, last, anew, 1, t)
+        retally(count, exposure, last, ai, -1, t)
+        retally(count, exposure, last, aj, -1, t)
+        retally(count, exposure, last, anew, 1, t)
         coll_a[merges] = ai
         coll_b[merges] = aj
         merges += 1
@@ -383,18 +298,19 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
             dyn_list[n_dyn] = i
             n_dyn += 1
         # search the merged aggregate again for the rest of the step
-        dq = math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
-        while True:
-            nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                r[anew] + dq + e_cut + dx_max, buf_s, buf_k, 0)
-            if nq <= buf_s.shape[0]:
-                break
-            buf_s = np.empty(2 * nq)
-            buf_k = np.empty(2 * nq, dtype=np.int64)
-        for k in range(nq):
-            lo = min(i, buf_k[k])
-            hi = max(i, buf_k[k])
-            heapq.heappush(heap, (buf_s[k], lo, hi, ver[lo], ver[hi]))
+        if nc > 0:
+            dq = math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
+            while True:
+                nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                    r[anew] + dq + e_cut + b_reach, buf_s, buf_k, 0)
+                if nq <= buf_s.shape[0]:
+                    break
+                buf_s = np.empty(2 * nq)
+                buf_k = np.empty(2 * nq, dtype=np.int64)
+            for k in range(nq):
+                lo = min(i, buf_k[k])
+                hi = max(i, buf_k[k])
+                heapq.heappush(heap, (buf_s[k], lo, hi, ver[lo], ver[hi]))
         for p in range(n_dyn):
             k = dyn_list[p]
             if k == i or not alive[k]:
@@ -404,36 +320,30 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
                 lo = min(i, k)
                 hi = max(i, k)
                 heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
-    for k in range(n):
-        if not alive[k]:
-            a[k] = 0
-    return merges
+    return merges, n_dyn
 
 
-def resolve(grid, start, x0, dx, e, v, a, r, t0, h, count, exposure, last):
+def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, b_reach, t0, h, count, exposure,
+            last):
     """Merge every contact of the step in time order, chaining, in place.
 
-    x0, dx, e, v, a are the n live aggregates in column order (`cells.sort_by_column`);
-    merged slots get their centre-of-mass line, absorbed slots are left with a = 0 (the caller
-    compacts). count, exposure, last are the size tallies (`_retally`), closed at each merge
-    time t0 + s h. Returns the sizes (a_i, a_j) of each merge, in merge order.
+    x0, dx, v, a are the slots (a = 0: dead) at the start of the step and their
+    displacements; merged slots get their centre-of-mass line and become dynamic, absorbed
+    slots get a = 0. count, exposure, last are the size tallies (`retally`), closed at each
+    merge time t0 + s h. Returns (sizes a_i, sizes a_j of each merge in merge order, new
+    dynamic count).
     """
-    n = a.shape[0]
-    first_big = int(start[grid.nc ** 2])
-    dyn = np.zeros(n, dtype=np.uint8)
-    dyn[first_big:] = 1
-    ev_s, ev_i, ev_j = candidate_events(grid, start, x0, dx, e, a, r, dyn)
+    ev_s, ev_i, ev_j = candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach)
     if ev_s.shape[0] == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    dyn_list = np.empty(n, dtype=np.int64)
-    dyn_list[:n - first_big] = np.arange(first_big, n)
-    zkey = np.ascontiguousarray(x0[:, 2])
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), n_dyn
+    n = a.shape[0]
     coll_a = np.empty(n, dtype=np.int64)
     coll_b = np.empty(n, dtype=np.int64)
-    merges = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n - first_big,
-                             grid.nc, start, zkey, grid.L, grid.e_cut, grid.dx_max, t0, h,
-                             count, exposure, last, coll_a, coll_b)
-    return coll_a[:merges], coll_b[:merges]
+    nc = nb.grid.nc if not nb.grid.all_pairs else 0
+    merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn,
+                                    nc, nb.start, nb.zkey, nb.grid.L, nb.grid.e_cut, b_reach,
+                                    t0, h, count, exposure, last, coll_a, coll_b)
+    return coll_a[:merges], coll_b[:merges], n_dyn
 
 
 @jit
@@ -441,7 +351,11 @@ def _brute_force_kernel(x0, dx, a, r, L, cap, out_s, out_i, out_j):
     n = a.shape[0]
     cnt = 0
     for i in range(n):
+        if a[i] == 0:
+            continue
         for j in range(i + 1, n):
+            if a[j] == 0:
+                continue
             s = _pair_time(x0, dx, i, j, r[a[i]] + r[a[j]], L, 0.0)
             if s >= 0.0:
                 if cnt < cap:
@@ -453,7 +367,8 @@ def _brute_force_kernel(x0, dx, a, r, L, cap, out_s, out_i, out_j):
 
 
 def brute_force_events(x0, dx, a, r, L):
-    """All first contacts by testing every pair: the reference for `candidate_events`."""
+    """All first contacts of live slots by testing every pair: the reference for
+    `candidate_events`."""
     cap = 1024
     while True:
         s = np.empty(cap)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import cells, collide, flow, fragment, motion
+from . import collide, flow, fragment, motion, neighbours
 from ._jit import jit, pjit, prange
 from .tallies import Tallies
 
@@ -94,9 +94,11 @@ def _initial_sizes(a, n, a0):
 
 
 @pjit
-def _wrap_positions(x, dx, n, L):
-    """x <- x + dx folded back into [0, L) (all aggregates alive)."""
+def _wrap_positions(x, dx, a, n, L):
+    """x <- x + dx folded back into [0, L) for the live slots."""
     for i in prange(n):
+        if a[i] == 0:
+            continue
         for d in range(3):
             xi = x[i, d] + dx[i, d]
             xi -= L * math.floor(xi / L)
@@ -104,17 +106,16 @@ def _wrap_positions(x, dx, n, L):
 
 
 @jit
-def _wrap_and_compact(x, dx, v, a, n, L):
-    """Like _wrap_positions, dropping the slots with a = 0 (absorbed); keeps the order."""
+def _compact(x, v, u, a, n):
+    """Drop the dead slots (a = 0), keeping the order; returns the number left."""
     k = 0
     for i in range(n):
         if a[i] == 0:
             continue
         for d in range(3):
-            xi = x[i, d] + dx[i, d]
-            xi -= L * math.floor(xi / L)
-            x[k, d] = xi - L if xi >= L else xi
+            x[k, d] = x[i, d]
             v[k, d] = v[i, d]
+            u[k, d] = u[i, d]
         a[k] = a[i]
         k += 1
     return k
@@ -144,6 +145,13 @@ class Simulation:
         self.dx = np.zeros((cap, 3))
         self.u = np.zeros((cap, 3))
         self.e = np.zeros(cap)
+        # contact-search state (`cells`, `neighbours`): drifts since the build, dynamic slots
+        self.acc_e = np.zeros(cap)
+        self.acc_dx = np.zeros(cap)
+        self.dyn = np.zeros(cap, np.uint8)
+        self.dyn_list = np.zeros(cap, np.int64)
+        self.n_dyn = 0
+        self.nb = neighbours.NeighbourList.empty(self.L)
         self._spare = (np.zeros((cap, 3)), np.zeros((cap, 3)), np.zeros((cap, 3)),
                        np.zeros(cap, np.int64), np.zeros(cap))
         self.step = 0
@@ -154,7 +162,8 @@ class Simulation:
             return
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
         rng = _generator(self.seed, _INIT)
-        self.n = self.N0 // p.a0
+        self.n = self.N0 // p.a0       # slots in use (a = 0: dead until the next build)
+        self.n_live = self.n
         self.x[: self.n] = rng.uniform(0.0, self.L, (self.n, 3))
         self.v_hat = flow.stationary_amplitudes(self.modes, rng)
         _initial_sizes(self.a, self.n, p.a0)
@@ -202,7 +211,7 @@ class Simulation:
         T["fragmentation"] += t2 - t1
         s = self.step
         if s % plan.output_stride == 0:
-            tal.record(s, n)
+            tal.record(s, self.n_live)
         if s % plan.snapshot_stride == 0 or s == plan.n_steps:
             tal.snapshot(s)
         if s == plan.average_from:
@@ -217,10 +226,10 @@ class Simulation:
                              lipschitz=lipschitz)
         t4 = clock()
         T["motion"] += t4 - t3
-        if self.aggregation and n > 1:
-            self._collide(dx_max, lip, t)
+        if self.aggregation and self.n_live > 1:
+            self._collide(dx_max, lip, grad_bound * h if lipschitz else 0.0, t)
         else:
-            _wrap_positions(self.x, self.dx, n, self.L)
+            _wrap_positions(self.x, self.dx, self.a, n, self.L)
         t5 = clock()
         T["collisions"] += t5 - t4
         self.v_hat = flow.ou_step(self.v_hat, self.modes, h, _generator(self.seed, _OU, s))
@@ -242,42 +251,88 @@ class Simulation:
         if not breaks.any():
             return
         tal = self.tallies
+        rows = rows[breaks]
+        if n + int(self.a[rows].sum()) > self.a.shape[0]:
+            # no room for the fragments next to the dead slots: drop those first (the
+            # order of the live slots is kept)
+            new_index = np.cumsum(self.a[:n] > 0) - 1
+            self._compact_slots()
+            n = self.n
+            rows = new_index[rows]
         n_new, parents, n_frag, sizes = fragment.break_up(
-            self.law, rows[breaks], S[breaks], self.x, self.v, self.a, n, self.tables,
+            self.law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
             self.L, _numba_seed(self.seed, self.step), t, tal.count, tal.exposure, tal.last)
         tal.add_breakups(parents, n_frag, sizes)
         # fragments need the fluid velocity at their own positions for the coming step
         flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=n, hi=n_new)
+        # broken and new slots are searched as dynamic ones until the next build
+        self._make_dynamic(np.concatenate([rows, np.arange(n, n_new)]))
+        self.n_live += n_new - n
         self.n = n_new
 
-    def _collide(self, dx_max: float, lip: float, t: float) -> None:
+    def _make_dynamic(self, slots) -> None:
+        slots = slots[self.dyn[slots] == 0]
+        self.dyn[slots] = 1
+        self.dyn_list[self.n_dyn:self.n_dyn + slots.shape[0]] = slots
+        self.n_dyn += slots.shape[0]
+
+    def _compact_slots(self) -> None:
+        """Drop the dead slots now; the candidate list is rebuilt at the next contact search."""
+        old = self.n
+        self.n = _compact(self.x, self.v, self.u, self.a, old)
+        self.nb = neighbours.NeighbourList.empty(self.L)
+        self.n_dyn = 0
+        self.dyn[:old] = 0
+
+    def _collide(self, dx_max: float, lip: float, Gh: float, t: float) -> None:
         n, tal = self.n, self.tallies
         if dx_max > 0.125 * self.L:
             raise RuntimeError(f"aggregates move up to {dx_max:.3g} in one step, more than "
                                f"L/8 = {self.L / 8:.3g}: reduce run.dt")
-        grid = cells.plan_grid(self.L, n, self.e, lip, dx_max)
         if not self._warned_big and self.tables.r[tal.a_max] > 0.25 * self.L:
             warnings.warn(f"an aggregate of radius {self.tables.r[tal.a_max]:.3g} exceeds "
                           f"L/4 = {self.L / 4:.3g}: contacts across the box are taken at the "
                           f"nearest image", RuntimeWarning, stacklevel=3)
             self._warned_big = True
-        old = (self.x, self.dx, self.v, self.a, self.e)
-        start, (self.x, self.dx, self.v, self.a, self.e) = cells.sort_by_column(
-            grid, n, old, self._spare)
-        self._spare = old
-        ai, aj = collide.resolve(grid, start, self.x[:n], self.dx[:n], self.e[:n],
-                                 self.v[:n], self.a[:n], self.tables.r, t, self.plan.h,
-                                 tal.count, tal.exposure, tal.last)
+        nb = self.nb
+        M, B = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e, self.dx, self.acc_e,
+                                       self.acc_dx, lip)
+        limit = max(64, 2 * int(math.sqrt(self.n_live)))
+        if not nb.valid(M) or self.n_dyn > limit or n - self.n_live > limit:
+            self._build(lip)
+            n, nb = self.n, self.nb
+            M, B = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e, self.dx,
+                                           self.acc_e, self.acc_dx, lip)
+        ai, aj, self.n_dyn = collide.resolve(
+            nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
+            self.dyn_list, self.n_dyn, B, t, self.plan.h, tal.count, tal.exposure, tal.last)
         if len(ai):
             tal.add_collisions(ai, aj)
-            self.n = _wrap_and_compact(self.x, self.dx, self.v, self.a, n, self.L)
-        else:
-            _wrap_positions(self.x, self.dx, n, self.L)
+            self.n_live -= len(ai)
+        _wrap_positions(self.x, self.dx, self.a, n, self.L)
+        neighbours.accumulate(nb, n, self.a, self.e, self.tables.r, self.dx, self.acc_e,
+                              self.acc_dx, 1.0 - Gh)
+
+    def _build(self, lip: float) -> None:
+        """Sort the live slots into column order (dropping dead ones) and list close pairs."""
+        old = (self.x, self.dx, self.v, self.a, self.e)
+        nb, new, n = neighbours.build(self.L, self.n, self.n_live, old, self._spare, lip)
+        self.x, self.dx, self.v, self.a, self.e = new
+        self._spare = old
+        self.dyn[:self.n] = 0
+        self.n = n
+        self.nb = nb
+        first = 0 if nb.grid.all_pairs else nb.first_big
+        self.dyn[first:n] = 1
+        self.n_dyn = n - first
+        self.dyn_list[:self.n_dyn] = np.arange(first, n)
+        self.acc_e[:n] = 0.0
+        self.acc_dx[:n] = 0.0
 
     # -- views -----------------------------------------------------------------------
     @property
     def state(self) -> dict:
         """Copies of the live state: x [n, 3], v [n, 3], a [n], v_hat [M, 3]."""
-        n = self.n
-        return dict(x=self.x[:n].copy(), v=self.v[:n].copy(), a=self.a[:n].copy(),
-                    v_hat=self.v_hat.copy())
+        live = self.a[: self.n] > 0
+        return dict(x=self.x[: self.n][live], v=self.v[: self.n][live],
+                    a=self.a[: self.n][live], v_hat=self.v_hat.copy())

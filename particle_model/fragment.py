@@ -21,7 +21,7 @@ from compare.physics import fragments as law
 from compare.physics.aggregates import max_stable_size
 
 from ._jit import jit
-from .collide import _retally
+from .collide import retally
 
 __all__ = ["break_up", "scene_law"]
 
@@ -67,9 +67,9 @@ def _break_kernel(rows, ms, x, v, a, n, code, c, sigma, r, L, seed, t, count, ex
             pos[f, 0] = pos[p, 0] + dist * e0
             pos[f, 1] = pos[p, 1] + dist * e1
             pos[f, 2] = pos[p, 2] + dist * e2
-        _retally(count, exposure, last, A, -1, t)
+        retally(count, exposure, last, A, -1, t)
         a[i] = sizes[0]
-        _retally(count, exposure, last, sizes[0], 1, t)
+        retally(count, exposure, last, sizes[0], 1, t)
         for f in range(1, nf):
             j = n
             n += 1
@@ -78,7 +78,7 @@ def _break_kernel(rows, ms, x, v, a, n, code, c, sigma, r, L, seed, t, count, ex
                 x[j, d] = xf - L if xf >= L else xf
                 v[j, d] = v[i, d]
             a[j] = sizes[f]
-            _retally(count, exposure, last, sizes[f], 1, t)
+            retally(count, exposure, last, sizes[f], 1, t)
         ev_parent[q] = A
         ev_n[q] = nf
         frag_sizes[used:used + nf] = sizes[:nf]

@@ -72,6 +72,12 @@ def _move_kernel(n, a, v, u, r, W, decay, lag, inert, h, lipschitz, dx, e):
     W1 = W[1]
     for i in prange(n):
         s = a[i]
+        if s == 0:  # dead slot (absorbed in a merge), kept until the next build
+            dx[i, 0] = 0.0
+            dx[i, 1] = 0.0
+            dx[i, 2] = 0.0
+            e[i] = 0.0
+            continue
         w0 = u[i, 0]
         w1 = u[i, 1] - W[s]
         w2 = u[i, 2]

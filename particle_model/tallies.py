@@ -1,7 +1,7 @@
 """What a particle run counts while it runs, per periodic box (compare.physics.names).
 
 - size histogram count[a] and exposure[a] = integral of count[a] dt (aggregates x tau_f),
-  closed lazily at each change (`collide._retally`), so they cost O(events), not O(N) a step;
+  closed lazily at each change (`collide.retally`), so they cost O(events), not O(N) a step;
 - collisions per size pair (i <= j) and fragments per (parent size, fragment size), sparse;
 - break-up events per parent size and the number of fragments per event;
 - n_aggregates on the output grid, size snapshots, and the exposure at the start of the

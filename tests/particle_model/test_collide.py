@@ -9,26 +9,40 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from compare.scene import load_scene
-from particle_model import cells, collide, flow, motion
+from compare.scene import Scene
+from particle_model import cells, collide, flow, motion, neighbours
+from particle_model.engine import Simulation
 
 L = 4.0
 R_TABLE = 0.02 * np.arange(20001.0) ** 0.5  # r_a = a^(1/2) r1, r1 = 0.02
 
 
-def _sorted(grid, x0, dx, a, e, v=None):
+def _scene(changes):
+    base = {"particles.N0": 20000, "particles.r1": 0.02}
+    base.update(changes)
+    return Scene(name="test").updated(base)
+
+
+def _build(x0, dx, a, e, lip, grid=None, v=None):
+    """The engine's build: sort into columns, list close pairs, mark the dynamic slots."""
     n = a.shape[0]
     v = np.zeros((n, 3)) if v is None else v
     state = (x0.copy(), dx.copy(), v.copy(), a.copy(), e.copy())
     spare = tuple(np.empty_like(s) for s in state)
-    start, (xs, dxs, vs, as_, es) = cells.sort_by_column(grid, n, state, spare)
-    return start, xs, dxs, vs, as_, es
+    nb, (xs, dxs, vs, as_, es), n = neighbours.build(L, n, n, state, spare, lip, grid=grid)
+    first = 0 if nb.grid.all_pairs else nb.first_big
+    dyn = np.zeros(n, np.uint8)
+    dyn[first:] = 1
+    dyn_list = np.arange(first, n, dtype=np.int64)
+    M, B = neighbours.drift_bounds(nb, n, as_, dyn, es, dxs, np.zeros(n), np.zeros(n), lip)
+    return nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B
 
 
-def _candidates_vs_brute_force(grid, x0, dx, a, e):
-    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e)
-    dyn = (np.arange(a.shape[0]) >= start[grid.nc ** 2]).astype(np.uint8)
-    s, i, j = collide.candidate_events(grid, start, xs, dxs, es, as_, R_TABLE, dyn)
+def _candidates_vs_brute_force(x0, dx, a, e, lip, grid=None):
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, lip, grid)
+    assert nb.grid.all_pairs or nb.valid(M)
+    s, i, j = collide.candidate_events(nb, xs, dxs, as_, R_TABLE, dyn, dyn_list,
+                                       dyn_list.shape[0], B)
     bs, bi, bj = collide.brute_force_events(xs, dxs, as_, R_TABLE, L)
     found = dict(zip(zip(i.tolist(), j.tolist()), s))
     brute = dict(zip(zip(bi.tolist(), bj.tolist()), bs))
@@ -36,7 +50,7 @@ def _candidates_vs_brute_force(grid, x0, dx, a, e):
     assert found.keys() == brute.keys()
     for key, t in brute.items():
         assert abs(found[key] - t) <= 1e-9
-    return len(brute), int(a.shape[0] - start[grid.nc ** 2])
+    return len(brute), int(dyn_list.shape[0])
 
 
 def _configuration(kind, rng, n=3000):
@@ -54,25 +68,24 @@ def _configuration(kind, rng, n=3000):
 
 @pytest.mark.parametrize("kind", ["uniform", "corner", "top", "three_columns", "all_pairs"])
 def test_column_search_finds_the_brute_force_contacts(kind):
-    rng = np.random.default_rng(hash(kind) % 2**32)
+    rng = np.random.default_rng(sum(map(ord, kind)))
     x0, dx, a = _configuration(kind, rng)
     e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))  # plain bound: |w| <= |dx_i| + |dx_j|
-    dx_max = float(np.sqrt((dx ** 2).sum(1)).max())
-    grid = cells.plan_grid(L, a.shape[0], e, 1.0, dx_max)
+    grid = None
     if kind == "three_columns":
-        grid = cells.ColumnGrid(nc=3, e_cut=grid.e_cut, lip=1.0, dx_max=dx_max, L=L)
+        auto = cells.plan_grid(L, a.shape[0], a.shape[0], e, a, 1.0)
+        grid = cells.ColumnGrid(nc=3, e_cut=auto.e_cut, lam=auto.lam, L=L)
     if kind == "all_pairs":
-        grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lip=1.0, dx_max=dx_max, L=L)
-    assert grid.all_pairs == (kind == "all_pairs")
-    contacts, big = _candidates_vs_brute_force(grid, x0, dx, a, e)
+        grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L)
+    contacts, dynamic = _candidates_vs_brute_force(x0, dx, a, e, 1.0, grid)
     assert contacts > 300
-    assert big >= 6
+    assert dynamic >= 6
 
 
 def test_column_search_with_the_flow_lipschitz_bound():
     """Displacements from the synthetic flow: the search uses extents r + |dx - u h - W1 n h|
     and the factor 1 / (1 - G h), G the box-wide bound of |grad u|."""
-    scene = load_scene("quick").updated({"particles.St1": 0.005})
+    scene = _scene({"particles.St1": 0.005})
     modes = flow.modes_from_scene(scene)
     rng = np.random.default_rng(7)
     u_hat = flow.projected(modes, flow.stationary_amplitudes(modes, rng))
@@ -89,12 +102,44 @@ def test_column_search_with_the_flow_lipschitz_bound():
     v = u + rng.normal(0.0, 0.1, (n, 3))  # inertial lags
     dx = np.zeros((n, 3))
     e = np.zeros(n)
-    dx_max = motion.move(tables, a, v, u, h, dx, e)
-    grid = cells.plan_grid(L, n, e, 1.0 / (1.0 - G * h), dx_max)
-    plain = cells.plan_grid(L, n, R_TABLE[a] + np.sqrt((dx ** 2).sum(1)), 1.0, dx_max)
-    assert grid.rho < plain.rho  # tighter than the plain bound
-    contacts, _ = _candidates_vs_brute_force(grid, x0, dx, a, e)
+    motion.move(tables, a, v, u, h, dx, e)
+    lip = 1.0 / (1.0 - G * h)
+    grid = cells.plan_grid(L, n, n, e, a, lip)
+    plain = cells.plan_grid(L, n, n, R_TABLE[a] + np.sqrt((dx ** 2).sum(1)), a, 1.0)
+    assert grid.lam < plain.lam  # tighter than the plain bound
+    contacts, _ = _candidates_vs_brute_force(x0, dx, a, e, lip)
     assert contacts > 50
+
+
+@pytest.mark.parametrize("changes", [
+    {},  # primaries at the paper's stiffness: inertialess
+    {"particles.St1": 0.003, "particles.W1": 0.5, "aggregates.gamma": 3.0},  # inertial, settling
+], ids=["inertialess", "inertial"])
+def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes):
+    """The candidate list is reused between builds: at every step of real runs (merges,
+    break-ups, dynamic slots, rebuilds) it gives exactly the brute-force contacts."""
+    scene = _scene({"particles.N0": 2500, "particles.r1": 0.04, "run.dt": 0.05,
+                    "run.t_end": 3.0, **changes})
+    original = collide.candidate_events
+    seen = {"steps": 0, "contacts": 0, "reused": 0}
+
+    def checked(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach):
+        out = original(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach)
+        bs, bi, bj = collide.brute_force_events(x0, dx, a, r, L)
+        assert set(zip(out[1].tolist(), out[2].tolist())) == set(zip(bi.tolist(),
+                                                                      bj.tolist()))
+        seen["steps"] += 1
+        seen["contacts"] += len(bs)
+        seen["reused"] += nb.steps > 0
+        return out
+
+    monkeypatch.setattr(collide, "candidate_events", checked)
+    sim = Simulation(scene, seed=3)
+    sim.advance()
+    assert seen["steps"] == sim.plan.n_steps
+    assert seen["contacts"] > 100
+    assert seen["reused"] > seen["steps"] // 3  # the list did serve several steps
+    assert sim.tallies.breakups.sum() > 0 or not changes
 
 
 @settings(max_examples=300, deadline=None)
@@ -184,17 +229,18 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains():
     v = rng.normal(size=(n, 3))
     a = rng.choice([1, 1, 1, 2, 3, 7], n)
     e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
-    grid = cells.plan_grid(L, n, e, 1.0, float(np.sqrt((dx ** 2).sum(1)).max()))
-    assert not grid.all_pairs
-    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e, v)
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, 1.0, v=v)
+    assert not nb.grid.all_pairs
     ref = _reference_resolve(xs, dxs, vs, as_, L)
     M0, P0 = as_.sum(), (as_[:, None] * vs).sum(0)
     K = 2 * as_.max() * n
     count = np.zeros(K, np.int64)
     np.add.at(count, as_, 1)
     exposure, last = np.zeros(K), np.zeros(K)
-    ai, aj = collide.resolve(grid, start, xs, dxs, es, vs, as_, R_TABLE, 0.0, 1.0, count,
-                             exposure, last)
+    dyn_room = np.zeros(n, np.int64)
+    dyn_room[:dyn_list.shape[0]] = dyn_list
+    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_room,
+                                dyn_list.shape[0], B, 0.0, 1.0, count, exposure, last)
     rx, rdx, rv, ra, ralive, rmerges = ref
     assert len(rmerges) >= 20
     assert sorted(zip(ai.tolist(), aj.tolist())) == sorted(rmerges)
@@ -220,12 +266,12 @@ def test_merge_keeps_the_periodic_centre_of_mass():
     v = np.array([[1.0, 0.0, 0.0], [-2.0, 0.5, 0.0]])
     a = np.array([3, 1], np.int64)
     e = R_TABLE[a] + 0.05
-    grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lip=1.0, dx_max=0.05, L=L)
-    start, xs, dxs, vs, as_, es = _sorted(grid, x0, dx, a, e, v)
+    grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L)
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, 1.0, grid, v)
     count = np.zeros(8, np.int64)
     count[[1, 3]] = 1
-    ai, aj = collide.resolve(grid, start, xs, dxs, es, vs, as_, R_TABLE, 0.0, 1.0, count,
-                             np.zeros(8), np.zeros(8))
+    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_list.copy(), 2, B,
+                                0.0, 1.0, count, np.zeros(8), np.zeros(8))
     assert sorted(as_.tolist()) == [0, 4]
     k = int(np.flatnonzero(as_)[0])
     # centre of mass of the two lines at any time: start (3 (L - 0.01) + (L + 0.02)) / 4

@@ -11,7 +11,7 @@ import pytest
 
 import particle_model
 from compare.physics import names as nm
-from compare.scene import Scene, load_scene
+from compare.scene import Scene
 from particle_model import checkpoint as ckpt
 from particle_model.engine import Simulation
 
@@ -20,7 +20,7 @@ def _scene(**changes):
     base = {"particles.N0": 3000, "particles.r1": 0.05, "run.dt": 0.05, "run.t_end": 2.0,
             "aggregates.gamma": 3.0}
     base.update(changes)
-    return load_scene("quick").updated(base)
+    return Scene(name="test").updated(base)
 
 
 def test_primaries_conserved_and_tallies_consistent_every_step():
@@ -29,12 +29,14 @@ def test_primaries_conserved_and_tallies_consistent_every_step():
     seen = []
 
     def check(s):
-        a = s.a[: s.n]
-        assert a.min() >= 1 and a.sum() == scene.particles.N0
+        live = s.a[: s.n] > 0  # dead slots (absorbed) wait for the next build
+        a = s.a[: s.n][live]
+        assert a.shape[0] == s.n_live and a.sum() == scene.particles.N0
         hist = np.bincount(a, minlength=s.tallies.count.shape[0])
         assert np.array_equal(hist, s.tallies.count)
-        assert np.all((s.x[: s.n] >= 0.0) & (s.x[: s.n] < scene.flow.L))
-        seen.append(s.n)
+        x = s.x[: s.n][live]
+        assert np.all((x >= 0.0) & (x < scene.flow.L))
+        seen.append(s.n_live)
 
     sim.advance(on_step=check)
     tal = sim.tallies
@@ -47,7 +49,7 @@ def test_primaries_conserved_and_tallies_consistent_every_step():
     # merges and break-ups balance the change in the number of aggregates
     fragments_made = ((np.arange(tal.fragments_per_event.shape[0]) - 1)
                       * tal.fragments_per_event).sum()
-    assert sim.n == scene.particles.N0 - tal.collisions.total + fragments_made
+    assert sim.n_live == scene.particles.N0 - tal.collisions.total + fragments_made
 
 
 def test_dataset_variables_carry_units_and_the_scene():

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from compare.physics import shear as shear_law_module
-from compare.scene import load_scene
+from compare.scene import Scene
 from particle_model import flow
 
 
 def _scene(kmax2=3):
-    return load_scene("quick").updated({"flow.kmax2": kmax2})
+    return Scene(name="test").updated({"flow.kmax2": kmax2})
 
 
 @pytest.mark.parametrize("kmax2", [3, 9])

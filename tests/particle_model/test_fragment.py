@@ -8,7 +8,7 @@ import pytest
 
 from compare.physics import aggregates as laws
 from compare.physics import fragments as frag_law
-from compare.scene import load_scene
+from compare.scene import Scene
 from particle_model import fragment, motion
 
 L = 4.0
@@ -37,7 +37,7 @@ def _break_all(scene, a0, N, S0, seed):
 
 @pytest.mark.parametrize("rule", ["large_scale", "erosion", "uniform"])
 def test_fragment_tallies_match_the_exact_cascade_counts(rule):
-    scene = load_scene("quick").updated({"aggregates.rule": rule})
+    scene = Scene(name="test").updated({"aggregates.rule": rule})
     g = scene.aggregates
     a0, N = 48, 4000
     m = 6
@@ -64,7 +64,7 @@ def test_fragment_tallies_match_the_exact_cascade_counts(rule):
 
 
 def test_fragments_are_placed_touching_with_the_parent_velocity():
-    scene = load_scene("quick")
+    scene = Scene(name="test")
     N = 3000
     g = scene.aggregates
     S0 = 1.01 * laws.critical_shear(2, g.gamma, g.df, g.zeta_break)
@@ -84,7 +84,7 @@ def test_fragments_are_placed_touching_with_the_parent_velocity():
 
 
 def test_same_seed_same_fragments_other_seed_other_fragments():
-    scene = load_scene("quick")
+    scene = Scene(name="test")
     g = scene.aggregates
     S0 = 2.0 * laws.critical_shear(30, g.gamma, g.df, g.zeta_break)
     one = _break_all(scene, 30, 200, S0, seed=5)

@@ -7,12 +7,12 @@ import numpy as np
 
 from compare.physics import aggregates as laws
 from compare.physics import shear as shear_law_module
-from compare.scene import load_scene
+from compare.scene import Scene
 from particle_model import flow, motion
 
 
 def _scene(St1, W1=0.1):
-    return load_scene("quick").updated({"particles.St1": St1, "particles.W1": W1})
+    return Scene(name="test").updated({"particles.St1": St1, "particles.W1": W1})
 
 
 def _one(a, v, u, tables, h):

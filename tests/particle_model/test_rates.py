@@ -19,7 +19,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from compare.physics import shear
-from compare.scene import load_scene
+from compare.scene import Scene
 from particle_model import flow
 from particle_model.engine import Simulation
 
@@ -53,7 +53,7 @@ def _non_overlapping(rng, n, L, dmin):
 
 def measure_early_rate(seeds, *, N0=20000, r1=0.025, dt=0.02, T=0.5, points=256):
     """Primary-primary collisions over [0, T] and the ghost expectations for them."""
-    scene = load_scene("quick").updated({
+    scene = Scene(name="test").updated({
         "particles.N0": N0, "particles.r1": r1, "run.dt": dt, "run.t_end": T,
         "run.output_interval": dt, "run.fragmentation": False})
     L, R = scene.flow.L, 2.0 * r1
