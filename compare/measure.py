@@ -3,7 +3,7 @@
 Collision kernel: a pair of sizes (i, j) collides at the rate K_ij n_i n_j per unit volume,
 so over a run K_ij = C_ij V / X_ij, with C_ij the tallied collisions, V = L^3 and the pair
 exposure X_ij = int N_i N_j dt (i != j) or int N_i (N_i - 1)/2 dt (i = j). X_ij is summed
-over the run's size snapshots when they cover the output grid; otherwise it is approximated
+over the run's size snapshots when there are at least 20; otherwise it is approximated
 by E_i E_j / T from the per-size exposures E_i = int N_i dt (exact only if N_i and N_j do not
 co-vary in time), and `exposure_method` says which was used.
 
@@ -47,7 +47,7 @@ def _pair_exposure(run: xr.Dataset, S: int) -> tuple[np.ndarray, str]:
     if names.SIZE_SNAPSHOTS in run:
         snaps = run[names.SIZE_SNAPSHOTS]
         ts = snaps[names.SNAPSHOT_TIME].values
-        if ts.size >= 0.9 * t.size and ts.size > 1:
+        if ts.size >= 20:
             N = np.zeros((ts.size, S))
             vals = snaps.values[:, :S]
             N[:, : vals.shape[1]] = vals
