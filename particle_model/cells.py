@@ -37,12 +37,15 @@ import numpy as np
 from ._jit import jit, pjit, prange
 
 __all__ = ["ColumnGrid", "plan_grid", "sort_by_column", "list_pairs", "COLUMN_OCCUPANCY",
-           "SKIN"]
+           "SKIN_MIN", "SKIN_MAX", "LIST_PAIRS"]
 
 # aggregates per column when the list radius does not force wider columns
 COLUMN_OCCUPANCY = 8.0
-# list radius = (1 + SKIN) x the search distance of the build step
-SKIN = 1.5
+# list radius = (1 + skin) x the search distance of the build step, with the skin in
+# [SKIN_MIN, SKIN_MAX] chosen so that about LIST_PAIRS pairs per aggregate are listed: a wide
+# skin lasts more steps between builds, a narrow one lists fewer pairs to test each step
+SKIN_MIN, SKIN_MAX = 0.3, 2.0
+LIST_PAIRS = 0.4
 # histogram bins used to pick e_cut
 _BINS = 512
 
@@ -90,11 +93,15 @@ def _extent_cut(e, a, n, limit):
 
 
 def plan_grid(L: float, n: int, n_live: int, e: np.ndarray, a: np.ndarray, lip: float,
-              occupancy: float = COLUMN_OCCUPANCY, skin: float = SKIN) -> ColumnGrid:
+              occupancy: float = COLUMN_OCCUPANCY) -> ColumnGrid:
     """Columns for the slots 0..n-1 (a = 0: dead) of extents e, at the step's factor lip."""
     n_big_max = max(16, int(math.sqrt(n_live)))
     e_cut = float(_extent_cut(e, a, n, n_big_max))
-    lam = (1.0 + skin) * 2.0 * e_cut * lip
+    rho = 2.0 * e_cut * lip
+    # radius holding LIST_PAIRS pairs per aggregate at uniform density
+    lam_pairs = (LIST_PAIRS * 2.0 * 3.0 * L ** 3 / (4.0 * math.pi * max(n_live, 1))) ** (1 / 3)
+    skin = min(max(lam_pairs / rho - 1.0, SKIN_MIN), SKIN_MAX) if rho > 0 else SKIN_MAX
+    lam = (1.0 + skin) * rho
     width = max(lam, L / math.sqrt(max(n_live / occupancy, 1.0)))
     nc = int(math.floor(L / width * (1.0 - 1e-12)))
     if nc < 3 or not lam < L / 3.0:

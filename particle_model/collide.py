@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit, pjit, prange
+from ._jit import jit
 
 __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events",
            "retally"]

@@ -17,7 +17,6 @@ anyway. Timings use every Numba thread the machine gives (printed with the table
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -45,6 +44,7 @@ def _mixed_state(sim, rng):
     a = np.array(sizes, np.int64)
     n = a.shape[0]
     sim.n = n
+    sim.n_live = n
     sim.a[:n] = a
     sim.x[:n] = rng.uniform(0.0, sim.L, (n, 3))
     u_hat = flow.projected(sim.modes, sim.v_hat)

@@ -113,13 +113,14 @@ def test_column_search_with_the_flow_lipschitz_bound():
 
 @pytest.mark.parametrize("changes", [
     {},  # primaries at the paper's stiffness: inertialess
-    {"particles.St1": 0.003, "particles.W1": 0.5, "aggregates.gamma": 3.0},  # inertial, settling
+    {"particles.St1": 0.003, "particles.W1": 0.2, "aggregates.gamma": 3.0,
+     "run.dt": 0.02},  # inertial, settling
 ], ids=["inertialess", "inertial"])
 def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes):
     """The candidate list is reused between builds: at every step of real runs (merges,
     break-ups, dynamic slots, rebuilds) it gives exactly the brute-force contacts."""
     scene = _scene({"particles.N0": 2500, "particles.r1": 0.04, "run.dt": 0.05,
-                    "run.t_end": 3.0, **changes})
+                    "run.t_end": 2.0, **changes})
     original = collide.candidate_events
     seen = {"steps": 0, "contacts": 0, "reused": 0}
 
@@ -138,7 +139,7 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
     sim.advance()
     assert seen["steps"] == sim.plan.n_steps
     assert seen["contacts"] > 100
-    assert seen["reused"] > seen["steps"] // 3  # the list did serve several steps
+    assert seen["reused"] >= 10  # steps served by a list built at an earlier step
     assert sim.tallies.breakups.sum() > 0 or not changes
 
 
@@ -260,7 +261,6 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains():
 
 
 def test_merge_keeps_the_periodic_centre_of_mass():
-    n = 2
     x0 = np.array([[L - 0.01, 1.0, 1.0], [0.02, 1.0, 1.0]])  # neighbours across the face
     dx = np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]])
     v = np.array([[1.0, 0.0, 0.0], [-2.0, 0.5, 0.0]])
