@@ -371,34 +371,39 @@ class ChiMixture:
         return res.reshape(shape) if shape else float(res[0])
 
     def _newton(self, target, upper):
-        # bracket: a chi variable of the largest scale bounds S from above in distribution
+        """Safeguarded Newton on log F(s) = log target (F = cdf, or sf where upper)."""
+        def F(x, up):
+            out = np.empty(x.shape)
+            out[up] = self.sf(x[up])
+            out[~up] = self.cdf(x[~up])
+            return out
+
         lo = np.zeros(target.shape)
-        hi = np.full(target.shape, math.sqrt(self.mean_square) * 4.0 + 1e-300)
-        for _ in range(200):
-            grow = np.where(upper, self.sf(hi) > target, self.cdf(hi) < target)
+        hi = np.full(target.shape, 4.0 * self.rms)
+        for _ in range(200):           # bracket: grow hi until F(hi) passes the target
+            Fh = F(hi, upper)
+            grow = np.where(upper, Fh > target, Fh < target)
             if not grow.any():
                 break
+            lo = np.where(grow, hi, lo)
             hi = np.where(grow, 2.0 * hi, hi)
-            lo = np.where(grow, hi / 2.0, lo)
         x = 0.5 * (lo + hi)
         logt = np.log(target)
+        active = np.arange(target.size)
         for _ in range(100):
-            F = np.where(upper, self.sf(x), self.cdf(x))
-            f = self.pdf(x)
+            xa, up = x[active], upper[active]
+            Fa = F(xa, up)
             with np.errstate(divide="ignore", invalid="ignore"):
-                g = np.log(F) - logt                         # increasing for cdf, decreasing sf
-                g = np.where(upper, -g, g)
-                dg = f / F
-                step = g / dg
-            # keep the bracket
-            hi = np.where(g > 0, x, hi)
-            lo = np.where(g <= 0, x, lo)
-            xn = x - step
-            bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
-            xn = np.where(bad, 0.5 * (lo + hi), xn)
-            done = np.abs(xn - x) <= 1e-14 * np.abs(xn)
-            x = xn
-            if done.all():
+                g = np.where(up, -1.0, 1.0) * (np.log(Fa) - logt[active])   # increasing in x
+                step = g * Fa / self.pdf(xa)          # g' = f / F in both cases
+            hi[active] = np.where(g > 0, xa, hi[active])
+            lo[active] = np.where(g <= 0, xa, lo[active])
+            xn = xa - step
+            bad = ~np.isfinite(xn) | (xn <= lo[active]) | (xn >= hi[active])
+            xn = np.where(bad, 0.5 * (lo[active] + hi[active]), xn)
+            x[active] = xn
+            active = active[np.abs(xn - xa) > 1e-14 * np.abs(xn)]
+            if active.size == 0:
                 break
         return x
 
@@ -577,13 +582,14 @@ def crossing_probability(law: ShearLaw, s_c, rho: float):
 
     The pair is (X, rho X + sqrt(1 - rho^2) Y), X, Y independent copies of the strain.
     Exact limits: rho = 0 gives cdf(s_c) sf(s_c); rho = 1 gives 0; as rho -> 1 it equals
-    `crossing_coefficient(law, s_c) * sqrt(1 - rho^2)` to leading order, so the rate
+    `crossing_coefficient(law, s_c) * sqrt(1 - rho^2) * (1 + O(1 - rho^2))`, so the rate
     crossing_probability / h grows like h^(-1/2) (sqrt(1 - rho^2) ~ sqrt(2 h / tau_f)).
 
     Deterministic, vectorised over s_c. Within an eigenvalue group of multiplicity m the
     squared radius is a squared Bessel (CIR) process, so:
       one group (isotropic, or the |k| = 1 shell): Kibble's bivariate gamma series, a sum of
-        positive terms; exact to ~1e-13 relatively;
+        positive terms, exact to ~1e-12 relatively (for 1 - rho^2 < ~c / (2e6 mu) the group
+        is split in two and treated as below);
       two groups (every cubic mode set): the time-1 radii (r_1, r_2) are integrated by Gauss
         rules graded toward the boundary S = s_c, the time-2 radius of group 1 by Gauss rules
         against its noncentral chi density, and group 2 in closed form (noncentral chi_3);
@@ -601,7 +607,12 @@ def crossing_probability(law: ShearLaw, s_c, rho: float):
                 continue
             c = sc * sc
             if len(groups) == 1:
-                out[i] = _crossing_one_group(c, rho, s2, *groups[0])
+                mu, m = groups[0]
+                if c / (2.0 * mu * s2) <= _KIBBLE_MAX_SHAPE or m == 1:
+                    out[i] = _crossing_one_group(c, rho, s2, mu, m)
+                else:     # gamma functions of huge shape lose accuracy: split the group
+                    m2 = 3 if m >= 4 else 1
+                    out[i] = _crossing_two_groups(c, rho, s2, [(mu, m - m2), (mu, m2)])
             elif len(groups) == 2:
                 out[i] = _crossing_two_groups(c, rho, s2, groups)
             else:
@@ -610,20 +621,36 @@ def crossing_probability(law: ShearLaw, s_c, rho: float):
     return out.reshape(s_c.shape) if s_c.ndim else float(out[0])
 
 
+@functools.lru_cache(maxsize=64)
+def _group_law(groups) -> ChiMixture:
+    """The law of S for eigenvalue groups ((mu, m), ...)."""
+    return ChiMixture(*_ruben_weights(list(groups)))
+
+
+_KIBBLE_MAX_SHAPE = 1e6   # beyond, scipy's regularised gamma loses ~1e-7 relatively
+
+
 def _crossing_one_group(c, rho, s2, mu, m):
     """Kibble: given K ~ NB(m/2, rho^2), Q and Q' are independent mu s^2 chi^2_{m + 2K}."""
     y = c / (2.0 * mu * s2)
-    kmax = int(y + 40.0 * math.sqrt(y) + 60.0)
-    K = np.arange(kmax + 1, dtype=float)
+    # T (1 - T) confines K to y +/- O(sqrt y); below, the weights grow at most like
+    # exp(s^2 (y - K)), which shifts the lower end by O(s^2 y) = O(c / mu)
+    k_lo = max(0, int(y - 40.0 * math.sqrt(y) - 4.0 * c / (2.0 * mu) - 60.0))
+    k_hi = int(y + 40.0 * math.sqrt(y) + 60.0)
+    # the summand is analytic in K and varies on the scale sqrt(y): for large y a lattice
+    # of step sqrt(y)/8 (trapezoid rule, error ~exp(-2 pi^2 64)) gives the same sum
+    step = max(1, int(math.sqrt(y) / 8.0))
+    K = np.arange(k_lo, k_hi + 1, step, dtype=float)
     a = 0.5 * m + K
     if rho > 0:
-        logw = (special.gammaln(a) - special.gammaln(0.5 * m) - special.gammaln(K + 1.0)
+        # log NB(K; m/2, rho^2); poch keeps Gamma(K + m/2) / Gamma(K + 1) exact for huge K
+        logw = (np.log(special.poch(K + 1.0, 0.5 * m - 1.0)) - special.gammaln(0.5 * m)
                 + 0.5 * m * math.log(s2) + 2.0 * K * math.log(rho))
     else:
         logw = np.where(K == 0, 0.0, -np.inf)
     T = special.gammainc(a, y)
     U = special.gammaincc(a, y)
-    return float(np.sum(np.exp(logw) * T * U))
+    return float(step * np.sum(np.exp(logw) * T * U))
 
 
 _GL = {n: np.polynomial.legendre.leggauss(n) for n in (8, 10, 12, 16, 24, 32, 40, 48, 64)}
@@ -736,7 +763,12 @@ def _crossing_two_groups(c, rho, s2, groups, n_r=8, n_phi=32, n_t=16):
             - 0.5 * math.log(mu1 * mu2))
     w_out = (wR[:, None] * wphi[None, :] * np.exp(logw)).reshape(-1)
     r1, r2 = r1.reshape(-1), r2.reshape(-1)
-    keep = w_out > 0
+    # |rho x + s y| <= rho |x| + s |y| in the metric norm, so P(Q' > c | x) <=
+    # sf_S((sqrt(c) - rho R) / s): drop nodes that cannot matter (relative 1e-18)
+    gap = sqc - rho * R[:, 0]
+    reach = np.where(gap > 0, _group_law(tuple(groups)).sf(np.maximum(gap, 0.0) / s), 1.0)
+    bound = w_out * np.repeat(reach, n_phi)
+    keep = (w_out > 0) & (bound >= 1e-18 * bound.sum())
     w_out, r1, r2 = w_out[keep], r1[keep], r2[keep]
     # inner integral over the time-2 group-1 radius t, in units of s
     lam1 = rho * r1 / s
@@ -872,7 +904,7 @@ def exceedance_correlation_time(law: ShearLaw, s_c, tau_f: float = 1.0, n: int =
     tau = int_0^inf [P(S_0 > s_c, S_t > s_c) - sf^2] / (sf cdf) dt
         = tau_f int_0^1 (1 - crossing_probability(rho) / (sf cdf)) drho / rho.
     Gauss-Legendre in theta = arccos(rho) (the integrand has a sqrt(1 - rho) cusp at 1);
-    relative accuracy ~1e-5 with n = 24."""
+    relative accuracy ~1e-10 with n = 24 (against n = 48)."""
     s_c = np.asarray(s_c, dtype=float)
     flat = s_c.reshape(-1)
     th, w = _GL[n]
