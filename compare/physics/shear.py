@@ -321,7 +321,7 @@ class ChiMixture:
                 bound = np.full(active.size, left)
             active = active[bound > _SERIES_RTOL * acc[active]]
         if kind == "pdf":
-            # f_S(s) = 2 s f_X(s^2) beta^-1 ... in gamma units: f_S = (s / beta) g(y)
+            # S^2 = 2 beta Y, Y ~ Gamma(k/2) with density g: f_S(s) = (s / beta) g(y)
             acc = acc * flat[pos] / self.beta
         out[pos] = acc
         if kind == "sf":
@@ -904,7 +904,7 @@ def exceedance_correlation_time(law: ShearLaw, s_c, tau_f: float = 1.0, n: int =
     tau = int_0^inf [P(S_0 > s_c, S_t > s_c) - sf^2] / (sf cdf) dt
         = tau_f int_0^1 (1 - crossing_probability(rho) / (sf cdf)) drho / rho.
     Gauss-Legendre in theta = arccos(rho) (the integrand has a sqrt(1 - rho) cusp at 1);
-    relative accuracy ~1e-10 with n = 24 (against n = 48)."""
+    relative accuracy ~1e-9 with n = 24 (against n = 48)."""
     s_c = np.asarray(s_c, dtype=float)
     flat = s_c.reshape(-1)
     th, w = _GL[n]
