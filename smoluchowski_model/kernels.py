@@ -1,0 +1,303 @@
+"""Aggregation kernels K(i, j): analytic test kernels and the scene's collision kernels.
+
+A kernel is evaluated on a grid's pivot sizes and handed to the solver as a `KernelParts`:
+the (K, K) matrix, split into the parts whose collisions are driven by shear and by
+settling (closure F1 weights the shear at a collision by the collision rate only for the
+former), plus separable factors `K_ij = sum_r a_r(i) b_r(j)` where the kernel has them, so
+the discrete gain is a few convolutions (FFT) instead of an O(K^2) sum.
+
+Analytic kernels (MODEL.md section 10) carry their closed-form solutions from a
+monodisperse start `n_k(0) = M delta_k1`, which the tests use.
+
+Scene kernels (MODEL.md section 8), with R = r_i + r_j from `compare.physics.aggregates`
+and the law of S from `compare.physics.shear`:
+
+- shear (Saffman & Turner 1956): sqrt(8 pi / 15) R^3 S_rms;
+- settling: pi R^2 |W_i - W_j|;
+- additive: their sum; quadrature: sqrt(shear^2 + settling^2);
+- ghost: the exact mean flux of ghost particles through the collision sphere when the
+  relative velocity is a Gaussian strain plus the settling difference,
+  R^2 \\int_{S^2} E[(R n.S.n - dW n_up)^-] dOmega, with the flow's own strain covariance
+  (for an isotropic covariance this is the closed form of MODEL.md section 8).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy import special
+from scipy.interpolate import CubicSpline
+
+from compare.physics import aggregates as agg_laws
+from compare.physics import shear as shear_laws
+
+__all__ = [
+    "KernelParts",
+    "ConstantKernel",
+    "AdditiveKernel",
+    "ProductKernel",
+    "kernel_parts",
+    "shear_kernel",
+    "settling_kernel",
+    "ghost_flux_factor",
+    "scene_kernel",
+    "SHEAR",
+    "SETTLING",
+]
+
+SHEAR = "shear"        # collisions driven by the strain: F1 weights S by the collision rate
+SETTLING = "settling"  # collisions driven by differential settling: S unweighted
+
+
+@dataclass(frozen=True, eq=False)
+class KernelParts:
+    """A kernel on pivots: matrix [K, K] = sum of parts; optional separable factors.
+
+    parts: tuple of (driver, matrix) with driver SHEAR or SETTLING; factors: tuple of
+    (a [K], b [K]) with matrix[i, j] = sum_r a_r[i] b_r[j], or None.
+    """
+
+    matrix: np.ndarray
+    parts: tuple
+    factors: tuple | None = None
+
+    @classmethod
+    def single(cls, matrix, driver=SHEAR, factors=None) -> "KernelParts":
+        matrix = np.asarray(matrix, dtype=float)
+        return cls(matrix, ((driver, matrix),), factors)
+
+    def scaled(self, c: float) -> "KernelParts":
+        f = None if self.factors is None else tuple((c * a, b) for a, b in self.factors)
+        return KernelParts(c * self.matrix, tuple((d, c * m) for d, m in self.parts), f)
+
+
+def _check_matrix(m, K):
+    m = np.asarray(m, dtype=float)
+    if m.shape != (K, K):
+        raise ValueError(f"kernel matrix has shape {m.shape}: must be ({K}, {K})")
+    if not np.all(np.isfinite(m)) or np.any(m < 0):
+        raise ValueError("kernel matrix must be finite and non-negative")
+    if not np.allclose(m, m.T, rtol=1e-12, atol=0.0):
+        raise ValueError("kernel matrix must be symmetric")
+    return 0.5 * (m + m.T)
+
+
+def kernel_parts(kernel, x) -> KernelParts:
+    """KernelParts of a user kernel on pivots x: an array, a callable k(i, j), or an object
+    with `matrix(x)` (and optionally `factors(x)`) such as the analytic kernels here."""
+    x = np.asarray(x, dtype=float)
+    K = x.size
+    if isinstance(kernel, KernelParts):
+        _check_matrix(kernel.matrix, K)
+        return kernel
+    if hasattr(kernel, "matrix") and callable(kernel.matrix):
+        m = _check_matrix(kernel.matrix(x), K)
+        factors = kernel.factors(x) if hasattr(kernel, "factors") else None
+        return KernelParts.single(m, SHEAR, factors)
+    if callable(kernel):
+        m = _check_matrix(kernel(x[:, None], x[None, :]) * np.ones((K, K)), K)
+        return KernelParts.single(m)
+    return KernelParts.single(_check_matrix(kernel, K))
+
+
+# ------------------------------------------------------------------------ analytic kernels
+@dataclass(frozen=True)
+class ConstantKernel:
+    """K_ij = c. From n_k(0) = M delta_k1: n_k = M tau^(k-1) / (1 + tau)^(k+1), tau = c M t/2."""
+
+    c: float = 1.0
+
+    def __call__(self, i, j):
+        return self.c * np.ones(np.broadcast(np.asarray(i), np.asarray(j)).shape)
+
+    def matrix(self, x):
+        x = np.asarray(x, dtype=float)
+        return np.full((x.size, x.size), self.c)
+
+    def factors(self, x):
+        x = np.asarray(x, dtype=float)
+        return ((np.full(x.size, self.c), np.ones(x.size)),)
+
+    def solution(self, t, sizes, M=1.0):
+        """n(t, k) [len(t), len(sizes)] from the monodisperse start of concentration M."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+        k = np.asarray(sizes, dtype=float)[None, :]
+        tau = 0.5 * self.c * M * t
+        with np.errstate(divide="ignore"):
+            logn = (np.log(M) + (k - 1.0) * np.log(tau) - (k + 1.0) * np.log1p(tau))
+        out = np.exp(logn)
+        return np.where((tau == 0) & (k > 1), 0.0, np.where(tau == 0, M, out))
+
+
+@dataclass(frozen=True)
+class AdditiveKernel:
+    """K_ij = b (i + j). From n_k(0) = M delta_k1 (Golovin):
+    n_k = M (1 - T) (k T)^(k-1) e^(-k T) / k!,  T = 1 - e^(-b M t)."""
+
+    b: float = 1.0
+
+    def __call__(self, i, j):
+        return self.b * (np.asarray(i, dtype=float) + np.asarray(j, dtype=float))
+
+    def matrix(self, x):
+        x = np.asarray(x, dtype=float)
+        return self.b * (x[:, None] + x[None, :])
+
+    def factors(self, x):
+        x = np.asarray(x, dtype=float)
+        one = np.ones(x.size)
+        return ((self.b * x, one), (self.b * one, x))
+
+    def solution(self, t, sizes, M=1.0):
+        t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+        k = np.asarray(sizes, dtype=float)[None, :]
+        T = -np.expm1(-self.b * M * t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logn = (np.log(M) + np.log1p(-T) + (k - 1.0) * np.log(k * T) - k * T
+                    - special.gammaln(k + 1.0))
+        out = np.exp(logn)
+        return np.where(T == 0, np.where(k == 1, M, 0.0), out)
+
+
+@dataclass(frozen=True)
+class ProductKernel:
+    """K_ij = b i j (gels at t = 1/(b M) from a monodisperse start; a runaway test)."""
+
+    b: float = 1.0
+
+    def __call__(self, i, j):
+        return self.b * np.asarray(i, dtype=float) * np.asarray(j, dtype=float)
+
+    def matrix(self, x):
+        x = np.asarray(x, dtype=float)
+        return self.b * x[:, None] * x[None, :]
+
+    def factors(self, x):
+        x = np.asarray(x, dtype=float)
+        return ((self.b * x, x),)
+
+
+# ------------------------------------------------------------------------ scene kernels
+def shear_kernel(radius, S_rms):
+    """Saffman-Turner: sqrt(8 pi / 15) (r_i + r_j)^3 S_rms on radii [K]; (matrix, factors).
+
+    (r_i + r_j)^3 = sum_p C(3, p) r_i^p r_j^(3-p): four separable terms.
+    """
+    r = np.asarray(radius, dtype=float)
+    c = math.sqrt(8.0 * math.pi / 15.0) * S_rms
+    R = r[:, None] + r[None, :]
+    factors = tuple((c * math.comb(3, p) * r**p, r ** (3 - p)) for p in range(4))
+    return c * R**3, factors
+
+
+def settling_kernel(radius, W):
+    """Differential settling: pi (r_i + r_j)^2 |W_i - W_j| on radii and velocities [K]."""
+    r = np.asarray(radius, dtype=float)
+    W = np.asarray(W, dtype=float)
+    R = r[:, None] + r[None, :]
+    return math.pi * R**2 * np.abs(W[:, None] - W[None, :])
+
+
+def _sphere_rule(n_theta=48, n_phi=64):
+    """Unit vectors and weights (sum 4 pi): Gauss-Legendre in n_up = cos(theta), uniform phi.
+
+    The axis is "up" (x2, index 1), the settling direction.
+    """
+    mu, w_mu = np.polynomial.legendre.leggauss(n_theta)
+    phi = (np.arange(n_phi) + 0.5) * 2.0 * math.pi / n_phi
+    s = np.sqrt(1.0 - mu**2)
+    n = np.stack([np.outer(s, np.cos(phi)), np.outer(mu, np.ones(n_phi)),
+                  np.outer(s, np.sin(phi))], -1).reshape(-1, 3)
+    w = np.outer(w_mu, np.full(n_phi, 2.0 * math.pi / n_phi)).reshape(-1)
+    return n, w
+
+
+def _normal_strain_std(cov4, n):
+    """sigma(n) = sqrt(Var(n.S.n)) for unit vectors n [P, 3]."""
+    var = np.einsum("pi,pj,pl,pm,ijlm->p", n, n, n, n, cov4)
+    return np.sqrt(np.maximum(var, 0.0))
+
+
+def _mean_negative_part(mu, sigma):
+    """E[max(-v, 0)] for v ~ N(mu, sigma^2): sigma phi(mu/sigma) - mu Phi(-mu/sigma)."""
+    z = mu / sigma
+    return sigma * np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) - mu * special.ndtr(-z)
+
+
+def ghost_flux_factor(cov4, n_nodes=241):
+    """F(w) with flux(R, dW) = R^3 F(dW / R): the ghost-collision flux at unit radius.
+
+    F(w) = \\int_{S^2} E[(n.S.n - w n_up)^-] dOmega for the strain covariance cov4
+    [3, 3, 3, 3]; F(0) = E|n.S.n|-mean over the sphere (the generalised shear kernel) and
+    F(w) -> pi w for w -> inf (pure settling). Returned as a vectorised callable that
+    interpolates F(w) / (F(0) + pi w) (smooth, between 1/2 and 1) by a cubic spline in
+    log w on nodes from 1e-6 to 1e6 times the strain scale; exact outside.
+    """
+    n, wq = _sphere_rule()
+    sig = _normal_strain_std(np.asarray(cov4, dtype=float), n)
+    scale = float(np.sqrt(np.sum(wq * sig**2) / (4.0 * math.pi)))
+
+    def exact(w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        mu = -w[:, None] * n[None, :, 1]
+        return (_mean_negative_part(mu, sig[None, :]) * wq[None, :]).sum(1)
+
+    F0 = float(exact(0.0)[0])
+    logw = np.linspace(math.log(1e-6 * scale), math.log(1e6 * scale), n_nodes)
+    nodes = np.exp(logw)
+    ratio = exact(nodes) / (F0 + math.pi * nodes)
+    spline = CubicSpline(logw, ratio)
+
+    def F(w):
+        w = np.abs(np.asarray(w, dtype=float))
+        lw = np.log(np.clip(w, nodes[0], nodes[-1]))
+        r = np.where(w <= nodes[0], 1.0, np.where(w >= nodes[-1], 1.0, spline(lw)))
+        return r * (F0 + math.pi * w)
+
+    F.F0 = F0
+    F.exact = exact
+    return F
+
+
+def scene_kernel(name: str, scene, x, law=None) -> KernelParts:
+    """The scene's kernel `name` (meanfield.KERNELS except "measured") on pivots x.
+
+    law: the law of S (default `compare.physics.shear.shear_law(scene)`); its rms enters
+    the shear kernel, its strain covariance the ghost kernel.
+    """
+    x = np.asarray(x, dtype=float)
+    laws = agg_laws.AggregateLaws.from_scene(scene)
+    r = laws.radius(x)
+    W = laws.settling_velocity(x)
+    if law is None:
+        law = shear_laws.shear_law(scene)
+    if name == "shear":
+        m, f = shear_kernel(r, law.rms)
+        return KernelParts(m, ((SHEAR, m),), f)
+    if name == "settling":
+        m = settling_kernel(r, W)
+        return KernelParts(m, ((SETTLING, m),))
+    sh, _ = shear_kernel(r, law.rms)
+    st = settling_kernel(r, W)
+    if name == "additive":
+        return KernelParts(sh + st, ((SHEAR, sh), (SETTLING, st)))
+    if name == "quadrature":
+        total = np.sqrt(sh**2 + st**2)
+    elif name == "ghost":
+        F = ghost_flux_factor(law.strain_covariance)
+        R = r[:, None] + r[None, :]
+        total = R**3 * F(np.abs(W[:, None] - W[None, :]) / R)
+    else:
+        raise ValueError(f"kernel {name!r} is not a scene kernel: must be one of 'shear', "
+                         f"'settling', 'additive', 'quadrature', 'ghost' (for 'measured' pass "
+                         f"the tallied matrix as kernel=)")
+    # collisions attributed to shear and settling in proportion to the two mechanisms
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(sh + st > 0, sh / (sh + st), 1.0)
+    return KernelParts(total, ((SHEAR, total * frac), (SETTLING, total * (1.0 - frac))))
+
+
+KernelFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
