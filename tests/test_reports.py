@@ -34,6 +34,55 @@ def test_physics_page(tmp_path):
     assert "regenerate:" in text and "hash" in text
 
 
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """One cache of tiny-scale points shared by every figure (as in a real report run)."""
+    return tmp_path_factory.mktemp("cache")
+
+
+TINY = dict(scale="tiny", local=True, progress=False)
+FIGURES = ["fig2_mean_size", "fig3_fragments", "fig4_gamma", "fig5_distributions_gamma",
+           "fig6_N0", "fig7_distributions_N0", "fig8_df", "fig9_distributions_df"]
+for _name in FIGURES:
+    TESTED.add(_name)
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_paper_figures_at_tiny_scale(name, cache, tmp_path):
+    import importlib
+
+    module = importlib.import_module(f"reports.{name}")
+    path = module.main(tmp_path, root=cache, **TINY)
+    assert path.exists() and path.stat().st_size > 10_000
+    assert path.name == f"{name}.png"
+
+
+@covers("paper")
+def test_paper_report_at_tiny_scale(cache, tmp_path):
+    from reports import paper
+
+    page = paper.main(tmp_path, root=cache, **TINY).read_text()
+    assert "## Findings of the paper" in page
+    # every finding row carries a verdict, and the seeds and versions are stated
+    rows = [line for line in page.splitlines() if line.startswith("| ") and "**" in line]
+    assert sum("reproduced" in r for r in rows) >= 6
+    assert "seeds:" in page and "versions:" in page
+    for fig in FIGURES:
+        assert f"{fig}.png" in page
+
+
+@covers("quick")
+def test_quick_report_at_tiny_scale(tmp_path):
+    from compare.sweep import get_scale
+    from reports import quick
+
+    scene = get_scale("tiny").base_scene()
+    page = quick.main(tmp_path, scene, progress=False).read_text()
+    assert "## Agreement" in page and "alpha_inf" in page and "tau_inf" in page
+    for fig in ("mean_size.png", "distribution.png", "fragments.png", "physics.md"):
+        assert (tmp_path / fig).exists()
+
+
 def report_modules():
     return sorted(m.name for m in pkgutil.iter_modules([str(Path(reports.__file__).parent)])
                   if not m.name.startswith("_") and not m.ispkg and m.name != "registry")
