@@ -44,7 +44,8 @@ SCENES_DIR = Path(__file__).parent / "scenes"
 RULES = ("large_scale", "erosion", "uniform")
 PREFACTORS = ("volume", "printed")
 KERNELS = ("shear", "settling", "additive", "quadrature", "ghost", "measured")
-CLOSURES = ("none", "formation", "renewal", "crossing", "measured")
+CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "formation_crossing",
+            "measured")
 GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "kvaerno5", "kencarp4", "bdf")
 
