@@ -10,3 +10,29 @@ float64 throughout: importing this package enables JAX's 64-bit mode.
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+from .closures import CLOSURES, MeasuredClosure  # noqa: E402
+from .grid import Grid, discrete_grid, grid_from_scene, sectional_grid  # noqa: E402
+from .integrate import GridOverflowError, SolverError, integrate  # noqa: E402
+from .kernels import AdditiveKernel, ConstantKernel, ProductKernel  # noqa: E402
+from .model import build_model  # noqa: E402
+from .solve import solve  # noqa: E402
+from .steady import steady_state  # noqa: E402
+
+__all__ = [
+    "integrate",
+    "solve",
+    "steady_state",
+    "build_model",
+    "MeasuredClosure",
+    "CLOSURES",
+    "Grid",
+    "discrete_grid",
+    "sectional_grid",
+    "grid_from_scene",
+    "ConstantKernel",
+    "AdditiveKernel",
+    "ProductKernel",
+    "GridOverflowError",
+    "SolverError",
+]

@@ -270,7 +270,11 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
         # --- steady state (on the concentrations only)
         if steady:
             f_new = lax.cond(accept, lambda: rhs(y_new), lambda: jnp.zeros_like(y_new))
-            is_steady = accept & (_rms(mask * f_new) <= atol + rtol * _rms(mask * y_new))
+            # relative rate of change below rtol per elapsed time (scale-free: the change
+            # still to come is then below rtol * tau_relax / t)
+            elapsed = jnp.maximum(t_new - t0, 1.0)
+            is_steady = accept & (_rms(mask * f_new) * elapsed
+                                  <= atol + rtol * _rms(mask * y_new))
             n_rhs = n_rhs + accept.astype(jnp.int32)
         else:
             is_steady = jnp.asarray(False)
@@ -316,7 +320,8 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
 
     t_out: sorted output times for the full state; t_obs / observe(system, y): a second,
     denser grid of small observables. steady_mask: if given, stop once
-    rms(mask f) <= atol + rtol rms(mask y) (the outputs after that hold the final state).
+    rms(mask f) (t - t0) <= atol + rtol rms(mask y), i.e. the relative rate of change is
+    below rtol per elapsed time (the outputs after that hold the final state).
     lu_reuse: keep LU factors while c / c_LU stays within [1/lu_reuse, lu_reuse].
     """
     t_out = jnp.atleast_1d(jnp.asarray(t_out, dtype=float))

@@ -1,0 +1,174 @@
+"""`integrate`: the general discrete (or sectional) solver for user kernels and rates."""
+
+from __future__ import annotations
+
+import warnings
+
+import jax
+import numpy as np
+import xarray as xr
+
+from compare.physics import names
+
+from .closures import fragmentation_operator
+from .grid import Grid, discrete_grid
+from .kernels import kernel_parts
+from .ndf import STATUS, ndf_solve
+from .operators import build_system
+from .reference import DIFFRAX_SOLVERS, diffrax_solve
+
+__all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVERS",
+           "mass_left_threshold"]
+
+SOLVERS = ("auto", "bdf") + DIFFRAX_SOLVERS
+
+
+class GridOverflowError(RuntimeError):
+    """Mass left the grid beyond the tolerance and strict=True was asked for."""
+
+
+class SolverError(RuntimeError):
+    """The time integration stopped before the end time."""
+
+
+def mass_left_threshold(grid: Grid, atol: float) -> float:
+    """Lost mass above which a result is flagged: an atol-level concentration at the
+    largest pivot."""
+    return float(atol) * grid.max_size
+
+
+def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=None,
+               t_obs=None, observe=None, steady=False, first_step=None):
+    """Integrate a `System` with the named solver; returns the `NDFResult`."""
+    solver = "auto" if solver is None else solver
+    if solver not in SOLVERS:
+        raise ValueError(f"solver = {solver!r} is unknown: must be one of "
+                         + ", ".join(repr(s) for s in SOLVERS))
+    mask = None
+    if steady:
+        mask = np.zeros(system.size)
+        mask[: grid.K] = 1.0
+    if solver in DIFFRAX_SOLVERS:
+        if observe is not None:
+            raise ValueError("the diffrax reference solvers return full states only")
+        return diffrax_solve(system, y0, t_out, name=solver, rtol=rtol, atol=atol,
+                             t_end=t_end, steady=steady)
+    return ndf_solve(system, y0, t_out, rtol=rtol, atol=atol, t_end=t_end, t_obs=t_obs,
+                     observe=observe, steady_mask=mask, first_step=first_step)
+
+
+def _stats_attrs(result, solver):
+    out = {"solver": "ndf" if solver in (None, "auto", "bdf") else solver,
+           "status": STATUS.get(int(result.status), str(int(result.status)))}
+    for k, v in result.stats.items():
+        out[k] = int(v)
+    return out
+
+
+def check_result(result, grid: Grid, M0: float, atol: float, *, strict: bool):
+    """Warnings (or errors) for failed integration, lost mass and negative values.
+
+    Returns attrs: mass_lost (final), mass_left_grid (0/1), mass_error (relative, grid +
+    lost against the start), min_concentration (relative to the largest).
+    """
+    status = int(result.status)
+    if status < 0:
+        raise SolverError(f"integration stopped: {STATUS.get(status, status)} at "
+                          f"t = {float(result.t):.6g}")
+    y = np.asarray(result.y)
+    n = y[: grid.K]
+    lost = float(y[grid.K])
+    M = float(np.dot(grid.x, n))
+    mass_error = abs(M + lost - M0) / M0 if M0 > 0 else 0.0
+    flagged = lost > mass_left_threshold(grid, atol)
+    if flagged:
+        msg = (f"mass {lost:.3g} ({lost / M0:.2%} of the total) left the grid beyond size "
+               f"{grid.max_size}: the grid is too small for this problem (raise max_size, "
+               f"or expect runaway growth)")
+        if strict:
+            raise GridOverflowError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+    ys = np.asarray(result.ys)[:, : grid.K]
+    top = np.nanmax(np.abs(ys)) if ys.size else 1.0
+    low = float(np.nanmin(ys)) if ys.size else 0.0
+    return {"mass_lost": lost, "mass_left_grid": int(flagged), "mass_error": mass_error,
+            "min_concentration": low / top if top > 0 else 0.0}
+
+
+def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, atol=None,
+              solver=None, strict=False, grid=None) -> xr.Dataset:
+    """Solve the Smoluchowski equation with fragmentation from n0 and return a Dataset.
+
+    n0[k-1]: concentration of size k, k = 1..K (or of pivot k of `grid`). kernel: a (K, K)
+    array, a function k(i, j) of size arrays, an analytic kernel of `kernels`, or None (no
+    aggregation). rate[k-1]: break-up rate of size k; daughters[k-1, n-1]: expected
+    fragments of size k from one break-up of size n. t_eval: output times (from t = 0).
+    atol: absolute tolerance (default 1e-12 max(n0)). solver: "auto"/"bdf" (the NDF
+    integrator with analytic Jacobian and LU reuse), "kvaerno5" or "kencarp4" (diffrax).
+    strict: raise `GridOverflowError` when mass leaves the grid (aggregates beyond the
+    largest size) beyond atol level; otherwise the Dataset says so and a warning is given.
+    """
+    n0 = np.asarray(n0, dtype=float)
+    if n0.ndim != 1 or n0.size < 1 or not np.all(np.isfinite(n0)) or np.any(n0 < 0):
+        raise ValueError("n0 must be a 1-d array of finite, non-negative concentrations")
+    grid = discrete_grid(n0.size) if grid is None else grid
+    if grid.K != n0.size:
+        raise ValueError(f"n0 has {n0.size} entries but the grid has {grid.K} pivots")
+    t_eval = np.atleast_1d(np.asarray(t_eval, dtype=float))
+    if t_eval.ndim != 1 or np.any(np.diff(t_eval) < 0) or t_eval[0] < 0:
+        raise ValueError("t_eval must be non-decreasing times >= 0")
+    atol = 1e-12 * float(n0.max()) if atol is None else float(atol)
+    if atol <= 0:
+        atol = 1e-300
+    parts = None if kernel is None else kernel_parts(kernel, grid.x)
+    F = None
+    if rate is not None or daughters is not None:
+        if rate is None or daughters is None:
+            raise ValueError("fragmentation needs both rate and daughters")
+        rate = np.asarray(rate, dtype=float)
+        daughters = np.asarray(daughters, dtype=float)
+        if rate.shape != (grid.K,) or daughters.shape != (grid.K, grid.K):
+            raise ValueError(f"rate must be [{grid.K}] and daughters [{grid.K}, {grid.K}]")
+        if np.any(rate < 0) or np.any(daughters < 0):
+            raise ValueError("rates and daughters must be non-negative")
+        F = fragmentation_operator(rate, daughters)
+    system = build_system(grid, parts, fragmentation=F)
+    y0 = np.concatenate([n0, [0.0]])
+    result = run_system(system, grid, y0, t_eval, rtol=rtol, atol=atol, solver=solver)
+    jax.block_until_ready(result.ys)
+    M0 = float(np.dot(grid.x, n0))
+    checks = check_result(result, grid, M0, atol, strict=strict)
+    attrs = {names.ATTR_MODEL: "smoluchowski", "grid": grid.kind, "rtol": float(rtol),
+             "atol": atol, **_stats_attrs(result, solver), **checks}
+    return concentration_dataset(grid, t_eval, np.asarray(result.ys), attrs)
+
+
+def concentration_dataset(grid: Grid, t, ys, attrs) -> xr.Dataset:
+    """Dataset of n(time, size) and its moments from states ys [time, K + extra]."""
+    n = ys[:, : grid.K]
+    lost = ys[:, grid.K]
+    number = n.sum(1)
+    mass = n @ grid.x
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(number > 0, mass / number, np.nan)
+    T, S = names.TIME, names.SIZE
+    ds = xr.Dataset(
+        {
+            names.CONCENTRATION: ((T, S), n, names.attrs(
+                "l_f^-3", "number concentration on the grid's pivots")),
+            names.MEAN_SIZE: (T, mean, names.attrs("primaries", "mean size <a> (Eq. 23)")),
+            names.TOTAL_NUMBER: (T, number, names.attrs("l_f^-3", "total number concentration")),
+            names.TOTAL_MASS: (T, mass, names.attrs(
+                "primaries l_f^-3", "mass concentration on the grid")),
+            names.MASS_LOST: (T, lost, names.attrs(
+                "primaries l_f^-3", "mass that left the grid (aggregates beyond max size)")),
+        },
+        coords={
+            T: (T, np.asarray(t, dtype=float), names.attrs("tau_f", "time")),
+            S: (S, grid.x.astype(np.int64), names.attrs("primaries", "pivot size")),
+            "size_width": (S, grid.widths, names.attrs(
+                "primaries", "sizes represented by each pivot")),
+        },
+        attrs=attrs,
+    )
+    return ds

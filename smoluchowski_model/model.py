@@ -1,0 +1,85 @@
+"""A scene's mean-field model: grid, kernel, closure and initial state, ready to solve."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from compare.physics import shear as shear_laws
+
+from .closures import Closure, build_closure
+from .grid import Grid, grid_from_scene
+from .kernels import KernelParts, kernel_parts, scene_kernel
+from .operators import System, build_system
+
+__all__ = ["MeanFieldModel", "build_model", "initial_state"]
+
+
+@dataclass(frozen=True, eq=False)
+class MeanFieldModel:
+    """Everything `solve` and `steady_state` need for one scene."""
+
+    scene: object
+    grid: Grid
+    kernel: KernelParts | None
+    kernel_name: str
+    closure: Closure
+    system: System
+    n0: np.ndarray             # initial concentrations on the pivots, per l_f^3
+
+    @property
+    def total_mass(self) -> float:
+        return float(np.dot(self.grid.x, self.n0))
+
+    @property
+    def box_volume(self) -> float:
+        return float(self.scene.flow.L) ** 3
+
+
+def initial_state(scene, grid: Grid) -> np.ndarray:
+    """N0 / a0 aggregates of size a0 in the box L^3, as concentrations on the pivots."""
+    p = scene.particles
+    count = (p.N0 / p.a0) / scene.flow.L ** 3
+    if p.a0 > grid.max_size:
+        raise ValueError(f"particles.a0 = {p.a0} exceeds meanfield.max_size = {grid.max_size}")
+    return grid.spread([float(p.a0)], [count])
+
+
+def _kernel(scene, grid, kernel, law):
+    """(KernelParts or None, name) from the kernel argument or meanfield.kernel."""
+    if not scene.run.aggregation:
+        return None, "none"
+    if kernel is None:
+        kernel = scene.meanfield.kernel
+    if isinstance(kernel, str):
+        if kernel == "measured":
+            raise ValueError("kernel 'measured' needs the tallied matrix: pass kernel=K_ij "
+                             "(an array over sizes 1..max_size)")
+        return scene_kernel(kernel, scene, grid.x, law=law), kernel
+    if not grid.is_discrete:
+        raise ValueError("a measured or user kernel is given per size: use meanfield.grid = "
+                         "'discrete'")
+    return kernel_parts(kernel, grid.x), "measured"
+
+
+def build_model(scene, *, kernel=None, closure=None, grid: Grid | None = None,
+                law=None, track_mean=True) -> MeanFieldModel:
+    """The scene's model. kernel: a name of meanfield.KERNELS, or an array/function over
+    sizes (measured); closure: a closure name or a `MeasuredClosure`; law: the law of S
+    (default `compare.physics.shear.shear_law(scene)`)."""
+    grid = grid_from_scene(scene) if grid is None else grid
+    if law is None:
+        law = shear_laws.shear_law(scene)
+    parts, kname = _kernel(scene, grid, kernel, law)
+    drivers = [] if parts is None else [d for d, _ in parts.parts]
+    if closure is None:
+        closure = scene.meanfield.closure
+    clo = build_closure(scene, grid, drivers, closure, law=law) \
+        if not isinstance(closure, Closure) else closure
+    maps = None if parts is None else [clo.maps.get(d) for d in drivers]
+    system = build_system(grid, parts, maps=maps, fragmentation=clo.operator,
+                          track_mean=track_mean)
+    return MeanFieldModel(scene=scene, grid=grid, kernel=parts, kernel_name=kname,
+                          closure=clo, system=system, n0=initial_state(scene, grid))
+

@@ -1,0 +1,162 @@
+"""`solve(scene)`: the mean-field run of a scene, from N0 primaries to the steady state."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from importlib import metadata
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from compare.physics import names
+
+from .integrate import SolverError, check_result, concentration_dataset, run_system
+from .model import MeanFieldModel, build_model
+from .reference import DIFFRAX_SOLVERS
+
+__all__ = ["solve", "model_attrs", "version"]
+
+
+def version() -> str:
+    try:
+        return metadata.version("aggfrag-compare")
+    except metadata.PackageNotFoundError:  # pragma: no cover - source tree without install
+        return "0+unknown"
+
+
+def _observe(system, y):
+    """[number, mass on grid, mass lost, mean size] of one state (concentrations)."""
+    n = y[: system.K]
+    N = n.sum()
+    M = jnp.dot(system.x, n)
+    return jnp.stack([N, M, y[system.K], jnp.where(N > 0, M / jnp.where(N > 0, N, 1.0),
+                                                   jnp.nan)])
+
+
+def model_attrs(model: MeanFieldModel) -> dict:
+    """Dataset attrs describing the scene and the model (netCDF-safe types)."""
+    scene = model.scene
+    mf = scene.meanfield
+    attrs = {
+        names.ATTR_MODEL: "smoluchowski",
+        names.ATTR_VERSION: version(),
+        names.ATTR_SCENE: scene.to_json(),
+        names.ATTR_SCENE_HASH: scene.content_hash(),
+        "kernel": model.kernel_name,
+        "closure": model.closure.name,
+        "grid": model.grid.kind,
+        "n_pivots": int(model.grid.K),
+        "max_size": int(model.grid.max_size),
+        "rtol": float(mf.rtol),
+        "atol": float(mf.atol),
+    }
+    for k, v in model.closure.info.items():
+        if k != "closure":
+            attrs[k] = v
+    return attrs
+
+
+def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, solver=None,
+          snapshots=101, steady_limit=None, strict=False) -> xr.Dataset:
+    """Integrate the scene's mean-field model from N0 / a0 aggregates of size a0.
+
+    The output time grid is run.output_interval up to t_end (default run.t_end); the full
+    size distribution is stored at `snapshots` times. The integration goes on past t_end
+    until the steady state, at most to `steady_limit` (default 100 t_end): the relative
+    rate of change must fall below rtol per elapsed time, ||dn/dt|| t <= atol + rtol ||n||
+    (diffrax's steady-state event without the factor t, which would make slowly relaxing
+    scenes run for ever), so that
+
+    - alpha_inf (Eq. 25) is <a> at the steady state (no running mean is needed: the ODE
+      is smooth), and
+    - tau_inf (Eq. 24) = int_0^T (1 - <a>/alpha_inf) dt, integrated exactly with the
+      solution (the state carries q = int <a> dt), T the steady time,
+
+    both in attrs (with steady = 1), or alpha_inf = nan and steady = 0 when no steady
+    state is reached (runaway growth, mass leaving the grid). kernel / closure override
+    meanfield.kernel / closure (names, or arrays and a `MeasuredClosure` from particle
+    tallies); solver overrides meanfield.solver.
+    """
+    model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law)
+    mf = scene.meanfield
+    run = scene.run
+    solver = mf.solver if solver is None else solver
+    t_end = float(run.t_end if t_end is None else t_end)
+    limit = 100.0 * t_end if steady_limit is None else max(float(steady_limit), t_end)
+    n_out = int(math.floor(t_end / run.output_interval + 1e-9)) + 1
+    t_obs = np.arange(n_out) * run.output_interval
+    if t_obs[-1] < t_end * (1 - 1e-12):
+        t_obs = np.append(t_obs, t_end)
+    t_snap = np.linspace(0.0, t_end, max(int(snapshots), 2))
+    grid = model.grid
+    K = grid.K
+    y0 = np.concatenate([model.n0, [0.0, 0.0]])
+    if solver in DIFFRAX_SOLVERS:
+        t_all = np.union1d(t_obs, t_snap)
+        res = run_system(model.system, grid, y0, t_all, rtol=mf.rtol, atol=mf.atol,
+                         solver=solver, t_end=limit, steady=True)
+        ys = np.asarray(res.ys)
+        obs = np.stack([ys[:, :K].sum(1), ys[:, :K] @ grid.x, ys[:, K],
+                        (ys[:, :K] @ grid.x) / ys[:, :K].sum(1)], 1)
+        obs = obs[np.searchsorted(t_all, t_obs)]
+        snaps = ys[np.searchsorted(t_all, t_snap)]
+    else:
+        res = run_system(model.system, grid, y0, t_snap, rtol=mf.rtol, atol=mf.atol,
+                         solver=solver, t_end=limit, t_obs=t_obs, observe=_observe,
+                         steady=True)
+        jax.block_until_ready(res.ys)
+        obs = np.asarray(res.obs)
+        snaps = np.asarray(res.ys)
+    status = int(res.status)
+    if status < 0:
+        raise SolverError(f"integration of scene {scene.name!r} stopped: status {status} at "
+                          f"t = {float(res.t):.6g}")
+    checks = check_result(res, grid, model.total_mass, mf.atol, strict=strict)
+    y_end = np.asarray(res.y)
+    n_end = y_end[:K]
+    steady = status == 2
+    N_end = n_end.sum()
+    t_final = float(res.t)
+    if steady and N_end > 0:
+        alpha = float(np.dot(grid.x, n_end) / N_end)
+        tau = float(t_final - y_end[K + 1] / alpha) if solver not in DIFFRAX_SOLVERS else \
+            _tau_from_series(t_obs, obs[:, 3], alpha)
+    else:
+        alpha = tau = float("nan")
+        warnings.warn(f"scene {scene.name!r}: no steady state by t = {t_final:.6g} "
+                      f"(alpha_inf and tau_inf are nan)", RuntimeWarning, stacklevel=2)
+    V = model.box_volume
+    T, S, TS = names.TIME, names.SIZE, names.SNAPSHOT_TIME
+    ds = concentration_dataset(grid, t_snap, snaps, {})
+    ds = ds.rename({T: TS})
+    ds[TS].attrs = names.attrs("tau_f", "snapshot time")
+    keep = [names.CONCENTRATION]
+    ds = ds[keep]
+    ds[names.SIZE_SNAPSHOTS] = ((TS, S), snaps[:, :K] * V,
+                                names.attrs("1", "aggregates per box at each pivot"))
+    ds[names.STEADY_DISTRIBUTION] = ((S,), n_end * V, names.attrs(
+        "1", "aggregates per box at each pivot in the steady state"))
+    ds = ds.assign_coords({T: (T, t_obs, names.attrs("tau_f", "time"))})
+    ds[names.N_AGGREGATES] = ((T,), obs[:, 0] * V, names.attrs("1", "aggregates in the box"))
+    ds[names.MEAN_SIZE] = ((T,), obs[:, 3], names.attrs("primaries", "mean size <a> (Eq. 23)"))
+    ds[names.TOTAL_NUMBER] = ((T,), obs[:, 0], names.attrs("l_f^-3", "total number "
+                                                             "concentration"))
+    ds[names.TOTAL_MASS] = ((T,), obs[:, 1], names.attrs("primaries l_f^-3",
+                                                           "mass concentration on the grid"))
+    ds[names.MASS_LOST] = ((T,), obs[:, 2], names.attrs(
+        "primaries l_f^-3", "mass that left the grid (aggregates beyond max size)"))
+    attrs = model_attrs(model)
+    attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
+                  "steady_time": t_final if steady else float("nan"),
+                  "solver": "ndf" if solver in (None, "auto", "bdf") else solver,
+                  **{k: int(v) for k, v in res.stats.items()}, **checks})
+    ds.attrs = attrs
+    return ds
+
+
+def _tau_from_series(t, a, alpha):
+    """Eq. 24 by the trapezoid rule on the output grid (diffrax reference path only)."""
+    return float(np.trapezoid(1.0 - a / alpha, t))

@@ -1,0 +1,149 @@
+"""`steady_state(scene)`: the steady size distribution by a direct solve.
+
+The steady state solves f(n) = 0 with the total mass fixed. The equations are dependent
+(sum_k x_k f_k = -outflow, zero up to the mass leaving the grid), so the first equation is
+replaced by the mass constraint x . n = M. Newton's method from the initial state would
+not converge (the monodisperse start is far from the steady state), so the iteration is
+pseudo-transient continuation (Kelley & Keyes 1998): implicit-Euler-like steps
+
+    (I / delta - J~) dn = f~(n),    f~, J~: f, J with the first row replaced by the constraint,
+
+with the pseudo time step delta grown by "switched evolution relaxation",
+delta <- delta ||f~_old|| / ||f~_new||, until it is effectively infinite (Newton's method,
+quadratic convergence). Steps that would make a concentration negative are retried with a
+smaller delta. Everything runs in one `lax.while_loop` with the analytic Jacobian.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from compare.physics import names
+
+from .integrate import SolverError
+from .linalg import lu_factor, lu_solve
+from .model import build_model
+from .solve import model_attrs
+
+__all__ = ["steady_state", "solve_steady", "SteadyResult"]
+
+_DELTA_NEWTON = 1e14     # pseudo time step treated as infinite (Newton)
+
+
+class SteadyResult(NamedTuple):
+    n: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
+    residual: jax.Array     # rms of f(n) (the unmodified equations) at the solution
+    outflow: jax.Array      # rate of mass leaving the grid at the solution
+
+
+@eqx.filter_jit
+def _ptc(system, n0, mass, rtol, atol, delta0, max_iter):
+    K = system.K
+    x = system.x
+    extra = system.size - K
+
+    def parts(n):
+        y = jnp.concatenate([n, jnp.zeros(extra)])
+        f = system.rhs(y)
+        J = system.jac(y)
+        return f[:K], J[:K, :K], f[K]
+
+    def modified(n, f, J):
+        ft = f.at[0].set(mass - jnp.dot(x, n))
+        Jt = J.at[0].set(-x)
+        return ft, Jt
+
+    def cond(s):
+        n, delta, rnorm, it, done, fails = s
+        return ~done & (it < max_iter)
+
+    def body(s):
+        n, delta, rnorm, it, done, fails = s
+        f, J, _ = parts(n)
+        ft, Jt = modified(n, f, J)
+        inv = jnp.where(delta >= _DELTA_NEWTON, 0.0, 1.0 / delta)
+        A = inv * jnp.eye(K) - Jt
+        dn = lu_solve(lu_factor(A), ft)
+        n_new = n + dn
+        scale = atol + rtol * jnp.abs(n_new)
+        ok = jnp.all(n_new >= -10.0 * atol) & jnp.all(jnp.isfinite(n_new))
+        f_new, _, _ = parts(n_new)
+        ft_new = f_new.at[0].set(mass - jnp.dot(x, n_new))
+        r_new = jnp.sqrt(jnp.mean((ft_new / scale) ** 2))
+        small = jnp.sqrt(jnp.mean((dn / scale) ** 2)) < 1e-6
+        newton = delta >= _DELTA_NEWTON
+        converged = ok & newton & small
+        grow = jnp.clip(rnorm / jnp.where(r_new > 0, r_new, 1e-300), 0.5, 10.0)
+        delta_ok = jnp.where(r_new < 1e-2, _DELTA_NEWTON, jnp.minimum(delta * grow,
+                                                                       _DELTA_NEWTON))
+        return (jnp.where(ok, n_new, n), jnp.where(ok, delta_ok, delta * 0.25),
+                jnp.where(ok, r_new, rnorm), it + 1, converged,
+                fails + (~ok).astype(jnp.int32))
+
+    init = (n0, delta0, jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(False),
+            jnp.asarray(0, jnp.int32))
+    n, delta, rnorm, it, done, fails = jax.lax.while_loop(cond, body, init)
+    f, _, out = parts(n)
+    return SteadyResult(n=n, converged=done, iterations=it, residual=jnp.sqrt(jnp.mean(f * f)),
+                        outflow=out)
+
+
+def solve_steady(system, n_start, mass, *, rtol=1e-8, atol=1e-14, delta0=None,
+                 max_iter=1000) -> SteadyResult:
+    """Steady state of a `System` with total mass `mass`, from n_start (pseudo-transient
+    continuation, then Newton). delta0: first pseudo time step (default 1e-2 / max rate)."""
+    n_start = jnp.asarray(n_start, dtype=float)
+    if delta0 is None:
+        y = jnp.concatenate([n_start, jnp.zeros(system.size - system.K)])
+        J = np.asarray(system.jac(y))[: system.K, : system.K]
+        delta0 = 1e-2 / max(float(np.max(np.abs(np.diag(J)))), 1e-300)
+    return _ptc(system, n_start, jnp.asarray(float(mass)), jnp.asarray(float(rtol)),
+                jnp.asarray(float(atol)), jnp.asarray(float(delta0)), int(max_iter))
+
+
+def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initial=None,
+                 max_iter=1000) -> xr.Dataset:
+    """The scene's steady distribution by a direct solve (no time integration).
+
+    Returns a Dataset with STEADY_DISTRIBUTION (aggregates per box at each pivot),
+    CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow,
+    iterations and the scene. initial: starting concentrations (default: the scene's
+    initial state).
+    """
+    model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law,
+                        track_mean=False)
+    mf = scene.meanfield
+    start = model.n0 if initial is None else np.asarray(initial, dtype=float)
+    res = solve_steady(model.system, start, model.total_mass, rtol=mf.rtol, atol=mf.atol,
+                       max_iter=max_iter)
+    jax.block_until_ready(res.n)
+    if not bool(res.converged):
+        raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
+                          f"{int(res.iterations)} iterations")
+    n = np.asarray(res.n)
+    grid = model.grid
+    V = model.box_volume
+    S = names.SIZE
+    attrs = model_attrs(model)
+    N = n.sum()
+    attrs.update({"alpha_inf": float(np.dot(grid.x, n) / N) if N > 0 else float("nan"),
+                  "iterations": int(res.iterations), "residual": float(res.residual),
+                  "outflow": float(res.outflow), "method": "pseudo-transient continuation"})
+    return xr.Dataset(
+        {
+            names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(
+                "1", "aggregates per box at each pivot in the steady state")),
+            names.CONCENTRATION: (S, n, names.attrs("l_f^-3", "steady number concentration")),
+        },
+        coords={S: (S, grid.x.astype(np.int64), names.attrs("primaries", "pivot size")),
+                "size_width": (S, grid.widths, names.attrs(
+                    "primaries", "sizes represented by each pivot"))},
+        attrs=attrs)
