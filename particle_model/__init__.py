@@ -6,8 +6,9 @@ turbulent flow (Zahnow, Maerz, Feudel, Physica D 2011, Sec. 2; MODEL.md sections
     >>> ds = particle_model.run(load_scene("quick"), seed=0)      # doctest: +SKIP
 
 Modules: `flow` (synthetic flow at the aggregates), `motion` (exact inertial update),
-`cells` (column cells), `collide` (continuous contact detection and merging), `fragment`
-(shear break-up), `engine` (state, step, loop), `tallies`, `output` (Dataset), `checkpoint`.
+`cells` (column cells and the candidate-pair list), `neighbours` (when the list is valid),
+`collide` (continuous contact detection and merging), `fragment` (shear break-up), `engine`
+(state, step, loop), `tallies`, `output` (Dataset), `checkpoint`, `api` (`run`).
 Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
 first use.
 """

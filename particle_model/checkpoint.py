@@ -65,7 +65,7 @@ def save(sim, path) -> Path:
         "acc_e": sim.acc_e[:n].copy(), "acc_dx": sim.acc_dx[:n].copy(),
         "dyn": sim.dyn[:n].copy(), "dyn_list": sim.dyn_list[:sim.n_dyn].copy(),
         "nb_start": sim.nb.start, "nb_zkey": sim.nb.zkey, "nb_pairs_i": sim.nb.pairs_i,
-        "nb_pairs_j": sim.nb.pairs_j,
+        "nb_pairs_j": sim.nb.pairs_j, "nb_xbig": sim.nb.xbig,
         "count": tal.count[:K].copy(), "exposure": tal.exposure[:K].copy(),
         "last": tal.last[:K].copy(), "breakups": tal.breakups[:K].copy(),
         "fragments_per_event": tal.fragments_per_event[:K].copy(),
@@ -153,7 +153,7 @@ def load(path, sim) -> None:
         start=arrays["nb_start"].copy(), zkey=arrays["nb_zkey"].copy(),
         n_build=int(g["n_build"]), first_big=int(g["first_big"]),
         pairs_i=arrays["nb_pairs_i"].copy(), pairs_j=arrays["nb_pairs_j"].copy(),
-        P=float(g["P"]), steps=int(g["steps"]))
+        xbig=arrays["nb_xbig"].copy(), P=float(g["P"]), steps=int(g["steps"]))
     sim.v_hat = arrays["v_hat"].copy()
     sim.step = int(meta["step"])
     sim.done = bool(meta["done"])

@@ -96,20 +96,19 @@ def _upper_bound(z, lo, hi, value):
 
 
 @jit
-def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, reach, out_s, out_k,
-                   nout):
+def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q, zq, reach,
+                   out_s, out_k, nout):
     """Contacts of aggregate q from s0 on with every live listed aggregate whose position at
-    the build (zkey: its x3 then, the sort key of its column) lies within `reach` of q's line
-    start, per axis; appended to out_* from index nout. Returns the new count (which may
-    exceed the buffer)."""
+    the build (zkey: its x3 then, the sort key of its column) lies within `reach` of the
+    point (c0q, c1q, zq) per axis; appended to out_* from index nout. Returns the new count
+    (which may exceed the buffer)."""
     scale = nc / L
     m = int(math.ceil(reach * scale + 1e-9))
     full = 2 * m + 1 >= nc
     lo = 0 if full else -m
     hi = nc - 1 if full else m
-    cq0 = min(int(x0[q, 0] * scale), nc - 1)
-    cq1 = min(int(x0[q, 1] * scale), nc - 1)
-    zq = x0[q, 2]
+    cq0 = min(int(c0q * scale), nc - 1)
+    cq1 = min(int(c1q * scale), nc - 1)
     whole = 2.0 * reach >= L
     rq = r[a[q]]
     for o0 in range(lo, hi + 1):
@@ -160,12 +159,36 @@ def _push(s, i, j, nout, out_s, out_i, out_j):
     return nout + 1
 
 
+@jit(inline="always")
+def _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout, out_s, out_i, out_j):
+    """Contact of the dynamic slots live[p], live[p2], after a distance prefilter."""
+    d0 = px[p2, 0] - px[p, 0]
+    d1 = px[p2, 1] - px[p, 1]
+    d2 = px[p2, 2] - px[p, 2]
+    d0 -= L * math.floor(d0 * inv_L + 0.5)  # branch-free minimum image
+    d1 -= L * math.floor(d1 * inv_L + 0.5)
+    d2 -= L * math.floor(d2 * inv_L + 0.5)
+    far = reach[p] + reach[p2]
+    if d0 * d0 + d1 * d1 + d2 * d2 > far * far:
+        return nout
+    q = live[p]
+    k = live[p2]
+    s = _pair_time(x0, dx, q, k, r[a[q]] + r[a[k]], L, 0.0)
+    if s >= 0.0:
+        return _push(s, q, k, nout, out_s, out_i, out_j)
+    return nout
+
+
 @jit
-def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                 e_cut, b_reach, out_s, out_i, out_j):
+def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, dyn, alive, nc, start, zkey,
+                 xbig, first_big, L, e_cut, b_reach, lip, M, P, out_s, out_i, out_j):
     """Every first contact of the step among live aggregates: listed pairs of listed
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
-    number of events (may exceed the buffers: then the caller retries)."""
+    number of events (may exceed the buffers: then the caller retries).
+
+    A big aggregate unchanged since the build (dyn = 1) is searched around its build position
+    xbig within (e lip + A + M) / P (the drift bound of `cells`); any other dynamic one
+    (dyn = 2) around its position now within r + |dx| + e_cut + b_reach."""
     nout = 0
     for p in range(pi.shape[0]):
         i = pi[p]
@@ -193,38 +216,58 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, dyn, alive, nc, start, z
         for d in range(3):
             px[p, d] = x0[q, d]
         reach[p] = r[a[q]] + math.sqrt(dx[q, 0] ** 2 + dx[q, 1] ** 2 + dx[q, 2] ** 2)
+    # dynamic pairs: a sweep in x3 (periodic) within the largest possible reach
+    order = np.argsort(px[:, 2])
+    rmax = 0.0
+    for p in range(m):
+        rmax = max(rmax, reach[p])
     for p in range(m):
         q = live[p]
         if nc > 0:
-            nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                reach[p] + e_cut + b_reach, ss, ks, 0)
+            if dyn[q] == 1:
+                b = q - first_big
+                nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                    xbig[b, 0], xbig[b, 1], xbig[b, 2],
+                                    (e[q] * lip + acc_e[q] + M) / P, ss, ks, 0)
+            else:
+                nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                    x0[q, 0], x0[q, 1], x0[q, 2],
+                                    reach[p] + e_cut + b_reach, ss, ks, 0)
             for k in range(min(nq, size)):
                 nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
             nout += max(0, nq - size)
-        for p2 in range(p + 1, m):
-            d0 = px[p2, 0] - px[p, 0]
-            d1 = px[p2, 1] - px[p, 1]
-            d2 = px[p2, 2] - px[p, 2]
-            d0 -= L * math.floor(d0 * inv_L + 0.5)  # branch-free minimum image
-            d1 -= L * math.floor(d1 * inv_L + 0.5)
-            d2 -= L * math.floor(d2 * inv_L + 0.5)
-            far = reach[p] + reach[p2]
-            if d0 * d0 + d1 * d1 + d2 * d2 > far * far:
-                continue
-            k = live[p2]
-            s = _pair_time(x0, dx, q, k, r[a[q]] + r[a[k]], L, 0.0)
-            if s >= 0.0:
-                nout = _push(s, q, k, nout, out_s, out_i, out_j)
+    for o in range(m):
+        p = order[o]
+        window = reach[p] + rmax
+        if 2.0 * window >= L:  # reaches half the box: every later one
+            for o2 in range(o + 1, m):
+                nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L,
+                                     nout, out_s, out_i, out_j)
+            continue
+        zp = px[p, 2]
+        o2 = o + 1
+        while o2 < m and px[order[o2], 2] - zp <= window:
+            nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L, nout,
+                                 out_s, out_i, out_j)
+            o2 += 1
+        o2 = m - 1
+        while o2 > o and px[order[o2], 2] >= zp + L - window:
+            nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L, nout,
+                                 out_s, out_i, out_j)
+            o2 -= 1
     return nout
 
 
-def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach):
+def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
     """Every first contact in the step between the live aggregates (a > 0) as they stand at
     its start, before any merge: arrays (s, i, j) with i < j, in no particular order.
 
     nb: the candidate list of the last build (`neighbours.NeighbourList`); dyn, dyn_list,
-    n_dyn: the dynamic slots; b_reach: the largest distance a listed aggregate can be from
-    its build position by the end of this step."""
+    n_dyn: the dynamic slots (1: big at the build, unchanged; 2: changed since);
+    drift = (e, acc_e, lip, M, b_reach): extents, accumulated |eps| since the build, the
+    step's lip, max over listed slots of A + e lip, and the largest distance a listed
+    aggregate can be from its build position by the end of this step."""
+    e, acc_e, lip, M, b_reach = drift
     alive = (a > 0).astype(np.uint8)
     size = max(256, 2 * nb.pairs_i.shape[0] // 64 + 64)
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
@@ -232,9 +275,10 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach):
         out_s = np.empty(size)
         out_i = np.empty(size, dtype=np.int64)
         out_j = np.empty(size, dtype=np.int64)
-        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, dyn, alive,
-                         nc, nb.start, nb.zkey, nb.grid.L, nb.grid.e_cut, b_reach, out_s,
-                         out_i, out_j)
+        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, dyn,
+                         alive, nc, nb.start, nb.zkey, nb.xbig, nb.first_big, nb.grid.L,
+                         nb.grid.e_cut, b_reach, lip, M, max(nb.P, 1e-300), out_s, out_i,
+                         out_j)
         if k <= size:
             return out_s[:k], out_i[:k], out_j[:k]
         size = 2 * k
@@ -293,15 +337,16 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
         coll_a[merges] = ai
         coll_b[merges] = aj
         merges += 1
-        if not dyn[i]:
-            dyn[i] = 1
+        if dyn[i] == 0:
             dyn_list[n_dyn] = i
             n_dyn += 1
+        dyn[i] = 2
         # search the merged aggregate again for the rest of the step
         if nc > 0:
             dq = math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
             while True:
                 nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                    x0[i, 0], x0[i, 1], x0[i, 2],
                                     r[anew] + dq + e_cut + b_reach, buf_s, buf_k, 0)
                 if nq <= buf_s.shape[0]:
                     break
@@ -323,17 +368,18 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
     return merges, n_dyn
 
 
-def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, b_reach, t0, h, count, exposure,
+def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, exposure,
             last):
     """Merge every contact of the step in time order, chaining, in place.
 
     x0, dx, v, a are the slots (a = 0: dead) at the start of the step and their
     displacements; merged slots get their centre-of-mass line and become dynamic, absorbed
     slots get a = 0. count, exposure, last are the size tallies (`retally`), closed at each
-    merge time t0 + s h. Returns (sizes a_i, sizes a_j of each merge in merge order, new
-    dynamic count).
+    merge time t0 + s h. drift: see `candidate_events`. Returns (sizes a_i, sizes a_j of each
+    merge in merge order, new dynamic count).
     """
-    ev_s, ev_i, ev_j = candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach)
+    ev_s, ev_i, ev_j = candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift)
+    b_reach = drift[4]
     if ev_s.shape[0] == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), n_dyn
     n = a.shape[0]

@@ -271,10 +271,11 @@ class Simulation:
         self.n = n_new
 
     def _make_dynamic(self, slots) -> None:
-        slots = slots[self.dyn[slots] == 0]
-        self.dyn[slots] = 1
-        self.dyn_list[self.n_dyn:self.n_dyn + slots.shape[0]] = slots
-        self.n_dyn += slots.shape[0]
+        """Mark slots as changed since the build (searched with the plain bound)."""
+        new = slots[self.dyn[slots] == 0]
+        self.dyn[slots] = 2
+        self.dyn_list[self.n_dyn:self.n_dyn + new.shape[0]] = new
+        self.n_dyn += new.shape[0]
 
     def _compact_slots(self) -> None:
         """Drop the dead slots now; the candidate list is rebuilt at the next contact search."""
@@ -303,9 +304,11 @@ class Simulation:
             n, nb = self.n, self.nb
             M, B = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e, self.dx,
                                            self.acc_e, self.acc_dx, lip)
+        drift = (self.e, self.acc_e, lip, M, B)
         ai, aj, self.n_dyn = collide.resolve(
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
-            self.dyn_list, self.n_dyn, B, t, self.plan.h, tal.count, tal.exposure, tal.last)
+            self.dyn_list, self.n_dyn, drift, t, self.plan.h, tal.count, tal.exposure,
+            tal.last)
         if len(ai):
             tal.add_collisions(ai, aj)
             self.n_live -= len(ai)
@@ -323,7 +326,7 @@ class Simulation:
         self.n = n
         self.nb = nb
         first = 0 if nb.grid.all_pairs else nb.first_big
-        self.dyn[first:n] = 1
+        self.dyn[first:n] = 2 if nb.grid.all_pairs else 1
         self.n_dyn = n - first
         self.dyn_list[:self.n_dyn] = np.arange(first, n)
         self.acc_e[:n] = 0.0

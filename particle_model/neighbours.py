@@ -1,6 +1,10 @@
 """The candidate list of the contact search and when to rebuild it (`cells` explains why a
 list stays valid between builds).
 
+Dynamic slots: 1 for a big aggregate unchanged since the build (searched around its build
+position with the drift bound), 2 for one merged, broken or created since (searched around
+its position now with the plain bound); 0 for listed ones.
+
 Between builds the engine keeps, per slot, A (accumulated |eps|) and B (accumulated |dx|)
 since the build and a flag for dynamic slots, and globally P = prod (1 - G h). A step may use
 the list if P lam > 2 max over listed slots of (A + e lip), lip = 1 / (1 - G h) of the step;
@@ -32,6 +36,7 @@ class NeighbourList:
     first_big: int
     pairs_i: np.ndarray
     pairs_j: np.ndarray
+    xbig: np.ndarray
     P: float = 1.0
     steps: int = 0
 
@@ -40,7 +45,7 @@ class NeighbourList:
         z = np.zeros(0, np.int64)
         return cls(grid=cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L),
                    start=np.zeros(3, np.int64), zkey=np.zeros(0), n_build=0, first_big=0,
-                   pairs_i=z, pairs_j=z, P=0.0)
+                   pairs_i=z, pairs_j=z, xbig=np.zeros((0, 3)), P=0.0)
 
     def valid(self, M: float) -> bool:
         """Whether the list holds every pair that can touch in this step (M = max over
@@ -59,7 +64,8 @@ def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, lip: float,
     first_big = int(start[grid.nc ** 2])
     pi, pj = cells.list_pairs(grid, start, srt[0])
     nb = NeighbourList(grid=grid, start=start, zkey=np.ascontiguousarray(srt[0][:first_big, 2]),
-                       n_build=n_sorted, first_big=first_big, pairs_i=pi, pairs_j=pj)
+                       n_build=n_sorted, first_big=first_big, pairs_i=pi, pairs_j=pj,
+                       xbig=srt[0][first_big:n_sorted].copy())
     return nb, srt, n_sorted
 
 

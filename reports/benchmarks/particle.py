@@ -5,8 +5,9 @@ two states are timed:
 - start: the paper's initial state (uniform primaries, nothing breaks yet);
 - mixed: the same primaries grouped into aggregates of a broad size distribution (mean
   size ~ 8, a few hundred primaries at most), so that break-up checks, big-aggregate
-  searches and chain merges all do work.
-Each figure is the median over `repeats` blocks of `steps` steps. The bare flow evaluation
+  searches and chain merges all do work; particle-steps count aggregates here.
+Each figure is the median over `repeats` blocks of `steps` steps, after a warm-up of at
+least 20 steps. The bare flow evaluation
 (fluid velocity at every aggregate, nothing else) is timed on the same state in the same
 run, and the ratio full step / bare flow is the engine's overhead over the flow it needs
 anyway. Timings use every Numba thread the machine gives (printed with the table).
@@ -33,7 +34,8 @@ TARGETS = dict(ratio=2.0, rate_1e5=1e7, flatness=0.25, paper_minutes=15.0)
 
 
 def _mixed_state(sim, rng):
-    """Regroup the primaries into aggregates with sizes ~ 1 + geometric(mean 7), capped."""
+    """Regroup the primaries into aggregates with sizes 1 + geometric (mean 8), capped at 400,
+    at uniform positions (a transient: the largest break up in the first steps)."""
     N0 = sim.N0
     sizes = []
     left = N0
@@ -67,10 +69,12 @@ def _bare_flow(sim, repeats=3):
 
 def measure(N0, state, *, steps, repeats, seed=0):
     scene = load_scene("paper").updated({"particles.N0": N0})
-    sim = Simulation(scene, seed=seed, t_end=(steps * (repeats + 1) + 1) * scene.run.dt)
+    warm = max(20, steps)
+    sim = Simulation(scene, seed=seed, t_end=(warm + steps * repeats + 1) * scene.run.dt)
     if state == "mixed":
         _mixed_state(sim, np.random.default_rng(seed))
-    sim.advance(steps)  # warm-up (compilation, first sort of a random state)
+    # warm-up: compilation, the first build, the merges of pairs that overlap at t = 0
+    sim.advance(warm)
     blocks = []
     for _ in range(repeats):
         for key in sim.timers:
@@ -102,7 +106,7 @@ def _paper_estimate(rate_1e5):
 def main(out_dir=None, *, sizes=SIZES, steps=None, repeats=5):
     rows = []
     for N0 in sizes:
-        k = steps or max(5, int(2e6 // N0))  # about 2e6 particle-steps per block, >= 5 steps
+        k = steps or max(10, int(1e7 // N0))  # about 1e7 particle-steps per block, >= 10 steps
         for state in ("start", "mixed"):
             rows.append(measure(N0, state, steps=min(k, 200), repeats=repeats))
     threads = numba.get_num_threads()

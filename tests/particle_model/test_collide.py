@@ -32,17 +32,18 @@ def _build(x0, dx, a, e, lip, grid=None, v=None):
     nb, (xs, dxs, vs, as_, es), n = neighbours.build(L, n, n, state, spare, lip, grid=grid)
     first = 0 if nb.grid.all_pairs else nb.first_big
     dyn = np.zeros(n, np.uint8)
-    dyn[first:] = 1
+    dyn[first:] = 2 if nb.grid.all_pairs else 1
     dyn_list = np.arange(first, n, dtype=np.int64)
     M, B = neighbours.drift_bounds(nb, n, as_, dyn, es, dxs, np.zeros(n), np.zeros(n), lip)
-    return nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B
+    drift = (es, np.zeros(n), lip, M, B)
+    return nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift
 
 
 def _candidates_vs_brute_force(x0, dx, a, e, lip, grid=None):
-    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, lip, grid)
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, lip, grid)
     assert nb.grid.all_pairs or nb.valid(M)
     s, i, j = collide.candidate_events(nb, xs, dxs, as_, R_TABLE, dyn, dyn_list,
-                                       dyn_list.shape[0], B)
+                                       dyn_list.shape[0], drift)
     bs, bi, bj = collide.brute_force_events(xs, dxs, as_, R_TABLE, L)
     found = dict(zip(zip(i.tolist(), j.tolist()), s))
     brute = dict(zip(zip(bi.tolist(), bj.tolist()), bs))
@@ -124,8 +125,8 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
     original = collide.candidate_events
     seen = {"steps": 0, "contacts": 0, "reused": 0}
 
-    def checked(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach):
-        out = original(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, b_reach)
+    def checked(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
+        out = original(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift)
         bs, bi, bj = collide.brute_force_events(x0, dx, a, r, L)
         assert set(zip(out[1].tolist(), out[2].tolist())) == set(zip(bi.tolist(),
                                                                       bj.tolist()))
@@ -230,7 +231,7 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains():
     v = rng.normal(size=(n, 3))
     a = rng.choice([1, 1, 1, 2, 3, 7], n)
     e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
-    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, 1.0, v=v)
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0, v=v)
     assert not nb.grid.all_pairs
     ref = _reference_resolve(xs, dxs, vs, as_, L)
     M0, P0 = as_.sum(), (as_[:, None] * vs).sum(0)
@@ -241,7 +242,7 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains():
     dyn_room = np.zeros(n, np.int64)
     dyn_room[:dyn_list.shape[0]] = dyn_list
     ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_room,
-                                dyn_list.shape[0], B, 0.0, 1.0, count, exposure, last)
+                                dyn_list.shape[0], drift, 0.0, 1.0, count, exposure, last)
     rx, rdx, rv, ra, ralive, rmerges = ref
     assert len(rmerges) >= 20
     assert sorted(zip(ai.tolist(), aj.tolist())) == sorted(rmerges)
@@ -267,11 +268,11 @@ def test_merge_keeps_the_periodic_centre_of_mass():
     a = np.array([3, 1], np.int64)
     e = R_TABLE[a] + 0.05
     grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L)
-    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, B = _build(x0, dx, a, e, 1.0, grid, v)
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0, grid, v)
     count = np.zeros(8, np.int64)
     count[[1, 3]] = 1
-    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_list.copy(), 2, B,
-                                0.0, 1.0, count, np.zeros(8), np.zeros(8))
+    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_list.copy(), 2,
+                                drift, 0.0, 1.0, count, np.zeros(8), np.zeros(8))
     assert sorted(as_.tolist()) == [0, 4]
     k = int(np.flatnonzero(as_)[0])
     # centre of mass of the two lines at any time: start (3 (L - 0.01) + (L + 0.02)) / 4
