@@ -10,7 +10,16 @@ fastmath stays off: results must be reproducible and IEEE special values must su
 
 from __future__ import annotations
 
-import numba
+import os
+
+# GNU OpenMP (Numba's default threading layer here) lets idle threads spin for work. On a
+# shared machine a spinning thread holds a core another process needs, and every parallel
+# region then waits for a descheduled thread: about 4x slower on two busy cores. Idle threads
+# sleep instead; a value set by the user wins. Read when the layer starts (first parallel
+# kernel), so it must be set before that.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402
 
 _FLAGS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
