@@ -7,15 +7,19 @@ A step of length h at time t = step * h:
      Eq. 17, cascade;
   3. outputs at t when t is on the output grid;
   4. motion over h (exact exponential update);
-  5. contacts along the straight-line motion of the step, merged in time order;
+  5. contacts along the straight-line motion of the step, merged in time order (candidate
+     pairs from the list of `cells`, rebuilt when its drift bound says so, `neighbours`);
   6. the exact OU update of the flow amplitudes to t + h.
 Doing the break-up of the state at t at the start of the next step is the paper's "after each
 step" order; the last step is followed by one more break-up pass and output at t_end.
 
-State (structure of arrays, capacity N0 since every aggregate holds >= 1 primary):
-x [n, 3] in [0, L), v [n, 3], a [n] int64, v_hat [M, 3] complex OU amplitudes. Randomness
-is drawn per step from (seed, purpose, step), so the state at a step boundary, the step index
-and the tallies determine the rest of the run: checkpoints need nothing else.
+State (structure of arrays over n slots, capacity N0 since every aggregate holds >= 1
+primary): x [n, 3] in [0, L), v [n, 3], a [n] int64 (a = 0: a slot absorbed in a merge,
+dropped at the next build; n_live slots hold aggregates), v_hat [M, 3] complex OU
+amplitudes, and the contact-search state (candidate list, drifts since its build, dynamic
+slots). Randomness is drawn per step from (seed, purpose, step), so that state at a step
+boundary, the step index and the tallies determine the rest of the run: checkpoints need
+nothing else.
 """
 
 from __future__ import annotations
