@@ -62,6 +62,7 @@ __all__ = [
     "cascade_at_shear",
     "formation_map",
     "fragmentation_operator",
+    "check_fragments",
     "renewal_closure",
     "crossing_rates",
     "build_closure",
@@ -146,16 +147,21 @@ def daughters_on_grid(grid: Grid, law_kwargs: dict) -> np.ndarray:
 
 def _fix_column(col, x, a):
     """Restore the exact number (2) and mass (a) of a split column by moving a little
-    number between the two pivots that carry the most mass (a round-off-sized change)."""
+    number between the pivot that carries the most mass and its heavier neighbour (a
+    change at the level of the sub-interval quadrature error)."""
     col *= 2.0 / col.sum()
     err = a - np.dot(x, col)
-    k = int(np.argmax(col * x))
-    j = k + 1 if (k + 1 < col.size and x[k + 1] <= a) else k - 1
-    if j < 0 or x[j] == x[k]:
+    if abs(err) <= 1e-13 * a:
         return
+    k = int(np.argmax(col * x))
+    nbrs = [j for j in (k - 1, k + 1) if 0 <= j < col.size and col[j] > 0]
+    if not nbrs:
+        return
+    j = max(nbrs, key=lambda i: col[i])
     delta = err / (x[j] - x[k])
-    col[j] += delta
-    col[k] -= delta
+    if col[j] + delta >= 0 and col[k] - delta >= 0:
+        col[j] += delta
+        col[k] -= delta
 
 
 # ------------------------------------------------------------------------ law of S on pivots
@@ -208,6 +214,17 @@ def fragmentation_operator(rate, daughters):
     """F = B diag(rate) - diag(rate): gain of fragments minus loss of the parents."""
     rate = np.asarray(rate, dtype=float)
     return np.asarray(daughters, dtype=float) * rate[None, :] - np.diag(rate)
+
+
+def check_fragments(rate, daughters, x, rtol=1e-8):
+    """Raise unless every size that breaks (rate > 0) gives fragments of its own mass."""
+    rate = np.asarray(rate, dtype=float)
+    mass = np.asarray(x, dtype=float) @ np.asarray(daughters, dtype=float)
+    bad = (rate > 0) & (np.abs(mass - x) > rtol * x)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"size {x[k]:g} breaks (rate {rate[k]:.3g}) but its fragments carry "
+                         f"mass {mass[k]:.6g}: daughters[:, {k}] must carry the parent's mass")
 
 
 def renewal_closure(B, law, s_crit, tau):
@@ -320,6 +337,7 @@ def _measured(mc: MeasuredClosure, grid: Grid, drivers) -> Closure:
                          f"{rate.shape} and {B.shape}")
     if np.any(rate < 0) or np.any(B < 0) or not np.all(np.isfinite(B)):
         raise ValueError("measured rates and daughters must be finite and non-negative")
+    check_fragments(rate, B, grid.x)
     maps = {}
     if mc.formation is not None:
         Phi = np.asarray(mc.formation, dtype=float)

@@ -10,7 +10,7 @@ import xarray as xr
 
 from compare.physics import names
 
-from .closures import fragmentation_operator
+from .closures import check_fragments, fragmentation_operator
 from .grid import Grid, discrete_grid
 from .kernels import kernel_parts
 from .ndf import STATUS, ndf_solve
@@ -131,6 +131,7 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
             raise ValueError(f"rate must be [{grid.K}] and daughters [{grid.K}, {grid.K}]")
         if np.any(rate < 0) or np.any(daughters < 0):
             raise ValueError("rates and daughters must be non-negative")
+        check_fragments(rate, daughters, grid.x)
         F = fragmentation_operator(rate, daughters)
     system = build_system(grid, parts, fragmentation=F)
     y0 = np.concatenate([n0, [0.0]])

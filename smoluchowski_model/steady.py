@@ -16,6 +16,7 @@ smaller delta. Everything runs in one `lax.while_loop` with the analytic Jacobia
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import equinox as eqx
@@ -80,7 +81,7 @@ def _ptc(system, n0, mass, rtol, atol, delta0, max_iter):
         r_new = jnp.sqrt(jnp.mean((ft_new / scale) ** 2))
         small = jnp.sqrt(jnp.mean((dn / scale) ** 2)) < 1e-6
         newton = delta >= _DELTA_NEWTON
-        converged = ok & newton & small
+        converged = ok & newton & small & (r_new < 1e-3)
         grow = jnp.clip(rnorm / jnp.where(r_new > 0, r_new, 1e-300), 0.5, 10.0)
         delta_ok = jnp.where(r_new < 1e-2, _DELTA_NEWTON, jnp.minimum(delta * grow,
                                                                        _DELTA_NEWTON))
@@ -114,12 +115,16 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     """The scene's steady distribution by a direct solve (no time integration).
 
     Returns a Dataset with STEADY_DISTRIBUTION (aggregates per box at each pivot),
-    CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow,
-    iterations and the scene. initial: starting concentrations (default: the scene's
+    CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow (mass
+    leaving the grid per tau_f at the solution; steady = 0 and a warning when it would
+    move more than rtol of the mass within run.t_end), iterations and the scene. initial: starting concentrations (default: the scene's
     initial state).
     """
     model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law,
                         track_mean=False)
+    if model.closure.operator is None and not model.closure.maps:
+        raise ValueError(f"scene {scene.name!r} has no fragmentation (closure "
+                         f"{model.closure.name!r}): aggregation alone has no steady state")
     mf = scene.meanfield
     start = model.n0 if initial is None else np.asarray(initial, dtype=float)
     res = solve_steady(model.system, start, model.total_mass, rtol=mf.rtol, atol=mf.atol,
@@ -130,13 +135,21 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
                           f"{int(res.iterations)} iterations")
     n = np.asarray(res.n)
     grid = model.grid
+    # a state that leaks mass off the grid is no steady state of the full model
+    leak = float(res.outflow) * scene.run.t_end > mf.rtol * model.total_mass
+    if leak:
+        warnings.warn(f"scene {scene.name!r}: at the direct solution mass leaves the grid at "
+                      f"rate {float(res.outflow):.3g} per tau_f (total {model.total_mass:.3g}):"
+                      f" no true steady state on this grid (too small, or runaway growth)",
+                      RuntimeWarning, stacklevel=2)
     V = model.box_volume
     S = names.SIZE
     attrs = model_attrs(model)
     N = n.sum()
     attrs.update({"alpha_inf": float(np.dot(grid.x, n) / N) if N > 0 else float("nan"),
                   "iterations": int(res.iterations), "residual": float(res.residual),
-                  "outflow": float(res.outflow), "method": "pseudo-transient continuation"})
+                  "outflow": float(res.outflow), "steady": int(not leak),
+                  "method": "pseudo-transient continuation"})
     return xr.Dataset(
         {
             names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(
