@@ -1,0 +1,279 @@
+"""Work the particle engine skips, each against the engine with the skip turned off (where
+the engine has no switch, the test turns it off from outside) or against an independent
+reference (issue 6). What each saves is measured by `reports.benchmarks.particle_accuracy`.
+
+1. inertialess motion where h/St > 40: no velocity-state update (reference: the exact
+   exponential update everywhere, `motion.INERTIALESS_RATIO` = inf);
+2. S only at aggregates that can break at the box-wide bound of S (`flow.shear_bound`), and
+   no break-up pass at all when even the largest cannot (reference: S at every aggregate);
+3. no break-up pass when fragmentation is off (reference: a scene where nothing can break);
+4. no contact search when aggregation is off (reference: contacts on, radii too small to
+   touch);
+5. the candidate-pair list reused between builds (reference: a rebuild every step, and a
+   brute-force test of every pair at every step);
+6. size tallies closed at events instead of accumulated every step (reference: the per-step
+   histogram).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from compare.scene import load_scene
+from particle_model import collide, flow, motion, neighbours
+from particle_model.engine import Simulation
+from particle_model.output import to_dataset
+
+L = 4.0
+
+
+def _scene(**changes):
+    """The `quick` scene cut down to a few thousand primaries and a few steps."""
+    base = {"particles.N0": 3000, "particles.r1": 0.05, "run.dt": 0.01, "run.t_end": 2.0}
+    base.update({k.replace("__", "."): v for k, v in changes.items()})
+    return load_scene("quick").updated(base)
+
+
+def _run(scene, seed, cls=Simulation):
+    sim = cls(scene, seed=seed)
+    sim.advance()
+    return sim, to_dataset(sim)
+
+
+def _same_data(one, two, rtol=0.0):
+    """Every variable and coordinate equal (bit for bit when rtol = 0); attributes aside."""
+    assert set(one.variables) == set(two.variables)
+    for name in one.variables:
+        x, y = one[name].values, two[name].values
+        assert x.shape == y.shape, name
+        if rtol == 0.0 or x.dtype.kind != "f":
+            assert np.array_equal(x, y, equal_nan=True), name
+        else:
+            assert np.allclose(x, y, rtol=rtol, atol=0.0, equal_nan=True), name
+
+
+def _sorted_state(sim):
+    s = sim.state
+    order = np.lexsort((s["x"][:, 2], s["x"][:, 1], s["x"][:, 0]))
+    return s["x"][order], s["v"][order], s["a"][order]
+
+
+# -- 1. inertialess motion ---------------------------------------------------------------
+
+
+def test_inertialess_skip_changes_transport_only_by_the_dropped_lag(monkeypatch):
+    """At the paper's stiffness (h/St1 = 1000) the exact update's e^(-h/St) is exactly 0:
+    positions differ only by the lag St (V_0 - w_end) the skip drops (bounded, not
+    growing with the steps; it is not round-off, see the strict xfail in
+    test_particle_stress.py), and velocities by the fluid's velocity difference over it."""
+    scene = _scene(particles__St1=1e-5, run__t_end=1.0, run__aggregation=False,
+                   run__fragmentation=False)
+    skip = Simulation(scene, seed=1)
+    v0 = skip.v[:skip.n].copy()
+    skip.advance()
+    monkeypatch.setattr(motion, "INERTIALESS_RATIO", math.inf)
+    exact = Simulation(scene, seed=1)
+    assert exact.tables.inert.all() and not skip.tables.inert[1]
+    exact.advance()
+    n = skip.n
+    lag = scene.particles.St1 * np.sqrt(((v0 - skip.v[:n]) ** 2).sum(1))
+    gap = np.sqrt((((skip.x[:n] - exact.x[:n] + L / 2) % L - L / 2) ** 2).sum(1))
+    assert gap.max() <= 2.0 * lag.max() and gap.max() < 1e-3 * scene.particles.r1
+    # velocities: the fluid's at positions that differ by the gap (u Lipschitz with G)
+    G = flow.shear_bound(skip.modes, flow.projected(skip.modes, skip.v_hat))
+    dv = np.sqrt(((skip.v[:n] - exact.v[:n]) ** 2).sum(1))
+    assert dv.max() <= 3.0 * G * gap.max()
+
+
+def test_inertialess_skip_leaves_full_runs_within_sampling_error(monkeypatch):
+    """Merges and break-ups with and without the skip, paired over seeds: counts agree
+    within the spread of their paired differences."""
+    scene = _scene(aggregates__gamma=1.5, run__t_end=1.0)
+    diffs = []
+    for seed in range(4):
+        monkeypatch.setattr(motion, "INERTIALESS_RATIO", 40.0)
+        _, skip = _run(scene, seed)
+        monkeypatch.setattr(motion, "INERTIALESS_RATIO", math.inf)
+        _, exact = _run(scene, seed)
+        diffs.append([int(skip.collisions.sum()) - int(exact.collisions.sum()),
+                      int(skip.breakups.sum()) - int(exact.breakups.sum())])
+        assert int(exact.collisions.sum()) > 300 and int(exact.breakups.sum()) > 50
+    diffs = np.array(diffs, float)
+    stderr = diffs.std(0, ddof=1) / math.sqrt(len(diffs))
+    assert (np.abs(diffs.mean(0)) <= 3.0 * stderr + 1.0).all(), (diffs, stderr)
+
+
+# -- 2. S only where an aggregate can break ---------------------------------------------
+
+
+class _EveryGradient(Simulation):
+    """The engine with the bound skip off: S at every aggregate of size >= 2, every pass."""
+
+    def _break_up(self, u_hat, bound, t):
+        super()._break_up(u_hat, math.inf, t)
+
+
+def _count_shear_points(monkeypatch):
+    points = []
+    original = flow.shear
+
+    def counted(modes, u_hat, x, rows=None):
+        points.append(x.shape[0] if rows is None else len(rows))
+        return original(modes, u_hat, x, rows)
+
+    monkeypatch.setattr(flow, "shear", counted)
+    return points
+
+
+@pytest.mark.parametrize("gamma", [1.5, 4.0, 20.0])
+def test_shear_bound_skip_changes_nothing(monkeypatch, gamma):
+    """Bit for bit the same run as evaluating S at every aggregate, with fewer points."""
+    points = _count_shear_points(monkeypatch)
+    scene = _scene(aggregates__gamma=gamma)
+    _, skip = _run(scene, 2)
+    skipped = sum(points)
+    points.clear()
+    _, every = _run(scene, 2, _EveryGradient)
+    assert skip.identical(every)
+    assert skipped <= sum(points)
+    if gamma < 2.0:  # S_crit(2) below any bound: everybody is checked, many break
+        assert int(skip.breakups.sum()) > 50
+    if gamma > 10.0:  # small aggregates are never checked
+        assert skipped < 0.5 * sum(points)
+
+
+def test_shear_bound_holds_at_every_point():
+    """S <= 2 (2 pi / L) sum_k |k| |u_k| at random points of random flows, several mode
+    sets: the bound the skip relies on."""
+    rng = np.random.default_rng(3)
+    for kmax2 in (1, 3, 6):
+        modes = flow.modes_from_scene(_scene(flow__kmax2=kmax2))
+        for _ in range(20):
+            u_hat = flow.projected(modes, flow.stationary_amplitudes(modes, rng))
+            S = flow.shear(modes, u_hat, rng.uniform(0.0, L, (2000, 3)))
+            assert S.max() <= flow.shear_bound(modes, u_hat)
+
+
+# -- 3. no break-up pass when fragmentation is off --------------------------------------
+
+
+def test_fragmentation_off_equals_a_scene_where_nothing_can_break():
+    _, off = _run(_scene(run__fragmentation=False), 4)
+    _, strong = _run(_scene(aggregates__gamma=1e12), 4)
+    _same_data(off, strong)
+    assert int(off.collisions.sum()) > 300
+
+
+# -- 4. no contact search when aggregation is off ---------------------------------------
+
+
+def test_aggregation_off_equals_contacts_that_cannot_happen():
+    """Primaries with aggregation off, against aggregation on with radii of 1e-9 (the search
+    runs, sorts the slots into columns and finds nothing): the same aggregates, bit for bit,
+    up to the order of the slots."""
+    off, ds_off = _run(_scene(run__aggregation=False, particles__r1=1e-9), 5)
+    on, ds_on = _run(_scene(particles__r1=1e-9), 5)
+    assert int(ds_on.collisions.sum()) == 0
+    for one, two in zip(_sorted_state(off), _sorted_state(on)):
+        assert np.array_equal(one, two)
+    _same_data(ds_off, ds_on)
+
+
+# -- 5. candidate-pair list reused between builds ---------------------------------------
+
+
+def _rebuild_every_step(monkeypatch):
+    monkeypatch.setattr(neighbours.NeighbourList, "valid", lambda self, M: False)
+
+
+def test_list_reuse_equals_a_rebuild_every_step(monkeypatch):
+    """Without break-ups (whose random draws follow the slot order, which builds change),
+    reuse and a rebuild every step give the same merges at the same times: the same
+    counts and tallies, and exposures and positions equal to round-off."""
+    scene = _scene(run__fragmentation=False)
+    builds = []
+    original = Simulation._build
+
+    def counted(self, lip):
+        builds.append(self.step)
+        return original(self, lip)
+
+    monkeypatch.setattr(Simulation, "_build", counted)
+    reuse, ds_reuse = _run(scene, 6)
+    n_reuse = len(builds)
+    _rebuild_every_step(monkeypatch)
+    builds.clear()
+    fresh, ds_fresh = _run(scene, 6)
+    assert n_reuse < 0.5 * len(builds) and len(builds) == fresh.plan.n_steps
+    for name in ("n_aggregates", "collisions", "size_snapshots"):
+        assert np.array_equal(ds_reuse[name].values, ds_fresh[name].values), name
+    _same_data(ds_reuse, ds_fresh, rtol=1e-12)
+    (x1, v1, a1), (x2, v2, a2) = _sorted_state(reuse), _sorted_state(fresh)
+    assert np.array_equal(a1, a2)
+    assert np.abs((x1 - x2 + L / 2) % L - L / 2).max() < 1e-12
+    assert np.abs(v1 - v2).max() < 1e-12
+
+
+@pytest.mark.parametrize("changes", [
+    {},  # the quick scene's stiffness, merges and break-ups
+    {"particles.St1": 0.01, "particles.W1": 0.3, "run.dt": 0.02},  # inertial, settling
+    {"particles.N0": 1200, "particles.r1": 0.09, "aggregates.gamma": 20.0},  # big ones
+], ids=["quick", "inertial", "big"])
+def test_reused_list_finds_the_brute_force_contacts_every_step(monkeypatch, changes):
+    scene = _scene(particles__N0=2000, particles__r1=0.06, run__t_end=0.6).updated(changes)
+    original = collide.candidate_events
+    seen = dict(steps=0, reused=0, contacts=0)
+
+    def checked(nb, x0, dx, a, r, *rest):
+        out = original(nb, x0, dx, a, r, *rest)
+        _, bi, bj = collide.brute_force_events(x0, dx, a, r, L)
+        assert set(zip(out[1].tolist(), out[2].tolist())) == set(zip(bi.tolist(),
+                                                                      bj.tolist()))
+        seen["steps"] += 1
+        seen["reused"] += nb.steps > 0
+        seen["contacts"] += len(bi)
+        return out
+
+    monkeypatch.setattr(collide, "candidate_events", checked)
+    sim, _ = _run(scene, 7)
+    assert seen["steps"] == sim.plan.n_steps and seen["contacts"] > 100
+    assert seen["reused"] > 0.3 * seen["steps"]
+
+
+# -- 6. tallies closed at events ----------------------------------------------------------
+
+
+def _count_changes(tal):
+    """How many single-size count changes the merges and break-ups so far made."""
+    nf = np.arange(tal.fragments_per_event.shape[0])
+    return 3 * tal.collisions.total + int(((1 + nf) * tal.fragments_per_event).sum())
+
+
+def test_event_closed_exposure_equals_the_per_step_histogram():
+    """The time-averaged distribution from exposures closed at each merge and break-up,
+    against the left Riemann sum of the histogram at every step boundary of the averaging
+    window: they differ only by the part of a step between an event and the next step
+    boundary, at most h per count change."""
+    scene = _scene(aggregates__gamma=2.0)
+    sim = Simulation(scene, seed=8)
+    plan, tal = sim.plan, sim.tallies
+    sim.advance(plan.average_from)
+    changes = _count_changes(tal)
+    riemann = plan.h * tal.count.astype(float)
+
+    def add(s):
+        if s.step < plan.n_steps:
+            riemann[:] += plan.h * s.tallies.count
+
+    sim.advance(on_step=add)
+    ds = to_dataset(sim)
+    changes = _count_changes(sim.tallies) - changes
+    window = plan.t_end - plan.average_from * plan.h
+    exact = ds.steady_distribution.values * window
+    K = exact.size
+    assert changes > 1000
+    gap = np.abs(exact - riemann[1:K + 1]).sum() + riemann[K + 1:].sum()
+    assert gap <= changes * plan.h
+    assert gap > 0.0  # events do fall inside steps
+    assert math.isclose(exact @ np.arange(1, K + 1), sim.N0 * window, rel_tol=1e-12)
