@@ -1,93 +1,86 @@
 """Dense LU factorisation and solves for the implicit integrator and the Newton solver.
 
-Two paths, chosen when a function is traced:
-
-- XLA (`jax.lax.linalg.lu` and `solve_triangular`): any backend, and small systems on CPU;
-- LAPACK through a host callback (CPU, n >= `LAPACK_MIN`): XLA's CPU triangular solve with
-  one right-hand side runs far below memory bandwidth for large matrices (about 10 times
-  slower than LAPACK's getrs at n = 1000), and passing an n x n factor through a callback
-  costs a copy per call. So the factors stay on the host: `lu_factor` runs getrf and
-  returns an integer key to them, `lu_solve` runs getrs on the stored factors. The store
-  keeps the `_KEEP` most recent factorisations (an integrator needs one at a time); a
-  solve with an evicted key raises.
+XLA's triangular solve with one right-hand side runs far below memory bandwidth for
+large matrices on CPU (about 10 times slower than LAPACK's getrs at n = 1000). The
+integrator factorises rarely and solves often, so for n >= `BLOCKED_MIN` the factors are
+stored by blocks of rows: for each block the strictly lower (upper) part to its left
+(right), and the inverses of the diagonal blocks' unit-lower and upper triangles, formed
+once per factorisation. A solve is then one dense matrix-vector product per block (about
+n^2 flops in all, at memory bandwidth), with static shapes, so XLA moves no data.
 """
 
 from __future__ import annotations
 
-import collections
-import itertools
-import threading
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
-from scipy.linalg import lapack
 
-__all__ = ["LU", "lu_factor", "lu_solve", "LAPACK_MIN"]
+__all__ = ["LU", "lu_factor", "lu_solve", "BLOCKED_MIN"]
 
-LAPACK_MIN = 256
-_KEEP = 16
+BLOCKED_MIN = 128
+
+
+def _block_size(n: int) -> int:
+    return 128 if n <= 1024 else 256
 
 
 class LU(NamedTuple):
-    """Factors: `lu` [n, n] and `perm` [n] (XLA path), or a host key [] and an empty perm."""
+    """Factors of a: perm [n]; lu [n, n] (small n), or per block row the off-diagonal
+    parts and diagonal-block inverses (tuples of arrays, empty otherwise)."""
 
-    lu: jax.Array
     perm: jax.Array
+    lu: jax.Array | None
+    lower: tuple
+    upper: tuple
+    lower_inv: tuple
+    upper_inv: tuple
 
 
-class _HostFactors:
-    """Bounded store of LAPACK LU factors, keyed by increasing integers."""
-
-    def __init__(self, keep: int):
-        self._keep = keep
-        self._store: collections.OrderedDict = collections.OrderedDict()
-        self._ids = itertools.count(1)
-        self._lock = threading.Lock()
-
-    def factor(self, a_transposed):
-        a = np.asarray(a_transposed).T           # Fortran-ordered view: no copy for getrf
-        lu, piv, info = lapack.dgetrf(a)
-        with self._lock:
-            key = next(self._ids)
-            self._store[key] = (lu, piv)
-            while len(self._store) > self._keep:
-                self._store.popitem(last=False)
-        return np.int64(key)
-
-    def solve(self, key, b):
-        with self._lock:
-            entry = self._store.get(int(key))
-        if entry is None:
-            raise RuntimeError(f"LU factors {int(key)} are no longer stored")
-        x, info = lapack.dgetrs(entry[0], entry[1], np.asarray(b, dtype=float))
-        return x
-
-
-_HOST = _HostFactors(_KEEP)
-
-
-def _use_lapack(n: int) -> bool:
-    return n >= LAPACK_MIN and jax.default_backend() == "cpu"
+def _edges(n: int):
+    b = _block_size(n)
+    return list(range(0, n, b)) + [n]
 
 
 def lu_factor(a) -> LU:
-    """LU factors of the square float64 matrix a (partial pivoting)."""
+    """LU factors of the square matrix a (partial pivoting)."""
     n = a.shape[0]
-    if _use_lapack(n):
-        key = jax.pure_callback(_HOST.factor, jax.ShapeDtypeStruct((), jnp.int64), a.T)
-        return LU(key, jnp.zeros(0, jnp.int32))
     lu, _, perm = lax.linalg.lu(a)
-    return LU(lu, perm)
+    if n < BLOCKED_MIN:
+        return LU(perm, lu, (), (), (), ())
+    edges = _edges(n)
+    lower, upper, lower_inv, upper_inv = [], [], [], []
+    for s, e in zip(edges[:-1], edges[1:]):
+        d = lu[s:e, s:e]
+        eye = jnp.eye(e - s, dtype=a.dtype)
+        lower_inv.append(jax.scipy.linalg.solve_triangular(d, eye, lower=True,
+                                                           unit_diagonal=True))
+        upper_inv.append(jax.scipy.linalg.solve_triangular(d, eye, lower=False))
+        lower.append(lu[s:e, :s])
+        upper.append(lu[s:e, e:])
+    return LU(perm, None, tuple(lower), tuple(upper), tuple(lower_inv), tuple(upper_inv))
 
 
 def lu_solve(f: LU, rhs):
     """Solve a x = rhs (a vector) for the factors f of a."""
-    if f.lu.ndim == 0:
-        return jax.pure_callback(_HOST.solve, jax.ShapeDtypeStruct(rhs.shape, rhs.dtype),
-                                 f.lu, rhs)
     x = rhs[f.perm]
-    y = jax.scipy.linalg.solve_triangular(f.lu, x, lower=True, unit_diagonal=True)
-    return jax.scipy.linalg.solve_triangular(f.lu, y, lower=False)
+    if f.lu is not None:
+        y = jax.scipy.linalg.solve_triangular(f.lu, x, lower=True, unit_diagonal=True)
+        return jax.scipy.linalg.solve_triangular(f.lu, y, lower=False)
+    edges = _edges(rhs.shape[0])
+    nb = len(edges) - 1
+    y = []
+    for i in range(nb):
+        r = x[edges[i] : edges[i + 1]]
+        if i > 0:
+            r = r - f.lower[i] @ jnp.concatenate(y)
+        y.append(f.lower_inv[i] @ r)
+    y = jnp.concatenate(y)
+    z = [None] * nb
+    for i in reversed(range(nb)):
+        r = y[edges[i] : edges[i + 1]]
+        if i < nb - 1:
+            r = r - f.upper[i] @ jnp.concatenate(z[i + 1 :])
+        z[i] = f.upper_inv[i] @ r
+    return jnp.concatenate(z)
