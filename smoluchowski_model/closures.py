@@ -51,7 +51,7 @@ from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws
 
 from .grid import Grid
-from .kernels import SETTLING, SHEAR
+from .kernels import SHEAR
 
 __all__ = [
     "CLOSURES",

@@ -126,7 +126,7 @@ class ConstantKernel:
         t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
         k = np.asarray(sizes, dtype=float)[None, :]
         tau = 0.5 * self.c * M * t
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             logn = (np.log(M) + (k - 1.0) * np.log(tau) - (k + 1.0) * np.log1p(tau))
         out = np.exp(logn)
         return np.where((tau == 0) & (k > 1), 0.0, np.where(tau == 0, M, out))
@@ -201,12 +201,19 @@ def settling_kernel(radius, W):
     return math.pi * R**2 * np.abs(W[:, None] - W[None, :])
 
 
-def _sphere_rule(n_theta=48, n_phi=64):
-    """Unit vectors and weights (sum 4 pi): Gauss-Legendre in n_up = cos(theta), uniform phi.
-
-    The axis is "up" (x2, index 1), the settling direction.
-    """
-    mu, w_mu = np.polynomial.legendre.leggauss(n_theta)
+def _sphere_rule(n_per_panel=12, n_phi=64):
+    """Unit vectors and weights (sum 4 pi): Gauss-Legendre in n_up = cos(theta) on panels
+    graded towards n_up = 0 (where the settling term changes sign, a boundary layer of
+    width ~ strain / settling), uniform in phi. The axis is "up" (x2, index 1)."""
+    g, wg = np.polynomial.legendre.leggauss(n_per_panel)
+    edges = np.concatenate([[0.0], np.logspace(-6, 0, 13)])
+    mu, w_mu = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        mu.append(0.5 * (b - a) * g + 0.5 * (a + b))
+        w_mu.append(0.5 * (b - a) * wg)
+    mu = np.concatenate(mu)
+    w_mu = np.concatenate(w_mu)
+    mu, w_mu = np.concatenate([-mu[::-1], mu]), np.concatenate([w_mu[::-1], w_mu])
     phi = (np.arange(n_phi) + 0.5) * 2.0 * math.pi / n_phi
     s = np.sqrt(1.0 - mu**2)
     n = np.stack([np.outer(s, np.cos(phi)), np.outer(mu, np.ones(n_phi)),
@@ -227,7 +234,7 @@ def _mean_negative_part(mu, sigma):
     return sigma * np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) - mu * special.ndtr(-z)
 
 
-def ghost_flux_factor(cov4, n_nodes=241):
+def ghost_flux_factor(cov4, n_nodes=481):
     """F(w) with flux(R, dW) = R^3 F(dW / R): the ghost-collision flux at unit radius.
 
     F(w) = \\int_{S^2} E[(n.S.n - w n_up)^-] dOmega for the strain covariance cov4

@@ -231,7 +231,8 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
         err = _rms(jnp.asarray(_ERROR_CONST)[order] * d / scale_new)
         reject = conv & (err > 1.0)
         accept = conv & ~reject
-        shrink = jnp.where(halve, 0.5, jnp.maximum(MIN_FACTOR, safety * err ** (-1.0 / (order + 1))))
+        shrink = jnp.where(halve, 0.5,
+                           jnp.maximum(MIN_FACTOR, safety * err ** (-1.0 / (order + 1))))
         D_fail = _change_D(D, order, shrink)
 
         # --- accepted: update differences (D^{j+1} y_n = D^j y_n - D^j y_{n-1})

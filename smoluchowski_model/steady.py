@@ -117,8 +117,8 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     Returns a Dataset with STEADY_DISTRIBUTION (aggregates per box at each pivot),
     CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow (mass
     leaving the grid per tau_f at the solution; steady = 0 and a warning when it would
-    move more than rtol of the mass within run.t_end), iterations and the scene. initial: starting concentrations (default: the scene's
-    initial state).
+    move more than rtol of the mass within run.t_end), iterations and the scene.
+    initial: starting concentrations (default: the scene's initial state).
     """
     model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law,
                         track_mean=False)

@@ -108,10 +108,9 @@ def bench_integrate(Ks=(300, 1000, 3000), repeats=None):
         n0, rate, B = fragmentation_problem(K)
         kernel = sm.ConstantKernel(1.0)
 
-        def ours(rtol=RTOL, atol=ATOL):
-            ds = sm.integrate(n0, kernel, rate=rate, daughters=B, t_eval=[T_END], rtol=rtol,
-                              atol=atol)
-            return ds
+        def ours(rtol=RTOL, atol=ATOL, n0=n0, kernel=kernel, rate=rate, B=B):
+            return sm.integrate(n0, kernel, rate=rate, daughters=B, t_eval=[T_END],
+                                rtol=rtol, atol=atol)
 
         t0 = time.perf_counter()
         ours()
@@ -119,9 +118,11 @@ def bench_integrate(Ks=(300, 1000, 3000), repeats=None):
         run, ds = _timed(ours, reps)
         ref = ours(1e-12, 1e-20).concentration.values[0]
         rhs, jac = scipy_constant_problem(K)
-        sp_time, sol = _timed(lambda: solve_ivp(rhs, (0.0, T_END), n0, method="BDF", jac=jac,
-                                                rtol=RTOL, atol=ATOL, t_eval=[T_END]),
-                              max(1, reps - 2) if K > 1000 else reps)
+        def scipy_bdf(rhs=rhs, jac=jac, n0=n0):
+            return solve_ivp(rhs, (0.0, T_END), n0, method="BDF", jac=jac, rtol=RTOL,
+                             atol=ATOL, t_eval=[T_END])
+
+        sp_time, sol = _timed(scipy_bdf, max(1, reps - 2) if K > 1000 else reps)
         check = None
         if K <= 300:
             radau = solve_ivp(rhs, (0.0, T_END), n0, method="Radau", jac=jac, rtol=1e-12,
@@ -131,7 +132,8 @@ def bench_integrate(Ks=(300, 1000, 3000), repeats=None):
             K=K, compile_s=first - run, run_s=run, scipy_s=sp_time, speedup=sp_time / run,
             error=_max_rel_error(ds.concentration.values[0], ref),
             scipy_error=_max_rel_error(sol.y[:, -1], ref), steps=ds.attrs["n_steps"],
-            lu=ds.attrs["n_lu"], jac=ds.attrs["n_jac"], scipy_nlu=int(sol.nlu), scipy_njev=int(sol.njev), reference_vs_radau=check,
+            lu=ds.attrs["n_lu"], jac=ds.attrs["n_jac"], scipy_nlu=int(sol.nlu),
+            scipy_njev=int(sol.njev), reference_vs_radau=check,
             mass_error=ds.attrs["mass_error"]))
         print(_row_text(rows[-1]), flush=True)
     return rows

@@ -9,7 +9,7 @@ import smoluchowski_model  # noqa: F401  (enables float64)
 from compare.physics import fragments
 from smoluchowski_model.closures import fragmentation_operator
 from smoluchowski_model.grid import discrete_grid, sectional_grid
-from smoluchowski_model.kernels import KernelParts, SETTLING, SHEAR, shear_kernel
+from smoluchowski_model.kernels import SETTLING, SHEAR, KernelParts, shear_kernel
 from smoluchowski_model.operators import build_system
 
 
