@@ -25,7 +25,12 @@ from .tallies import PairTally, Tallies
 __all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "particle_model.checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # bump with every change of the array layout below
+KEYS = ("x", "v", "a", "v_hat", "acc_e", "acc_dx", "dyn", "dyn_list", "nb_start", "nb_zkey",
+        "nb_pairs_i", "nb_pairs_j", "nb_xbig", "count", "exposure", "last", "breakups",
+        "fragments_per_event", "collision_keys", "collision_counts", "fragment_keys",
+        "fragment_counts", "record_steps", "record_n", "snapshot_steps", "snapshot_lengths",
+        "snapshot_sizes", "snapshot_counts", "exposure_from")
 
 
 class CheckpointError(RuntimeError):
@@ -109,7 +114,10 @@ def load(path, sim) -> None:
     """Restore `sim` (a fresh Simulation of the same scene, seed and plan) from path."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as f:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ValueError("a single array, not an archive of arrays")
+        with loaded as f:
             arrays = {key: f[key] for key in f.files}
         meta = json.loads(str(arrays.pop("meta")))
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
@@ -121,6 +129,10 @@ def load(path, sim) -> None:
     if meta.get("version") != FORMAT_VERSION:
         raise CheckpointError(f"checkpoint {path} has format version {meta.get('version')}; "
                               f"this engine reads version {FORMAT_VERSION}")
+    missing = sorted(set(KEYS) - set(arrays))
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks the arrays {', '.join(missing)}: it "
+                              f"was not written by this engine")
     if meta.get("digest") != _digest(arrays):
         raise CheckpointError(f"checkpoint {path} is corrupt: its arrays do not match "
                               f"their digest")

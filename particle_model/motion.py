@@ -6,9 +6,12 @@ over the step h the update is exact and unconditionally stable:
     w = u - W_a n,  V' = w + (V - w) e^(-h/St),  X' = X + w h + St (V - w)(1 - e^(-h/St)).
 
 Per-size St and W come from tables indexed by the size a (`SizeTables`). Where h/St exceeds
-`INERTIALESS_RATIO`, e^(-h/St) is below 4e-18 and the aggregate is moved inertialess
-(V' = w, X' = X + w h) with no work on its velocity state. The scheme is first order in h
-(the fluid velocity is frozen at the start of the step): `ORDER`.
+`INERTIALESS_RATIO`, e^(-h/St) is below 4e-18 and the aggregate is moved inertialess: its
+velocity is set to w with no decay arithmetic. The position keeps the lag St (V - w)(1 -
+e^(-h/St)) ~ St (V - w), V being the previous step's w, so the switch is seamless to
+round-off (dropping the lag would jump by St (V - w), which is 1/40 of (V - w) h at the
+switch). The scheme is first order in h (the fluid velocity is frozen at the start of the
+step): `ORDER`.
 """
 
 from __future__ import annotations
@@ -34,8 +37,8 @@ class SizeTables:
     """Per-size laws of one scene at one step size h, indexed by a = 0..a_max (a = 0 unused).
 
     r: radius (Eq. 7); W: settling velocity (Eq. 12); decay: e^(-h/St_a) (0 where inertialess);
-    lag: St_a (1 - e^(-h/St_a)) (0 where inertialess); inert: 1 where the velocity state is
-    needed; s_crit: break-up shear (Eq. 17, +inf for a = 1).
+    lag: St_a (1 - e^(-h/St_a)); inert: 1 where the velocity decays (h/St below the switch);
+    s_crit: break-up shear (Eq. 17, +inf for a = 1).
     """
 
     r: np.ndarray
@@ -54,7 +57,7 @@ class SizeTables:
         ratio = np.divide(h, St, out=np.full_like(St, np.inf), where=St > 0)
         inert = ratio <= INERTIALESS_RATIO
         decay = np.where(inert, np.exp(-np.where(inert, ratio, 0.0)), 0.0)
-        lag = np.where(inert, St * -np.expm1(-np.where(inert, ratio, 0.0)), 0.0)
+        lag = np.where(St > 0, St * -np.expm1(-np.where(St > 0, ratio, 0.0)), 0.0)
         s_crit = laws.critical_shear(a, g.gamma, g.df, g.zeta_break)
         s_crit[:2] = np.inf
         return cls(r=laws.radius(a, p.r1, g.df), W=laws.settling_velocity(a, p.W1, g.df),
@@ -94,13 +97,13 @@ def _move_kernel(n, a, v, u, r, W, decay, lag, inert, h, lipschitz, dx, e):
             v[i, 1] = w1 + d1 * c
             v[i, 2] = w2 + d2 * c
         else:
-            d0 = 0.0
-            d1 = 0.0
-            d2 = 0.0
-            f = 0.0
-            x0 = w0 * h
-            x1 = w1 * h
-            x2 = w2 * h
+            f = lag[s]
+            d0 = v[i, 0] - w0
+            d1 = v[i, 1] - w1
+            d2 = v[i, 2] - w2
+            x0 = w0 * h + f * d0
+            x1 = w1 * h + f * d1
+            x2 = w2 * h + f * d2
             v[i, 0] = w0
             v[i, 1] = w1
             v[i, 2] = w2

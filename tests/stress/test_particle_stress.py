@@ -28,7 +28,7 @@ from compare.scene import SceneError, load_scene
 from particle_model import checkpoint as ckpt
 from particle_model import flow, fragment
 from particle_model.engine import Simulation
-from particle_model.motion import GRAVITY_AXIS, INERTIALESS_RATIO
+from particle_model.motion import GRAVITY_AXIS
 
 L = 4.0
 
@@ -140,9 +140,9 @@ STEPS = [1e-4, 1e-2, 0.1]
 @pytest.mark.parametrize("St1", STIFFNESS)
 def test_motion_is_the_exact_update_at_every_stiffness(St1, dt):
     """Transport only (no merges, no break-ups), 8 steps, each step checked against the
-    exact exponential update written out here from the aggregate laws. Where h/St exceeds
-    the inertialess switch the engine drops the lag St (V - w)(1 - e^(-h/St)) of the
-    position: the tolerance there is that term (see the strict xfail below)."""
+    exact exponential update written out here from the aggregate laws, on both sides of the
+    inertialess switch (above it the velocity is set to w, and the position keeps its lag
+    St (V - w)(1 - e^(-h/St)))."""
     scene = _scene(particles__N0=400, particles__St1=St1, particles__a0=1, run__dt=dt,
                    run__t_end=8 * dt, run__aggregation=False, run__fragmentation=False)
     p, g = scene.particles, scene.aggregates
@@ -163,8 +163,7 @@ def test_motion_is_the_exact_update_at_every_stiffness(St1, dt):
         scale = np.abs(w).max() + np.abs(v0).max()
         assert np.abs(sim.v[:n] - v_ref).max() <= 1e-12 * scale
         miss = (sim.x[:n] - x_ref + L / 2) % L - L / 2
-        dropped = lag * np.abs(v0 - w).max() if ratio > INERTIALESS_RATIO else 0.0
-        assert np.abs(miss).max() <= 1e-12 * (L + scale * dt) + dropped * (1 + 1e-9)
+        assert np.abs(miss).max() <= 1e-12 * (L + scale * dt)
         _check_state(sim)
 
 
@@ -185,11 +184,9 @@ def _switch_pair(changes, below=39.9, above=40.1, h=0.01):
 
 def test_inertialess_switch_is_seamless_in_transport():
     """Primaries just below (integrated velocity) and just above (inertialess) the switch,
-    100 steps of transport. Below it, each step adds the lag St (V_n - w_n) with
-    V_n = w_(n-1): the lags telescope to St (V_0 - w_end), so the two runs differ by that
-    bounded offset (the particle's physical inertial lag, not round-off; see the strict
-    xfail below), which does not grow with the number of steps. The mean settling
-    displacement agrees to 1e-4 of itself."""
+    100 steps of transport. Both keep the position lag St (V - w)(1 - e^(-h/St)), so the two
+    runs differ only through their 0.5 % different St: by a small fraction of the
+    accumulated lag St |V_0 - w_end|, not by the lag itself."""
     scenes = _switch_pair(dict(particles__N0=2000, run__t_end=1.0,
                                run__aggregation=False, run__fragmentation=False))
     ends, starts, lags = [], [], []
@@ -202,9 +199,8 @@ def test_inertialess_switch_is_seamless_in_transport():
         lags.append(scene.particles.St1 * np.sqrt(((v0 - sim.v[:sim.n]) ** 2).sum(1)))
     assert np.array_equal(starts[0], starts[1])
     gap = np.sqrt((((ends[0] - ends[1] + L / 2) % L - L / 2) ** 2).sum(1))
-    # the offset St |V_0 - w_end|, at most doubled by the flow's stretching over one tau_f
-    assert gap.max() <= 2.0 * lags[0].max()
-    assert np.median(gap / lags[0]) < 1.5
+    # St differs by 0.5 % across the pair: the positions by about that fraction of the lag
+    assert gap.max() <= 0.02 * lags[0].max()
     # mean settling displacement: the two differ by about the settling lag St W1, far
     # below the sampling error of the mean
     rise = [((e - starts[0] + L / 2) % L - L / 2)[:, GRAVITY_AXIS] for e in ends]
@@ -240,25 +236,23 @@ def test_inertialess_switch_is_seamless_in_full_runs():
     assert (np.abs(diffs.mean(0)) <= 3.0 * stderr + 1.0).all(), (diffs.mean(0), stderr)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "particle_model/motion.py: the inertialess branch (SizeTables.build sets lag = 0 where "
-    "h/St > INERTIALESS_RATIO; _move_kernel moves by w h) drops the position lag "
-    "St (V - w)(1 - e^(-h/St)) of the exact update, which is not multiplied by e^(-h/St): "
-    "at h/St = 40 it is 1/40 of (V - w) h, so one step from rest settles 0.975 W h just "
-    "below the switch and 1.0 W h just above. Keeping lag = St (1 - e^(-h/St)) there "
-    "(the velocity state is stored anyway) would make the switch seamless to round-off"))
 def test_one_step_is_continuous_across_the_inertialess_switch_to_round_off():
     from particle_model import motion
 
-    steps = []
     for scene in _switch_pair({}):
         tables = motion.SizeTables.build(scene, scene.run.dt, 2)
         v, u = np.zeros((1, 3)), np.zeros((1, 3))
         dx, e = np.zeros((1, 3)), np.zeros(1)
         motion.move(tables, np.array([1], np.int64), v, u, scene.run.dt, dx, e)
-        steps.append(dx[0, GRAVITY_AXIS])
-    # St differs by 0.5 % across the pair, so the exact steps differ by ~1e-4 of St W/h
-    assert abs(steps[0] - steps[1]) <= 1e-6 * abs(steps[1])
+        # the exact update from rest, w = -W n: dx = -W h + St (1 - e^(-h/St)) W, on both
+        # sides of the switch (below it the velocity decays, above it is set to w)
+        p, g = scene.particles, scene.aggregates
+        St = laws.stokes_number(1.0, p.St1, g.df, p.density_ratio)
+        W = laws.settling_velocity(1.0, p.W1, g.df)
+        h = scene.run.dt
+        exact = -W * h + St * -math.expm1(-h / St) * W
+        assert dx[0, GRAVITY_AXIS] == pytest.approx(exact, rel=1e-12, abs=0)
+        assert v[0, GRAVITY_AXIS] == pytest.approx(-W * -math.expm1(-h / St), rel=1e-12)
 
 
 def test_too_large_a_step_is_a_clear_error():
@@ -493,11 +487,6 @@ def test_corrupt_or_foreign_checkpoints_are_refused_and_nothing_is_written(tmp_p
     assert after == before  # refused files untouched, nothing new written
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "particle_model/checkpoint.py load(): `with np.load(path) as f` assumes an .npz "
-    "archive; a single-array .npy file (np.save) yields an ndarray, and the run fails with "
-    "TypeError ('numpy.ndarray' object does not support the context manager protocol) "
-    "instead of CheckpointError"))
 def test_a_single_array_file_is_refused_as_a_checkpoint(tmp_path):
     path = tmp_path / "array.ckpt"
     with open(path, "wb") as fh:
@@ -507,12 +496,6 @@ def test_a_single_array_file_is_refused_as_a_checkpoint(tmp_path):
                            checkpoint=path)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "particle_model/checkpoint.py: the file layout changed twice at FORMAT_VERSION = 1 "
-    "(43f4efd added acc_e, acc_dx, dyn, dyn_list, nb_*; 0edc14a added nb_xbig), and load() "
-    "reads arrays by key after the digest check, so a version-1 checkpoint of an earlier "
-    "engine passes every guard and fails with KeyError: 'nb_xbig' instead of "
-    "CheckpointError (bump FORMAT_VERSION with the layout, or check the keys)"))
 def test_a_checkpoint_of_an_earlier_layout_is_refused(tmp_path):
     scene = _scene(particles__N0=800, run__t_end=0.5)
     sim = Simulation(scene, seed=15)
