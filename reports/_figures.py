@@ -103,8 +103,7 @@ def distributions_sweep(by_rule: dict, which: str, path: Path) -> Path:
                     label=f"{which} = {value:g}")
             if comp.dist_meanfield is not None:
                 ax.plot(centres, comp.dist_meanfield, "--", color=f"C{k}", lw=0.9)
-        ax.set_xscale("log")
-        ax.set_xlabel(r"radius $r / l_f$")
+        _plots.log_radius_axis(ax)
         ax.set_title(f"{rule} (solid: particles, dashed: mean field)", fontsize=9)
     axes[0].set_ylabel("aggregates per box")
     axes[0].legend(fontsize=7)

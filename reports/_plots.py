@@ -48,9 +48,17 @@ def distribution(ax, comp, *, label: str = "", normalise: bool = False) -> None:
         if normalise and m.sum() > 0:
             m = m / m.sum()
         ax.plot(centres, m, label=f"mean field {label}".strip(), **MEANFIELD)
-    ax.set_xscale("log")
-    ax.set_xlabel(r"radius $r / l_f$")
+    log_radius_axis(ax)
     ax.set_ylabel("aggregates per box" if not normalise else "fraction of aggregates")
+
+
+def log_radius_axis(ax) -> None:
+    """Logarithmic radius axis with labels at the decades only (minor labels collide)."""
+    from matplotlib.ticker import NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel(r"radius $r / l_f$")
 
 
 def fragments(ax, runs, *, label: str = "", offset: float = 0.0, width: float = 0.8) -> None:
