@@ -2,25 +2,59 @@
 
 Collision kernel: a pair of sizes (i, j) collides at the rate K_ij n_i n_j per unit volume,
 so over a run K_ij = C_ij V / X_ij, with C_ij the tallied collisions, V = L^3 and the pair
-exposure X_ij = int N_i N_j dt (i != j) or int N_i (N_i - 1)/2 dt (i = j). X_ij is summed
-over the run's size snapshots when there are at least 20; otherwise it is approximated
-by E_i E_j / T from the per-size exposures E_i = int N_i dt (exact only if N_i and N_j do not
-co-vary in time), and `exposure_method` says which was used.
+exposure X_ij = int N_i N_j dt (i != j) or int N_i (N_i - 1)/2 dt (i = j). X_ij is the
+trapezoid rule over the run's size snapshots when there are at least 20; otherwise it is
+approximated by E_i E_j / T from the per-size exposures E_i = int N_i dt (exact only if N_i
+and N_j do not co-vary in time), and `exposure_method` says which was used.
 
 Break-up: rate_k = B_k / E_k (events per aggregate per tau_f), and the fragment matrix
 D[k, n] = expected number of fragments of size k per break-up event of size n (the whole
 cascade), the same layout as the mean-field solver's `daughters`.
+
+Single sizes are too rare for a per-pair estimate beyond the smallest sizes, so
+`kernel_on_grid` and `breakup_on_grid` pool the tallies on logarithmic size classes and
+carry the measured/theoretical ratio of each class onto every size in it; that is what is
+fed to the mean-field solver (`measured_meanfield`), the decisive test of the closure.
+
+`separated_start_run` starts a pure-aggregation run from non-overlapping positions: from a
+uniform start, the pairs that overlap at t = 0 (about 4 pi R^3 / 3 per pair, the collisions
+of ~3 tau_f at the shear kernel's rate, half of them approaching) all merge in the first
+step, an excess the mean field does not have.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
 
 from compare.physics import names
 from compare.scene import Scene
+
+__all__ = [
+    "MeasuredKernel",
+    "MeasuredBreakup",
+    "Pooled",
+    "pair_exposure",
+    "measured_kernel",
+    "measured_breakup",
+    "size_classes",
+    "pooled_kernel",
+    "kernel_on_grid",
+    "breakup_on_grid",
+    "separated_start_run",
+    "MeanFieldRow",
+    "MeanFieldTable",
+    "measured_meanfield",
+    "THEORETICAL_CLOSURES",
+]
+
+MIN_SNAPSHOTS = 20
+THEORETICAL_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
+                        "formation_crossing")
 
 
 @dataclass(frozen=True)
@@ -30,6 +64,11 @@ class MeasuredKernel:
     collisions: np.ndarray     # (S, S) symmetric counts
     exposure: np.ndarray       # (S, S) pair exposure, box^2 tau_f
     exposure_method: str
+    volume: float              # box volume L^3
+
+    def expected(self, theory: np.ndarray) -> np.ndarray:
+        """Collisions a kernel matrix `theory` (S, S) predicts for these exposures."""
+        return np.asarray(theory, float) * self.exposure / self.volume
 
 
 @dataclass(frozen=True)
@@ -41,25 +80,34 @@ class MeasuredBreakup:
     exposure: np.ndarray       # (S,) aggregates x tau_f
 
 
-def _pair_exposure(run: xr.Dataset, S: int) -> tuple[np.ndarray, str]:
+def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    w = np.zeros(t.size)
+    d = np.diff(t)
+    w[:-1] += d / 2
+    w[1:] += d / 2
+    return w
+
+
+def pair_exposure(run: xr.Dataset, S: int) -> tuple[np.ndarray, str]:
+    """X[i-1, j-1] of one run for sizes <= S, and the method used (module docstring)."""
     t = run[names.TIME].values
-    T = float(t[-1] - t[0]) if t.size > 1 else float(t[-1])
     if names.SIZE_SNAPSHOTS in run:
         snaps = run[names.SIZE_SNAPSHOTS]
         ts = snaps[names.SNAPSHOT_TIME].values
-        if ts.size >= 20:
+        if ts.size >= MIN_SNAPSHOTS:
             N = np.zeros((ts.size, S))
             vals = snaps.values[:, :S]
             N[:, : vals.shape[1]] = vals
-            w = np.gradient(ts)  # trapezoid-like weights on the snapshot grid
+            w = _trapezoid_weights(ts)
             X = (N * w[:, None]).T @ N
             X[np.diag_indices(S)] = ((N * (N - 1) / 2) * w[:, None]).sum(axis=0)
             return X, "snapshots"
+    T = float(t[-1] - t[0]) if t.size > 1 else float(t[-1])
     E = np.zeros(S)
     e = run[names.EXPOSURE].values[:S]
     E[: e.size] = e
     X = np.outer(E, E) / T
-    X[np.diag_indices(S)] = E * E / (2 * T)
+    X[np.diag_indices(S)] = np.maximum(E * E / T - E, 0.0) / 2   # N (N - 1) / 2 at constant N
     return X, "product of exposures"
 
 
@@ -71,6 +119,16 @@ def _dense_pairs(run: xr.Dataset, var: str, S: int) -> np.ndarray:
     return out
 
 
+def _check_cap(runs, S: int, what: str) -> None:
+    for run in runs:
+        cap = int(run.attrs.get("pair_size_cap", run.sizes.get(names.SIZE_I, S)))
+        left = int(run[what].attrs.get("not_listed", 0))
+        if cap < S and left:
+            warnings.warn(f"{what}: {left} tallies of sizes beyond the run's pair size cap "
+                          f"{cap} are not in the Dataset (max_size = {S})", RuntimeWarning,
+                          stacklevel=3)
+
+
 def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int) -> MeasuredKernel:
     """K_ij for i, j <= max_size from one or more particle runs of the same scene."""
     S = int(max_size)
@@ -78,16 +136,17 @@ def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int) -> M
     C = np.zeros((S, S))
     X = np.zeros((S, S))
     methods = set()
+    _check_cap(runs, S, names.COLLISIONS)
     for run in runs:
         c = _dense_pairs(run, names.COLLISIONS, S)
         C += np.triu(c) + np.triu(c, 1).T   # tallies hold i <= j
-        x, method = _pair_exposure(run, S)
+        x, method = pair_exposure(run, S)
         X += x
         methods.add(method)
     with np.errstate(divide="ignore", invalid="ignore"):
         K = np.where(X > 0, C * V / X, np.nan)
         se = np.where(C > 0, K / np.sqrt(np.maximum(C, 1)), np.nan)
-    return MeasuredKernel(K, se, C, X, ", ".join(sorted(methods)))
+    return MeasuredKernel(K, se, C, X, ", ".join(sorted(methods)), float(V))
 
 
 def measured_breakup(runs: list[xr.Dataset], *, max_size: int) -> MeasuredBreakup:
@@ -96,6 +155,7 @@ def measured_breakup(runs: list[xr.Dataset], *, max_size: int) -> MeasuredBreaku
     B = np.zeros(S)
     E = np.zeros(S)
     F = np.zeros((S, S))       # F[parent-1, fragment-1]
+    _check_cap(runs, S, names.BREAKUP_FRAGMENTS)
     for run in runs:
         b = run[names.BREAKUPS].values[:S]
         e = run[names.EXPOSURE].values[:S]
@@ -107,3 +167,298 @@ def measured_breakup(runs: list[xr.Dataset], *, max_size: int) -> MeasuredBreaku
         rate_se = np.where(E > 0, np.sqrt(B) / E, np.nan)
         D = np.where(B[:, None] > 0, F / np.maximum(B[:, None], 1), 0.0).T
     return MeasuredBreakup(rate, rate_se, D, B, E)
+
+
+# ------------------------------------------------------------------------ pooled on classes
+def size_classes(max_size: int, *, per_octave: int = 2, exact_below: int = 4) -> np.ndarray:
+    """Class edges e_0 = 1 < e_1 < ... (class c holds sizes e_c .. e_{c+1} - 1): every size
+    below `exact_below` alone, then `per_octave` geometric classes per doubling."""
+    S = int(max_size)
+    edges = list(range(1, min(exact_below, S + 1) + 1))
+    x = float(edges[-1])
+    while edges[-1] <= S:
+        x *= 2.0 ** (1.0 / per_octave)
+        e = int(round(x))
+        if e > edges[-1]:
+            edges.append(min(e, S + 1))
+    return np.asarray(edges, dtype=int)
+
+
+def _class_of(S: int, edges: np.ndarray) -> np.ndarray:
+    return np.searchsorted(edges, np.arange(1, S + 1), side="right") - 1
+
+
+@dataclass(frozen=True)
+class Pooled:
+    """Tallies pooled over groups of pairs: measured K = V sum C / sum X with its Poisson
+    error, the exposure-weighted theoretical kernels, and the groups' mean sizes."""
+
+    size: np.ndarray           # exposure-weighted mean of the varying size in each group
+    K: np.ndarray
+    stderr: np.ndarray
+    collisions: np.ndarray
+    theory: dict = field(default_factory=dict)   # name -> exposure-weighted theory
+
+
+def pooled_kernel(mk: MeasuredKernel, theory: dict, *, row: int | None = None,
+                  edges: np.ndarray | None = None) -> Pooled:
+    """K_{row, j} (or, with row=None, K_jj) pooled over the size classes of j.
+
+    theory: {name: (S, S) kernel matrix}, averaged over each class with the pair exposure
+    as weight, so that theory and measurement refer to the same pairs."""
+    S = mk.K.shape[0]
+    edges = size_classes(S) if edges is None else edges
+    j = np.arange(S)
+    if row is None:
+        C, X = mk.collisions[j, j], mk.exposure[j, j]
+        T = {k: np.asarray(v, float)[j, j] for k, v in theory.items()}
+    else:
+        C, X = mk.collisions[row - 1], mk.exposure[row - 1]
+        T = {k: np.asarray(v, float)[row - 1] for k, v in theory.items()}
+    cls = _class_of(S, edges)
+    n = edges.size - 1
+    sC = np.bincount(cls, C, n)
+    sX = np.bincount(cls, X, n)
+    sJ = np.bincount(cls, X * (j + 1), n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = np.where(sX > 0, sC * mk.volume / sX, np.nan)
+        se = np.where(sC > 0, K / np.sqrt(np.maximum(sC, 1)), np.nan)
+        size = np.where(sX > 0, sJ / sX, np.nan)
+        th = {k: np.where(sX > 0, np.bincount(cls, v * X, n) / sX, np.nan)
+              for k, v in T.items()}
+    return Pooled(size, K, se, sC, th)
+
+
+def kernel_on_grid(mk: MeasuredKernel, theory: np.ndarray, *, edges=None,
+                   min_collisions: int = 10) -> tuple[np.ndarray, dict]:
+    """The measured kernel on every pair of sizes <= S, for the mean-field solver.
+
+    On each pair of size classes with at least `min_collisions` collisions the kernel is
+    theory_ij x (sum C / sum E), E the collisions `theory` predicts for the exposures
+    (`MeasuredKernel.expected`); the class pairs with fewer are pooled together into one
+    ratio. So the measurement sets the level of every class pair, and `theory` only its
+    shape within a class. Returns (K [S, S], info).
+    """
+    theory = np.asarray(theory, float)
+    S = theory.shape[0]
+    edges = size_classes(S) if edges is None else edges
+    cls = _class_of(S, edges)
+    n = edges.size - 1
+    E = mk.expected(theory)
+    flat = (cls[:, None] * n + cls[None, :]).ravel()
+    sC = np.bincount(flat, mk.collisions.ravel(), n * n)
+    sE = np.bincount(flat, E.ravel(), n * n)
+    rich = sC >= min_collisions
+    rest_C, rest_E = sC[~rich].sum(), sE[~rich].sum()
+    rest = rest_C / rest_E if rest_E > 0 else 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(rich, sC / np.where(sE > 0, sE, 1.0), rest)
+    K = theory * ratio[flat].reshape(S, S)
+    K = 0.5 * (K + K.T)
+    total = mk.collisions.sum() / max(E.sum(), 1e-300)
+    info = {"class_pairs_measured": int(rich.sum()), "class_pairs": int(n * n),
+            "collisions_in_measured_classes": float(sC[rich].sum()),
+            "pooled_ratio_of_sparse_classes": float(rest),
+            "overall_ratio": float(total)}
+    return K, info
+
+
+def breakup_on_grid(mb: MeasuredBreakup, binary: np.ndarray, *, edges=None,
+                    min_events: int = 5) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Measured break-up rate [S] and daughters [S, S] on every size, for the solver.
+
+    Sizes with at least `min_events` events keep their own rate B_k / E_k; the others get
+    the rate pooled over their size class (sum B / sum E), and sizes beyond the largest
+    class with events the rate of that class. A size that breaks but was never seen
+    breaking takes the binary split law `binary` [S, S] (`fragments.daughter_matrix`) as its
+    fragments; the others their tallied cascade. Returns (rate, daughters, info).
+    """
+    S = mb.rate.size
+    edges = size_classes(S) if edges is None else edges
+    cls = _class_of(S, edges)
+    n = edges.size - 1
+    sB = np.bincount(cls, mb.events, n)
+    sE = np.bincount(cls, mb.exposure, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        class_rate = np.where(sE > 0, sB / sE, np.nan)
+    seen = np.flatnonzero(sB > 0)
+    if seen.size:
+        last = seen[-1]
+        class_rate[last + 1:] = class_rate[last]
+        class_rate = np.where(np.isnan(class_rate), 0.0, class_rate)
+    else:
+        class_rate = np.zeros(n)
+    rate = np.where(mb.events >= min_events, mb.rate, class_rate[cls])
+    rate[0] = 0.0
+    D = mb.daughters.copy()
+    fill = (mb.events == 0) & (rate > 0)
+    D[:, fill] = np.asarray(binary, float)[:, fill]
+    info = {"sizes_with_own_rate": int((mb.events >= min_events).sum()),
+            "sizes_with_binary_fragments": int(fill.sum()),
+            "events": float(mb.events.sum())}
+    return rate, D, info
+
+
+# ------------------------------------------------------------------------ particle runs
+def separated_start_run(scene: Scene, *, seed: int, t_end: float | None = None,
+                        snapshot_interval: float | None = None) -> xr.Dataset:
+    """A particle run whose initial aggregates do not overlap (uniform positions redrawn
+    until no two collision spheres intersect); otherwise `particle_model.run`."""
+    from scipy.spatial import cKDTree
+
+    from particle_model import flow
+    from particle_model.engine import Simulation
+    from particle_model.output import to_dataset
+
+    if snapshot_interval is None:
+        snapshot_interval = scene.run.dt
+    sim = Simulation(scene, seed=seed, t_end=t_end, snapshot_interval=snapshot_interval)
+    n, L = sim.n, scene.flow.L
+    dmin = 2.0 * float(sim.tables.r[scene.particles.a0])
+    rng = np.random.default_rng([seed, 0x5E9])
+    x = sim.x[:n]
+    while True:
+        pairs = cKDTree(x, boxsize=L).query_pairs(dmin, output_type="ndarray")
+        if len(pairs) == 0:
+            break
+        bad = np.unique(pairs[:, 1])
+        x[bad] = rng.uniform(0.0, L, (bad.size, 3))
+    u_hat = flow.projected(sim.modes, sim.v_hat)
+    flow.velocity(sim.modes, u_hat, sim.x, out=sim.v, lo=0, hi=n)
+    sim.advance()
+    return to_dataset(sim)
+
+
+# ------------------------------------------------------------------------ the decisive test
+@dataclass(frozen=True)
+class MeanFieldRow:
+    kernel: str
+    closure: str
+    alpha: float
+    tau: float
+    tv: float                   # total-variation distance to the particle distribution
+    tv_ci: tuple
+    p_value: float
+    z_alpha: float
+    steady: bool
+    note: str = ""
+
+
+@dataclass
+class MeanFieldTable:
+    scene: Scene
+    alpha_particle: object      # observables.Estimate
+    tau_particle: object
+    rows: list
+    kernel_info: dict
+    breakup_info: dict
+
+    def table(self) -> str:
+        a, t = self.alpha_particle, self.tau_particle
+        lines = ["| kernel | closure | alpha_inf | alpha / particles | z (alpha) | tau_inf | "
+                 "TV distance [95 % CI] | p | note |",
+                 "|---|---|---|---|---|---|---|---|---|",
+                 f"| particles | | {a.value:.3f} ± {a.stderr:.3f} | 1 | | "
+                 f"{t.value:.2f} ± {t.stderr:.2f} | | | {a.n} realizations |"]
+        for r in self.rows:
+            rel = r.alpha / a.value if math.isfinite(r.alpha) else float("nan")
+            lines.append(f"| {r.kernel} | {r.closure} | {r.alpha:.3f} | {rel:.3f} | "
+                         f"{r.z_alpha:+.1f} | {r.tau:.2f} | {r.tv:.3f} [{r.tv_ci[0]:.3f}, "
+                         f"{r.tv_ci[1]:.3f}] | {r.p_value:.3g} | {r.note} |")
+        return "\n".join(lines)
+
+    def row(self, kernel: str, closure: str) -> MeanFieldRow:
+        for r in self.rows:
+            if r.kernel == kernel and r.closure == closure:
+                return r
+        raise KeyError((kernel, closure))
+
+
+def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
+                       kernels=("shear", "ghost"), closures=THEORETICAL_CLOSURES,
+                       hybrids=("formation_crossing",), shape: str = "ghost",
+                       steady_limit: float | None = None, n_boot: int = 1000,
+                       progress=None) -> MeanFieldTable:
+    """The mean field with the kernel and break-up closure measured in `runs`, against the
+    same with each theoretical kernel x closure, all against the particles' steady state.
+
+    The measured kernel and closure (`kernel_on_grid` with the `shape` kernel inside each
+    class, `breakup_on_grid`) go to `smoluchowski_model.solve` on the scene's discrete grid.
+    The measured kernel is also paired with each closure in `hybrids`, and each
+    theoretical kernel with the measured closure, which says which half fails. Each solve
+    runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
+    away gives alpha_inf = nan, noted in its row).
+    Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
+    realization spread), and the total-variation distance of the steady distributions on
+    shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
+    """
+    import smoluchowski_model as sm
+    from compare import observables as ob
+    from compare.agreement import compare_distributions
+    from compare.comparison import compare_scene, particle_steady_counts
+    from compare.physics import fragments as frag_laws
+    from smoluchowski_model.kernels import scene_kernel
+
+    if scene.meanfield.grid != "discrete":
+        scene = scene.updated({"meanfield.grid": "discrete"})
+    S = scene.meanfield.max_size
+    x = np.arange(1, S + 1, dtype=float)
+    theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}
+    mk = measured_kernel(runs, scene, max_size=S)
+    mb = measured_breakup(runs, max_size=S)
+    K_meas, kinfo = kernel_on_grid(mk, theory[shape])
+    binary = frag_laws.daughter_matrix(S, **frag_laws.law_kwargs_from_scene(scene))
+    rate, D, binfo = breakup_on_grid(mb, binary)
+    measured_closure = sm.MeasuredClosure(rate, D)
+
+    cases = [("measured", "measured", K_meas, measured_closure)]
+    cases += [("measured", c, K_meas, c) for c in hybrids]
+    cases += [(k, "measured", k, measured_closure) for k in kernels]
+    cases += [(k, c, k, c) for k in kernels for c in closures]
+
+    comp = compare_scene(scene, runs, None)
+    alpha_p, tau_p = comp.alpha_particle, comp.tau_particle
+    counts = [particle_steady_counts(r, w)[0] for r, w in zip(runs, comp.windows)]
+    size_max = max(S, *(c.size for c in counts))
+    r1, df = scene.particles.r1, scene.aggregates.df
+    edges = ob.radius_bins(r1, df, size_max)
+    mean_counts = np.zeros(size_max)
+    for c in counts:
+        mean_counts[: c.size] += c / len(counts)
+    _, dist_p = ob.distribution_by_radius(mean_counts, r1, df, edges)
+    limit = 10.0 * scene.run.t_end if steady_limit is None else float(steady_limit)
+    rows = []
+    nan2 = (float("nan"), float("nan"))
+    for kname, cname, kernel, closure in cases:
+        if progress is not None:
+            progress(kname, cname)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                ds = sm.solve(scene, kernel=kernel, closure=closure, steady_limit=limit)
+            except Exception as exc:   # a failed case is a row of the table, not the end
+                rows.append(MeanFieldRow(kname, cname, float("nan"), float("nan"),
+                                         float("nan"), nan2, float("nan"), float("nan"),
+                                         False, f"failed: {exc}"[:120]))
+                continue
+        notes = sorted({str(w.message).split(":")[0][:60] for w in caught
+                        if issubclass(w.category, RuntimeWarning)})
+        steady = bool(ds.attrs.get("steady", 0))
+        alpha = float(ds.attrs["alpha_inf"])
+        tau = float(ds.attrs["tau_inf"])
+        z = (alpha_p.value - alpha) / alpha_p.stderr if alpha_p.stderr > 0 else float("nan")
+        mf = np.zeros(size_max)
+        steady_counts = ds[names.STEADY_DISTRIBUTION].values
+        mf[: steady_counts.size] = steady_counts
+        _, dist_m = ob.distribution_by_radius(mf, r1, df, edges)
+        if steady and dist_m.sum() > 0 and dist_p.sum() > 0:
+            test = compare_distributions(dist_p, dist_m, n_effective=comp.n_effective,
+                                         n_boot=n_boot, seed=scene.run.seed)
+            tv, ci, p = test.distance, test.ci, test.p_value
+        else:
+            tv, ci, p = float("nan"), nan2, float("nan")
+        if int(ds.attrs.get("mass_left_grid", 0)):
+            notes.append("mass left the grid")
+        rows.append(MeanFieldRow(kname, cname, alpha, tau, tv, tuple(ci), p, z, steady,
+                                 "; ".join(notes)))
+    return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo)
