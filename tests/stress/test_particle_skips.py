@@ -2,8 +2,8 @@
 the engine has no switch, the test turns it off from outside) or against an independent
 reference (issue 6). What each saves is measured by `reports.benchmarks.particle_accuracy`.
 
-1. inertialess motion where h/St > 40: no velocity-state update (reference: the exact
-   exponential update everywhere, `motion.INERTIALESS_RATIO` = inf);
+1. inertialess motion where h/St > 40: the velocity set to w, no decay arithmetic
+   (reference: the exact exponential update everywhere, `motion.INERTIALESS_RATIO` = inf);
 2. S only at aggregates that can break at the box-wide bound of S (`flow.shear_bound`), and
    no break-up pass at all when even the largest cannot (reference: S at every aggregate);
 3. no break-up pass when fragmentation is off (reference: a scene where nothing can break);
@@ -62,46 +62,23 @@ def _sorted_state(sim):
 # -- 1. inertialess motion ---------------------------------------------------------------
 
 
-def test_inertialess_skip_changes_transport_only_by_the_dropped_lag(monkeypatch):
-    """At the paper's stiffness (h/St1 = 1000) the exact update's e^(-h/St) is exactly 0:
-    positions differ only by the lag St (V_0 - w_end) the skip drops (bounded, not
-    growing with the steps; it is not round-off, see the strict xfail in
-    test_particle_stress.py), and velocities by the fluid's velocity difference over it."""
-    scene = _scene(particles__St1=1e-5, run__t_end=1.0, run__aggregation=False,
-                   run__fragmentation=False)
-    skip = Simulation(scene, seed=1)
-    v0 = skip.v[:skip.n].copy()
-    skip.advance()
+@pytest.mark.parametrize("St1", [1e-5, 2.4e-4, 0.0])
+def test_inertialess_skip_changes_nothing(monkeypatch, St1):
+    """Runs with merges and break-ups, with the skip and with the exact exponential update
+    for every size, at the paper's stiffness (h/St1 = 1000: e^(-h/St) is 0), just above the
+    switch (h/St1 = 42: e^(-h/St) = 6e-19) and at St1 = 0: the same run, bit for bit, but
+    for velocities that differ by (V - w) e^(-h/St) (round-off). The position keeps its lag
+    St (V - w) on both paths."""
+    scene = _scene(particles__St1=St1, aggregates__gamma=1.5, run__t_end=1.0)
+    skip, ds_skip = _run(scene, 1)
     monkeypatch.setattr(motion, "INERTIALESS_RATIO", math.inf)
-    exact = Simulation(scene, seed=1)
+    exact, ds_exact = _run(scene, 1)
     assert exact.tables.inert.all() and not skip.tables.inert[1]
-    exact.advance()
+    assert ds_skip.identical(ds_exact)
+    assert int(ds_skip.collisions.sum()) > 300 and int(ds_skip.breakups.sum()) > 50
     n = skip.n
-    lag = scene.particles.St1 * np.sqrt(((v0 - skip.v[:n]) ** 2).sum(1))
-    gap = np.sqrt((((skip.x[:n] - exact.x[:n] + L / 2) % L - L / 2) ** 2).sum(1))
-    assert gap.max() <= 2.0 * lag.max() and gap.max() < 1e-3 * scene.particles.r1
-    # velocities: the fluid's at positions that differ by the gap (u Lipschitz with G)
-    G = flow.shear_bound(skip.modes, flow.projected(skip.modes, skip.v_hat))
-    dv = np.sqrt(((skip.v[:n] - exact.v[:n]) ** 2).sum(1))
-    assert dv.max() <= 3.0 * G * gap.max()
-
-
-def test_inertialess_skip_leaves_full_runs_within_sampling_error(monkeypatch):
-    """Merges and break-ups with and without the skip, paired over seeds: counts agree
-    within the spread of their paired differences."""
-    scene = _scene(aggregates__gamma=1.5, run__t_end=1.0)
-    diffs = []
-    for seed in range(4):
-        monkeypatch.setattr(motion, "INERTIALESS_RATIO", 40.0)
-        _, skip = _run(scene, seed)
-        monkeypatch.setattr(motion, "INERTIALESS_RATIO", math.inf)
-        _, exact = _run(scene, seed)
-        diffs.append([int(skip.collisions.sum()) - int(exact.collisions.sum()),
-                      int(skip.breakups.sum()) - int(exact.breakups.sum())])
-        assert int(exact.collisions.sum()) > 300 and int(exact.breakups.sum()) > 50
-    diffs = np.array(diffs, float)
-    stderr = diffs.std(0, ddof=1) / math.sqrt(len(diffs))
-    assert (np.abs(diffs.mean(0)) <= 3.0 * stderr + 1.0).all(), (diffs, stderr)
+    assert np.array_equal(skip.x[:n], exact.x[:n])
+    assert np.abs(skip.v[:n] - exact.v[:n]).max() <= 1e-16
 
 
 # -- 2. S only where an aggregate can break ---------------------------------------------
@@ -277,3 +254,27 @@ def test_event_closed_exposure_equals_the_per_step_histogram():
     assert gap <= changes * plan.h
     assert gap > 0.0  # events do fall inside steps
     assert math.isclose(exact @ np.arange(1, K + 1), sim.N0 * window, rel_tol=1e-12)
+
+
+# -- the benchmark's savings lines ---------------------------------------------------------
+
+
+def test_benchmark_measures_every_skip():
+    """`reports.benchmarks.particle_accuracy` times each skip on and off (tiny run here):
+    one line per skip, and the skip-off runs do the work the skip avoids."""
+    from reports.benchmarks import particle_accuracy as pa
+
+    scene = pa.accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
+    before = (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
+              Simulation._build)
+    runs = {f"skip:{v}": [pa._skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
+    lines = pa._skip_lines(runs)
+    assert len(lines) == 2 + len(pa.SKIP_VARIANTS)
+    by = {r[0]["variant"]: r[0] for r in runs.values()}
+    base = by["base"]
+    assert by["list_reuse_off"]["builds"] == base["steps"] > base["builds"]
+    assert by["shear_bound_off"]["shear_points"] >= base["shear_points"]
+    assert by["fragmentation_off"]["shear_points"] == 0
+    # the study restores what it turned off
+    assert before == (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
+                      Simulation._build)
