@@ -449,7 +449,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
         z = (alpha_p.value - alpha) / alpha_p.stderr if alpha_p.stderr > 0 else float("nan")
         mf = np.zeros(size_max)
         steady_counts = ds[names.STEADY_DISTRIBUTION].values
-        mf[: steady_counts.size] = steady_counts
+        mf[: steady_counts.size] = np.maximum(steady_counts, 0.0)   # round-off negatives
         _, dist_m = ob.distribution_by_radius(mf, r1, df, edges)
         if steady and dist_m.sum() > 0 and dist_p.sum() > 0:
             test = compare_distributions(dist_p, dist_m, n_effective=comp.n_effective,
