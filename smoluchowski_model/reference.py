@@ -48,6 +48,21 @@ def _fragmentation_field(system, y):
     return jnp.zeros_like(y).at[:K].set(system.frag @ y[:K])
 
 
+def _steady_condition(system, rtol, atol):
+    """diffrax's steady-state event on the concentrations only (the extra components,
+    such as int <a> dt, never stop changing), with the integrator's scale-free threshold:
+    rms(dn/dt) t <= atol + rtol rms(n)."""
+    K = system.K
+
+    def cond(t, y, args, **kwargs):
+        f = system.rhs(y)[:K]
+        n = y[:K]
+        rms = lambda v: jnp.sqrt(jnp.mean(v * v))  # noqa: E731
+        return rms(f) * jnp.maximum(t, 1.0) <= atol + rtol * rms(n)
+
+    return cond
+
+
 @eqx.filter_jit
 def _solve(system, y0, t_out, t_end, rtol, atol, *, name, steady, max_steps):
     controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4)
@@ -60,7 +75,7 @@ def _solve(system, y0, t_out, t_end, rtol, atol, *, name, steady, max_steps):
             diffrax.ODETerm(lambda t, y, args: _aggregation_field(args, y)),
             diffrax.ODETerm(lambda t, y, args: _fragmentation_field(args, y)))
         solver = diffrax.KenCarp4(root_finder=root)
-    event = diffrax.Event(diffrax.steady_state_event(rtol=rtol, atol=atol)) if steady else None
+    event = diffrax.Event(_steady_condition(system, rtol, atol)) if steady else None
     sol = diffrax.diffeqsolve(terms, solver, 0.0, t_end, None, y0, args=system,
                               saveat=diffrax.SaveAt(ts=t_out), stepsize_controller=controller,
                               event=event, max_steps=max_steps, throw=False)

@@ -148,7 +148,10 @@ def _row_text(r):
 
 # ------------------------------------------------------------------ part 2: paper scene
 def paper_scenes():
-    base = load_scene("paper")
+    """The paper scene with kernel shear and closure formation (F1), pinned so the figures
+    do not move when the scene's defaults do."""
+    base = load_scene("paper").updated({"meanfield.kernel": "shear",
+                                        "meanfield.closure": "formation"})
     return {
         "reference": base.updated({"meanfield.grid": "sectional", "meanfield.grid_ratio": 1.02,
                                    "meanfield.discrete_below": 64,
@@ -243,16 +246,19 @@ def bench_paper(repeats=3, with_discrete=True):
                dict(model_build_s=model_time))
 
         if with_discrete:
-            sd = scenes["discrete"]
+            # the discrete grid leaks a little mass at K = 2000 (1e-8 of it lies beyond), so
+            # it never meets the rtol-level steady test: stop both discrete runs at the
+            # reference's steady time and take <a> and Eq. 24 there
+            T = float(ref.attrs["steady_time"])
+            sd = scenes["discrete"].updated({"run.t_end": T, "run.output_interval": T / 100})
             t0 = time.perf_counter()
-            dd = sm.solve(sd, snapshots=2)
+            dd = sm.solve(sd, snapshots=2, steady_limit=T)
             record("solve, discrete (K=2000)", time.perf_counter() - t0, None,
-                   dd.attrs["alpha_inf"], dd.attrs["tau_inf"],
+                   dd.attrs["final_mean_size"], dd.attrs["final_tau"],
                    dict(mass_error=dd.attrs["mass_error"], note="includes compilation"))
             model = build_model(sd)
             rhs, jac = scipy_model_problem(model)
             y0 = np.concatenate([model.n0, [0.0, 0.0]])
-            T = float(ds.attrs["steady_time"])
             t0 = time.perf_counter()
             sol = solve_ivp(rhs, (0.0, T), y0, method="BDF", jac=jac, rtol=sd.meanfield.rtol,
                             atol=sd.meanfield.atol, t_eval=[T])
