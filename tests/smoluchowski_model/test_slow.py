@@ -16,7 +16,9 @@ pytestmark = pytest.mark.slow
 
 
 def test_sectional_steady_state_converges_to_the_discrete_one():
-    scene = load_scene("quick").updated({"meanfield.max_size": 1200})
+    scene = load_scene("quick").updated({"meanfield.max_size": 1200, "meanfield.grid": "discrete",
+                                         "meanfield.kernel": "shear",
+                                         "meanfield.closure": "formation"})
     ref = sm.steady_state(scene).attrs["alpha_inf"]
     errs = []
     for ratio in (1.3, 1.1, 1.03):
@@ -55,7 +57,8 @@ def test_imex_reference_agrees_with_the_default_integrator():
 
 
 def test_paper_scene_closures_reach_steady_states():
-    scene = load_scene("paper").updated({"meanfield.grid": "sectional"})
+    scene = load_scene("paper").updated({"meanfield.grid": "sectional",
+                                         "meanfield.kernel": "shear"})
     out = {}
     for closure in ("formation", "renewal", "formation_renewal", "formation_crossing"):
         ds = sm.solve(scene.updated({"meanfield.closure": closure}), snapshots=2)
@@ -64,3 +67,13 @@ def test_paper_scene_closures_reach_steady_states():
     # more ways to break give smaller aggregates
     assert out["formation_renewal"] < out["formation"]
     assert out["formation_crossing"] < out["formation"]
+
+
+def test_scene_defaults_ghost_kernel_with_formation_and_crossing():
+    scene = load_scene("quick").updated({"meanfield.grid": "sectional",
+                                         "meanfield.kernel": "ghost",
+                                         "meanfield.closure": "formation_crossing"})
+    ds = sm.solve(scene, snapshots=2)
+    assert ds.attrs["steady"] == 1 and ds.attrs["mass_error"] < 1e-12
+    ss = sm.steady_state(scene)
+    assert ss.attrs["alpha_inf"] == pytest.approx(ds.attrs["alpha_inf"], rel=1e-7)

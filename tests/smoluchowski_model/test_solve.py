@@ -14,6 +14,8 @@ from smoluchowski_model.model import build_model
 @pytest.fixture(scope="module")
 def scene():
     return load_scene("quick").updated({"meanfield.grid": "sectional",
+                                        "meanfield.kernel": "shear",
+                                        "meanfield.closure": "formation",
                                         "meanfield.max_size": 2000, "run.t_end": 50.0,
                                         "run.output_interval": 0.5})
 
@@ -73,7 +75,9 @@ def test_result_round_trips_through_netcdf(solved, tmp_path):
 
 def test_measured_kernel_and_closure_reproduce_the_named_ones():
     """Tallies passed as plain arrays give the same equations as the scene's laws."""
-    scene = load_scene("quick").updated({"meanfield.max_size": 40, "meanfield.closure": "renewal",
+    scene = load_scene("quick").updated({"meanfield.max_size": 40, "meanfield.grid": "discrete",
+                                         "meanfield.kernel": "shear",
+                                         "meanfield.closure": "renewal",
                                          "run.t_end": 20.0, "run.output_interval": 1.0})
     named = build_model(scene)
     clo = named.closure
