@@ -91,8 +91,15 @@ def compare_distributions(particle_counts, meanfield_counts, *, n_effective: flo
     q = np.asarray(meanfield_counts, float)
     if p.shape != q.shape:
         raise ValueError(f"histograms on different bins: {p.shape} against {q.shape}")
+    if not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise ValueError("a histogram with NaN or infinite counts cannot be compared")
     if p.sum() <= 0 or q.sum() <= 0:
         raise ValueError("an empty histogram cannot be compared")
+    # the mean field's round-off negatives (|n| ~ 1e-20) are zeros
+    for name, h in (("particle", p), ("mean-field", q)):
+        if h.min() < -1e-9 * h.sum():
+            raise ValueError(f"the {name} histogram has negative counts ({h.min():.3g})")
+    p, q = np.clip(p, 0.0, None), np.clip(q, 0.0, None)
     rng = np.random.default_rng(seed)
     n = max(1, int(round(n_effective)))
     d_obs = total_variation(p, q)

@@ -109,9 +109,13 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
         agr.compare_scalars("tau_inf", tau_p, tau_m, z_agree=z_agree,
                             n_aggregates=n_aggregates, min_aggregates=min_aggregates),
     ]
-    if dist_p.sum() > 0 and dist_m.sum() > 0:
+    name = "steady distribution (radius bins)"
+    if np.isfinite(dist_m).all() and dist_p.sum() > 0 and dist_m.sum() > 0:
         test = agr.compare_distributions(dist_p, dist_m, n_effective=n_eff, n_boot=n_boot,
                                          seed=scene.run.seed)
-        comp.verdicts.append(agr.distribution_verdict("steady distribution (radius bins)",
-                                                      test, min_aggregates=min_aggregates))
+        comp.verdicts.append(agr.distribution_verdict(name, test,
+                                                      min_aggregates=min_aggregates))
+    else:
+        comp.verdicts.append(agr.Verdict(name, "", "", "", agr.UNDECIDED,
+                                         "no steady mean-field distribution"))
     return comp

@@ -75,7 +75,7 @@ class Scale:
 
 SCALES = {
     "full": Scale("full", "paper", fig2_gamma=9.0),
-    "reduced": Scale("reduced", "quick", {"particles.N0": 10_000, "run.t_end": 100.0,
+    "reduced": Scale("reduced", "quick", {"particles.N0": 10_000, "run.t_end": 200.0,
                                           "meanfield.grid": "sectional"},
                      gamma_factors=(0.75, 1.0, 1.5), N0_factors=(0.5, 1.0, 2.0),
                      df_values=(1.8, 2.0, 2.2)),

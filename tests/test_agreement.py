@@ -65,3 +65,16 @@ def test_table_has_a_row_per_verdict():
     v = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), Estimate(30.0, 0.0, 1))
     text = ag.table([v, v])
     assert text.count("\n| alpha") == 2
+
+
+def test_round_off_negatives_are_zeros_and_nan_is_refused():
+    q = _geometric(20.0, K)
+    q_noisy = q.copy()
+    q_noisy[-5:] = -1e-20
+    sample = np.random.default_rng(1).multinomial(300, q / q.sum())
+    test = ag.compare_distributions(sample, q_noisy, n_effective=300, n_boot=200)
+    assert 0 <= test.distance <= 1
+    with pytest.raises(ValueError, match="NaN"):
+        ag.compare_distributions(sample, np.full(K.size, np.nan), n_effective=300)
+    with pytest.raises(ValueError, match="negative"):
+        ag.compare_distributions(sample, q - 0.01, n_effective=300)
