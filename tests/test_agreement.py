@@ -77,4 +77,4 @@ def test_round_off_negatives_are_zeros_and_nan_is_refused():
     with pytest.raises(ValueError, match="NaN"):
         ag.compare_distributions(sample, np.full(K.size, np.nan), n_effective=300)
     with pytest.raises(ValueError, match="negative"):
-        ag.compare_distributions(sample, q - 0.01, n_effective=300)
+        ag.compare_distributions(sample, q - 0.001, n_effective=300)
