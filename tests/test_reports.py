@@ -99,3 +99,11 @@ def test_report_modules_have_main(name):
 
     module = importlib.import_module(f"reports.{name}")
     assert callable(getattr(module, "main", None))
+
+
+@covers("kernels")
+def test_kernel_figure_at_tiny_scale(cache, tmp_path):
+    from reports import kernels
+
+    path = kernels.main(tmp_path, root=cache, **TINY)
+    assert path.name == "kernels.png" and path.stat().st_size > 10_000
