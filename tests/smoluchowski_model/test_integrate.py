@@ -85,17 +85,21 @@ def test_uniform_fragmentation_reaches_its_detailed_balance_steady_state():
 
 
 def test_runaway_growth_is_reported_as_mass_leaving_the_grid():
-    """The product kernel gels at t = 1/(b M): past it the mass goes to 'infinite' sizes.
-    The truncated grid must say so (and keep the books), not return a wrong answer."""
+    """The product kernel gels at t = 1/(b M); weak break-up (rate 1e-3 (k - 1)) cannot stop
+    it, and past gelation the mass goes to 'infinite' sizes. The truncated grid must say so
+    (and keep the books), not return a wrong answer."""
     t = [0.5, 2.0]
+    x = np.arange(1, K + 1, dtype=float)
+    weak = dict(rate=1e-3 * (x - 1), daughters=fragments.daughter_matrix(K, "uniform"))
     with pytest.warns(RuntimeWarning, match="left the grid"):
-        ds = sm.integrate(_mono(K), sm.ProductKernel(1.0), t_eval=t, rtol=1e-8, atol=1e-14)
+        ds = sm.integrate(_mono(K), sm.ProductKernel(1.0), t_eval=t, rtol=1e-8, atol=1e-14,
+                          **weak)
     assert ds.attrs["mass_left_grid"] == 1
     assert ds.mass_lost.values[-1] > 0.3
     np.testing.assert_allclose(ds.total_mass + ds.mass_lost, 1.0, rtol=1e-12)
     with pytest.raises(sm.GridOverflowError):
         sm.integrate(_mono(K), sm.ProductKernel(1.0), t_eval=t, rtol=1e-8, atol=1e-14,
-                     strict=True)
+                     strict=True, **weak)
 
 
 def test_sectional_grid_converges_to_discrete():
