@@ -76,9 +76,10 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
       solution (the state carries q = int <a> dt), T the steady time,
 
     both in attrs (with steady = 1), or alpha_inf = nan and steady = 0 when no steady
-    state is reached (runaway growth, mass leaving the grid). kernel / closure override
-    meanfield.kernel / closure (names, or arrays and a `MeasuredClosure` from particle
-    tallies); solver overrides meanfield.solver.
+    state is reached (runaway growth, mass leaving the grid); final_mean_size and
+    final_tau hold the same quantities at the last time (final_time) in every case.
+    kernel / closure override meanfield.kernel / closure (names, or arrays and a
+    `MeasuredClosure` from particle tallies); solver overrides meanfield.solver.
     """
     model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law)
     mf = scene.meanfield
@@ -120,10 +121,13 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     steady = status == 2
     N_end = n_end.sum()
     t_final = float(res.t)
+    a_final = float(np.dot(grid.x, n_end) / N_end) if N_end > 0 else float("nan")
+    if solver in DIFFRAX_SOLVERS:
+        tau_final = _tau_from_series(t_obs, obs[:, 3], a_final)
+    else:
+        tau_final = float(t_final - y_end[K + 1] / a_final)
     if steady and N_end > 0:
-        alpha = float(np.dot(grid.x, n_end) / N_end)
-        tau = float(t_final - y_end[K + 1] / alpha) if solver not in DIFFRAX_SOLVERS else \
-            _tau_from_series(t_obs, obs[:, 3], alpha)
+        alpha, tau = a_final, tau_final
     else:
         alpha = tau = float("nan")
         warnings.warn(f"scene {scene.name!r}: no steady state by t = {t_final:.6g} "
@@ -151,6 +155,7 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     attrs = model_attrs(model)
     attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
                   "steady_time": t_final if steady else float("nan"),
+                  "final_time": t_final, "final_mean_size": a_final, "final_tau": tau_final,
                   "solver": "ndf" if solver in (None, "auto", "bdf") else solver,
                   **{k: int(v) for k, v in res.stats.items()}, **checks})
     ds.attrs = attrs
