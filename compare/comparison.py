@@ -81,7 +81,7 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
     alpha_p, tau_p = ob.alpha_inf(stacked), ob.tau_inf(stacked)
     size_max = max(len(c) for c in counts)
     if meanfield is not None:
-        size_max = max(size_max, meanfield.sizes[names.SIZE])
+        size_max = max(size_max, int(np.ceil(meanfield[names.SIZE].values.max())))
     edges = ob.radius_bins(scene.particles.r1, scene.aggregates.df, size_max)
     padded = np.zeros((len(counts), size_max))
     for i, c in enumerate(counts):
@@ -97,11 +97,10 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
                           bool(meanfield.attrs.get("steady", True)))
     tau_m = ob.Estimate(float(meanfield.attrs["tau_inf"]), 0.0, 1,
                         bool(meanfield.attrs.get("steady", True)))
-    mf_counts = np.zeros(size_max)
-    mf = meanfield[names.STEADY_DISTRIBUTION].values
-    mf_counts[: mf.size] = mf[:size_max]
-    _, dist_m = ob.distribution_by_radius(mf_counts, scene.particles.r1,
-                                          scene.aggregates.df, edges)
+    # per size on a discrete grid, per pivot (the whole section) on a sectional one
+    _, dist_m = ob.distribution_by_radius(meanfield[names.STEADY_DISTRIBUTION].values,
+                                          scene.particles.r1, scene.aggregates.df, edges,
+                                          sizes=meanfield[names.SIZE].values)
     comp.alpha_meanfield, comp.tau_meanfield, comp.dist_meanfield = alpha_m, tau_m, dist_m
     comp.verdicts = [
         agr.compare_scalars("alpha_inf", alpha_p, alpha_m, z_agree=z_agree,

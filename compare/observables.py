@@ -228,12 +228,15 @@ def radius_bins(r1: float, df: float, max_size: int, *, per_decade: int = 12) ->
     return r1 * sizes ** (1.0 / df)
 
 
-def distribution_by_radius(counts_by_size, r1: float, df: float, edges=None):
-    """Sum counts per size k = 1..K into radius bins: (edges, counts per bin)."""
+def distribution_by_radius(counts_by_size, r1: float, df: float, edges=None, sizes=None):
+    """Sum counts per size into radius bins: (edges, counts per bin).
+
+    `sizes` are the sizes the counts belong to (default 1..K; a sectional grid gives its
+    pivots, each count being every aggregate of its section)."""
     counts = np.asarray(counts_by_size, float)
-    k = np.arange(1, counts.size + 1)
+    k = np.arange(1, counts.size + 1) if sizes is None else np.asarray(sizes, float)
     if edges is None:
-        edges = radius_bins(r1, df, counts.size)
+        edges = radius_bins(r1, df, int(np.ceil(k.max())))
     r = r1 * k ** (1.0 / df)
     idx = np.searchsorted(edges, r, side="right") - 1
     ok = (idx >= 0) & (idx < edges.size - 1)
