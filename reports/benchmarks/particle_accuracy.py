@@ -1,15 +1,17 @@
 """Particle engine: error against run time over its accuracy knobs, the dt dependence of
 alpha_inf and of the break-up rate, and what each skip saves (issue 6).
 
-    python -m reports.benchmarks.particle_accuracy [--fast] [--workers N] [--out DIR]
+    python -m reports.benchmarks.particle_accuracy [--fast] [--workers N] [--out DIR] [--reuse]
 
 Scene: `quick` with a quarter of its primaries at the same volume fraction (N0 = 5000,
 r1 = 0.02 * 4^(1/3)) and t_end = 100 tau_f (steady from about 50 tau_f): `accuracy_scene`.
-Reference: the same scene at dt = 0.00125 over 12 flow realizations (seeds 1000...), the
+Reference: the same scene at dt = 0.000625 over 12 flow realizations (seeds 1000...), the
 settings at seeds 0, 1, ... Knobs, one at a time from dt = 0.01, kmax2 = 3, N0 = 5000:
-dt from 0.1 to 0.0025; kmax2 = 1, 2, 6; N0 = 2500 and 10 000 (r1 scaled to keep the volume
+dt from 0.1 to 0.00125; kmax2 = 1, 2, 6; N0 = 2500 and 10 000 (r1 scaled to keep the volume
 fraction; N0 sets the concentration, so this is another scene, not a discretisation); and
-the number of realizations R = 1, 2, 4, ... (the first R seeds of each setting).
+the number of realizations R = 1, 2, 4, ... (the first R seeds of each setting). Since
+every estimate is noisy, the cheapest settings are also predicted from a fit of alpha_inf
+against dt (its bias) and one realization's spread.
 
 Errors against the reference: |alpha - alpha_ref| / alpha_ref and the same for tau_inf
 (`compare.observables.relaxation` per run, mean over runs), and the total variation distance
@@ -31,6 +33,7 @@ import contextlib
 import csv
 import math
 import os
+import pickle
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -91,9 +94,9 @@ def _knob(knob, value, runs, **changes):
 
 
 FULL = Plan(
-    reference=Setting("reference", "reference", {"run.dt": 0.00125}, 12, first_seed=1000),
-    settings=(_dt(0.1, 6), _dt(0.05, 6), _dt(0.02, 6), _dt(0.01, 8), _dt(0.005, 6),
-              _dt(0.0025, 6),
+    reference=Setting("reference", "reference", {"run.dt": 0.000625}, 12, first_seed=1000),
+    settings=(_dt(0.1, 8), _dt(0.05, 8), _dt(0.02, 8), _dt(0.01, 8), _dt(0.005, 8),
+              _dt(0.0025, 8), _dt(0.00125, 8),
               _knob("kmax2", 1, 4, **{"flow.kmax2": 1}),
               _knob("kmax2", 2, 4, **{"flow.kmax2": 2}),
               _knob("kmax2", 6, 4, **{"flow.kmax2": 6}),
@@ -136,6 +139,7 @@ def _run_one(scene_json: str, seed: int) -> dict:
     sim.advance(sim.plan.average_from)
     tal = sim.tallies
     c0, b0 = tal.collisions.total, int(tal.breakups.sum())
+    f0 = tal.fragments_per_event.copy()
     sim.advance()
     ds = to_dataset(sim)
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
@@ -146,7 +150,8 @@ def _run_one(scene_json: str, seed: int) -> dict:
                 mean_size=ds[nm.MEAN_SIZE].values, steady=ds[nm.STEADY_DISTRIBUTION].values,
                 n_window=float(n[t >= t0].mean()), window=float(sim.plan.t_end - t0),
                 collisions=tal.collisions.total - c0, breakups=int(tal.breakups.sum()) - b0,
-                timers=dict(sim.timers))
+                fragments=int((np.arange(f0.size) * (sim.tallies.fragments_per_event - f0))
+                              .sum()), timers=dict(sim.timers))
 
 
 # ------------------------------------------------------------------ skips, in a worker
@@ -169,7 +174,10 @@ def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
         def _break_up(self, u_hat, bound, t):
             super()._break_up(u_hat, math.inf, t)
 
+    variant, _, tag = variant.partition("@")
     scene = Scene.from_json(scene_json)
+    if tag:  # strong aggregates: the shear-bound skip at work
+        scene = scene.updated({"aggregates.gamma": STRONG_GAMMA})
     if variant == "aggregation_off":
         scene = scene.updated({"run.aggregation": False})
     if variant == "fragmentation_off":
@@ -209,7 +217,8 @@ def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
                              lambda s: live.append(s.n_live)))
         cpu = time.process_time() - cpu - tally_cost[0]
     steps = sim.plan.n_steps
-    return dict(variant=variant, cpu=cpu, timers=dict(sim.timers), steps=steps,
+    return dict(variant=variant + ("@" + tag if tag else ""), cpu=cpu,
+                timers=dict(sim.timers), steps=steps,
                 shear_points=sum(points), builds=len(builds), n_live_mean=(
                     float(np.mean(live)) if live else float("nan")),
                 tally_cost=tally_cost[0],
@@ -217,8 +226,9 @@ def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
                                       + 1))
 
 
+STRONG_GAMMA = 20.0
 SKIP_VARIANTS = ("base", "inertialess_off", "shear_bound_off", "list_reuse_off",
-                 "aggregation_off", "fragmentation_off")
+                 "aggregation_off", "fragmentation_off", "base@strong", "shear_bound_off@strong")
 
 
 # ------------------------------------------------------------------------------ estimates
@@ -296,14 +306,17 @@ def _score(est, ref, ref_split_tv):
     est.tv = _tv(est.dist, ref.dist)
 
 
-def _within(est, X, what):
+def _within(est, X, what, strict=True):
+    """Error (plus twice its standard error when strict) at most X; the distance is taken
+    as it is (noise only inflates it)."""
+    k = 2.0 if strict else 0.0
     if what == "alpha":
-        return est.e_alpha + 2 * est.s_alpha <= X
+        return est.e_alpha + k * est.s_alpha <= X
     if what == "tau":
-        return est.e_tau + 2 * est.s_tau <= X
+        return est.e_tau + k * est.s_tau <= X
     if what == "distribution":
         return est.tv <= X
-    return all(_within(est, X, w) for w in ("alpha", "tau", "distribution"))
+    return all(_within(est, X, w, strict) for w in ("alpha", "tau", "distribution"))
 
 
 def _pareto(points, key):
@@ -318,19 +331,26 @@ def _pareto(points, key):
 
 
 # --------------------------------------------------------------------------------- dt study
+def _se(a):
+    a = np.asarray(a, float)
+    return a.std(ddof=1) / math.sqrt(a.size) if a.size > 1 else float("nan")
+
+
 def _rates(runs):
-    per = np.array([r["breakups"] / r["window"] / r["n_window"] for r in runs])
-    coll = np.array([r["collisions"] / r["window"] / r["n_window"] for r in runs])
-    se = lambda a: a.std(ddof=1) / math.sqrt(a.size) if a.size > 1 else float("nan")  # noqa: E731
-    return per.mean(), se(per), coll.mean(), se(coll)
+    """Per aggregate per tau_f in the averaging window: break-ups, merges; fragments per
+    break-up; each (mean, standard error) over the runs."""
+    per = [r["breakups"] / r["window"] / r["n_window"] for r in runs]
+    coll = [r["collisions"] / r["window"] / r["n_window"] for r in runs]
+    frag = [r["fragments"] / max(1, r["breakups"]) for r in runs]
+    return {k: (float(np.mean(v)), _se(v)) for k, v in
+            dict(breakups=per, merges=coll, fragments=frag).items()}
 
 
 def _fit_sqrt(dts, y, se):
     """Weighted least squares y = a0 + c dt^(1/2): (a0, se_a0, c, se_c)."""
     X = np.stack([np.ones_like(dts), np.sqrt(dts)], 1)
     w = 1.0 / np.asarray(se) ** 2
-    A = X.T @ (w[:, None] * X)
-    cov = np.linalg.inv(A)
+    cov = np.linalg.inv(X.T @ (w[:, None] * X))
     beta = cov @ X.T @ (w * y)
     chi2 = float((w * (y - X @ beta) ** 2).sum()) / max(1, len(y) - 2)
     cov *= max(1.0, chi2)
@@ -338,7 +358,7 @@ def _fit_sqrt(dts, y, se):
 
 
 def _fit_power(dts, y, se):
-    """Weighted least squares of y = a0 + c dt^p (p free): (a0, p, se_p) or None."""
+    """Weighted least squares y = a0 + c dt^p, p free: (a0, se_a0, c, p, se_p) or None."""
     from scipy.optimize import curve_fit
 
     try:
@@ -346,9 +366,9 @@ def _fit_power(dts, y, se):
                                p0=(y.min(), (y.max() - y.min()) / 0.3, 0.5),
                                bounds=([0, -np.inf, 0.05], [np.inf, np.inf, 3.0]),
                                absolute_sigma=False, maxfev=20000)
-        return popt[0], popt[2], math.sqrt(pcov[2, 2])
     except (RuntimeError, ValueError):
         return None
+    return popt[0], math.sqrt(pcov[0, 0]), popt[1], popt[2], math.sqrt(pcov[2, 2])
 
 
 def _slope(dts, y, se):
@@ -361,7 +381,22 @@ def _slope(dts, y, se):
     return beta[1], math.sqrt(cov[1, 1] * max(1.0, chi2))
 
 
-# ----------------------------------------------------------------------------------- main
+def _predicted(bias, spread, cost, X):
+    """Cheapest (dt, R, cost) with bias(dt)^2 + spread^2 / R <= X^2 on a grid of dt, from
+    the fitted bias, the spread of one realization and the cost of one run."""
+    best = None
+    for dt in np.geomspace(1e-5, 0.1, 201):
+        b = abs(bias(dt))
+        if b >= X:
+            continue
+        R = max(1, math.ceil(spread ** 2 / (X ** 2 - b ** 2)))
+        c = R * cost(dt)
+        if best is None or c < best[2]:
+            best = (float(dt), R, float(c), float(b))
+    return best
+
+
+# ----------------------------------------------------------------------------------- runs
 def _execute(plan, base, workers):
     """Every run of the plan (and the skip study), longest first, on `workers` processes."""
     tasks = []
@@ -398,66 +433,56 @@ def _best(runs):
 
 
 def _skip_lines(skips) -> list[str]:
-    by = {r[0]["variant"]: _best(r) for k, r in skips.items()}
+    by = {r[0]["variant"]: _best(r) for r in skips.values()}
     base = by["base"]
     T = base["timers"]
     total = base["cpu"]
     steps = base["steps"]
 
-    def pct(x):
-        return f"{100 * x / total:.1f} %"
+    def pct(x, of=total):
+        return f"{100 * x / of:.1f} % of the run"
 
     lines = ["| skip | with the skip | without it | saves |", "|---|---|---|---|"]
     ie = by["inertialess_off"]["timers"]["motion"]
     lines.append(f"| inertialess motion (sizes 1 to {base['inertialess_up_to']}) | motion "
-                 f"{T['motion']:.2f} s | "
-                 f"{ie:.2f} s | {ie - T['motion']:.2f} s ({pct(ie - T['motion'])} of the run) |")
-    sb = by["shear_bound_off"]
-    lines.append(f"| S only where S_crit(a) < box bound | {base['shear_points']} S evaluations, "
-                 f"break-up stage {T['fragmentation']:.2f} s | {sb['shear_points']} evaluations, "
-                 f"{sb['timers']['fragmentation']:.2f} s | "
-                 f"{1 - base['shear_points'] / max(1, sb['shear_points']):.0%} of evaluations, "
-                 f"{sb['timers']['fragmentation'] - T['fragmentation']:.2f} s |")
+                 f"stage {T['motion']:.2f} s | {ie:.2f} s | {ie - T['motion']:.2f} s "
+                 f"({pct(ie - T['motion'])}) |")
+    for tag, label in (("", f"gamma = {accuracy_scene().aggregates.gamma:g}"),
+                       ("@strong", f"gamma = {STRONG_GAMMA:g}")):
+        b, sb = by["base" + tag], by["shear_bound_off" + tag]
+        saved = sb["timers"]["fragmentation"] - b["timers"]["fragmentation"]
+        lines.append(
+            f"| S only where S_crit(a) < the box-wide bound of S ({label}) | "
+            f"{b['shear_points']} S evaluations, break-up stage "
+            f"{b['timers']['fragmentation']:.2f} s | {sb['shear_points']} evaluations, "
+            f"{sb['timers']['fragmentation']:.2f} s | "
+            f"{1 - b['shear_points'] / max(1, sb['shear_points']):.0%} of the evaluations, "
+            f"{saved:.2f} s ({pct(saved, b['cpu'])}) |")
     lr = by["list_reuse_off"]
-    lines.append(f"| candidate-list reuse | {base['builds']} builds in {steps} steps, contact "
-                 f"stage {T['collisions']:.2f} s | {lr['builds']} builds, "
-                 f"{lr['timers']['collisions']:.2f} s | "
-                 f"{lr['timers']['collisions'] - T['collisions']:.2f} s "
-                 f"({pct(lr['timers']['collisions'] - T['collisions'])}) |")
+    saved = lr["timers"]["collisions"] - T["collisions"]
+    lines.append(f"| candidate-pair list reused between builds | {base['builds']} builds in "
+                 f"{steps} steps, contact stage {T['collisions']:.2f} s | {lr['builds']} "
+                 f"builds, {lr['timers']['collisions']:.2f} s | {saved:.2f} s "
+                 f"({pct(saved)}) |")
     ag = by["aggregation_off"]
+    saved = T["collisions"] - ag["timers"]["collisions"]
     lines.append(f"| no contact search when aggregation is off | contact stage "
-                 f"{ag['timers']['collisions']:.2f} s (wrap only) | {T['collisions']:.2f} s with "
-                 f"aggregation on | {T['collisions'] - ag['timers']['collisions']:.2f} s "
-                 f"({pct(T['collisions'] - ag['timers']['collisions'])}) |")
+                 f"{ag['timers']['collisions']:.2f} s (positions wrapped only) | "
+                 f"{T['collisions']:.2f} s with aggregation on | {saved:.2f} s "
+                 f"({pct(saved)}) |")
     fr = by["fragmentation_off"]
+    saved = T["fragmentation"] - fr["timers"]["fragmentation"]
     lines.append(f"| no break-up pass when fragmentation is off | break-up stage "
                  f"{fr['timers']['fragmentation']:.3f} s | {T['fragmentation']:.2f} s with "
-                 f"fragmentation on | {T['fragmentation'] - fr['timers']['fragmentation']:.2f} s "
-                 f"({pct(T['fragmentation'] - fr['timers']['fragmentation'])}) |")
-    lines.append(f"| size tallies closed at events, not per step | O(events) | per-step "
-                 f"histogram {base['tally_cost']:.2f} s | {base['tally_cost']:.2f} s "
+                 f"fragmentation on | {saved:.2f} s ({pct(saved)}) |")
+    lines.append(f"| size tallies closed at events, not summed every step | O(events) | "
+                 f"per-step histogram {base['tally_cost']:.2f} s | {base['tally_cost']:.2f} s "
                  f"({pct(base['tally_cost'])}) |")
     return lines
 
 
-def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | None = None):
-    """Run the study and write particle_accuracy.{md,csv,png} and particle_accuracy_dt.png
-    into out_dir (default reports/out/benchmarks/); returns the summary dict."""
-    import matplotlib
-
-    matplotlib.use("agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
-    plan = plan or (FAST if fast else FULL)
-    out = Path(out_dir) if out_dir is not None else OUT
-    out.mkdir(parents=True, exist_ok=True)
-    base = accuracy_scene().updated({"run.t_end": plan.t_end})
-    start = time.perf_counter()
-    load0 = os.getloadavg()
-    results = _execute(plan, base, workers)
-    elapsed = time.perf_counter() - start
-    load1 = os.getloadavg()
+# ------------------------------------------------------------------------------- analysis
+def _analyse(plan, base, results):
     window = base.run.window
     K = max(r["steady"].size for runs in results.values() for r in runs if "steady" in r)
     edges = ob.radius_bins(base.particles.r1, base.aggregates.df, K)
@@ -467,56 +492,82 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     half = len(ref_runs) // 2
     split_tv = _tv(_distribution(ref_runs[:half], ref_scene, edges),
                    _distribution(ref_runs[half:], ref_scene, edges))
-    points = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ob.NotSteadyWarning)
-        for s in plan.settings:
-            for est in _estimates(s, s.scene(base), results[s.name], edges, window):
-                _score(est, ref, split_tv)
-                points.append(est)
+    points, whole = [], {}
+    for s in plan.settings:
+        ests = _estimates(s, s.scene(base), results[s.name], edges, window)
+        for est in ests:
+            _score(est, ref, split_tv)
+        points.extend(ests)
+        whole[s.name] = ests[-1]
+    whole[ref.setting] = ref
 
-    # dt study (the dt settings and the reference)
-    dt_settings = [s for s in plan.settings if s.knob == "dt"] + [plan.reference]
-    dts, alpha, alpha_se, rate, rate_se, coll, coll_se = [], [], [], [], [], [], []
-    for s in dt_settings:
-        runs = results[s.name]
-        (e,) = _estimates(s, s.scene(base), runs, edges, window, subsets=False)
-        r = _rates(runs)
-        dts.append(s.scene(base).run.dt)
-        alpha.append(e.alpha)
-        alpha_se.append(e.alpha_se)
-        rate.append(r[0])
-        rate_se.append(r[1])
-        coll.append(r[2])
-        coll_se.append(r[3])
-    order = np.argsort(dts)
-    dts, alpha, alpha_se = (np.asarray(a)[order] for a in (dts, alpha, alpha_se))
-    rate, rate_se, coll, coll_se = (np.asarray(a)[order] for a in (rate, rate_se, coll,
-                                                                   coll_se))
+    # dt study: the dt settings and the reference
+    dt_settings = sorted([s for s in plan.settings if s.knob == "dt"] + [plan.reference],
+                         key=lambda s: s.scene(base).run.dt)
+    dts = np.array([s.scene(base).run.dt for s in dt_settings])
+    alpha = np.array([whole[s.name].alpha for s in dt_settings])
+    alpha_se = np.array([whole[s.name].alpha_se for s in dt_settings])
+    rates = [_rates(results[s.name]) for s in dt_settings]
+    cpu = np.array([np.mean([r["cpu"] for r in results[s.name]]) for s in dt_settings])
     a0, a0_se, c, c_se = _fit_sqrt(dts, alpha, alpha_se)
     power = _fit_power(dts, alpha, alpha_se) if len(dts) >= 4 else None
-    q, q_se = _slope(dts, rate, rate_se)
-    q_small, q_small_se = _slope(dts[:3], rate[:3], rate_se[:3])
-    dt_ref = ref_scene.run.dt
-    ref_bias = c * math.sqrt(dt_ref) / a0
-    i01 = int(np.argmin(np.abs(dts - BASE_DT)))
-    bias01 = (alpha[i01] - a0) / a0
-    bias01_se = math.hypot(alpha_se[i01], a0_se) / a0
+    br = np.array([r["breakups"][0] for r in rates])
+    br_se = np.array([r["breakups"][1] for r in rates])
+    q, q_se = _slope(dts, br, br_se)
+    q3, q3_se = _slope(dts[:3], br[:3], br_se[:3])
 
-    # cheapest settings
-    whats = ("alpha", "tau", "distribution", "all")
+    # spread of one realization (pooled over the dt settings), cost of one run (c0 + c1/dt)
+    def pooled(key):
+        num = den = 0.0
+        for s in dt_settings:
+            rows = [_relax(r, window) for r in results[s.name]]
+            vals = np.array([row[0] if key == "alpha" else row[2] for row in rows])
+            if vals.size > 1:
+                num += ((vals - vals.mean()) ** 2).sum() / vals.mean() ** 2
+                den += vals.size - 1
+        return math.sqrt(num / den)
+
+    spread = dict(alpha=pooled("alpha"), tau=pooled("tau"))
+    coef = np.linalg.lstsq(np.stack([np.ones_like(dts), 1 / dts], 1), cpu, rcond=None)[0]
+
+    def cost(dt):
+        return float(coef[0] + coef[1] / dt)
+
+    predicted = {}
+    for X in (0.01, 0.05):
+        predicted[("alpha", "sqrt", X)] = _predicted(lambda d: c * math.sqrt(d) / a0,
+                                                     spread["alpha"], cost, X)
+        if power:
+            predicted[("alpha", "power", X)] = _predicted(
+                lambda d: power[2] * d ** power[3] / power[0], spread["alpha"], cost, X)
+        predicted[("tau", "none", X)] = _predicted(lambda d: 0.0, spread["tau"], cost, X)
+
     cheapest = {}
     for X in (0.01, 0.05):
-        for w in whats:
-            ok = [p for p in points if _within(p, X, w)]
-            cheapest[(X, w)] = min(ok, key=lambda p: p.cost) if ok else None
+        for w in ("alpha", "tau", "distribution", "all"):
+            for strict in (True, False):
+                ok = [p for p in points if _within(p, X, w, strict)]
+                cheapest[(X, w, strict)] = min(ok, key=lambda p: p.cost) if ok else None
+    return dict(ref=ref, ref_runs=ref_runs, ref_scene=ref_scene, split_tv=split_tv,
+                points=points, whole=whole, dt_settings=dt_settings, dts=dts, alpha=alpha,
+                alpha_se=alpha_se, rates=rates, cpu=cpu, a0=(a0, a0_se), c=(c, c_se),
+                power=power, breakup_slope=(q, q_se), breakup_slope_small=(q3, q3_se),
+                spread=spread, cost=cost, predicted=predicted, cheapest=cheapest)
 
-    # ---------------------------------------------------------------- figures
+
+def _figures(A, base, out):
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    points, ref = A["points"], A["ref"]
     colors = dict(dt="C0", kmax2="C1", N0="C2")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     metrics = [("alpha_inf", lambda p: p.e_alpha, lambda p: p.s_alpha, ref.alpha_se / ref.alpha),
                ("tau_inf", lambda p: p.e_tau, lambda p: p.s_tau, ref.tau_se / abs(ref.tau)),
-               ("steady distribution (TV distance)", lambda p: p.tv, None, split_tv)]
+               ("steady distribution (TV distance)", lambda p: p.tv, None, A["split_tv"])]
     for ax, (title, key, err, floor) in zip(axes, metrics):
         for knob, col in colors.items():
             sel = [p for p in points if p.knob == knob]
@@ -525,69 +576,82 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
             ys = [max(key(p), 1e-4) for p in sel]
             yerr = None if err is None else [
                 [min(2 * err(p), 0.9 * y) for p, y in zip(sel, ys)], [2 * err(p) for p in sel]]
-            ax.errorbar([p.cost for p in sel], ys, yerr=yerr, fmt="o",
-                        color=col, ms=4, alpha=0.75, elinewidth=0.6, label=knob)
-            for p in sel:
+            ax.errorbar([p.cost for p in sel], ys, yerr=yerr, fmt="o", color=col, ms=4,
+                        alpha=0.75, elinewidth=0.6, label=knob)
+            for p, y in zip(sel, ys):
                 if p.R == max(q.R for q in sel if q.setting == p.setting):
-                    ax.annotate(p.setting.split("=")[1], (p.cost, max(key(p), 1e-4)),
-                                fontsize=6, xytext=(3, 2), textcoords="offset points")
+                    ax.annotate(p.setting.split("=")[1], (p.cost, y), fontsize=6,
+                                xytext=(3, 2), textcoords="offset points")
         front = _pareto(points, key)
         xs = [points[i].cost for i in front] + [max(p.cost for p in points)]
         ys = [max(key(points[i]), 1e-4) for i in front]
         ax.step(xs, ys + ys[-1:], where="post", color="k", lw=1, label="Pareto front")
         for X in (0.01, 0.05):
             ax.axhline(X, color="grey", ls=":", lw=0.8)
-        ax.axhline(floor, color="C3", ls="--", lw=0.8, label="reference's own noise")
+        ax.axhline(floor, color="C3", ls="--", lw=0.8,
+                   label="reference's own noise" if err else "reference split-half")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("run time of the estimate [s] (sum over realizations, one thread)")
         ax.set_title(title, fontsize=10)
-    axes[0].set_ylabel("error against the reference")
+    axes[0].set_ylabel("error against the reference (bars: 2 s.e.)")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"particle engine, scene {base.name} (N0 = {base.particles.N0}, "
-                 f"t_end = {base.run.t_end:g}): error against run time; reference dt = "
-                 f"{dt_ref:g}, {len(ref_runs)} realizations", fontsize=10)
+    fig.suptitle(f"particle engine, scene {base.name} (N0 = {base.particles.N0}, t_end = "
+                 f"{base.run.t_end:g}): error against run time; labels: knob value at the "
+                 f"largest R; reference dt = {A['ref_scene'].run.dt:g}, "
+                 f"{len(A['ref_runs'])} realizations", fontsize=10)
     fig.tight_layout()
     png = out / "particle_accuracy.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
 
+    dts, alpha, alpha_se = A["dts"], A["alpha"], A["alpha_se"]
+    (a0, a0_se), (c, _) = A["a0"], A["c"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     ax1.errorbar(dts, alpha, yerr=2 * alpha_se, fmt="o", color="C0", label="alpha_inf (2 s.e.)")
     grid = np.geomspace(dts.min() / 4, dts.max(), 100)
     ax1.plot(grid, a0 + c * np.sqrt(grid), "k-", lw=1,
              label=f"a0 + c dt^1/2, a0 = {a0:.3g} ± {a0_se:.2g}")
+    if A["power"]:
+        p0, _, pc, pp, _ = A["power"]
+        ax1.plot(grid, p0 + pc * grid ** pp, "k--", lw=0.8, label=f"a0 + c dt^p, p = {pp:.2f}")
     ax1.axhline(a0, color="grey", ls=":", lw=0.8)
-    ax1.set_xscale("log")
-    ax1.set_xlabel("dt [tau_f]")
     ax1.set_ylabel("alpha_inf")
     ax1.legend(fontsize=8)
-    ax2.errorbar(dts, rate, yerr=2 * rate_se, fmt="o", color="C3", label="break-up events")
-    ax2.errorbar(dts, coll, yerr=2 * coll_se, fmt="s", color="C0", ms=4,
-                 label="merges")
-    ax2.plot(grid, rate[0] * (grid / dts[0]) ** -0.5, "k:", lw=0.8, label="dt^(-1/2)")
-    ax2.set_xscale("log")
+    for key, fmt, col, label in (("breakups", "o", "C3", "break-up events"),
+                                 ("merges", "s", "C0", "merges")):
+        y = np.array([r[key][0] for r in A["rates"]])
+        e = np.array([r[key][1] for r in A["rates"]])
+        ax2.errorbar(dts, y, yerr=2 * e, fmt=fmt, color=col, ms=4, label=label)
+    y0 = A["rates"][-1]["breakups"][0]
+    ax2.plot(grid, y0 * (grid / dts[-1]) ** -0.5, "k:", lw=0.8, label="dt^(-1/2)")
     ax2.set_yscale("log")
-    for ax in (ax1, ax2):
-        ax.set_xticks(dts, [f"{d:g}" for d in dts])
-        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax2.set_xlabel("dt [tau_f]")
-    ax2.set_ylabel("events per aggregate per tau_f (steady window)")
+    ax2.set_ylabel("events per aggregate per tau_f (averaging window)")
     ax2.legend(fontsize=8)
+    for ax in (ax1, ax2):
+        ax.set_xscale("log")
+        ax.set_xticks(dts, [f"{d:g}" for d in dts], fontsize=7)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("dt [tau_f]")
     fig.tight_layout()
     png_dt = out / "particle_accuracy_dt.png"
     fig.savefig(png_dt, dpi=110)
     plt.close(fig)
+    return png, png_dt
 
-    # ---------------------------------------------------------------- tables
+
+def _write_csv(A, results, window, out):
+    ref = A["ref"]
     with open(out / "particle_accuracy.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(["setting", "knob", "R", "cost_cpu_s", "wall_s", "alpha", "alpha_se",
                      "err_alpha", "sigma_err_alpha", "tau", "tau_se", "err_tau",
                      "sigma_err_tau", "tv", "steady"])
-        wr.writerow(["reference", "reference", len(ref_runs), ref.cost, ref.wall, ref.alpha,
-                     ref.alpha_se, 0, 0, ref.tau, ref.tau_se, 0, 0, split_tv, ref.steady])
-        for p in points:
+        wr.writerow(["reference", "reference", len(A["ref_runs"]), f"{ref.cost:.2f}",
+                     f"{ref.wall:.2f}", f"{ref.alpha:.5g}", f"{ref.alpha_se:.3g}", 0, 0,
+                     f"{ref.tau:.5g}", f"{ref.tau_se:.3g}", 0, 0, f"{A['split_tv']:.4f}",
+                     ref.steady])
+        for p in A["points"]:
             wr.writerow([p.setting, p.knob, p.R, f"{p.cost:.2f}", f"{p.wall:.2f}",
                          f"{p.alpha:.5g}", f"{p.alpha_se:.3g}", f"{p.e_alpha:.4f}",
                          f"{p.s_alpha:.4f}", f"{p.tau:.5g}", f"{p.tau_se:.3g}",
@@ -595,7 +659,8 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     with open(out / "particle_accuracy_runs.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(["setting", "seed", "cpu_s", "wall_s", "load", "alpha", "tau", "steady",
-                     "breakups_per_aggregate_per_tau", "merges_per_aggregate_per_tau"])
+                     "breakups_per_aggregate_per_tau", "merges_per_aggregate_per_tau",
+                     "fragments_per_breakup"])
         for name, runs in results.items():
             if name.startswith("skip:"):
                 continue
@@ -604,79 +669,171 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
                 wr.writerow([name, r["seed"], f"{r['cpu']:.2f}", f"{r['wall']:.2f}",
                              f"{r['load']:.2f}", f"{a:.5g}", f"{t:.5g}", st,
                              f"{r['breakups'] / r['window'] / r['n_window']:.5g}",
-                             f"{r['collisions'] / r['window'] / r['n_window']:.5g}"])
+                             f"{r['collisions'] / r['window'] / r['n_window']:.5g}",
+                             f"{r['fragments'] / max(1, r['breakups']):.4g}"])
 
-    def fmt_setting(p):
+
+def _page(A, plan, base, results, meta, pngs):
+    ref, points, whole = A["ref"], A["points"], A["whole"]
+    dts, alpha, alpha_se = A["dts"], A["alpha"], A["alpha_se"]
+    (a0, a0_se), (c, c_se) = A["a0"], A["c"]
+    dt_ref = A["ref_scene"].run.dt
+    whats = ("alpha", "tau", "distribution", "all")
+
+    def fmt(p):
         if p is None:
             return "none"
         return (f"{p.setting}, R = {p.R}: {p.cost:.0f} s (alpha {100 * p.e_alpha:.1f} ± "
                 f"{100 * p.s_alpha:.1f} %, tau {100 * p.e_tau:.1f} ± {100 * p.s_tau:.1f} %, "
                 f"TV {p.tv:.3f})")
 
-    best_rows = ["| target | alpha_inf | tau_inf | distribution | all three |",
-                 "|---|---|---|---|---|"]
+    best = ["| target | criterion | alpha_inf | tau_inf | distribution | all three |",
+            "|---|---|---|---|---|---|"]
     for X in (0.01, 0.05):
-        best_rows.append(f"| within {X:.0%} | " + " | ".join(
-            fmt_setting(cheapest[(X, w)]) for w in whats) + " |")
-    table = ["| setting | R | run time [s] | wall [s] | alpha_inf | err alpha [%] | tau_inf | "
-             "err tau [%] | TV |", "|---|---|---|---|---|---|---|---|---|",
-             f"| **reference** (dt = {dt_ref:g}) | {len(ref_runs)} | {ref.cost:.0f} | "
-             f"{ref.wall:.0f} | {ref.alpha:.3f} ± {ref.alpha_se:.3f} | - | {ref.tau:.2f} ± "
-             f"{ref.tau_se:.2f} | - | split-half {split_tv:.3f} |"]
-    for p in points:
-        table.append(f"| {p.setting} | {p.R} | {p.cost:.1f} | {p.wall:.1f} | {p.alpha:.3f} ± "
-                     f"{p.alpha_se:.3f} | {100 * p.e_alpha:.1f} ± {100 * p.s_alpha:.1f} | "
-                     f"{p.tau:.2f} ± {p.tau_se:.2f} | {100 * p.e_tau:.1f} ± "
-                     f"{100 * p.s_tau:.1f} | {p.tv:.3f} |")
-    dt_rows = ["| dt | realizations | alpha_inf | break-ups / aggregate / tau_f | "
-               "merges / aggregate / tau_f |", "|---|---|---|---|---|"]
-    counts = {s.scene(base).run.dt: s.runs for s in dt_settings}
-    for i in range(len(dts)):
-        dt_rows.append(f"| {dts[i]:g} | {counts[dts[i]]} | {alpha[i]:.3f} ± {alpha_se[i]:.3f} "
-                       f"| {rate[i]:.4f} ± {rate_se[i]:.4f} | {coll[i]:.4f} ± {coll_se[i]:.4f} |")
+        for strict, label in ((True, "error + 2 s.e."), (False, "measured error")):
+            best.append(f"| {X:.0%} | {label} | " + " | ".join(
+                fmt(A["cheapest"][(X, w, strict)]) for w in whats) + " |")
+
+    def pred(key):
+        if key not in A["predicted"]:
+            return "no fit"
+        got = A["predicted"][key]
+        if got is None:
+            return "unreachable for dt >= 1e-5"
+        dt, R, cost, b = got
+        return f"dt = {dt:.2g}, R = {R}: {cost:.0f} s (bias {100 * b:.1f} %)"
+
+    predicted = []
+    for X in (0.01, 0.05):
+        predicted.append(f"- within {X:.0%}: alpha_inf, bias c dt^(1/2): "
+                         f"{pred(('alpha', 'sqrt', X))}; bias c dt^p: "
+                         f"{pred(('alpha', 'power', X))}; tau_inf (no bias resolved): "
+                         f"{pred(('tau', 'none', X))}.")
+    i01 = int(np.argmin(np.abs(dts - BASE_DT)))
+    e01 = whole[A["dt_settings"][i01].name]
+    bias01, bias01_se = (alpha[i01] - a0) / a0, math.hypot(alpha_se[i01], a0_se) / a0
+    power = A["power"]
+    dt_rows = ["| dt | R | alpha_inf | tau_inf | TV | break-ups / aggregate / tau_f | "
+               "merges / aggregate / tau_f | fragments / break-up | run time [s] |",
+               "|---|---|---|---|---|---|---|---|---|"]
+    for s, dt, r, cpu in zip(A["dt_settings"], dts, A["rates"], A["cpu"]):
+        e = whole[s.name]
+        tv = "-" if s.name == ref.setting else f"{e.tv:.3f}"
+        dt_rows.append(
+            f"| {dt:g} | {e.R} | {e.alpha:.3f} ± {e.alpha_se:.3f} | {e.tau:.2f} ± "
+            f"{e.tau_se:.2f} | {tv} | {r['breakups'][0]:.4f} ± {r['breakups'][1]:.4f} | "
+            f"{r['merges'][0]:.4f} ± {r['merges'][1]:.4f} | {r['fragments'][0]:.3f} ± "
+            f"{r['fragments'][1]:.3f} | {cpu:.1f} |")
+    base_est = whole.get(f"dt={BASE_DT:g}")
+    knob_rows = []
+    for p in (whole[s.name] for s in plan.settings if s.knob in ("kmax2", "N0")):
+        if base_est is None:
+            break
+        d = (p.alpha - base_est.alpha) / base_est.alpha
+        ds = math.hypot(p.alpha_se, base_est.alpha_se) / base_est.alpha
+        dtau = (p.tau - base_est.tau) / base_est.tau
+        dtau_s = math.hypot(p.tau_se, base_est.tau_se) / base_est.tau
+        knob_rows.append(f"- {p.setting} (R = {p.R}) against dt = {BASE_DT:g} with the "
+                         f"scene's kmax2 and N0: alpha_inf {100 * d:+.1f} ± {100 * ds:.1f} %, "
+                         f"tau_inf {100 * dtau:+.1f} ± {100 * dtau_s:.1f} %, TV "
+                         f"{_tv(p.dist, base_est.dist):.3f}.")
+    (q, q_se), (q3, q3_se) = A["breakup_slope"], A["breakup_slope_small"]
     findings = [
         f"- alpha_inf against dt, fitted a0 + c dt^(1/2): a0 = {a0:.3f} ± {a0_se:.3f}, "
-        f"c = {c:.2f} ± {c_se:.2f}"
-        + (f"; with the exponent free, p = {power[1]:.2f} ± {power[2]:.2f} "
-           f"(a0 = {power[0]:.3f})" if power else "") + ".",
-        f"- dt = {dts[i01]:g} against the dt -> 0 extrapolation: {100 * bias01:+.1f} ± "
-        f"{100 * bias01_se:.1f} %; against the reference: "
-        + next((f"{100 * p.e_alpha:.1f} ± {100 * p.s_alpha:.1f} %" for p in points
-                if p.setting == "dt=0.01" and p.R == max(q.R for q in points
-                                                         if q.setting == "dt=0.01")), "n/a")
-        + ".",
+        f"c = {c:.2f} ± {c_se:.2f}" + (
+            f"; with the exponent free: p = {power[3]:.2f} ± {power[4]:.2f}, a0 = "
+            f"{power[0]:.3f} ± {power[1]:.3f}" if power else "") + ".",
+        f"- dt = {dts[i01]:g} (R = {e01.R}): alpha_inf {100 * e01.e_alpha:.1f} ± "
+        f"{100 * e01.s_alpha:.1f} % from the reference and {100 * bias01:+.1f} ± "
+        f"{100 * bias01_se:.1f} % from the dt -> 0 extrapolation; tau_inf "
+        f"{100 * e01.e_tau:.1f} ± {100 * e01.s_tau:.1f} %; TV {e01.tv:.3f}.",
         f"- the reference's own error: statistical {100 * ref.alpha_se / ref.alpha:.1f} % "
         f"(alpha_inf), {100 * ref.tau_se / abs(ref.tau):.1f} % (tau_inf), split-half TV "
-        f"{split_tv:.3f}; its dt bias from the fit, c dt_ref^(1/2) / a0 = "
-        f"{100 * ref_bias:+.1f} %.",
-        f"- break-up events per aggregate per tau_f against dt: log-log slope {q:.2f} ± "
-        f"{q_se:.2f} over dt = {dts.min():g} to {dts.max():g} ({q_small:.2f} ± "
-        f"{q_small_se:.2f} over the three smallest dt); dt^(-1/2) would be -0.5. In the "
-        f"steady state merges balance the fragments made, so the break-up rate follows the "
-        f"steady size distribution.",
+        f"{A['split_tv']:.3f} ({len(A['ref_runs']) // 2} against "
+        f"{len(A['ref_runs']) - len(A['ref_runs']) // 2} realizations); its dt bias "
+        f"c dt_ref^(1/2) / a0 = {100 * c * math.sqrt(dt_ref) / a0:+.1f} %" + (
+            f" (p free: {100 * power[2] * dt_ref ** power[3] / power[0]:+.1f} %)"
+            if power else "") + ".",
+        f"- one realization's spread: {100 * A['spread']['alpha']:.1f} % (alpha_inf), "
+        f"{100 * A['spread']['tau']:.1f} % (tau_inf), pooled over the dt settings; the "
+        f"standard error of R realizations is that over sqrt(R).",
+        f"- break-up events per aggregate per tau_f against dt: log-log slope {q:.3f} ± "
+        f"{q_se:.3f} over dt = {dts.min():g} to {dts.max():g} ({q3:.3f} ± {q3_se:.3f} over "
+        f"the three smallest); dt^(-1/2) would be -0.5.",
     ]
-    text = "\n".join([
+    threads = "one Numba thread each"
+    return "\n".join([
         f"# Particle engine: error against run time (scene {base.name}, hash "
         f"{base.content_hash()})", "",
-        f"Regenerate: `python -m reports.benchmarks.particle_accuracy{' --fast' if fast else ''}`"
-        f" ({workers} worker processes, one Numba thread each). Study wall time "
-        f"{elapsed / 60:.1f} min; load average {load0[0]:.1f} at the start, {load1[0]:.1f} at "
-        f"the end.", "",
-        f"![Pareto]({png.name})", "", f"![dt]({png_dt.name})", "",
-        "## Cheapest settings (error + 2 s.e. below the target; TV below it)", "",
-        *best_rows, "", "## dt dependence", "", *dt_rows, "", *findings, "",
+        f"Regenerate: `python -m reports.benchmarks.particle_accuracy"
+        f"{' --fast' if plan is FAST else ''}` ({meta['workers']} worker processes, "
+        f"{threads}). Study wall time {meta['elapsed'] / 60:.1f} min, {meta['cpu'] / 60:.1f} "
+        f"CPU min in the runs; load average {meta['load0']:.1f} at the start, "
+        f"{meta['load1']:.1f} at the end. Run time = CPU seconds of one-thread runs.", "",
+        f"![Pareto]({pngs[0].name})", "", f"![dt]({pngs[1].name})", "",
+        "## Cheapest measured settings", "",
+        "Strict: error plus twice its standard error (setting and reference combined) at "
+        "most the target; measured: the error itself (noisy); the distance counts as it "
+        "is.", "", *best, "",
+        "Predicted from the fitted dt bias and one realization's spread "
+        "(bias^2 + spread^2 / R <= target^2, run time c0 + c1 / dt fitted to the dt "
+        "settings):", "", *predicted, "",
+        "## dt dependence", "", *dt_rows, "", *findings, "",
+        "## Other knobs", "", *knob_rows, "",
         f"## What the skips save (accuracy scene to t = {plan.skip_t_end:g}, dt = "
         f"{base.run.dt:g}, seed {plan.skip_seed}, one thread; stage times are the least of "
-        f"{plan.skip_repeats} repeats; percentages are of the whole run with every skip)", "",
-        *_skip_lines(
-            {k: v for k, v in results.items() if k.startswith("skip:")}), "",
-        "## Every setting", "", *table, ""])
+        f"{plan.skip_repeats} repeats)", "",
+        *_skip_lines({k: v for k, v in results.items() if k.startswith("skip:")}), "",
+        "## Every setting", "",
+        "| setting | R | run time [s] | wall [s] | alpha_inf | err alpha [%] | tau_inf | "
+        "err tau [%] | TV |", "|---|---|---|---|---|---|---|---|---|",
+        f"| **reference** (dt = {dt_ref:g}) | {len(A['ref_runs'])} | {ref.cost:.0f} | "
+        f"{ref.wall:.0f} | {ref.alpha:.3f} ± {ref.alpha_se:.3f} | - | {ref.tau:.2f} ± "
+        f"{ref.tau_se:.2f} | - | split-half {A['split_tv']:.3f} |",
+        *(f"| {p.setting} | {p.R} | {p.cost:.1f} | {p.wall:.1f} | {p.alpha:.3f} ± "
+          f"{p.alpha_se:.3f} | {100 * p.e_alpha:.1f} ± {100 * p.s_alpha:.1f} | {p.tau:.2f} "
+          f"± {p.tau_se:.2f} | {100 * p.e_tau:.1f} ± {100 * p.s_tau:.1f} | {p.tv:.3f} |"
+          for p in points), ""])
+
+
+# ----------------------------------------------------------------------------------- main
+def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | None = None,
+         reuse: bool = False):
+    """Run the study and write particle_accuracy.{md,csv,png}, particle_accuracy_dt.png and
+    particle_accuracy_runs.{csv,pkl} into out_dir (default reports/out/benchmarks/);
+    returns the analysis. reuse: analyse the runs saved by an earlier call with the same
+    plan instead of running them again."""
+    plan = plan or (FAST if fast else FULL)
+    out = Path(out_dir) if out_dir is not None else OUT
+    out.mkdir(parents=True, exist_ok=True)
+    base = accuracy_scene().updated({"run.t_end": plan.t_end})
+    saved = out / "particle_accuracy_runs.pkl"
+    if reuse and saved.exists():
+        with open(saved, "rb") as fh:
+            stored = pickle.load(fh)
+        if stored["plan"] != plan or stored["scene"] != base.to_json():
+            raise ValueError(f"{saved} holds the runs of another plan or scene: run without "
+                             f"--reuse")
+        results, meta = stored["results"], stored["meta"]
+    else:
+        start = time.perf_counter()
+        load0 = os.getloadavg()[0]
+        results = _execute(plan, base, workers)
+        meta = dict(elapsed=time.perf_counter() - start, load0=load0,
+                    load1=os.getloadavg()[0], workers=workers,
+                    cpu=sum(r["cpu"] for runs in results.values() for r in runs))
+        with open(saved, "wb") as fh:
+            pickle.dump(dict(plan=plan, scene=base.to_json(), results=results, meta=meta), fh)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ob.NotSteadyWarning)
+        A = _analyse(plan, base, results)
+    pngs = _figures(A, base, out)
+    _write_csv(A, results, base.run.window, out)
+    text = _page(A, plan, base, results, meta, pngs)
     (out / "particle_accuracy.md").write_text(text)
     print(text, flush=True)
-    return dict(reference=ref, points=points, a0=(a0, a0_se), sqrt_coefficient=(c, c_se),
-                power_fit=power, breakup_slope=(q, q_se), dt01_bias=(bias01, bias01_se),
-                reference_bias=ref_bias, split_tv=split_tv, cheapest=cheapest,
-                page=out / "particle_accuracy.md", elapsed=elapsed)
+    A.update(page=out / "particle_accuracy.md", meta=meta)
+    return A
 
 
 def _cli(argv=None):
@@ -684,8 +841,10 @@ def _cli(argv=None):
     parser.add_argument("--fast", action="store_true", help="a few-minute version")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--out", type=Path, default=None, help=f"output folder ({OUT})")
+    parser.add_argument("--reuse", action="store_true",
+                        help="analyse the runs saved by the last call instead of rerunning")
     args = parser.parse_args(argv)
-    main(args.out, fast=args.fast, workers=args.workers)
+    main(args.out, fast=args.fast, workers=args.workers, reuse=args.reuse)
 
 
 if __name__ == "__main__":

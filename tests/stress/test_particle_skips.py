@@ -268,8 +268,10 @@ def test_benchmark_measures_every_skip():
     before = (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
               Simulation._build)
     runs = {f"skip:{v}": [pa._skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
-    lines = pa._skip_lines(runs)
-    assert len(lines) == 2 + len(pa.SKIP_VARIANTS)
+    text = "\n".join(pa._skip_lines(runs))
+    for skip in ("inertialess", "S_crit(a) <", "list reused", "aggregation is off",
+                 "fragmentation is off", "tallies closed"):
+        assert skip in text
     by = {r[0]["variant"]: r[0] for r in runs.values()}
     base = by["base"]
     assert by["list_reuse_off"]["builds"] == base["steps"] > base["builds"]
