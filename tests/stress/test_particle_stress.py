@@ -201,8 +201,8 @@ def test_inertialess_switch_is_seamless_in_transport():
     gap = np.sqrt((((ends[0] - ends[1] + L / 2) % L - L / 2) ** 2).sum(1))
     # St differs by 0.5 % across the pair: the positions by about that fraction of the lag
     assert gap.max() <= 0.02 * lags[0].max()
-    # mean settling displacement: the two differ by about the settling lag St W1, far
-    # below the sampling error of the mean
+    # mean settling displacement: the two differ by a small fraction of the settling lag
+    # St W1, far below the sampling error of the mean
     rise = [((e - starts[0] + L / 2) % L - L / 2)[:, GRAVITY_AXIS] for e in ends]
     stderr = rise[0].std() / math.sqrt(rise[0].size)
     lag = scenes[0].particles.St1 * scenes[0].particles.W1
@@ -216,7 +216,7 @@ def _counts(scene, seed):
 
 def test_inertialess_switch_is_seamless_in_full_runs():
     """Full runs on the two sides of the switch. Without break-ups the runs stay close
-    (the lag offset flips at most a few borderline contacts); with many break-ups the
+    (their 0.5 % different St flips at most a few borderline contacts); with many break-ups the
     runs decorrelate within a few steps (each pass draws its random numbers in slot order),
     so the collision and break-up counts are compared over seeds, paired, against the
     spread of their differences."""
