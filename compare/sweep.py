@@ -190,33 +190,47 @@ def _client(scheduler: str | None, workers: int | None):
 
 def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, local: bool = False, desc: str = "points",
-              point_fn=run_point) -> None:
+              point_fn=run_point) -> list[tuple[Task, str]]:
     """Run the tasks whose result file is missing: in this process (`local`), on a local
-    cluster, or on the cluster at `scheduler`."""
+    cluster, or on the cluster at `scheduler`. A point that fails (a run that leaves the
+    model's range, say) is reported and skipped; the others go on. Returns the failures."""
+    import warnings
+
     from tqdm.auto import tqdm
 
     todo = [t for t in tasks if not t.path.exists()]
+    failed: list[tuple[Task, str]] = []
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
                desc=desc, unit="point")
     if todo and local:
         for t in todo:
-            point_fn(t.scene.to_json(), t.model, t.seed, str(t.path))
+            try:
+                point_fn(t.scene.to_json(), t.model, t.seed, str(t.path))
+            except (RuntimeError, ValueError, FloatingPointError) as exc:
+                failed.append((t, f"{type(exc).__name__}: {exc}"))
             bar.update(1)
     elif todo:
         from dask.distributed import as_completed
 
         client, cluster = _client(scheduler, workers)
         try:
-            futures = [client.submit(point_fn, t.scene.to_json(), t.model, t.seed,
-                                     str(t.path), pure=False, key=t.path.stem) for t in todo]
-            for fut in as_completed(futures):
-                fut.result()  # re-raises a failed point here
+            futures = {client.submit(point_fn, t.scene.to_json(), t.model, t.seed,
+                                     str(t.path), pure=False, key=t.path.stem): t
+                       for t in todo}
+            for fut in as_completed(list(futures)):
+                exc = fut.exception()
+                if exc is not None:
+                    failed.append((futures[fut], f"{type(exc).__name__}: {exc}"))
                 bar.update(1)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     bar.close()
+    for t, why in failed:
+        warnings.warn(f"point {t.path.stem} ({t.scene.name}, {t.model}, seed {t.seed}) "
+                      f"failed and is left out: {why}", RuntimeWarning, stacklevel=2)
+    return failed
 
 
 def load_results(tasks: list[Task]) -> dict:
@@ -224,6 +238,8 @@ def load_results(tasks: list[Task]) -> dict:
     out: dict = {}
     for t in tasks:
         entry = out.setdefault(t.scene.content_hash(), {"scene": t.scene, "particle": []})
+        if not t.path.exists():  # a failed point
+            continue
         ds = read_dataset(t.path)
         if t.model == "particle":
             entry["particle"].append(ds)
@@ -259,6 +275,8 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
     for t in tasks:
         entry = results[t.scene.content_hash()]
         i, j = rules.index(t.labels[0]), values.index(t.labels[1])
+        if not t.path.exists():
+            continue
         if t.model == "particle":
             ds = ob.stack_realizations(entry["particle"])
             a, tau = ob.alpha_inf(ds), ob.tau_inf(ds)

@@ -12,7 +12,7 @@ from compare.sweep import DEFAULT_ROOT, load_results, run_tasks, tasks_for
 def comparisons(scenes: list[Scene], *, root: Path | None = None,
                 realizations: int | None = None, scheduler: str | None = None,
                 workers: int | None = None, local: bool = False, progress: bool = True,
-                desc: str = "points") -> list[SceneComparison]:
+                desc: str = "points") -> list[SceneComparison | None]:
     """Both models on every scene, compared; points already on disk are reused."""
     root = Path(root) if root else DEFAULT_ROOT
     tasks = []
@@ -21,6 +21,10 @@ def comparisons(scenes: list[Scene], *, root: Path | None = None,
     run_tasks(tasks, scheduler=scheduler, workers=workers, local=local, progress=progress,
               desc=desc)
     results = load_results(tasks)
-    return [compare_scene(scene, results[scene.content_hash()]["particle"],
-                          results[scene.content_hash()].get("smoluchowski"))
-            for scene in scenes]
+    out = []
+    for scene in scenes:
+        entry = results[scene.content_hash()]
+        # a scene whose particle runs failed has no comparison (None); the reports skip it
+        out.append(compare_scene(scene, entry["particle"], entry.get("smoluchowski"))
+                   if entry["particle"] else None)
+    return out

@@ -24,7 +24,7 @@ def rule_comparisons(scale: str, **run_kwargs) -> dict:
     sc = get_scale(scale)
     scenes = rule_scenes(sc, gamma=sc.fig2_gamma)
     comps = comparisons(list(scenes.values()), desc="rules", **run_kwargs)
-    return dict(zip(scenes, comps))
+    return {rule: c for rule, c in zip(scenes, comps) if c is not None}
 
 
 def sweep_comparisons(which: str, scale: str, **run_kwargs) -> tuple[dict, object]:
@@ -34,7 +34,8 @@ def sweep_comparisons(which: str, scale: str, **run_kwargs) -> tuple[dict, objec
     comps = comparisons([s for _, _, s in points], desc=f"sweep {which}", **run_kwargs)
     out: dict = {rule: [] for rule in spec.rules}
     for (rule, value, _), comp in zip(points, comps):
-        out[rule].append((value, comp))
+        if comp is not None:
+            out[rule].append((value, comp))
     return out, spec
 
 

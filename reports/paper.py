@@ -69,10 +69,11 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
         e = getattr(comp, f"{q}_{m}")
         return None if e is None else e.value
 
+    all_rules = {"large_scale", "uniform", "erosion"} <= set(rules)
     # 1. ordering
     for label, m in models:
         a = {r: est(c, "alpha", m) for r, c in rules.items()}
-        if None in a.values():
+        if None in a.values() or not all_rules:
             continue
         ok = a["large_scale"] > a["uniform"] > a["erosion"]
         rows.append((f"alpha_inf: large-scale > uniform > erosion ({label})",
@@ -132,7 +133,7 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
                          "reproduced" if ok and parts else "not reproduced"))
     # 5. shapes
     for label, which in (("particles", "dist_particle"), ("mean field", "dist_meanfield")):
-        if any(getattr(c, which) is None for c in rules.values()):
+        if not all_rules or any(getattr(c, which) is None for c in rules.values()):
             continue
         sh = {r: _shape(getattr(c, which)) for r, c in rules.items()}
         checks = [("large-scale: peak at intermediate radius and exponential tail "
@@ -149,6 +150,8 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
             rows.append((f"{text} ({label})", numbers,
                          "reproduced" if ok else "not reproduced"))
     # 6. fragments per event
+    if not all_rules:
+        return rows
     mf = {r: _mean_fragments(c) for r, c in rules.items()}
     ok = mf["erosion"] > max(mf["large_scale"], mf["uniform"])
     rows.append(("erosion gives the most fragments per event (particles)",

@@ -59,11 +59,11 @@ def test_update_tends_to_the_inertialess_limit_as_st_goes_to_zero():
         limit = (u[0] - [0.0, W, 0.0]) * h
         errors.append(np.abs(dx - limit).max())
         assert np.allclose(v[0], u[0] - [0.0, W, 0.0], atol=1e-12 + 50 * St1 / h)
-    # the lag term St (V - w)(1 - e^(-h/St)) vanishes linearly in St, then exactly
-    # when h/St exceeds the switch (no velocity state, seamless)
-    assert errors[0] > errors[1] > 0.0
+    # the lag term St (V - w)(1 - e^(-h/St)) vanishes linearly in St on both sides of the
+    # inertialess switch (h/St = 40), which keeps it: the limit is approached seamlessly
+    assert errors[0] > errors[1] > errors[2] > errors[3] > 0.0
     assert math.isclose(errors[0] / errors[1], 1e-3 / 3e-4, rel_tol=0.01)
-    assert errors[2] == 0.0 and errors[3] == 0.0
+    assert math.isclose(errors[2] / errors[3], 10.0, rel_tol=1e-6)
 
 
 def _fine_reference(modes, u_hat, x0, v0, W, St, T, dt):

@@ -1,0 +1,74 @@
+"""Sweeps: a two-point sweep on a LocalCluster, the cache skip path, failed points."""
+
+import warnings
+
+import pytest
+
+from compare import sweep
+from compare.io import read_dataset
+
+CALLS = []
+
+
+def _tiny_spec(models=("particle",)):
+    base = sweep.get_scale("tiny").base_scene().updated({"run.t_end": 1.0})
+    return sweep.SweepSpec("gamma", base, "aggregates.gamma", (4.0, 6.0),
+                           rules=("large_scale",), models=models, realizations=1)
+
+
+def test_two_point_sweep_on_a_local_cluster_with_two_workers(tmp_path):
+    spec = _tiny_spec()
+    path = sweep.run_sweep(spec, workers=2, out_dir=tmp_path, progress=False)
+    summary = read_dataset(path)
+    assert summary.sizes == {"rule": 1, "value": 2}
+    assert (summary["alpha_particle"].values >= 1.0).all()
+    points = sorted(p.name for p in (tmp_path / "points").glob("*.nc"))
+    assert len(points) == 2
+    assert not list((tmp_path / "points").glob("*.tmp"))
+
+
+def _counting_point(scene_json, model, seed, path):
+    CALLS.append(path)
+    return sweep.run_point(scene_json, model, seed, path)
+
+
+def test_finished_points_are_skipped(tmp_path):
+    spec = _tiny_spec()
+    CALLS.clear()
+    sweep.run_sweep(spec, out_dir=tmp_path, local=True, progress=False,
+                    point_fn=_counting_point)
+    assert len(CALLS) == 2
+    first = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "points").glob("*.nc")}
+    sweep.run_sweep(spec, out_dir=tmp_path, local=True, progress=False,
+                    point_fn=_counting_point)
+    assert len(CALLS) == 2, "a repeated sweep must not rerun finished points"
+    again = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "points").glob("*.nc")}
+    assert again == first
+
+
+def _failing_point(scene_json, model, seed, path):
+    if '"gamma":6.0' in scene_json:
+        raise RuntimeError("aggregates move more than L/8 in one step: reduce run.dt")
+    return sweep.run_point(scene_json, model, seed, path)
+
+
+def test_a_failed_point_is_reported_and_the_rest_go_on(tmp_path):
+    spec = _tiny_spec()
+    tasks = sweep.plan(spec, tmp_path)
+    with pytest.warns(RuntimeWarning, match="failed and is left out"):
+        failed = sweep.run_tasks(tasks, local=True, progress=False, point_fn=_failing_point)
+    assert len(failed) == 1 and "reduce run.dt" in failed[0][1]
+    done = [t for t in tasks if t.path.exists()]
+    assert len(done) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        summary = sweep.summarise(spec, tasks)
+    values = summary["alpha_particle"].values[0]
+    assert values[0] >= 1.0 and values[1] != values[1]  # the failed point is NaN
+
+
+def test_unknown_sweep_and_scale_are_clear_errors():
+    with pytest.raises(ValueError, match="gamma, N0, df"):
+        sweep.get_sweep("viscosity")
+    with pytest.raises(ValueError, match="full, reduced, tiny"):
+        sweep.get_scale("huge")
