@@ -336,6 +336,7 @@ class MeanFieldRow:
     closure: str
     alpha: float
     tau: float
+    mean_size_end: float        # <a> at run.t_end (defined when no steady state is reached)
     tv: float                   # total-variation distance to the particle distribution
     tv_ci: tuple
     p_value: float
@@ -352,18 +353,21 @@ class MeanFieldTable:
     rows: list
     kernel_info: dict
     breakup_info: dict
+    mean_size_end: float = float("nan")      # particles' <a> at t_end, realization mean
 
     def table(self) -> str:
         a, t = self.alpha_particle, self.tau_particle
         lines = ["| kernel | closure | alpha_inf | alpha / particles | z (alpha) | tau_inf | "
-                 "TV distance [95 % CI] | p | note |",
-                 "|---|---|---|---|---|---|---|---|---|",
+                 "<a>(t_end) | TV distance [95 % CI] | p | note |",
+                 "|---|---|---|---|---|---|---|---|---|---|",
                  f"| particles | | {a.value:.3f} ± {a.stderr:.3f} | 1 | | "
-                 f"{t.value:.2f} ± {t.stderr:.2f} | | | {a.n} realizations |"]
+                 f"{t.value:.2f} ± {t.stderr:.2f} | {self.mean_size_end:.3f} | | | "
+                 f"{a.n} realizations |"]
         for r in self.rows:
             rel = r.alpha / a.value if math.isfinite(r.alpha) else float("nan")
             lines.append(f"| {r.kernel} | {r.closure} | {r.alpha:.3f} | {rel:.3f} | "
-                         f"{r.z_alpha:+.1f} | {r.tau:.2f} | {r.tv:.3f} [{r.tv_ci[0]:.3f}, "
+                         f"{r.z_alpha:+.1f} | {r.tau:.2f} | {r.mean_size_end:.3f} | "
+                         f"{r.tv:.3f} [{r.tv_ci[0]:.3f}, "
                          f"{r.tv_ci[1]:.3f}] | {r.p_value:.3g} | {r.note} |")
         return "\n".join(lines)
 
@@ -386,8 +390,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     class, `breakup_on_grid`) go to `smoluchowski_model.solve` on the scene's discrete grid.
     The measured kernel is also paired with each closure in `hybrids`, and each
     theoretical kernel with the measured closure, which says which half fails. Each solve
-    runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
-    away gives alpha_inf = nan, noted in its row).
+    runs to its steady state or to `steady_limit` (default 2 run.t_end: a case that runs
+    away gives alpha_inf = nan, noted in its row, and <a>(t_end) still compares).
     Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
     realization spread), and the total-variation distance of the steady distributions on
     shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
@@ -426,7 +430,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     for c in counts:
         mean_counts[: c.size] += c / len(counts)
     _, dist_p = ob.distribution_by_radius(mean_counts, r1, df, edges)
-    limit = 10.0 * scene.run.t_end if steady_limit is None else float(steady_limit)
+    limit = 2.0 * scene.run.t_end if steady_limit is None else float(steady_limit)
     rows = []
     nan2 = (float("nan"), float("nan"))
     for kname, cname, kernel, closure in cases:
@@ -438,8 +442,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                 ds = sm.solve(scene, kernel=kernel, closure=closure, steady_limit=limit)
             except Exception as exc:   # a failed case is a row of the table, not the end
                 rows.append(MeanFieldRow(kname, cname, float("nan"), float("nan"),
-                                         float("nan"), nan2, float("nan"), float("nan"),
-                                         False, f"failed: {exc}"[:120]))
+                                         float("nan"), float("nan"), nan2, float("nan"),
+                                         float("nan"), False, f"failed: {exc}"[:120]))
                 continue
         notes = sorted({str(w.message).split(":")[0][:60] for w in caught
                         if issubclass(w.category, RuntimeWarning)})
@@ -459,6 +463,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
             tv, ci, p = float("nan"), nan2, float("nan")
         if int(ds.attrs.get("mass_left_grid", 0)):
             notes.append("mass left the grid")
-        rows.append(MeanFieldRow(kname, cname, alpha, tau, tv, tuple(ci), p, z, steady,
-                                 "; ".join(notes)))
-    return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo)
+        a_end = float(ds[names.MEAN_SIZE].values[-1])
+        rows.append(MeanFieldRow(kname, cname, alpha, tau, a_end, tv, tuple(ci), p, z,
+                                 steady, "; ".join(notes)))
+    a_end_p = float(np.mean([r[names.MEAN_SIZE].values[-1] for r in runs]))
+    return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p)
