@@ -352,10 +352,15 @@ class Scene:
             data[section][key] = value
         return Scene.from_dict(data)
 
-    def content_hash(self) -> str:
-        """Stable hash of the physics and numerics (the name is not part of it)."""
+    def content_hash(self, *, without: tuple[str, ...] = ()) -> str:
+        """Stable hash of the physics and numerics (the name is not part of it).
+
+        `without` leaves out whole sections a result does not depend on (a particle run does
+        not depend on [meanfield]), so such results are shared between scenes."""
         data = self.to_dict()
         data.pop("name")
+        for section in without:
+            data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -120,7 +120,9 @@ def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, 
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
-    tag = f"{model}_{scene.content_hash()}"
+    # a particle run does not depend on the mean-field options: one file serves every closure
+    without = ("meanfield",) if model == "particle" else ()
+    tag = f"{model}_{scene.content_hash(without=without)}"
     if seed is not None:
         tag += f"_seed{seed}"
     return Path(root) / "points" / f"{tag}.nc"

@@ -131,3 +131,12 @@ def test_unknown_scene_name_lists_the_known_ones(tmp_path):
 def test_corrupt_json():
     with pytest.raises(SceneError, match="corrupt"):
         Scene.from_json("{not json")
+
+
+def test_hash_without_a_section_ignores_only_that_section():
+    s = load_scene("paper")
+    t = s.updated({"meanfield.closure": "renewal"})
+    assert s.content_hash() != t.content_hash()
+    assert s.content_hash(without=("meanfield",)) == t.content_hash(without=("meanfield",))
+    u = s.updated({"aggregates.gamma": 9.0})
+    assert s.content_hash(without=("meanfield",)) != u.content_hash(without=("meanfield",))
