@@ -17,36 +17,27 @@ import matplotlib.pyplot as plt  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
 from reports import _plots, physics  # noqa: E402
 from reports._data import comparisons  # noqa: E402
+from reports._figures import save  # noqa: E402
 from reports._page import provenance, write_page  # noqa: E402
 
 
 def figures(comp, out: Path) -> list[Path]:
+    panels = [
+        ("mean_size.png", lambda ax: _plots.mean_size(ax, comp),
+         f"mean size, scene {comp.scene.name} (grey: steady window)"),
+        ("distribution.png", lambda ax: _plots.distribution(ax, comp),
+         "steady size distribution"),
+        ("fragments.png", lambda ax: _plots.fragments(ax, comp.particle, label="particles"),
+         "fragments per break-up event (paper Fig. 3)"),
+    ]
     paths = []
-    fig, ax = plt.subplots(figsize=(6, 4))
-    _plots.mean_size(ax, comp)
-    ax.set_title(f"mean size, scene {comp.scene.name} (grey: steady window)")
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "mean_size.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    _plots.distribution(ax, comp)
-    ax.set_title("steady size distribution")
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "distribution.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    _plots.fragments(ax, comp.particle, label="particles")
-    ax.set_title("fragments per break-up event (paper Fig. 3)")
-    fig.tight_layout()
-    paths.append(out / "fragments.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    for name, draw, title in panels:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        draw(ax)
+        ax.set_title(title)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend()
+        paths.append(save(fig, out / name))
     return paths
 
 
