@@ -616,8 +616,9 @@ def crossing_probability(law: ShearLaw, s_c, rho: float):
             elif len(groups) == 2:
                 out[i] = _crossing_two_groups(c, rho, s2, groups)
             else:
-                raise NotImplementedError("crossing_probability supports strain covariances "
-                                          "with at most two distinct eigenvalues")
+                raise ValueError(f"crossing_probability supports strain covariances with "
+                                 f"at most two distinct eigenvalues (every cubic mode set "
+                                 f"has at most two); this one has {len(groups)}")
     return out.reshape(s_c.shape) if s_c.ndim else float(out[0])
 
 
@@ -840,8 +841,8 @@ def crossing_coefficient(law: ShearLaw, s_c):
         A = 2.0 / _SQRT_2PI * (integrand * w).sum(1)
         A = np.where(c > 0, A, 0.0)
     else:
-        raise NotImplementedError("crossing_coefficient supports at most two distinct "
-                                  "eigenvalues")
+        raise ValueError("crossing_coefficient supports strain covariances with at most two "
+                         "distinct eigenvalues (every cubic mode set has at most two)")
     A = np.asarray(A).reshape(s_c.shape)
     return A if s_c.ndim else float(A)
 
