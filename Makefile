@@ -26,7 +26,7 @@ bench: $(STAMP)
 	$(VENV)/bin/compare bench
 
 report: $(STAMP)
-	$(VENV)/bin/compare report paper
+	$(VENV)/bin/compare report paper --scale full
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache
