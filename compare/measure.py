@@ -380,7 +380,8 @@ class MeanFieldTable:
 
 def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                        kernels=("shear", "ghost"), closures=THEORETICAL_CLOSURES,
-                       hybrids=("formation_crossing",), shape: str = "ghost",
+                       hybrids=("formation_crossing",), measured_closure_with=("ghost",),
+                       shape: str = "ghost",
                        steady_limit: float | None = None, n_boot: int = 1000,
                        progress=None) -> MeanFieldTable:
     """The mean field with the kernel and break-up closure measured in `runs`, against the
@@ -388,13 +389,15 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
 
     The measured kernel and closure (`kernel_on_grid` with the `shape` kernel inside each
     class, `breakup_on_grid`) go to `smoluchowski_model.solve` on the scene's discrete grid.
-    The measured kernel is also paired with each closure in `hybrids`, and each
-    theoretical kernel with the measured closure, which says which half fails. Each solve
-    runs to its steady state or to `steady_limit` (default 2 run.t_end: a case that runs
+    The measured kernel is also paired with each closure in `hybrids`, and the measured
+    closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
+    runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
     away gives alpha_inf = nan, noted in its row, and <a>(t_end) still compares).
     Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
     realization spread), and the total-variation distance of the steady distributions on
     shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
+    progress: called as progress(kernel, closure, previous row) before each solve, and
+    with (None, None, last row) at the end.
     """
     import smoluchowski_model as sm
     from compare import observables as ob
@@ -417,7 +420,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
 
     cases = [("measured", "measured", K_meas, measured_closure)]
     cases += [("measured", c, K_meas, c) for c in hybrids]
-    cases += [(k, "measured", k, measured_closure) for k in kernels]
+    cases += [(k, "measured", k, measured_closure) for k in measured_closure_with]
     cases += [(k, c, k, c) for k in kernels for c in closures]
 
     comp = compare_scene(scene, runs, None)
@@ -430,12 +433,12 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     for c in counts:
         mean_counts[: c.size] += c / len(counts)
     _, dist_p = ob.distribution_by_radius(mean_counts, r1, df, edges)
-    limit = 2.0 * scene.run.t_end if steady_limit is None else float(steady_limit)
+    limit = 10.0 * scene.run.t_end if steady_limit is None else float(steady_limit)
     rows = []
     nan2 = (float("nan"), float("nan"))
     for kname, cname, kernel, closure in cases:
         if progress is not None:
-            progress(kname, cname)
+            progress(kname, cname, rows[-1] if rows else None)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
@@ -467,4 +470,6 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
         rows.append(MeanFieldRow(kname, cname, alpha, tau, a_end, tv, tuple(ci), p, z,
                                  steady, "; ".join(notes)))
     a_end_p = float(np.mean([r[names.MEAN_SIZE].values[-1] for r in runs]))
+    if progress is not None:
+        progress(None, None, rows[-1] if rows else None)
     return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p)

@@ -272,7 +272,7 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
     and every theoretical kernel x closure (the table is printed): every row is there, and
     the mean field that reaches a steady state has its alpha_inf and distribution."""
     table = decisive_table
-    assert len(table.rows) == 1 + 1 + 2 + 2 * len(measure.THEORETICAL_CLOSURES)
+    assert len(table.rows) == 1 + 1 + 1 + 2 * len(measure.THEORETICAL_CLOSURES)
     assert table.alpha_particle.n == 2 and table.alpha_particle.stderr > 0
     for row in table.rows:
         assert math.isfinite(row.mean_size_end), row
