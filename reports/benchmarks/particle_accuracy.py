@@ -451,12 +451,20 @@ def _skip_lines(skips) -> list[str]:
                        ("@strong", f"gamma = {STRONG_GAMMA:g}")):
         b, sb = by["base" + tag], by["shear_bound_off" + tag]
         saved = sb["timers"]["fragmentation"] - b["timers"]["fragmentation"]
+        if b["shear_points"] == sb["shear_points"]:
+            lines.append(
+                f"| S only where S_crit(a) < the box-wide bound of S ({label}) | "
+                f"{b['shear_points']} S evaluations | the same | nothing here: the bound "
+                f"admitted every size >= 2 present at every step (stage times "
+                f"{b['timers']['fragmentation']:.2f} and {sb['timers']['fragmentation']:.2f} s:"
+                f" the machine's noise) |")
+            continue
         lines.append(
             f"| S only where S_crit(a) < the box-wide bound of S ({label}) | "
             f"{b['shear_points']} S evaluations, break-up stage "
             f"{b['timers']['fragmentation']:.2f} s | {sb['shear_points']} evaluations, "
             f"{sb['timers']['fragmentation']:.2f} s | "
-            f"{1 - b['shear_points'] / max(1, sb['shear_points']):.0%} of the evaluations, "
+            f"{1 - b['shear_points'] / max(1, sb['shear_points']):.1%} of the evaluations, "
             f"{saved:.2f} s ({pct(saved, b['cpu'])}) |")
     lr = by["list_reuse_off"]
     saved = lr["timers"]["collisions"] - T["collisions"]
@@ -514,6 +522,9 @@ def _analyse(plan, base, results):
     br = np.array([r["breakups"][0] for r in rates])
     br_se = np.array([r["breakups"][1] for r in rates])
     q, q_se = _slope(dts, br, br_se)
+    frag = np.array([r["fragments"][0] for r in rates])
+    frag_se = np.array([r["fragments"][1] for r in rates])
+    frag_fit = _fit_power(dts, frag, frag_se) if len(dts) >= 4 else None
     q3, q3_se = _slope(dts[:3], br[:3], br_se[:3])
 
     # spread of one realization (pooled over the dt settings), cost of one run (c0 + c1/dt)
@@ -551,7 +562,8 @@ def _analyse(plan, base, results):
     return dict(ref=ref, ref_runs=ref_runs, ref_scene=ref_scene, split_tv=split_tv,
                 points=points, whole=whole, dt_settings=dt_settings, dts=dts, alpha=alpha,
                 alpha_se=alpha_se, rates=rates, cpu=cpu, a0=(a0, a0_se), c=(c, c_se),
-                power=power, breakup_slope=(q, q_se), breakup_slope_small=(q3, q3_se),
+                power=power, frag_fit=frag_fit, breakup_slope=(q, q_se),
+                breakup_slope_small=(q3, q3_se),
                 spread=spread, cost=cost, predicted=predicted, cheapest=cheapest)
 
 
@@ -607,7 +619,7 @@ def _figures(A, base, out):
 
     dts, alpha, alpha_se = A["dts"], A["alpha"], A["alpha_se"]
     (a0, a0_se), (c, _) = A["a0"], A["c"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 4.2))
     ax1.errorbar(dts, alpha, yerr=2 * alpha_se, fmt="o", color="C0", label="alpha_inf (2 s.e.)")
     grid = np.geomspace(dts.min() / 4, dts.max(), 100)
     ax1.plot(grid, a0 + c * np.sqrt(grid), "k-", lw=1,
@@ -623,14 +635,24 @@ def _figures(A, base, out):
         y = np.array([r[key][0] for r in A["rates"]])
         e = np.array([r[key][1] for r in A["rates"]])
         ax2.errorbar(dts, y, yerr=2 * e, fmt=fmt, color=col, ms=4, label=label)
-    y0 = A["rates"][-1]["breakups"][0]
-    ax2.plot(grid, y0 * (grid / dts[-1]) ** -0.5, "k:", lw=0.8, label="dt^(-1/2)")
+    mid = len(dts) // 2
+    y0 = A["rates"][mid]["breakups"][0]
+    ax2.plot(dts, y0 * (dts / dts[mid]) ** -0.5, "k:", lw=0.8, label="dt^(-1/2)")
     ax2.set_yscale("log")
     ax2.set_ylabel("events per aggregate per tau_f (averaging window)")
     ax2.legend(fontsize=8)
-    for ax in (ax1, ax2):
+    frag = np.array([r["fragments"][0] for r in A["rates"]])
+    frag_se = np.array([r["fragments"][1] for r in A["rates"]])
+    ax3.errorbar(dts, frag, yerr=2 * frag_se, fmt="o", color="C2")
+    if A["frag_fit"]:
+        f0, _, fc, fp, _ = A["frag_fit"]
+        ax3.plot(grid, f0 + fc * grid ** fp, "k--", lw=0.8,
+                 label=f"f0 + c dt^p, f0 = {f0:.3f}, p = {fp:.2f}")
+        ax3.legend(fontsize=8)
+    ax3.set_ylabel("fragments per break-up event")
+    for ax in (ax1, ax2, ax3):
         ax.set_xscale("log")
-        ax.set_xticks(dts, [f"{d:g}" for d in dts], fontsize=7)
+        ax.set_xticks(dts, [f"{d:g}" for d in dts], fontsize=7, rotation=40)
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("dt [tau_f]")
     fig.tight_layout()
@@ -759,7 +781,10 @@ def _page(A, plan, base, results, meta, pngs):
         f"standard error of R realizations is that over sqrt(R).",
         f"- break-up events per aggregate per tau_f against dt: log-log slope {q:.3f} ± "
         f"{q_se:.3f} over dt = {dts.min():g} to {dts.max():g} ({q3:.3f} ± {q3_se:.3f} over "
-        f"the three smallest); dt^(-1/2) would be -0.5.",
+        f"the three smallest); dt^(-1/2) would be -0.5." + (
+            f" Fragments per break-up event, fitted f0 + c dt^p: f0 = "
+            f"{A['frag_fit'][0]:.3f} ± {A['frag_fit'][1]:.3f}, p = {A['frag_fit'][3]:.2f} ± "
+            f"{A['frag_fit'][4]:.2f}." if A["frag_fit"] else ""),
     ]
     threads = "one Numba thread each"
     return "\n".join([
