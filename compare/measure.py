@@ -378,12 +378,64 @@ class MeanFieldTable:
         raise KeyError((kernel, closure))
 
 
+def _note(message: str) -> str:
+    """A solver warning shortened for a table cell."""
+    if message.startswith("scene ") and ": " in message:
+        message = message.split(": ", 1)[1]
+    return message.split(" (alpha_inf")[0].split(": the grid")[0]
+
+
+def _solve_case(scene_json, kernel, closure, limit, queue):
+    """One mean-field solve in a child process: its attrs, steady counts, <a>(t_end) and
+    the RuntimeWarnings, or the error, put on `queue`."""
+    try:
+        import smoluchowski_model as sm
+
+        scene = Scene.from_json(scene_json)
+        if isinstance(closure, tuple):
+            closure = sm.MeasuredClosure(*closure)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ds = sm.solve(scene, kernel=kernel, closure=closure, steady_limit=limit)
+        notes = sorted({_note(str(w.message)) for w in caught
+                        if issubclass(w.category, RuntimeWarning)})
+        keep = ("alpha_inf", "tau_inf", "steady", "mass_left_grid")
+        queue.put({"attrs": {k: float(ds.attrs.get(k, 0)) for k in keep},
+                   "steady_counts": ds[names.STEADY_DISTRIBUTION].values,
+                   "mean_size_end": float(ds[names.MEAN_SIZE].values[-1]), "notes": notes})
+    except Exception as exc:   # reported as the row's note
+        queue.put({"error": f"{type(exc).__name__}: {exc}"[:120]})
+
+
+def _solve_with_timeout(scene, kernel, closure, limit, timeout):
+    """`_solve_case` in a spawned process (JAX does not survive a fork), stopped after
+    `timeout` seconds of wall time: some stiff cases take the implicit solver ever smaller
+    steps, and the table should still come back."""
+    import multiprocessing as mp
+    import queue as queue_mod
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=_solve_case, args=(scene.to_json(), kernel, closure, limit, q),
+                       daemon=True)
+    proc.start()
+    try:
+        out = q.get(timeout=timeout)
+    except queue_mod.Empty:
+        out = {"error": f"no result in {timeout:g} s of wall time"}
+    finally:
+        if proc.is_alive():
+            proc.terminate()
+        proc.join()
+    return out
+
+
 def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                        kernels=("shear", "ghost"), closures=THEORETICAL_CLOSURES,
                        hybrids=("formation_crossing",), measured_closure_with=("ghost",),
                        shape: str = "ghost",
-                       steady_limit: float | None = None, n_boot: int = 1000,
-                       progress=None) -> MeanFieldTable:
+                       steady_limit: float | None = None, case_timeout: float = 300.0,
+                       n_boot: int = 1000, progress=None) -> MeanFieldTable:
     """The mean field with the kernel and break-up closure measured in `runs`, against the
     same with each theoretical kernel x closure, all against the particles' steady state.
 
@@ -392,14 +444,14 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     The measured kernel is also paired with each closure in `hybrids`, and the measured
     closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
     runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
-    away gives alpha_inf = nan, noted in its row, and <a>(t_end) still compares).
+    away gives alpha_inf = nan, noted in its row, and <a>(t_end) still compares), each in
+    its own process stopped after `case_timeout` seconds.
     Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
     realization spread), and the total-variation distance of the steady distributions on
     shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
     progress: called as progress(kernel, closure, previous row) before each solve, and
     with (None, None, last row) at the end.
     """
-    import smoluchowski_model as sm
     from compare import observables as ob
     from compare.agreement import compare_distributions
     from compare.comparison import compare_scene, particle_steady_counts
@@ -416,7 +468,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     K_meas, kinfo = kernel_on_grid(mk, theory[shape])
     binary = frag_laws.daughter_matrix(S, **frag_laws.law_kwargs_from_scene(scene))
     rate, D, binfo = breakup_on_grid(mb, binary)
-    measured_closure = sm.MeasuredClosure(rate, D)
+    measured_closure = (rate, D)       # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]
     cases += [("measured", c, K_meas, c) for c in hybrids]
@@ -439,23 +491,19 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     for kname, cname, kernel, closure in cases:
         if progress is not None:
             progress(kname, cname, rows[-1] if rows else None)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                ds = sm.solve(scene, kernel=kernel, closure=closure, steady_limit=limit)
-            except Exception as exc:   # a failed case is a row of the table, not the end
-                rows.append(MeanFieldRow(kname, cname, float("nan"), float("nan"),
-                                         float("nan"), float("nan"), nan2, float("nan"),
-                                         float("nan"), False, f"failed: {exc}"[:120]))
-                continue
-        notes = sorted({str(w.message).split(":")[0][:60] for w in caught
-                        if issubclass(w.category, RuntimeWarning)})
-        steady = bool(ds.attrs.get("steady", 0))
-        alpha = float(ds.attrs["alpha_inf"])
-        tau = float(ds.attrs["tau_inf"])
+        out = _solve_with_timeout(scene, kernel, closure, limit, case_timeout)
+        if "error" in out:
+            rows.append(MeanFieldRow(kname, cname, float("nan"), float("nan"),
+                                     float("nan"), float("nan"), nan2, float("nan"),
+                                     float("nan"), False, out["error"]))
+            continue
+        notes = out["notes"]
+        steady = bool(out["attrs"]["steady"])
+        alpha = out["attrs"]["alpha_inf"]
+        tau = out["attrs"]["tau_inf"]
         z = (alpha_p.value - alpha) / alpha_p.stderr if alpha_p.stderr > 0 else float("nan")
         mf = np.zeros(size_max)
-        steady_counts = ds[names.STEADY_DISTRIBUTION].values
+        steady_counts = out["steady_counts"]
         mf[: steady_counts.size] = np.maximum(steady_counts, 0.0)   # round-off negatives
         _, dist_m = ob.distribution_by_radius(mf, r1, df, edges)
         if steady and dist_m.sum() > 0 and dist_p.sum() > 0:
@@ -464,9 +512,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
             tv, ci, p = test.distance, test.ci, test.p_value
         else:
             tv, ci, p = float("nan"), nan2, float("nan")
-        if int(ds.attrs.get("mass_left_grid", 0)):
-            notes.append("mass left the grid")
-        a_end = float(ds[names.MEAN_SIZE].values[-1])
+        a_end = out["mean_size_end"]
         rows.append(MeanFieldRow(kname, cname, alpha, tau, a_end, tv, tuple(ci), p, z,
                                  steady, "; ".join(notes)))
     a_end_p = float(np.mean([r[names.MEAN_SIZE].values[-1] for r in runs]))

@@ -269,22 +269,29 @@ def decisive_table():
 def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_ones(
         decisive_table):
     """The quick scene's particle runs, their measured kernel and closure in the mean field,
-    and every theoretical kernel x closure (the table is printed): every row is there, and
-    the mean field that reaches a steady state has its alpha_inf and distribution."""
+    and every theoretical kernel x closure (the table is printed): every row is there, a
+    row either has a result or says why not, and the measured kernel with the particle
+    model's own mechanism (F1 at formation, F3 at the checks) reproduces alpha_inf."""
     table = decisive_table
     assert len(table.rows) == 1 + 1 + 1 + 2 * len(measure.THEORETICAL_CLOSURES)
     assert table.alpha_particle.n == 2 and table.alpha_particle.stderr > 0
     for row in table.rows:
-        assert math.isfinite(row.mean_size_end), row
+        assert math.isfinite(row.mean_size_end) or row.note, row
         if row.steady:
             assert math.isfinite(row.alpha) and 0.0 <= row.tv <= 1.0, row
+    a = table.alpha_particle.value
+    row = table.row("measured", "formation_crossing")
+    assert row.steady and abs(row.alpha - a) <= 0.1 * a, row
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "the tallied collisions include the re-merges of touching fragments (half of every "
-    "binary break-up, test_half_of_the_binary_breakups_re_merge_in_the_next_step), a pair "
-    "correlation the mean field reads as K_ij n_i n_j: with the measured kernel it runs away"))
+    "a rate closure B_k / E_k averages break-up over the shear, but in the particle model "
+    "aggregates formed in high shear (new ones, and the re-merged halves of binary "
+    "break-ups, test_half_of_the_binary_breakups_re_merge_in_the_next_step) break at "
+    "once and long-lived ones in low shear do not: with the measured rates the freshly "
+    "formed aggregates live too long, and with the measured kernel (re-merges included) "
+    "the mean field runs away"))
 def test_mean_field_with_measured_kernel_and_closure_reproduces_the_particles(
         decisive_table):
     a = decisive_table.alpha_particle.value
