@@ -77,7 +77,7 @@ def _solve(system, y0, t_out, t_end, rtol, atol, *, name, steady, max_steps):
         solver = diffrax.KenCarp4(root_finder=root)
     event = diffrax.Event(_steady_condition(system, rtol, atol)) if steady else None
     sol = diffrax.diffeqsolve(terms, solver, 0.0, t_end, None, y0, args=system,
-                              saveat=diffrax.SaveAt(ts=t_out), stepsize_controller=controller,
+                              saveat=diffrax.SaveAt(ts=t_out, t1=True), stepsize_controller=controller,
                               event=event, max_steps=max_steps, throw=False)
     return sol
 
@@ -93,17 +93,16 @@ def diffrax_solve(system, y0, t_out, *, name, rtol, atol, t_end=None, steady=Fal
     sol = _solve(system, jnp.asarray(y0, dtype=float), t_out, jnp.asarray(t_end),
                  jnp.asarray(rtol, dtype=float), jnp.asarray(atol, dtype=float), name=name,
                  steady=bool(steady), max_steps=int(max_steps))
-    ys = sol.ys
+    # the outputs at t_out, then the final state (at the steady-state event, or t_end)
+    ys, y_end, t_final = sol.ys[:-1], sol.ys[-1], sol.ts[-1]
     ok = sol.result == diffrax.RESULTS.successful
     event = sol.result == diffrax.RESULTS.event_occurred
     status = jnp.where(event, 2, jnp.where(ok, 1, -2))
     finite = jnp.all(jnp.isfinite(ys), axis=1)
-    last = jnp.max(jnp.where(finite, jnp.arange(ys.shape[0]), 0))
-    y_end = ys[last]
     # after a steady-state event diffrax leaves later outputs as inf: the state is steady
     ys = jnp.where(finite[:, None], ys, jnp.where(event, y_end[None, :], jnp.nan))
     stats = dict(n_steps=sol.stats["num_accepted_steps"],
                  n_rejected=sol.stats["num_rejected_steps"], n_rhs=jnp.asarray(-1),
                  n_jac=jnp.asarray(-1), n_lu=jnp.asarray(-1))
-    return NDFResult(ys=ys, obs=jnp.zeros((0, 1)), t=sol.ts[last], y=y_end, status=status,
+    return NDFResult(ys=ys, obs=jnp.zeros((0, 1)), t=t_final, y=y_end, status=status,
                      stats=stats)

@@ -122,10 +122,7 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     N_end = n_end.sum()
     t_final = float(res.t)
     a_final = float(np.dot(grid.x, n_end) / N_end) if N_end > 0 else float("nan")
-    if solver in DIFFRAX_SOLVERS:
-        tau_final = _tau_from_series(t_obs, obs[:, 3], a_final)
-    else:
-        tau_final = float(t_final - y_end[K + 1] / a_final)
+    tau_final = float(t_final - y_end[K + 1] / a_final)
     if steady and N_end > 0:
         alpha, tau = a_final, tau_final
     else:
@@ -161,7 +158,3 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     ds.attrs = attrs
     return ds
 
-
-def _tau_from_series(t, a, alpha):
-    """Eq. 24 by the trapezoid rule on the output grid (diffrax reference path only)."""
-    return float(np.trapezoid(1.0 - a / alpha, t))

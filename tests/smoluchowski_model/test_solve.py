@@ -65,6 +65,20 @@ def test_direct_steady_state_equals_long_time_integration(solved, scene):
                                rtol=1e-5, atol=1e-9 * scene.particles.N0)
 
 
+def test_diffrax_solvers_give_the_steady_state_reached_after_t_end(scene):
+    """The diffrax reference path integrates past t_end to the steady-state event like the
+    default integrator: its alpha_inf and tau_inf are the steady ones, not the state at the
+    last output time (t_end = 10 here, long before the steady state)."""
+    short = scene.updated({"run.t_end": 10.0})
+    ndf = sm.solve(short, snapshots=2, steady_limit=5000.0)
+    assert ndf.attrs["steady"] == 1 and ndf.attrs["steady_time"] > 10 * 10.0
+    kv = sm.solve(short, snapshots=2, solver="kvaerno5", steady_limit=5000.0)
+    assert kv.attrs["steady"] == 1 and kv.attrs["steady_time"] > 10 * 10.0
+    assert kv.attrs["alpha_inf"] == pytest.approx(ndf.attrs["alpha_inf"], rel=1e-5)
+    assert kv.attrs["tau_inf"] == pytest.approx(ndf.attrs["tau_inf"], rel=1e-4)
+    np.testing.assert_allclose(kv[names.MEAN_SIZE], ndf[names.MEAN_SIZE], rtol=1e-5)
+
+
 def test_result_round_trips_through_netcdf(solved, tmp_path):
     pytest.importorskip("h5py")
     path = write_dataset(solved, tmp_path / "mf.nc")
