@@ -218,6 +218,10 @@ class Run(_Section):
     t_end: float = _spec(200.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
     seed: int = _spec(0, kind="int", lo=0, doc="seed of the first flow realization")
     realizations: int = _spec(5, kind="int", lo=1, doc="flow realizations (seeds)")
+    target_error: float = _spec(0.0, kind="float", lo=0.0, hi=1.0, lo_open=False,
+                                doc="stop adding realizations once the standard error of "
+                                    "alpha_inf over them is at most this fraction of it "
+                                    "(at least 3; 0: run all)")
     window: float = _spec(5.0, kind="float", lo=0.0, doc="running-mean window / tau_f")
     output_interval: float = _spec(0.1, kind="float", lo=0.0, lo_open=True,
                                    doc="spacing of the output time grid / tau_f")
@@ -359,6 +363,8 @@ class Scene:
         not depend on [meanfield]), so such results are shared between scenes."""
         data = self.to_dict()
         data.pop("name")
+        # how many seeds run changes no single run's result: per-seed results are shared
+        data["run"].pop("target_error", None)
         for section in without:
             data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))

@@ -19,6 +19,7 @@ REPORTS = {
     "fig7": "reports.fig7_distributions_N0",
     "fig8": "reports.fig8_df",
     "fig9": "reports.fig9_distributions_df",
+    "benchmarks": "reports.benchmarks.report",
 }
 SCALED = {"paper", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9"}
 

@@ -822,6 +822,21 @@ def _page(A, plan, base, results, meta, pngs):
 
 
 # ----------------------------------------------------------------------------------- main
+class _Unpickler(pickle.Unpickler):
+    """Reads runs saved by `python -m` too, whose Plan and Setting were __main__'s."""
+
+    def find_class(self, module, name):
+        if module == "__main__" and name in ("Plan", "Setting"):
+            return globals()[name]
+        return super().find_class(module, name)
+
+
+def load_runs(path) -> dict:
+    """The study saved in particle_accuracy_runs.pkl: plan, scene, results, meta."""
+    with open(path, "rb") as fh:
+        return _Unpickler(fh).load()
+
+
 def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | None = None,
          reuse: bool = False):
     """Run the study and write particle_accuracy.{md,csv,png}, particle_accuracy_dt.png and
@@ -834,8 +849,7 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     base = accuracy_scene().updated({"run.t_end": plan.t_end})
     saved = out / "particle_accuracy_runs.pkl"
     if reuse and saved.exists():
-        with open(saved, "rb") as fh:
-            stored = pickle.load(fh)
+        stored = load_runs(saved)
         if stored["plan"] != plan or stored["scene"] != base.to_json():
             raise ValueError(f"{saved} holds the runs of another plan or scene: run without "
                              f"--reuse")

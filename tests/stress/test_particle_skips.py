@@ -12,7 +12,8 @@ reference (issue 6). What each saves is measured by `reports.benchmarks.particle
 5. the candidate-pair list reused between builds (reference: a rebuild every step, and a
    brute-force test of every pair at every step);
 6. size tallies closed at events instead of accumulated every step (reference: the per-step
-   histogram).
+   histogram);
+7. realizations beyond run.target_error not run (reference: the full set of seeds).
 """
 
 import math
@@ -280,3 +281,35 @@ def test_benchmark_measures_every_skip():
     # the study restores what it turned off
     assert before == (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
                       Simulation._build)
+
+
+# -- 7. realizations beyond run.target_error ----------------------------------------------
+
+
+def test_target_error_stops_at_the_first_sufficient_realization(monkeypatch):
+    """With run.target_error the runs stop at the first R >= 3 whose standard error of
+    alpha_inf is within the target (checked by brute force on the full set); the runs made
+    are the first R of the full set, bit for bit; a target no R meets runs them all."""
+    import particle_model
+    from compare import runner
+
+    scene = _scene(particles__N0=1500, run__t_end=3.0, run__dt=0.05, run__realizations=6)
+    full = runner.run_particle(scene, progress=False)
+    assert len(full) == 6
+    alphas = [runner._alpha(ds, scene) for ds in full]
+    rel = [np.std(alphas[:R], ddof=1) / np.sqrt(R) / np.mean(alphas[:R]) for R in range(2, 7)]
+    # the least error over R = 3..5 as the target: the scan stops at its first R
+    target = min(rel[1:4])
+    expected = next(R for R in range(3, 7) if rel[R - 2] <= target)
+    calls = []
+    real = particle_model.run
+    monkeypatch.setattr(particle_model, "run",
+                        lambda *a, **k: calls.append(k["seed"]) or real(*a, **k))
+    got = runner.run_particle(scene.updated({"run.target_error": target}), progress=False)
+    assert len(got) == expected < 6 and calls == list(range(expected))
+    for one, two in zip(got, full):
+        _same_data(one, two)
+    calls.clear()
+    assert len(runner.run_particle(scene.updated({"run.target_error": 1e-9}),
+                                   progress=False)) == 6 and len(calls) == 6
+
