@@ -31,6 +31,9 @@ class SolverError(RuntimeError):
     """The time integration stopped before the end time."""
 
 
+NEGATIVE_MASS = 1e-4   # fraction of the mass in negative concentrations that is flagged
+
+
 def mass_left_threshold(grid: Grid, atol: float) -> float:
     """Lost mass above which a result is flagged: an atol-level concentration at the
     largest pivot."""
@@ -91,8 +94,18 @@ def check_result(result, grid: Grid, M0: float, atol: float, *, strict: bool):
     ys = np.asarray(result.ys)[:, : grid.K]
     top = np.nanmax(np.abs(ys)) if ys.size else 1.0
     low = float(np.nanmin(ys)) if ys.size else 0.0
+    # mass in negative concentrations: a step over a steep front with a loose tolerance
+    # leaves some, and with a wide kernel they can hold up a spurious steady state
+    states = np.concatenate([ys, n[None, :]]) if ys.size else n[None, :]
+    negative = float(np.max(-(np.minimum(states, 0.0) @ grid.x))) / M0 if M0 > 0 else 0.0
+    if negative > NEGATIVE_MASS:
+        msg = (f"negative concentrations hold {negative:.2g} of the mass: the tolerance is "
+               f"too loose for this problem (tighten rtol); the result may be wrong")
+        if strict:
+            raise SolverError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
     return {"mass_lost": lost, "mass_left_grid": int(flagged), "mass_error": mass_error,
-            "min_concentration": low / top if top > 0 else 0.0}
+            "min_concentration": low / top if top > 0 else 0.0, "negative_mass": negative}
 
 
 def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, atol=None,

@@ -289,7 +289,8 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
         finite = jnp.all(jnp.isfinite(y_new)) | ~accept
         n_steps = s.n_steps + accept.astype(jnp.int32)
         n_rej = s.n_rej + (~accept).astype(jnp.int32)
-        too_small = new_h < 10.0 * _EPS * jnp.maximum(jnp.abs(new_t), 1.0)
+        # relative to t (as scipy's BDF): fast kernels take steps far below 1
+        too_small = new_h < jnp.maximum(10.0 * _EPS * jnp.abs(new_t), 1e-300)
         status = jnp.where(~finite, -3, jnp.where(
             is_steady, 2, jnp.where(accept & (new_t >= t_end), 1, jnp.where(
                 too_small, -1, jnp.where(n_steps + n_rej >= max_steps, -2, 0)))))

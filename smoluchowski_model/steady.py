@@ -130,11 +130,32 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     res = solve_steady(model.system, start, model.total_mass, rtol=mf.rtol, atol=mf.atol,
                        max_iter=max_iter)
     jax.block_until_ready(res.n)
-    if not bool(res.converged):
-        raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
-                          f"{int(res.iterations)} iterations")
-    n = np.asarray(res.n)
     grid = model.grid
+    method = "pseudo-transient continuation"
+    if bool(res.converged):
+        n = np.asarray(res.n)
+    else:
+        # the direct solve stagnates on some scenes (almost all monomers; rtol <= 1e-10):
+        # march in time to the steady state instead, which always gets there or says not
+        from .solve import solve
+
+        warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
+                      f"in {int(res.iterations)} iterations: integrating in time instead",
+                      RuntimeWarning, stacklevel=2)
+        if initial is not None:
+            raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
+                              f"{int(res.iterations)} iterations from the given initial "
+                              f"state")
+        marched = solve(scene, closure=closure, kernel=kernel, grid=grid, law=law,
+                        snapshots=2)
+        if not marched.attrs["steady"]:
+            raise SolverError(f"steady state of scene {scene.name!r}: neither the direct "
+                              f"solve nor time integration reached one")
+        n = marched[names.STEADY_DISTRIBUTION].values / model.box_volume
+        method = "time integration (the direct solve did not converge)"
+        y = jnp.concatenate([jnp.asarray(n), jnp.zeros(model.system.size - grid.K)])
+        res = res._replace(residual=jnp.sqrt(jnp.mean(model.system.rhs(y)[: grid.K] ** 2)),
+                           outflow=jnp.asarray(0.0))      # steady: nothing leaves the grid
     # a state that leaks mass off the grid is no steady state of the full model
     leak = float(res.outflow) * scene.run.t_end > mf.rtol * model.total_mass
     if leak:
@@ -149,7 +170,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     attrs.update({"alpha_inf": float(np.dot(grid.x, n) / N) if N > 0 else float("nan"),
                   "iterations": int(res.iterations), "residual": float(res.residual),
                   "outflow": float(res.outflow), "steady": int(not leak),
-                  "method": "pseudo-transient continuation"})
+                  "method": method})
     return xr.Dataset(
         {
             names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(

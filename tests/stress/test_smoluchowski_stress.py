@@ -28,10 +28,11 @@ Cases:
    grid over 15 decades of time, against the matrix exponential; the zero state; negative,
    NaN and infinite concentrations refused.
 
-Known failures are xfail(strict=True) with the reason: the integrator's smallest step is
-absolute (fast kernels stop), a loose rtol on case 1b settles on a spurious steady state
-with negative concentrations without a warning, and `steady_state` stagnates for a scene
-that is almost all monomers.
+Three solver faults these cases found are fixed and stay tested here: the integrator's
+smallest step was absolute (fast kernels stopped; now relative to t), a loose rtol on case
+1b settles on a spurious steady state held up by negative concentrations (now flagged when
+they hold more than 1e-4 of the mass), and `steady_state` stagnates for a scene that is
+almost all monomers (it now warns and marches in time).
 """
 
 import math
@@ -110,12 +111,6 @@ SCALE_CASES = {
 }
 K1A = 64
 
-_SMALLEST_STEP = ("ndf.py: a step below 10 eps max(|t|, 1) stops the integration ('step size "
-                  "too small'); the floor max(|t|, 1) is absolute, not relative to t as in "
-                  "scipy's BDF, so a kernel with time scale below ~1e-13 cannot be "
-                  "integrated at atol = 1e-16 (additive b = 1e6 stops at t = 1.03e-15; "
-                  "constant c = 1e7 at t = 2.3e-16)")
-
 
 def _scaled_run(name, c):
     """(Dataset, RuntimeWarnings) of kernel c K from t = 0 to times / c."""
@@ -134,10 +129,7 @@ def unscaled():
 
 @pytest.mark.parametrize("c", [1e-6, 1.0, 1e6])
 @pytest.mark.parametrize("name", list(SCALE_CASES))
-def test_time_scaling_invariance_over_12_decades(name, c, unscaled, request):
-    if name == "additive" and c == 1e6:
-        request.applymarker(pytest.mark.xfail(strict=True, raises=sm.SolverError,
-                                              reason=_SMALLEST_STEP))
+def test_time_scaling_invariance_over_12_decades(name, c, unscaled):
     kernel, times, M = SCALE_CASES[name]
     ds, warned = _scaled_run(name, c)
     _check(ds, M, mass_tol=1e-12, atol=1e-16)          # measured <= 1.4e-15
@@ -242,13 +234,6 @@ def test_shear_kernel_spanning_1e14_reaches_a_true_steady_state(shear_case):
     assert ds[nm.MEAN_SIZE].values[-1] > 1e4
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "at rtol = 1e-5 the gelation front is stepped over with negative concentrations "
-    "(down to -3.7e-8 at x >= 2.8e4, -0.7 % of the mass) whose huge kernel values cancel "
-    "the loss of monomers: the run settles on a spurious steady state, mean size 1.956 "
-    "instead of 3.6e4, and nothing warns (min_concentration = -4e-8 is only an attr; "
-    "check_result's "
-    "docstring promises warnings for negative values but it gives none)"))
 def test_loose_tolerance_on_the_wide_kernel_is_right_or_flagged(shear_case):
     g = shear_case["grid"]
     with warnings.catch_warnings(record=True) as record:
@@ -258,7 +243,13 @@ def test_loose_tolerance_on_the_wide_kernel_is_right_or_flagged(shear_case):
                           grid=g)
     assert np.isfinite(ds[nm.CONCENTRATION].values).all()
     assert ds.attrs["mass_error"] < 1e-8       # measured 1.5e-11 (5e-9 with one output)
+    # at rtol = 1e-5 the gelation front is stepped over with negative concentrations
+    # (-0.7 % of the mass at x >= 2.8e4) whose huge kernel values cancel the loss of
+    # monomers: a spurious steady state (mean size 1.956 instead of 3.6e4) that must be
+    # flagged; the tight run holds 1.1e-6 of the mass in negative values
     flagged = bool(_runtime_warnings(record))
+    assert not flagged or any("negative concentrations" in m
+                              for m in _runtime_warnings(record))
     tight = float(shear_case["ds"][nm.MEAN_SIZE].values[-1])
     right = abs(float(ds[nm.MEAN_SIZE].values[-1]) / tight - 1.0) < 1e-3
     non_negative = ds[nm.CONCENTRATION].values.min() >= -1e-14
@@ -483,26 +474,37 @@ def test_sweep_point_is_steady_or_a_reported_runaway(sweep, key, value):
         assert np.isfinite(a["final_mean_size"])
 
 
-_STAGNATION = ("steady.py: pseudo-transient continuation stagnates when almost everything "
-               "is a monomer (gamma = 0.1, alpha_inf = 1 + 1e-7): the scaled residual stays "
-               "at ~3e7, so switched evolution relaxation never grows the pseudo step "
-               "(delta stays ~1e-4 from delta0 = 1e-2 / max|J_kk|): n_2 reaches 2.6e-7 "
-               "after 1000 iterations (2.1e-6 after 5000) against ~2.8e-5 at the steady "
-               "state that time integration finds")
+# pseudo-transient continuation stagnates when almost everything is a monomer (gamma = 0.1,
+# alpha_inf = 1 + 1e-7): the scaled residual stays at ~3e7, so switched evolution relaxation
+# never grows the pseudo step (n_2 reaches 2.6e-7 after 1000 iterations against ~2.8e-5 at
+# the steady state); steady_state then says so and marches in time instead
+STAGNATES = {("aggregates.gamma", 0.1)}
 
 
 @pytest.mark.parametrize("key, value", [
     ("aggregates.df", 1.2), ("aggregates.df", 1.5), ("aggregates.df", 2.0),
-    pytest.param("aggregates.gamma", 0.1, marks=pytest.mark.xfail(
-        strict=True, raises=sm.SolverError, reason=_STAGNATION)),
-    ("aggregates.gamma", 1.0)])
+    ("aggregates.gamma", 0.1), ("aggregates.gamma", 1.0)])
 def test_steady_sweep_points_equal_the_direct_steady_state(sweep, key, value):
     """Time integration to the steady state and the direct (Newton) solve, both at the
-    scene's rtol 1e-8: alpha_inf agrees to 1e-6 (measured <= 3e-10)."""
+    scene's rtol 1e-8: alpha_inf agrees to 1e-6 (measured <= 3e-10). Where the direct
+    solve stagnates, steady_state warns and returns the time-marched steady state."""
     scene, ds, _ = sweep(key, value)
     assert ds.attrs["steady"] == 1
-    ss = sm.steady_state(scene)
-    assert ss.attrs["steady"] == 1 and ss.attrs["residual"] < 1e-10
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        ss = sm.steady_state(scene)
+    assert ss.attrs["steady"] == 1
+    fell_back = any("did not converge" in m for m in _runtime_warnings(record))
+    assert fell_back == ((key, value) in STAGNATES)
+    if fell_back:
+        assert ss.attrs["method"].startswith("time integration")
+        # the time-marched stop criterion: rms(dn/dt) t <= atol + rtol rms(n)
+        n = ss[nm.CONCENTRATION].values
+        mf = scene.meanfield
+        bound = (mf.atol + mf.rtol * np.sqrt(np.mean(n**2))) / ds.attrs["steady_time"]
+        assert ss.attrs["residual"] <= bound
+    else:
+        assert ss.attrs["method"].startswith("pseudo") and ss.attrs["residual"] < 1e-10
     assert ss.attrs["alpha_inf"] == pytest.approx(ds.attrs["alpha_inf"], rel=1e-6)
     np.testing.assert_allclose(ss[nm.STEADY_DISTRIBUTION], ds[nm.STEADY_DISTRIBUTION],
                                rtol=1e-5, atol=1e-9 * scene.particles.N0)
