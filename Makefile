@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: quick test test-slow bench report clean
+.PHONY: quick test test-slow bench benchmarks report clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/compare bench
+
+benchmarks: $(STAMP)
+	$(VENV)/bin/compare report benchmarks
 
 report: $(STAMP)
 	$(VENV)/bin/compare report paper --scale full

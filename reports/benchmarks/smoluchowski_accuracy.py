@@ -1,0 +1,527 @@
+"""Smoluchowski solver: error against run time over its accuracy knobs, and what each of its
+skips saves (issue 6).
+
+    python -m reports.benchmarks.smoluchowski_accuracy [--fast] [--scene NAME] [--out DIR]
+                                                       [--reuse]
+
+Scene: the particle accuracy scene (`reports.benchmarks.particle_accuracy.accuracy_scene`:
+`quick` at N0 = 5000, same volume fraction) with its mean-field defaults (ghost kernel,
+formation_crossing closure, sectional grid ratio 1.1 above size 32, max_size 1000, NDF
+integrator, rtol 1e-8, atol 1e-14), so that the mean field's numerical error can be set
+beside its distance from the particles; `--scene paper` runs the paper scene instead.
+
+Reference: every size 1..max_size (the discrete grid) at rtol 1e-11, atol 1e-17, checked
+against an independent integrator (diffrax Kvaerno5 at rtol 1e-10 on a sectional grid of
+ratio 1.01, and the NDF on the same) and against the direct steady state.
+
+Knobs, one at a time from the defaults: rtol (atol = 1e-6 rtol) from 1e-3 to 1e-10; atol at
+rtol 1e-6; the sectional grid ratio 1.02 to 2; discrete_below 4 to 64; max_size 100 to 3000;
+the discrete grid K = 100 to max_size; the solver (NDF, diffrax Kvaerno5 and KenCarp4); the
+direct steady state (alpha_inf and the distribution only: it has no time course); and the
+cheap corner, ratio x rtol x discrete_below.
+
+Errors: |alpha - alpha_ref| / alpha_ref, the same for tau_inf, and the total variation
+distance of the steady distributions summed into the shared radius bins
+(`compare.observables.distribution_by_radius`, sectional pivots carrying their sections).
+Cost: the median wall time of a full `smoluchowski_model.solve(scene)` call (model build
+included) over repeats after a first call, which also compiles; the first call's time is
+recorded too. One thread each for XLA and OpenBLAS.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false "
+                                   "intra_op_parallelism_threads=1")
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import smoluchowski_model as sm  # noqa: E402
+from compare import observables as ob  # noqa: E402
+from compare.physics import names as nm  # noqa: E402
+from compare.scene import Scene, load_scene  # noqa: E402
+from smoluchowski_model.model import build_model  # noqa: E402
+
+OUT = Path("reports/out/benchmarks")
+TARGETS = (0.01, 0.05)
+FLOOR = 1e-9          # errors below this are drawn at it
+WHATS = ("alpha", "tau", "distribution", "all")
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    knob: str
+    changes: dict
+    method: str = "solve"          # or "steady_state"
+
+
+def _tol(rtol):
+    return {"meanfield.rtol": rtol, "meanfield.atol": 1e-6 * rtol}
+
+
+def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], list[Setting]]:
+    """(reference, checks of the reference, settings) for the base scene."""
+    M = base.meanfield.max_size
+    ref = Setting("reference", "reference", {"meanfield.grid": "discrete", **_tol(1e-11)})
+    fine = {"meanfield.grid": "sectional", "meanfield.grid_ratio": 1.01,
+            "meanfield.discrete_below": 64}
+    checks = [Setting("check: kvaerno5, ratio 1.01", "check",
+                      {**fine, "meanfield.solver": "kvaerno5", **_tol(1e-10)}),
+              Setting("check: ndf, ratio 1.01", "check", {**fine, **_tol(1e-11)}),
+              Setting("check: steady_state, discrete", "check",
+                      {"meanfield.grid": "discrete", **_tol(1e-10)}, "steady_state")]
+    rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+    ratios = (1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0)
+    belows = (1, 2, 4, 8, 16, 32, 64)
+    sizes = tuple(s for s in (30, 50, 100, 200, 300, 500, 1000, 2000, 3000) if s <= 3 * M)
+    Ks = tuple(k for k in (100, 200, 300, 500, 1000, 2000) if k <= M)
+    corner = [(r, t, d) for r in (1.2, 1.5, 2.0) for t in (1e-3, 1e-4, 1e-6) for d in (4, 8, 16)]
+    if fast:
+        rtols, ratios, belows = (1e-4, 1e-6, 1e-8), (1.05, 1.1, 1.5), (8, 32)
+        sizes, Ks = tuple(s for s in (200, M) if s <= M), (min(300, M),)
+        corner = [(1.5, 1e-5, 8)]
+    out = [Setting(f"rtol={t:g}", "rtol", _tol(t)) for t in rtols]
+    out += [Setting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
+            for a in ((1e-6, 1e-9, 1e-12) if not fast else (1e-9,))]
+    out += [Setting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
+    out += [Setting(f"discrete_below={d}", "discrete_below", {"meanfield.discrete_below": d})
+            for d in belows]
+    out += [Setting(f"max_size={s}", "max_size", {"meanfield.max_size": s}) for s in sizes]
+    out += [Setting(f"discrete K={k}", "discrete",
+                    {"meanfield.grid": "discrete", "meanfield.max_size": k}) for k in Ks]
+    out += [Setting(f"solver={s}", "solver", {"meanfield.solver": s})
+            for s in (("kvaerno5", "kencarp4") if not fast else ("kvaerno5",))]
+    out += [Setting("steady_state", "steady_state", {}, "steady_state"),
+            Setting("steady_state, ratio=1.5", "steady_state",
+                    {"meanfield.grid_ratio": 1.5}, "steady_state")]
+    out += [Setting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
+                    {"meanfield.grid_ratio": r, "meanfield.discrete_below": d, **_tol(t)})
+            for r, t, d in corner]
+    return ref, checks, out
+
+
+# ------------------------------------------------------------------------------ one setting
+def _fresh():
+    """Forget what an earlier call of the same scene left cached (the crossing spline), so
+    that a timed call costs what a new scene of a sweep costs; compiled code is kept."""
+    from smoluchowski_model import closures
+
+    closures._crossing_spline.cache_clear()
+
+
+def _call(scene: Scene, method: str):
+    _fresh()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if method == "steady_state":
+            return sm.steady_state(scene)
+        return sm.solve(scene, snapshots=2)
+
+
+def measure(setting: Setting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
+    """Run one setting: first call, then up to `repeats` timed calls (fewer when one call
+    takes longer than budget_s / repeats). Returns a JSON-able row."""
+    scene = base.updated(setting.changes)
+    t0 = time.perf_counter()
+    try:
+        ds = _call(scene, setting.method)
+    except sm.SolverError as exc:       # a setting that fails is a result too
+        return dict(name=setting.name, knob=setting.knob, method=setting.method,
+                    changes=setting.changes, first_s=time.perf_counter() - t0,
+                    run_s=math.nan, repeats=0, alpha=math.nan, tau=math.nan, steady=False,
+                    build_s=math.nan, K=-1, sizes=[1.0], counts=[0.0], mass_error=math.nan,
+                    n_steps=-1,
+                    n_lu=-1, load=os.getloadavg()[0], failed=str(exc))
+    first = time.perf_counter() - t0
+    n_rep = repeats if first * repeats <= 2 * budget_s else max(1, int(budget_s // first))
+    times, builds = [], []
+    for _ in range(n_rep):
+        t0 = time.perf_counter()
+        ds = _call(scene, setting.method)
+        times.append(time.perf_counter() - t0)
+        _fresh()
+        t0 = time.perf_counter()
+        build_model(scene, track_mean=setting.method == "solve")
+        builds.append(time.perf_counter() - t0)
+    a = ds.attrs
+    steady = bool(a.get("steady", 1))
+    return dict(name=setting.name, knob=setting.knob, method=setting.method,
+                changes=setting.changes, first_s=first, run_s=statistics.median(times),
+                build_s=statistics.median(builds), repeats=len(times), alpha=float(a["alpha_inf"]),
+                tau=float(a["tau_inf"]) if setting.method == "solve" else float("nan"),
+                steady=steady, K=int(ds.sizes[nm.SIZE]),
+                sizes=ds[nm.SIZE].values.astype(float).tolist(),
+                counts=ds[nm.STEADY_DISTRIBUTION].values.astype(float).tolist(),
+                mass_error=float(a.get("mass_error", float("nan"))),
+                n_steps=int(a.get("n_steps", -1)), n_lu=int(a.get("n_lu", -1)),
+                load=os.getloadavg()[0])
+
+
+# ----------------------------------------------------------------------------------- errors
+def _dist(row, edges, base):
+    _, d = ob.distribution_by_radius(row["counts"], base.particles.r1, base.aggregates.df,
+                                     edges, sizes=row["sizes"])
+    return d / d.sum()
+
+
+def score(rows: list[dict], ref: dict, base: Scene) -> None:
+    """Add e_alpha, e_tau, tv (and e_all, their largest) to every row, in place."""
+    size_max = int(max(max(r["sizes"]) for r in rows + [ref]))
+    edges = ob.radius_bins(base.particles.r1, base.aggregates.df, size_max)
+    d_ref = _dist(ref, edges, base)
+    for r in rows:
+        r["e_alpha"] = abs(r["alpha"] / ref["alpha"] - 1.0)
+        r["e_tau"] = abs(r["tau"] / ref["tau"] - 1.0) if math.isfinite(r["tau"]) else math.nan
+        r["tv"] = 0.5 * float(np.abs(_dist(r, edges, base) - d_ref).sum())
+        r["e_all"] = max(r["e_alpha"], r["tv"], r["e_tau"]) if math.isfinite(r["e_tau"]) \
+            else math.nan
+
+
+def _err(row, what):
+    return row[{"alpha": "e_alpha", "tau": "e_tau", "distribution": "tv",
+                "all": "e_all"}[what]]
+
+
+def cheapest(rows, what, X):
+    ok = [r for r in rows if r["steady"] and math.isfinite(_err(r, what)) and _err(r, what) <= X]
+    return min(ok, key=lambda r: r["run_s"]) if ok else None
+
+
+def pareto(rows, what):
+    """Rows not dominated in (run time, error of `what`), cheapest first."""
+    good = sorted((r for r in rows if math.isfinite(_err(r, what))),
+                  key=lambda r: (r["run_s"], _err(r, what)))
+    front, best = [], math.inf
+    for r in good:
+        if _err(r, what) < best:
+            front.append(r)
+            best = _err(r, what)
+    return front
+
+
+# ------------------------------------------------------------------------------ mean-field skips
+def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
+    """What three of the solver's skips save on the base scene (timed after a first call)."""
+    import jax
+
+    from smoluchowski_model import closures as cl
+    from smoluchowski_model.model import build_model
+    from smoluchowski_model.ndf import ndf_solve
+
+    def timed(fn):
+        fn()
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            out = fn()
+            ts.append(time.perf_counter() - t0)
+        return statistics.median(ts), out
+
+    rows = []
+    t_solve, ds = timed(lambda: _call(base, "solve"))
+    t_steady, ss = timed(lambda: _call(base, "steady_state"))
+    rows.append(dict(skip="steady state solved directly instead of time-marched",
+                     without_s=t_solve, with_s=t_steady,
+                     change=f"alpha_inf {abs(ss.attrs['alpha_inf'] / ds.attrs['alpha_inf'] - 1):.1e}"
+                            " relative"))
+    disc = base.updated({"meanfield.grid": "discrete"})
+    t_disc, dd = timed(lambda: _call(disc, "solve"))
+    rows.append(dict(skip=f"sectional grid ({ds.sizes[nm.SIZE]} pivots) instead of every size "
+                          f"(K = {dd.sizes[nm.SIZE]})", without_s=t_disc, with_s=t_solve,
+                     change=f"alpha_inf {abs(ds.attrs['alpha_inf'] / dd.attrs['alpha_inf'] - 1):.1e}, "
+                            f"tau_inf {abs(ds.attrs['tau_inf'] / dd.attrs['tau_inf'] - 1):.1e} "
+                            "relative"))
+    # LU reuse: the same NDF run, refactorising whenever the step or order changes
+    T = float(ds.attrs["steady_time"])
+    mf = base.meanfield
+    K = min(300, base.meanfield.max_size)
+    grids = [("sectional", base), (f"discrete K = {K}",
+                                   base.updated({"meanfield.grid": "discrete",
+                                                 "meanfield.max_size": K}))]
+    for label, sc in grids:
+        model = build_model(sc, track_mean=False)
+        y0 = np.concatenate([model.n0, [0.0]])
+        res = {}
+        for reuse in (1.0, 2.0):
+            def once(reuse=reuse, model=model, y0=y0):
+                r = ndf_solve(model.system, y0, [T], rtol=mf.rtol, atol=mf.atol,
+                              lu_reuse=reuse)
+                jax.block_until_ready(r.y)
+                return r
+            res[reuse] = timed(once)
+        (t_no, r_no), (t_yes, r_yes) = res[1.0], res[2.0]
+        n_no, n_yes = np.asarray(r_no.y)[:-1], np.asarray(r_yes.y)[:-1]
+        a_no, a_yes = (float(model.grid.x @ n / n.sum()) for n in (n_no, n_yes))
+        rows.append(dict(
+            skip=f"LU factors reused within a factor 2 of the step, {label} "
+                 f"({int(r_yes.stats['n_lu'])} factorisations and {int(r_yes.stats['n_rhs'])} "
+                 f"rhs calls instead of {int(r_no.stats['n_lu'])} and "
+                 f"{int(r_no.stats['n_rhs'])}; integration to t = {T:.0f} only)",
+            without_s=t_no, with_s=t_yes,
+            change=f"<a>(T) {abs(a_yes / a_no - 1):.1e} relative (rtol {mf.rtol:g})"))
+    model = build_model(base, track_mean=False)
+    # crossing closure: 40-node spline of log P instead of every threshold exactly
+    if "crossing" in mf.closure:
+        from compare.physics import aggregates as agg_laws
+        from compare.physics import shear as shear_laws
+
+        law = shear_laws.shear_law(base)
+        laws = agg_laws.AggregateLaws.from_scene(base)
+        x = model.grid.x
+        s_crit = np.where(x >= 2, laws.critical_shear(np.maximum(x, 2.0)), np.inf)
+        dt = base.run.dt
+        rho = math.exp(-dt / base.flow.tau_f)
+
+        def spline():
+            cl._crossing_spline.cache_clear()
+            return cl.crossing_rates(s_crit, dt, rho, law=law, scene=base)
+
+        t_spline, P_s = timed(spline)
+        t_exact, P_e = timed(lambda: cl.crossing_rates(s_crit, dt, rho, law=law))
+        m = P_e > 1e-300
+        rows.append(dict(skip=f"crossing rates from a 40-node spline "
+                              f"({int(np.isfinite(s_crit).sum())} thresholds)",
+                         without_s=t_exact, with_s=t_spline,
+                         change=f"rates {np.max(np.abs(P_s[m] / P_e[m] - 1)):.1e} relative"))
+    for r in rows:
+        r["saving"] = r["without_s"] / r["with_s"]
+    return rows
+
+
+# --------------------------------------------------------------------------------- outputs
+KNOB_COLOURS = dict(rtol="C0", atol="C9", grid_ratio="C1", discrete_below="C2",
+                    max_size="C3", discrete="C4", solver="C5", steady_state="C6", corner="C7")
+
+
+def figure(rows, base, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    for ax, what, title in zip(axes, ("alpha", "tau", "distribution"),
+                               ("alpha_inf", "tau_inf", "steady distribution (TV distance)")):
+        for knob, col in KNOB_COLOURS.items():
+            sel = [r for r in rows if r["knob"] == knob and math.isfinite(_err(r, what))]
+            if not sel:
+                continue
+            ax.scatter([r["run_s"] for r in sel], [max(_err(r, what), FLOOR) for r in sel],
+                       s=16, color=col, label=knob, alpha=0.8,
+                       marker="o" if knob != "steady_state" else "s")
+        front = pareto(rows, what)
+        if front:
+            xs = [r["run_s"] for r in front] + [max(r["run_s"] for r in rows)]
+            ys = [max(_err(r, what), FLOOR) for r in front]
+            ax.step(xs, ys + ys[-1:], where="post", color="k", lw=1, label="Pareto front")
+        for X in TARGETS:
+            ax.axhline(X, color="0.5", ls=":", lw=0.8)
+            ax.annotate(f"{X:.0%}", (ax.get_xlim()[0], X), fontsize=7, color="0.4")
+        ax.set(xscale="log", yscale="log", title=title, xlabel="run time of solve() [s]",
+               ylabel="relative error" if what != "distribution" else "TV distance")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Smoluchowski solver: error against run time (scene {base.name}, hash "
+                 f"{base.content_hash()[:12]}; reference: discrete grid, rtol 1e-11)")
+    fig.tight_layout()
+    path = out / "smoluchowski_accuracy.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _fmt(r):
+    if r is None:
+        return "none"
+    return f"{r['name']}: {r['run_s']:.3f} s"
+
+
+def page(result: dict, png: Path | None) -> str:
+    base = Scene.from_json(result["scene"])
+    ref, rows, checks, skips = result["reference"], result["rows"], result["checks"], \
+        result["skips"]
+    default = next(r for r in rows if r["name"] == f"rtol={base.meanfield.rtol:g}") \
+        if any(r["name"] == f"rtol={base.meanfield.rtol:g}" for r in rows) else None
+    best = ["| target | alpha_inf | tau_inf | distribution | all three |", "|---|---|---|---|---|"]
+    for X in TARGETS:
+        best.append(f"| {X:.0%} | " + " | ".join(_fmt(cheapest(rows, w, X)) for w in WHATS)
+                    + " |")
+    tight = [r for r in rows if math.isfinite(r["e_all"])]
+    for X in (1e-3, 1e-4):
+        c = cheapest(tight, "all", X)
+        best.append(f"| {X:.0e} | | | | {_fmt(c)} |")
+    table = ["| setting | K | first call [s] | run [s] | of it model build [s] | steps | LU | "
+             "alpha_inf | err alpha | tau_inf | err tau | TV | mass error |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def line(r, bold=False):
+        nm_ = f"**{r['name']}**" if bold else r["name"]
+        tau = f"{r['tau']:.5g}" if math.isfinite(r["tau"]) else "-"
+        etau = f"{r['e_tau']:.1e}" if math.isfinite(r.get("e_tau", math.nan)) else "-"
+        st = " (failed: " + r["failed"] + ")" if r.get("failed") else \
+            ("" if r["steady"] else " (not steady)")
+        return (f"| {nm_}{st} | {r['K']} | {r['first_s']:.2f} | {r['run_s']:.3f} | "
+                f"{r.get('build_s', math.nan):.3f} | {r['n_steps']} | {r['n_lu']} | {r['alpha']:.7g} | "
+                f"{r.get('e_alpha', 0):.1e} | {tau} | {etau} | {r.get('tv', 0):.1e} | "
+                f"{r['mass_error']:.1e} |")
+
+    table.append(line(ref, True))
+    table += [line(r) for r in checks]
+    table += [line(r, default is not None and r is default) for r in rows]
+    sk = ["| skip | without [s] | with [s] | saving | change in the result |",
+          "|---|---|---|---|---|"]
+    sk += [f"| {s['skip']} | {s['without_s']:.3f} | {s['with_s']:.3f} | {s['saving']:.1f}x | "
+           f"{s['change']} |" for s in skips]
+    ref_err = max(max(c["e_alpha"], c["tv"], c["e_tau"] if math.isfinite(c["e_tau"]) else 0)
+                  for c in checks)
+    meta = result["meta"]
+    lines = [
+        f"# Smoluchowski solver: error against run time (scene {base.name}, hash "
+        f"{base.content_hash()})", "",
+        f"Regenerate: `python -m reports.benchmarks.smoluchowski_accuracy"
+        f"{' --fast' if meta['fast'] else ''}{'' if meta['scene_arg'] == 'accuracy' else ' --scene ' + meta['scene_arg']}`"
+        f" (smoluchowski_model {meta['version']}; {meta['elapsed'] / 60:.1f} min; load "
+        f"average {meta['load0']:.1f} at the start, {meta['load1']:.1f} at the end). Run time "
+        f"= median wall time of a whole `solve(scene)` call (model build included) after a "
+        f"first, compiling call; one thread.", "",
+    ]
+    if png is not None:
+        lines += [f"![Pareto]({png.name})", ""]
+    lines += [
+        f"Reference: every size 1..{ref['K']} at rtol 1e-11: alpha_inf = {ref['alpha']:.9g}, "
+        f"tau_inf = {ref['tau']:.9g} ({ref['run_s']:.1f} s). Its independent checks (rows "
+        f"'check:' below) differ from it by at most {ref_err:.1e}, so errors above ~"
+        f"{max(10 * ref_err, 1e-9):.0e} are resolved.", "",
+        "## Cheapest settings within a target", "",
+        "Error against the reference at most the target (the distance: TV at most the "
+        "target); 'all three' needs alpha_inf, tau_inf and the distribution together, so the "
+        "direct steady state (no tau_inf) does not enter it.", "", *best, "",
+    ]
+    if default is not None:
+        lines += [f"The scene's defaults (rtol {base.meanfield.rtol:g}, sectional ratio "
+                  f"{base.meanfield.grid_ratio:g} above {base.meanfield.discrete_below}) take "
+                  f"{default['run_s']:.3f} s at errors alpha {default['e_alpha']:.1e}, tau "
+                  f"{default['e_tau']:.1e}, TV {default['tv']:.1e}.", ""]
+    lines += ["## What the skips save", "", *sk, "", "## Every setting", "", *table, ""]
+    return "\n".join(lines)
+
+
+def _write_csv(rows, path: Path):
+    keys = ["name", "knob", "method", "K", "first_s", "run_s", "build_s", "repeats", "n_steps", "n_lu",
+            "alpha", "tau", "e_alpha", "e_tau", "tv", "steady", "mass_error", "load"]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow([r.get(k) for k in keys])
+
+
+def _atomic_json(obj, path: Path):
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_text(json.dumps(obj, default=float))
+    os.replace(tmp, path)
+
+
+# ------------------------------------------------------------------------------------ main
+def base_scene(name) -> Scene:
+    """'accuracy' (the particle accuracy scene), a scene name, or a Scene."""
+    if isinstance(name, Scene):
+        return name
+    if name == "accuracy":
+        from reports.benchmarks.particle_accuracy import accuracy_scene
+
+        return accuracy_scene()
+    return load_scene(name)
+
+
+def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bool = False,
+         repeats: int = 3, progress: bool = True) -> dict:
+    """Run the study (resuming from the rows saved by an interrupted call of the same plan)
+    and write smoluchowski_accuracy{_<scene>}.{md,csv,png,json} into out_dir."""
+    out = Path(out_dir) if out_dir is not None else OUT
+    out.mkdir(parents=True, exist_ok=True)
+    base = base_scene(scene)
+    label = scene.name if isinstance(scene, Scene) else scene
+    stem = "smoluchowski_accuracy" + ("" if label == "accuracy" else f"_{label}")
+    saved = out / f"{stem}.json"
+    ref_s, check_s, settings = plan(base, fast=fast)
+    key = dict(scene=base.to_json(), fast=fast, repeats=repeats)
+    stored = json.loads(saved.read_text()) if saved.exists() else {}
+    todo = [ref_s, *check_s, *settings]
+    wanted = {s.name: (s.changes, s.method) for s in todo}
+    # rows of an interrupted call with the same scene and the same setting are kept
+    done = {r["name"]: r for r in stored.get("all", [])
+            if stored.get("key") == key and wanted.get(r["name"]) == (r["changes"], r["method"])}
+    if reuse and not (stored.get("complete") and stored.get("key") == key):
+        raise ValueError(f"{saved} holds no complete study of this plan: run without --reuse")
+    start, load0 = time.perf_counter(), os.getloadavg()[0]
+    for i, s in enumerate(todo):
+        if s.name in done:
+            continue
+        if progress:
+            print(f"[{i + 1}/{len(todo)}] {s.name} ...", end="", flush=True)
+        done[s.name] = measure(s, base, repeats=1 if s.knob in ("reference", "check")
+                               else repeats)
+        if progress:
+            r = done[s.name]
+            print(f" {r['run_s']:.3f} s (first {r['first_s']:.1f} s), alpha {r['alpha']:.8g}, "
+                  f"tau {r['tau']:.8g}", flush=True)
+        _atomic_json(dict(key=key, all=list(done.values()), complete=False), saved)
+    ref = done[ref_s.name]
+    checks = [done[s.name] for s in check_s]
+    rows = [done[s.name] for s in settings]
+    score(checks + rows, ref, base)
+    skips = stored.get("skips") if reuse else None
+    if skips is None:
+        if progress:
+            print("skip savings ...", flush=True)
+        skips = skip_savings(base)
+    meta = stored.get("meta") if reuse else None
+    if meta is None:
+        from smoluchowski_model.solve import version
+
+        meta = dict(elapsed=time.perf_counter() - start, load0=load0, load1=os.getloadavg()[0],
+                    fast=fast, scene_arg=label, version=version())
+    result = dict(key=key, all=list(done.values()), complete=True, skips=skips, meta=meta,
+                  scene=base.to_json(), scene_name=base.name, reference=ref, checks=checks, rows=rows)
+    _atomic_json(result, saved)
+    png = figure(rows, base, out)
+    if stem != "smoluchowski_accuracy":
+        png = png.rename(out / f"{stem}.png")
+    _write_csv([ref, *checks, *rows], out / f"{stem}.csv")
+    text = page(result, png)
+    (out / f"{stem}.md").write_text(text)
+    if progress:
+        print(text, flush=True)
+    result.update(page=out / f"{stem}.md", png=png)
+    return result
+
+
+def _cli(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--fast", action="store_true", help="a few settings per knob (~2 min)")
+    p.add_argument("--scene", default="accuracy",
+                   help="'accuracy' (default: the particle accuracy scene) or a scene name")
+    p.add_argument("--out", type=Path, default=None, help=f"output folder ({OUT})")
+    p.add_argument("--reuse", action="store_true",
+                   help="rewrite the page from the saved study instead of rerunning it")
+    p.add_argument("--repeats", type=int, default=3, help="timed calls per setting")
+    a = p.parse_args(argv)
+    main(a.out, fast=a.fast, scene=a.scene, reuse=a.reuse, repeats=a.repeats)
+
+
+if __name__ == "__main__":
+    _cli()

@@ -1,0 +1,152 @@
+"""The benchmark studies and their page, on tiny plans: errors, Pareto fronts, cheapest
+settings, resuming an interrupted study, the stress-test table."""
+
+import json
+import math
+import textwrap
+
+import pytest
+
+from reports.benchmarks import report
+from reports.benchmarks import smoluchowski_accuracy as sa
+
+
+def _row(name, run_s, e_alpha, e_tau, tv, steady=True, method="solve"):
+    r = dict(name=name, run_s=run_s, e_alpha=e_alpha, e_tau=e_tau, tv=tv, steady=steady,
+             method=method)
+    r["e_all"] = max(e_alpha, e_tau, tv) if math.isfinite(e_tau) else math.nan
+    return r
+
+
+def test_pareto_front_is_the_set_of_undominated_rows():
+    rows = [_row("a", 1.0, 0.1, 0.1, 0.1), _row("b", 2.0, 0.2, 0.2, 0.2),
+            _row("c", 3.0, 0.01, 0.01, 0.01), _row("d", 0.5, 0.5, 0.5, 0.5),
+            _row("e", 4.0, 0.02, 0.02, 0.02)]
+    front = [r["name"] for r in sa.pareto(rows, "alpha")]
+    assert front == ["d", "a", "c"]
+    # brute force: a row is on the front iff no other row is at least as cheap and better
+    for r in rows:
+        dominated = any(q["run_s"] <= r["run_s"] and q["e_alpha"] < r["e_alpha"]
+                        for q in rows if q is not r)
+        assert (r["name"] in front) == (not dominated)
+
+
+def test_cheapest_needs_all_three_and_a_steady_state():
+    rows = [_row("fast_but_tau", 0.1, 0.001, 0.2, 0.001),
+            _row("not_steady", 0.05, 0.0, 0.0, 0.0, steady=False),
+            _row("steady_only", 0.08, 0.001, math.nan, 0.001, method="steady_state"),
+            _row("good", 0.3, 0.004, 0.003, 0.002)]
+    assert sa.cheapest(rows, "all", 0.01)["name"] == "good"
+    assert sa.cheapest(rows, "alpha", 0.01)["name"] == "steady_only"
+    assert sa.cheapest(rows, "tau", 0.01)["name"] == "good"
+    assert sa.cheapest(rows, "all", 1e-4) is None
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    from reports.benchmarks.particle_accuracy import accuracy_scene
+
+    return accuracy_scene().updated({"name": "tiny", "meanfield.max_size": 200})
+
+
+def _tiny_plan(base, *, fast=False):
+    ref = sa.Setting("reference", "reference", {"meanfield.grid": "discrete", **sa._tol(1e-10)})
+    checks = [sa.Setting("check: same as reference", "check",
+                         {"meanfield.grid": "discrete", **sa._tol(1e-10)})]
+    settings = [sa.Setting("rtol=1e-3", "rtol", sa._tol(1e-3)),
+                sa.Setting("ratio=1.2", "grid_ratio", {"meanfield.grid_ratio": 1.2}),
+                sa.Setting("steady_state", "steady_state", {}, "steady_state")]
+    return ref, checks, settings
+
+
+class Killed(Exception):
+    pass
+
+
+def test_study_scores_against_the_reference_and_resumes(tiny, tmp_path, monkeypatch):
+    monkeypatch.setattr(sa, "plan", _tiny_plan)
+    monkeypatch.setattr(sa, "skip_savings", lambda base: [])
+    calls, killed = [], []
+    real = sa.measure
+
+    def counted(setting, base, **kw):
+        calls.append(setting.name)
+        if len(calls) == 3 and not killed:
+            killed.append(setting.name)
+            raise Killed                     # the study is killed at its third setting
+        return real(setting, base, **kw)
+
+    monkeypatch.setattr(sa, "measure", counted)
+    with pytest.raises(Killed):
+        sa.main(tmp_path, scene=tiny, repeats=1, progress=False)
+    saved = json.loads((tmp_path / f"smoluchowski_accuracy_{tiny.name}.json").read_text())
+    assert not saved["complete"] and [r["name"] for r in saved["all"]] == \
+        ["reference", "check: same as reference"]
+    with pytest.raises(ValueError, match="no complete study"):
+        sa.main(tmp_path, scene=tiny, repeats=1, progress=False, reuse=True)
+    calls.clear()
+    res = sa.main(tmp_path, scene=tiny, repeats=1, progress=False)
+    assert calls == ["rtol=1e-3", "ratio=1.2", "steady_state"]    # the first two kept
+    check = res["checks"][0]
+    assert check["e_alpha"] == 0.0 and check["e_tau"] == 0.0 and check["tv"] == 0.0
+    rows = {r["name"]: r for r in res["rows"]}
+    assert math.isnan(rows["steady_state"]["tau"]) and math.isnan(rows["steady_state"]["e_all"])
+    # the direct steady state and the time-marched default agree with the reference
+    assert rows["steady_state"]["e_alpha"] < 1e-5
+    # a coarser grid: fewer pivots, an error that is its distance from the reference
+    ref = res["reference"]
+    coarse = rows["ratio=1.2"]
+    assert coarse["steady"] and coarse["K"] < ref["K"]
+    assert 0 < coarse["e_alpha"] == pytest.approx(abs(coarse["alpha"] / ref["alpha"] - 1))
+    page = res["page"].read_text()
+    assert "## Cheapest settings within a target" in page and tiny.content_hash() in page
+    assert (tmp_path / f"smoluchowski_accuracy_{tiny.name}.png").exists()
+    calls.clear()
+    again = sa.main(tmp_path, scene=tiny, repeats=1, progress=False, reuse=True)
+    assert calls == [] and again["reference"]["alpha"] == ref["alpha"]
+
+
+def test_skip_savings_change_nothing_beyond_round_off(tiny):
+    rows = sa.skip_savings(tiny, repeats=1)
+    kinds = [r["skip"].split()[0] for r in rows]
+    assert kinds == ["steady", "sectional", "LU", "LU", "crossing"], kinds
+    for r in rows:
+        assert r["with_s"] > 0 and r["without_s"] > 0
+        assert r["saving"] == pytest.approx(r["without_s"] / r["with_s"])
+        rel = float(r["change"].split()[1].rstrip(","))
+        assert rel < 1e-4, r
+
+
+JUNIT = textwrap.dedent("""\
+    <?xml version="1.0" encoding="utf-8"?>
+    <testsuites><testsuite name="pytest" tests="4">
+    <testcase classname="tests.stress.test_particle_stress" name="test_df_range[1.2]" time="1.5"/>
+    <testcase classname="tests.stress.test_particle_stress" name="test_bad" time="0.25">
+      <failure message="assert 1 == 2&#10;more">trace</failure></testcase>
+    <testcase classname="tests.test_cli" name="test_nan_refused" time="0.1">
+      <skipped type="pytest.xfail" message="known"/></testcase>
+    <testcase classname="tests.test_cli" name="test_other" time="0.2">
+      <skipped type="pytest.skip" message="no gpu"/></testcase>
+    </testsuite></testsuites>""")
+
+
+def test_stress_table_from_a_junit_report(tmp_path):
+    path = tmp_path / "j.xml"
+    path.write_text(JUNIT)
+    cases = report.parse_junit(path)
+    assert [c["result"] for c in cases] == ["passed", "failed", "xfailed", "skipped"]
+    assert cases[1]["detail"] == "assert 1 == 2" and cases[0]["time"] == 1.5
+    lines = report.stress_table(dict(cases=cases, wall=3.0, summary="1 failed",
+                                     command="python -m pytest x"))
+    text = "\n".join(lines)
+    assert "| test_particle_stress | 2 | 1 | 1 failed | 1.8 |" in text
+    assert "| test_cli | 2 | 0 | 1 skipped, 1 xfailed | 0.3 |" in text
+    assert "| test_particle_stress: df range [1.2] | passed | 1.50 |" in text
+
+
+def test_sections_of_a_page():
+    md = "# T\n\nintro\n\n## A one\n\nx\ny\n\n## B\nz\n"
+    secs = report.sections(md)
+    assert secs == {"A one": "x\ny", "B": "z"}
+    assert report._section(secs, "A") == "x\ny"
+    assert "no section" in report._section(secs, "C")
