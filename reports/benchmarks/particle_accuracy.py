@@ -850,7 +850,9 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     saved = out / "particle_accuracy_runs.pkl"
     if reuse and saved.exists():
         stored = load_runs(saved)
-        if stored["plan"] != plan or stored["scene"] != base.to_json():
+        # scenes compared as scenes: a file saved before a field was added reads with its
+        # default
+        if stored["plan"] != plan or Scene.from_json(stored["scene"]) != base:
             raise ValueError(f"{saved} holds the runs of another plan or scene: run without "
                              f"--reuse")
         results, meta = stored["results"], stored["meta"]

@@ -184,33 +184,52 @@ def recommended(A: dict, S: dict) -> list[str]:
     """Recommended settings of both models, from the two studies."""
     import math
 
+    import numpy as np
+
     from reports.benchmarks import smoluchowski_accuracy as sa
 
     lines = []
     ch = A["cheapest"]
     for X in (0.05, 0.01):
         p = ch.get((X, "alpha", True))
-        if p is None:
-            lines.append(f"- particle engine, alpha_inf within {X:.0%} (error + 2 s.e.): no "
-                         f"measured setting is; predicted: see the particle section.")
-        else:
-            lines.append(f"- particle engine, alpha_inf within {X:.0%} (error + 2 s.e.): "
-                         f"{p.setting} with {p.R} realizations, {p.cost:.0f} CPU-s (alpha "
-                         f"{100 * p.e_alpha:.1f} ± {100 * p.s_alpha:.1f} %, tau "
-                         f"{100 * p.e_tau:.1f} ± {100 * p.s_tau:.1f} %, TV {p.tv:.3f}).")
-    for X in (0.05, 0.01):
-        p = ch.get((X, "all", False))
         if p is not None:
-            lines.append(f"- particle engine, all three within {X:.0%} as measured: "
-                         f"{p.setting}, R = {p.R}, {p.cost:.0f} CPU-s (alpha "
-                         f"{100 * p.e_alpha:.1f} %, tau {100 * p.e_tau:.1f} %, TV {p.tv:.3f}).")
+            lines.append(f"- particle engine, alpha_inf within {X:.0%} (error + 2 s.e., "
+                         f"measured): {p.setting} with {p.R} realizations, {p.cost:.0f} "
+                         f"CPU-s (alpha {100 * p.e_alpha:.1f} ± {100 * p.s_alpha:.1f} %).")
+            continue
+        got = A["predicted"].get(("alpha", "power", X)) or \
+            A["predicted"].get(("alpha", "sqrt", X))
+        if got is None:
+            lines.append(f"- particle engine, alpha_inf within {X:.0%}: no measured setting "
+                         f"shows it and the fit predicts none for dt >= 1e-5.")
+            continue
+        dt, R, cost, bias = got
+        lines.append(f"- particle engine, alpha_inf within {X:.0%}: no measured setting "
+                     f"shows it at two standard errors (one realization scatters by "
+                     f"{100 * A['spread']['alpha']:.1f} %); predicted from the fitted dt bias "
+                     f"and that spread: dt = {dt:.2g} with {R} realizations, {cost:.0f} CPU-s "
+                     f"(bias {100 * bias:.1f} %).")
+    i01 = int(np.argmin(np.abs(A["dts"] - 0.01)))
+    a01, se01 = A["alpha"][i01], A["alpha_se"][i01]
+    a0, a0_se = A["a0"]
+    lines.append(f"- particle engine, dt = {A['dts'][i01]:g} (the paper's): alpha_inf "
+                 f"{100 * (a01 / a0 - 1):+.1f} ± {100 * math.hypot(se01, a0_se) / a0:.1f} % "
+                 f"from the dt -> 0 fit: not converged at 5 %.")
     rows = S["rows"]
     for X in (0.05, 0.01, 1e-4):
         r = sa.cheapest(rows, "all", X)
         if r is not None:
             lines.append(f"- Smoluchowski solver, alpha_inf, tau_inf and distribution within "
-                         f"{X:g}: {r['name']}, {r['run_s']:.2f} s per new scene (errors "
+                         f"{X:.2%}: {r['name']}, {r['run_s']:.2f} s per new scene (errors "
                          f"{r['e_alpha']:.1e}, {r['e_tau']:.1e}, TV {r['tv']:.1e}).")
+    d = next((q for q in rows if q["name"] == "rtol=1e-08"), None)
+    if d is not None and math.isfinite(d.get("build_s", math.nan)):
+        lines.append(f"- Smoluchowski solver, the scene's defaults: {d['run_s']:.2f} s per new "
+                     f"scene at errors {d['e_alpha']:.1e} / {d['e_tau']:.1e} / TV "
+                     f"{d['tv']:.1e}; building the model (ghost-flux kernel, crossing "
+                     f"closure) alone, timed separately, takes {d['build_s']:.2f} s "
+                     f"({100 * d['build_s'] / d['run_s']:.0f} % of a call), so the tolerance "
+                     f"and grid knobs can save little more.")
     r = sa.cheapest([q for q in rows if q["method"] == "steady_state"], "alpha", 0.01)
     if r is not None and math.isfinite(r["run_s"]):
         lines.append(f"- Smoluchowski solver, alpha_inf and distribution only: {r['name']}, "

@@ -436,6 +436,14 @@ def _atomic_json(obj, path: Path):
 
 
 # ------------------------------------------------------------------------------------ main
+def _same_key(a: dict, b: dict) -> bool:
+    try:
+        same_scene = Scene.from_json(a["scene"]) == Scene.from_json(b["scene"])
+    except Exception:       # an unreadable scene is another study
+        return False
+    return same_scene and a.get("fast") == b.get("fast") and a.get("repeats") == b.get("repeats")
+
+
 def base_scene(name) -> Scene:
     """'accuracy' (the particle accuracy scene), a scene name, or a Scene."""
     if isinstance(name, Scene):
@@ -460,6 +468,9 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
     ref_s, check_s, settings = plan(base, fast=fast)
     key = dict(scene=base.to_json(), fast=fast, repeats=repeats)
     stored = json.loads(saved.read_text()) if saved.exists() else {}
+    if stored.get("key") and _same_key(stored["key"], key):
+        stored["key"] = key          # scenes compared as scenes (fields added since read
+                                     # with their defaults)
     todo = [ref_s, *check_s, *settings]
     wanted = {s.name: (s.changes, s.method) for s in todo}
     # rows of an interrupted call with the same scene and the same setting are kept
