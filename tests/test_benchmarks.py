@@ -150,3 +150,33 @@ def test_sections_of_a_page():
     assert secs == {"A one": "x\ny", "B": "z"}
     assert report._section(secs, "A") == "x\ny"
     assert "no section" in report._section(secs, "C")
+
+
+def test_recommended_settings_and_model_error_lines():
+    import numpy as np
+
+    from reports.benchmarks.particle_accuracy import Estimate
+
+    ref = Estimate("reference", "reference", 12, 600.0, 600.0, 5.4, 0.18, 31.3, 1.4,
+                   np.ones(3), True)
+    A = dict(cheapest={(0.05, "alpha", True): None, (0.01, "alpha", True): None},
+             predicted={("alpha", "power", 0.05): (0.0038, 6, 61.0, 0.032),
+                        ("alpha", "power", 0.01): None},
+             spread=dict(alpha=0.093), dts=np.array([0.005, 0.01, 0.02]),
+             alpha=np.array([5.3, 5.742, 6.05]), alpha_se=np.array([0.2, 0.123, 0.19]),
+             a0=(5.19, 0.083), ref=ref)
+    rows = [_row("rtol=1e-08", 1.8, 3.3e-7, 1.5e-7, 6.8e-6),
+            _row("coarse", 0.8, 5e-4, 1.5e-4, 1.6e-3),
+            _row("steady_state", 1.7, 3.3e-7, math.nan, 6.8e-6, method="steady_state")]
+    rows[0]["build_s"] = 1.5
+    S = dict(rows=rows, reference=dict(alpha=4.4, tau=32.85), scene_name="s")
+    text = "\n".join(report.recommended(A, S))
+    assert "dt = 0.0038 with 6 realizations, 61 CPU-s (bias 3.2 %)" in text
+    assert "within 1%: no measured setting shows it and the fit predicts none" in text
+    # dt = 0.01 against the fit: 5.742 / 5.19 - 1 = +10.6 %
+    assert "alpha_inf +10.6 ± 2.9 % from the dt -> 0 fit" in text
+    assert "within 1.00%: coarse, 0.80 s" in text and "within 0.01%: rtol=1e-08" in text
+    assert "steady_state, 1.70 s" in text and "83 % of a call" in text
+    err = "\n".join(report.model_error(A, S))
+    # (4.4 / 5.4 - 1) = -18.5 %, over 0.18 / 5.4: -5.6 standard errors
+    assert "-18.5 % (-5.6 standard errors)" in err and "+5.0 %" in err
