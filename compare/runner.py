@@ -9,7 +9,6 @@ import numpy as np
 from compare.io import write_dataset
 from compare.scene import Scene
 
-
 MIN_REALIZATIONS = 3
 
 

@@ -77,7 +77,8 @@ def _solve(system, y0, t_out, t_end, rtol, atol, *, name, steady, max_steps):
         solver = diffrax.KenCarp4(root_finder=root)
     event = diffrax.Event(_steady_condition(system, rtol, atol)) if steady else None
     sol = diffrax.diffeqsolve(terms, solver, 0.0, t_end, None, y0, args=system,
-                              saveat=diffrax.SaveAt(ts=t_out, t1=True), stepsize_controller=controller,
+                              saveat=diffrax.SaveAt(ts=t_out, t1=True),
+                              stepsize_controller=controller,
                               event=event, max_steps=max_steps, throw=False)
     return sol
 

@@ -215,7 +215,7 @@ def pareto(rows, what):
 
 # ------------------------------------------------------------------------------ mean-field skips
 def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
-    """What three of the solver's skips save on the base scene (timed after a first call)."""
+    """What the solver's skips save on the base scene (each timed after a first call)."""
     import jax
 
     from smoluchowski_model import closures as cl
@@ -236,13 +236,15 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
     t_steady, ss = timed(lambda: _call(base, "steady_state"))
     rows.append(dict(skip="steady state solved directly instead of time-marched",
                      without_s=t_solve, with_s=t_steady,
-                     change=f"alpha_inf {abs(ss.attrs['alpha_inf'] / ds.attrs['alpha_inf'] - 1):.1e}"
+                     change=f"alpha_inf "
+                            f"{abs(ss.attrs['alpha_inf'] / ds.attrs['alpha_inf'] - 1):.1e}"
                             " relative"))
     disc = base.updated({"meanfield.grid": "discrete"})
     t_disc, dd = timed(lambda: _call(disc, "solve"))
     rows.append(dict(skip=f"sectional grid ({ds.sizes[nm.SIZE]} pivots) instead of every size "
                           f"(K = {dd.sizes[nm.SIZE]})", without_s=t_disc, with_s=t_solve,
-                     change=f"alpha_inf {abs(ds.attrs['alpha_inf'] / dd.attrs['alpha_inf'] - 1):.1e}, "
+                     change=f"alpha_inf "
+                            f"{abs(ds.attrs['alpha_inf'] / dd.attrs['alpha_inf'] - 1):.1e}, "
                             f"tau_inf {abs(ds.attrs['tau_inf'] / dd.attrs['tau_inf'] - 1):.1e} "
                             "relative"))
     # LU reuse: the same NDF run, refactorising whenever the step or order changes
@@ -374,7 +376,8 @@ def page(result: dict, png: Path | None) -> str:
         st = " (failed: " + r["failed"] + ")" if r.get("failed") else \
             ("" if r["steady"] else " (not steady)")
         return (f"| {nm_}{st} | {r['K']} | {r['first_s']:.2f} | {r['run_s']:.3f} | "
-                f"{r.get('build_s', math.nan):.3f} | {r['n_steps']} | {r['n_lu']} | {r['alpha']:.7g} | "
+                f"{r.get('build_s', math.nan):.3f} | {r['n_steps']} | {r['n_lu']} | "
+                f"{r['alpha']:.7g} | "
                 f"{r.get('e_alpha', 0):.1e} | {tau} | {etau} | {r.get('tv', 0):.1e} | "
                 f"{r['mass_error']:.1e} |")
 
@@ -388,11 +391,12 @@ def page(result: dict, png: Path | None) -> str:
     ref_err = max(max(c["e_alpha"], c["tv"], c["e_tau"] if math.isfinite(c["e_tau"]) else 0)
                   for c in checks)
     meta = result["meta"]
+    scene_flag = "" if meta["scene_arg"] == "accuracy" else f" --scene {meta['scene_arg']}"
     lines = [
         f"# Smoluchowski solver: error against run time (scene {base.name}, hash "
         f"{base.content_hash()})", "",
         f"Regenerate: `python -m reports.benchmarks.smoluchowski_accuracy"
-        f"{' --fast' if meta['fast'] else ''}{'' if meta['scene_arg'] == 'accuracy' else ' --scene ' + meta['scene_arg']}`"
+        f"{' --fast' if meta['fast'] else ''}{scene_flag}`"
         f" (smoluchowski_model {meta['version']}; {meta['elapsed'] / 60:.1f} min; load "
         f"average {meta['load0']:.1f} at the start, {meta['load1']:.1f} at the end). Run time "
         f"= median wall time of a whole `solve(scene)` call (model build included) after a "
@@ -420,8 +424,8 @@ def page(result: dict, png: Path | None) -> str:
 
 
 def _write_csv(rows, path: Path):
-    keys = ["name", "knob", "method", "K", "first_s", "run_s", "build_s", "repeats", "n_steps", "n_lu",
-            "alpha", "tau", "e_alpha", "e_tau", "tv", "steady", "mass_error", "load"]
+    keys = ["name", "knob", "method", "K", "first_s", "run_s", "build_s", "repeats", "n_steps",
+            "n_lu", "alpha", "tau", "e_alpha", "e_tau", "tv", "steady", "mass_error", "load"]
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(keys)
@@ -507,7 +511,8 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
         meta = dict(elapsed=time.perf_counter() - start, load0=load0, load1=os.getloadavg()[0],
                     fast=fast, scene_arg=label, version=version())
     result = dict(key=key, all=list(done.values()), complete=True, skips=skips, meta=meta,
-                  scene=base.to_json(), scene_name=base.name, reference=ref, checks=checks, rows=rows)
+                  scene=base.to_json(), scene_name=base.name, reference=ref, checks=checks,
+                  rows=rows)
     _atomic_json(result, saved)
     png = figure(rows, base, out)
     if stem != "smoluchowski_accuracy":
