@@ -180,3 +180,14 @@ def test_recommended_settings_and_model_error_lines():
     err = "\n".join(report.model_error(A, S))
     # (4.4 / 5.4 - 1) = -18.5 %, over 0.18 / 5.4: -5.6 standard errors
     assert "-18.5 % (-5.6 standard errors)" in err and "+5.0 %" in err
+
+
+def test_stress_run_reports_every_case(tmp_path, monkeypatch):
+    """The page's pytest run: one case per collected test, results from a fresh report."""
+    case = "test_unknown_scene_name_lists_the_known_ones"
+    monkeypatch.setattr(report, "STRESS", (f"tests/test_scene.py::{case}",))
+    (tmp_path / "stress_junit.xml").write_text(JUNIT)        # an earlier run's: replaced
+    got = report.run_stress(tmp_path, slow=False)
+    assert got["returncode"] == 0 and "1 passed" in got["summary"]
+    assert [(c["module"], c["name"], c["result"]) for c in got["cases"]] == \
+        [("test_scene", case, "passed")]

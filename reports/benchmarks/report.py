@@ -24,6 +24,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 OUT = Path("reports/out/benchmarks")
+ROOT = Path(__file__).resolve().parents[2]      # the repository: the stress tests' paths
 STRESS = ("tests/stress", "tests/test_scene.py", "tests/test_cli.py")
 
 
@@ -53,14 +54,14 @@ def _section(secs: dict, prefix: str) -> str:
 # ---------------------------------------------------------------------------- stress tests
 def run_stress(out: Path, *, slow: bool) -> dict:
     """Run the stress tests through pytest with a JUnit report; returns the cases."""
-    xml = out / "stress_junit.xml"
+    xml = (out / "stress_junit.xml").resolve()
+    xml.unlink(missing_ok=True)          # never read an earlier run's report
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
            f"--junitxml={xml}", *STRESS]
     if slow:
         cmd += ["-m", ""]
-    env = dict(os.environ)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t0
     cases = parse_junit(xml) if xml.exists() else []
     summary = (proc.stdout.strip().splitlines() or ["(no output)"])[-1]
@@ -75,9 +76,9 @@ def parse_junit(path: Path) -> list[dict]:
         detail = ""
         for child in tc:
             if child.tag in ("failure", "error"):
-                result, detail = ("failed" if child.tag == "failure" else "error"), \
-                    (child.get("message") or "").splitlines()[0][:160] if child.get("message") \
-                    else ""
+                result = "failed" if child.tag == "failure" else "error"
+                msg = child.get("message") or ""
+                detail = msg.splitlines()[0][:160] if msg else ""
             elif child.tag == "skipped":
                 msg = child.get("message") or ""
                 result = "xfailed" if child.get("type") == "pytest.xfail" else "skipped"
