@@ -139,13 +139,13 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
         # march in time to the steady state instead, which always gets there or says not
         from .solve import solve
 
-        warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
-                      f"in {int(res.iterations)} iterations: integrating in time instead",
-                      RuntimeWarning, stacklevel=2)
         if initial is not None:
             raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
                               f"{int(res.iterations)} iterations from the given initial "
                               f"state")
+        warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
+                      f"in {int(res.iterations)} iterations: integrating in time instead",
+                      RuntimeWarning, stacklevel=2)
         marched = solve(scene, closure=closure, kernel=kernel, grid=grid, law=law,
                         snapshots=2)
         if not marched.attrs["steady"]:

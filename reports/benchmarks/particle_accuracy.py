@@ -319,9 +319,9 @@ def _within(est, X, what, strict=True):
     return all(_within(est, X, w, strict) for w in ("alpha", "tau", "distribution"))
 
 
-def _pareto(points, key):
+def _pareto(points, key, cost=lambda p: p.cost):
     """Indices of the points not dominated in (cost, key)."""
-    order = sorted(range(len(points)), key=lambda i: (points[i].cost, key(points[i])))
+    order = sorted(range(len(points)), key=lambda i: (cost(points[i]), key(points[i])))
     front, best = [], math.inf
     for i in order:
         if key(points[i]) < best:

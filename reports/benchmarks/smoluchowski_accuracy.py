@@ -180,13 +180,15 @@ def _dist(row, edges, base):
 
 def score(rows: list[dict], ref: dict, base: Scene) -> None:
     """Add e_alpha, e_tau, tv (and e_all, their largest) to every row, in place."""
+    from reports.benchmarks.particle_accuracy import _tv
+
     size_max = int(max(max(r["sizes"]) for r in rows + [ref]))
     edges = ob.radius_bins(base.particles.r1, base.aggregates.df, size_max)
     d_ref = _dist(ref, edges, base)
     for r in rows:
         r["e_alpha"] = abs(r["alpha"] / ref["alpha"] - 1.0)
         r["e_tau"] = abs(r["tau"] / ref["tau"] - 1.0) if math.isfinite(r["tau"]) else math.nan
-        r["tv"] = 0.5 * float(np.abs(_dist(r, edges, base) - d_ref).sum())
+        r["tv"] = _tv(_dist(r, edges, base), d_ref)
         r["e_all"] = max(r["e_alpha"], r["tv"], r["e_tau"]) if math.isfinite(r["e_tau"]) \
             else math.nan
 
@@ -203,14 +205,10 @@ def cheapest(rows, what, X):
 
 def pareto(rows, what):
     """Rows not dominated in (run time, error of `what`), cheapest first."""
-    good = sorted((r for r in rows if math.isfinite(_err(r, what))),
-                  key=lambda r: (r["run_s"], _err(r, what)))
-    front, best = [], math.inf
-    for r in good:
-        if _err(r, what) < best:
-            front.append(r)
-            best = _err(r, what)
-    return front
+    from reports.benchmarks.particle_accuracy import _pareto
+
+    good = [r for r in rows if math.isfinite(_err(r, what))]
+    return [good[i] for i in _pareto(good, lambda r: _err(r, what), cost=lambda r: r["run_s"])]
 
 
 # ------------------------------------------------------------------------------ mean-field skips
