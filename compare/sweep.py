@@ -190,12 +190,50 @@ def _client(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
+CAUGHT = (RuntimeError, ValueError, FloatingPointError)  # a point's own failure, reported
+
+
+def compute(fn, calls: list[tuple], *, keys: list[str] | None = None,
+            scheduler: str | None = None, workers: int | None = None, local: bool = False,
+            caught: tuple = CAUGHT):
+    """fn(*args) for every args in `calls`, yielding (index, result, exception) as each
+    finishes: in this process (`local`; an exception other than `caught` propagates), on a
+    local cluster, or on the cluster at `scheduler`. The calls start in the order given
+    (earlier ones have the higher dask priority). No cluster is started for no calls."""
+    if not calls:
+        return
+    if local:
+        for i, args in enumerate(calls):
+            try:
+                yield i, fn(*args), None
+            except caught as exc:
+                yield i, None, exc
+        return
+    from dask.distributed import as_completed
+
+    client, cluster = _client(scheduler, workers)
+    try:
+        futures = {client.submit(fn, *args, pure=False, priority=len(calls) - i,
+                                 **({"key": keys[i]} if keys else {})): i
+                   for i, args in enumerate(calls)}
+        for fut in as_completed(list(futures)):
+            exc = fut.exception()
+            result = None if exc is not None else fut.result()
+            fut.release()  # the result is here now: the cluster need not hold it
+            yield futures[fut], result, exc
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, local: bool = False, desc: str = "points",
               point_fn=run_point) -> list[tuple[Task, str]]:
     """Run the tasks whose result file is missing: in this process (`local`), on a local
-    cluster, or on the cluster at `scheduler`. A point that fails (a run that leaves the
-    model's range, say) is reported and skipped; the others go on. Returns the failures."""
+    cluster, or on the cluster at `scheduler` (`compute`). A point that fails (a run that
+    leaves the model's range, say) is reported and skipped; the others go on. Returns the
+    failures."""
     import warnings
 
     from tqdm.auto import tqdm
@@ -204,30 +242,12 @@ def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int |
     failed: list[tuple[Task, str]] = []
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
                desc=desc, unit="point")
-    if todo and local:
-        for t in todo:
-            try:
-                point_fn(t.scene.to_json(), t.model, t.seed, str(t.path))
-            except (RuntimeError, ValueError, FloatingPointError) as exc:
-                failed.append((t, f"{type(exc).__name__}: {exc}"))
-            bar.update(1)
-    elif todo:
-        from dask.distributed import as_completed
-
-        client, cluster = _client(scheduler, workers)
-        try:
-            futures = {client.submit(point_fn, t.scene.to_json(), t.model, t.seed,
-                                     str(t.path), pure=False, key=t.path.stem): t
-                       for t in todo}
-            for fut in as_completed(list(futures)):
-                exc = fut.exception()
-                if exc is not None:
-                    failed.append((futures[fut], f"{type(exc).__name__}: {exc}"))
-                bar.update(1)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+    calls = [(t.scene.to_json(), t.model, t.seed, str(t.path)) for t in todo]
+    for i, _, exc in compute(point_fn, calls, keys=[t.path.stem for t in todo],
+                             scheduler=scheduler, workers=workers, local=local):
+        if exc is not None:
+            failed.append((todo[i], f"{type(exc).__name__}: {exc}"))
+        bar.update(1)
     bar.close()
     for t, why in failed:
         warnings.warn(f"point {t.path.stem} ({t.scene.name}, {t.model}, seed {t.seed}) "
