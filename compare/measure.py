@@ -460,6 +460,11 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
 
     if scene.meanfield.grid != "discrete":
         scene = scene.updated({"meanfield.grid": "discrete"})
+    if scene.meanfield.max_size == "auto":
+        # the tallies are per size: every case runs on the automatic grid's first end
+        from smoluchowski_model.grid import auto_max_size
+
+        scene = scene.updated({"meanfield.max_size": auto_max_size(scene)})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}

@@ -55,14 +55,20 @@ class SceneError(ValueError):
 
 
 def _spec(default, *, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
-          optional=False, doc=""):
-    """A dataclass field carrying its validation rule in metadata."""
+          optional=False, words=None, doc=""):
+    """A dataclass field carrying its validation rule in metadata.
+
+    words: strings a numeric field also accepts in place of a number (e.g. ("auto",) for
+    a value the model chooses itself)."""
     meta = dict(kind=kind, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
-                optional=optional, doc=doc)
+                optional=optional, words=tuple(words) if words else None, doc=doc)
     return field(default=default, metadata=meta)
 
 
 def _describe(meta) -> str:
+    words = meta.get("words")
+    if words:
+        return " or ".join(repr(w) for w in words) + " or " + _describe({**meta, "words": None})
     kind = meta["kind"]
     if meta["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
@@ -94,6 +100,11 @@ def _check_value(path: str, value: Any, meta) -> Any:
     if kind == "bool":
         if not isinstance(value, bool):
             raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
+        return value
+    words = meta.get("words")
+    if words and isinstance(value, str):
+        if value not in words:
+            raise SceneError(f"{path} = {value!r} is unknown: must be {allowed}")
         return value
     if kind == "str":
         if not isinstance(value, str):
@@ -244,7 +255,9 @@ class MeanField(_Section):
                          doc="fragmentation closure: formation (F1), renewal (F2), "
                              "crossing (F3), measured, none")
     grid: str = _spec("discrete", kind="str", choices=GRIDS, doc="size grid")
-    max_size: int = _spec(2000, kind="int", lo=2, hi=10**8, doc="largest size on the grid")
+    max_size: int | str = _spec("auto", kind="int", lo=2, hi=10**8, words=("auto",),
+                                doc="largest size on the grid (auto: sized from the shear "
+                                    "law and extended while mass reaches its end)")
     grid_ratio: float = _spec(1.1, kind="float", lo=1.0, hi=2.0, lo_open=True,
                               doc="sectional grid: ratio of neighbouring pivots")
     discrete_below: int = _spec(32, kind="int", lo=1, doc="sectional grid: sizes kept exact")

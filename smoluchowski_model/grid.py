@@ -11,15 +11,32 @@ fixed-pivot weights of Kumar & Ramkrishna (1996),
 which conserve number (w_lo + w_hi = 1) and mass (w_lo x_t + w_hi x_{t+1} = v) exactly.
 On the discrete grid every integer is a pivot and the weights are 0 or 1, so the sectional
 equations reduce to the discrete ones.
+
+`meanfield.max_size = "auto"` (the default) sizes the grid from the physics: the first
+grid ends at `auto_max_size` (twice the largest size stable at the 5 % quantile of the
+law of S), and `solve` / `steady_state` extend it fourfold and solve again while more than
+rtol of the mass reaches its end, up to `max_size_cap`, where the loss is reported as
+runaway growth.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Grid", "discrete_grid", "sectional_grid", "grid_from_scene"]
+__all__ = ["Grid", "discrete_grid", "sectional_grid", "grid_from_scene", "AUTO",
+           "is_auto", "auto_max_size", "max_size_cap", "AUTO_GROWTH"]
+
+AUTO = "auto"
+AUTO_QUANTILE = 0.05      # the grid's first end: m* at this quantile of the law of S ...
+AUTO_MARGIN = 2.0         # ... times this margin
+AUTO_FLOOR = 64           # and never below this
+AUTO_GROWTH = 4           # each extension multiplies the end by this
+AUTO_CAP_PER_N0 = 100     # the automatic grid ends at most at this many times N0 ...
+AUTO_CAP = 10**8          # ... and at most here (the largest meanfield.max_size)
+DISCRETE_AUTO_CAP = 4000  # ... and at most here on the discrete grid (dense, O(K^3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,9 +154,55 @@ def sectional_grid(max_size: int, ratio: float = 1.1, discrete_below: int = 32) 
     return Grid("sectional", np.array(pivots))
 
 
-def grid_from_scene(scene) -> Grid:
-    """The grid named by meanfield.grid, max_size, grid_ratio and discrete_below."""
+def is_auto(scene) -> bool:
+    """True when meanfield.max_size is "auto" (the grid is sized and extended by the model)."""
+    return scene.meanfield.max_size == AUTO
+
+
+def max_size_cap(scene) -> int:
+    """Largest end an automatic grid is extended to: 100 N0 (the box holds N0 primaries:
+    a distribution with mass beyond 100 N0 has left anything the box can hold, runaway
+    growth), at most 1e8, at most 4000 on the discrete grid (dense matrices), never below
+    `AUTO_FLOOR` or 2 a0.
+
+    The mean field itself knows no N0: at the paper's erosion point with d_f = 2.3 its
+    steady state has alpha_inf = 2.7e4 and 1e-10 of its mass beyond 1.5e6 = 15 N0."""
+    p = scene.particles
+    cap = min(AUTO_CAP_PER_N0 * int(p.N0), AUTO_CAP)
+    if scene.meanfield.grid == "discrete":
+        cap = min(cap, DISCRETE_AUTO_CAP)
+    return max(cap, AUTO_FLOOR, 2 * int(p.a0))
+
+
+def auto_max_size(scene, law=None) -> int:
+    """The first end of an automatic grid: AUTO_MARGIN x m*(S_q), m* the largest size stable
+    at shear S_q (Eq. 17 with the scene's threshold zeta, `aggregates.zeta_break`), S_q the
+    AUTO_QUANTILE quantile of the law of S; clipped to [AUTO_FLOOR, `max_size_cap`].
+
+    Larger aggregates form only in the rarer calm moments. At the paper's scale (three
+    rules, gamma 4-12, d_f 1.5-2.3, closures formation and formation_crossing) the steady
+    distribution holds less than 1e-10 of its mass beyond 1.8 m*(S_q), and at d_f = 2.3
+    already beyond 0.11 m*(S_q) (m* varies as S^(-1/q), most steeply at high d_f)."""
+    from compare.physics import aggregates as agg_laws
+    from compare.physics import shear as shear_laws
+
+    law = shear_laws.shear_law(scene) if law is None else law
+    cap = max_size_cap(scene)
+    S_q = float(law.quantile(AUTO_QUANTILE))
+    m = int(agg_laws.AggregateLaws.from_scene(scene).max_stable_size(S_q, cap=10 * cap))
+    size = int(math.ceil(AUTO_MARGIN * m))
+    return int(min(max(size, AUTO_FLOOR, 2 * int(scene.particles.a0)), cap))
+
+
+def grid_from_scene(scene, max_size=None) -> Grid:
+    """The grid named by meanfield.grid, max_size, grid_ratio and discrete_below.
+
+    max_size overrides meanfield.max_size; "auto" gives the automatic grid's first end
+    (`auto_max_size`)."""
     mf = scene.meanfield
+    size = mf.max_size if max_size is None else max_size
+    if size == AUTO:
+        size = auto_max_size(scene)
     if mf.grid == "discrete":
-        return discrete_grid(mf.max_size)
-    return sectional_grid(mf.max_size, mf.grid_ratio, mf.discrete_below)
+        return discrete_grid(size)
+    return sectional_grid(size, mf.grid_ratio, mf.discrete_below)

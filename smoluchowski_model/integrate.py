@@ -68,11 +68,14 @@ def _stats_attrs(result, solver):
     return out
 
 
-def check_result(result, grid: Grid, M0: float, atol: float, *, strict: bool):
+def check_result(result, grid: Grid, M0: float, atol: float, *, strict: bool,
+                 tolerance: float | None = None):
     """Warnings (or errors) for failed integration, lost mass and negative values.
 
-    Returns attrs: mass_lost (final), mass_left_grid (0/1), mass_error (relative, grid +
-    lost against the start), min_concentration (relative to the largest).
+    Lost mass is flagged above `mass_left_threshold`, or above `tolerance` (absolute) where
+    that is larger (the automatic grid accepts rtol of the mass). Returns attrs: mass_lost
+    (final), mass_left_grid (0/1), mass_error (relative, grid + lost against the start),
+    min_concentration (relative to the largest).
     """
     status = int(result.status)
     if status < 0:
@@ -83,7 +86,10 @@ def check_result(result, grid: Grid, M0: float, atol: float, *, strict: bool):
     lost = float(y[grid.K])
     M = float(np.dot(grid.x, n))
     mass_error = abs(M + lost - M0) / M0 if M0 > 0 else 0.0
-    flagged = lost > mass_left_threshold(grid, atol)
+    threshold = mass_left_threshold(grid, atol)
+    if tolerance is not None:
+        threshold = max(threshold, float(tolerance))
+    flagged = lost > threshold
     if flagged:
         msg = (f"mass {lost:.3g} ({lost / M0:.2%} of the total) left the grid beyond size "
                f"{grid.max_size}: the grid is too small for this problem (raise max_size, "

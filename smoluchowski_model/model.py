@@ -9,11 +9,11 @@ import numpy as np
 from compare.physics import shear as shear_laws
 
 from .closures import Closure, build_closure
-from .grid import Grid, grid_from_scene
+from .grid import Grid, grid_from_scene, is_auto
 from .kernels import KernelParts, kernel_parts, scene_kernel
 from .operators import System, build_system
 
-__all__ = ["MeanFieldModel", "build_model", "initial_state"]
+__all__ = ["MeanFieldModel", "build_model", "initial_state", "given_size", "auto_grids"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,12 +63,49 @@ def _kernel(scene, grid, kernel, law):
     return kernel_parts(kernel, grid.x), "measured"
 
 
+def given_size(kernel=None, closure=None) -> int | None:
+    """The grid size fixed by a kernel or closure given per size (an array, `KernelParts`,
+    `MeasuredClosure`), or None when both can be evaluated on any grid."""
+    from .closures import MeasuredClosure
+
+    if isinstance(closure, MeasuredClosure):
+        return int(np.asarray(closure.rate).size)
+    if kernel is None or isinstance(kernel, str):
+        return None
+    if isinstance(kernel, KernelParts):
+        return int(kernel.matrix.shape[0])
+    if callable(kernel) or (hasattr(kernel, "matrix") and callable(kernel.matrix)):
+        return None
+    return int(np.shape(kernel)[0])
+
+
+def auto_grids(scene, *, kernel=None, closure=None, law=None):
+    """The grids an automatic (meanfield.max_size = "auto") solve tries, first to last:
+    from `grid.auto_max_size` by factors `grid.AUTO_GROWTH` up to `grid.max_size_cap`.
+    A kernel or closure given per size fixes the grid: then that one grid only."""
+    from .grid import AUTO_GROWTH, auto_max_size, max_size_cap
+
+    fixed = given_size(kernel, closure)
+    if fixed is not None:
+        yield grid_from_scene(scene, fixed)
+        return
+    cap = max_size_cap(scene)
+    size = auto_max_size(scene, law)
+    while True:
+        yield grid_from_scene(scene, size)
+        if size >= cap:
+            return
+        size = min(AUTO_GROWTH * size, cap)
+
+
 def build_model(scene, *, kernel=None, closure=None, grid: Grid | None = None,
                 law=None, track_mean=True) -> MeanFieldModel:
     """The scene's model. kernel: a name of meanfield.KERNELS, or an array/function over
     sizes (measured); closure: a closure name or a `MeasuredClosure`; law: the law of S
     (default `compare.physics.shear.shear_law(scene)`)."""
-    grid = grid_from_scene(scene) if grid is None else grid
+    if grid is None:
+        fixed = given_size(kernel, closure) if is_auto(scene) else None
+        grid = grid_from_scene(scene, fixed)
     if law is None:
         law = shear_laws.shear_law(scene)
     parts, kname = _kernel(scene, grid, kernel, law)

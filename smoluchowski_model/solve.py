@@ -12,9 +12,12 @@ import numpy as np
 import xarray as xr
 
 from compare.physics import names
+from compare.physics import shear as shear_laws
 
-from .integrate import SolverError, check_result, concentration_dataset, run_system
-from .model import MeanFieldModel, build_model
+from .grid import is_auto
+from .integrate import (GridOverflowError, SolverError, check_result, concentration_dataset,
+                        run_system)
+from .model import MeanFieldModel, auto_grids, build_model, given_size
 from .reference import DIFFRAX_SOLVERS
 
 __all__ = ["solve", "model_attrs", "version"]
@@ -50,6 +53,8 @@ def model_attrs(model: MeanFieldModel) -> dict:
         "grid": model.grid.kind,
         "n_pivots": int(model.grid.K),
         "max_size": int(model.grid.max_size),
+        "max_size_setting": str(mf.max_size),
+        "grid_extensions": 0,
         "rtol": float(mf.rtol),
         "atol": float(mf.atol),
     }
@@ -80,8 +85,71 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     final_tau hold the same quantities at the last time (final_time) in every case.
     kernel / closure override meanfield.kernel / closure (names, or arrays and a
     `MeasuredClosure` from particle tallies); solver overrides meanfield.solver.
+
+    Grid: `grid` if given, else meanfield.max_size. An integer is that grid's end: mass
+    that passes it is booked as lost, with a warning (`GridOverflowError` when strict).
+    "auto" starts at `grid.auto_max_size` and solves again on a grid AUTO_GROWTH times
+    longer while more than rtol of the mass left it, up to `grid.max_size_cap`, where a
+    loss is reported as above (runaway growth); attrs max_size (the end used),
+    max_size_setting and grid_extensions say what happened. A kernel or closure given per
+    size fixes the grid to its size.
     """
-    model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law)
+    if grid is not None or not is_auto(scene):
+        return _solve_on(scene, build_model(scene, kernel=kernel, closure=closure, grid=grid,
+                                            law=law),
+                         t_end=t_end, solver=solver, snapshots=snapshots,
+                         steady_limit=steady_limit, strict=strict)
+    if law is None:
+        law = shear_laws.shear_law(scene)
+    return _auto(lambda g, tol: _solve_on(
+        scene, build_model(scene, kernel=kernel, closure=closure, grid=g, law=law),
+        t_end=t_end, solver=solver, snapshots=snapshots, steady_limit=steady_limit,
+        strict=strict, tolerance=tol),
+        scene, kernel=kernel, closure=closure, law=law)
+
+
+def _auto(attempt, scene, *, kernel, closure, law):
+    """Run attempt(grid, tolerance) on the automatic grids until no more than the
+    tolerance (rtol of the mass) leaves the grid; the last attempt's warnings are re-issued,
+    the earlier ones dropped. An attempt returns a Dataset whose attrs hold mass_left_grid
+    (1: the grid was too short)."""
+    grids = list(auto_grids(scene, kernel=kernel, closure=closure, law=law))
+    fixed = given_size(kernel, closure) is not None
+    tolerance = scene.meanfield.rtol * _total_mass(scene)
+    for i, grid in enumerate(grids):
+        last = i == len(grids) - 1
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                ds = attempt(grid, tolerance)
+            except GridOverflowError:
+                if last:
+                    raise
+                continue
+        if ds.attrs.get("mass_left_grid", 0) and not last:
+            continue
+        break
+    for w in caught:
+        warnings.warn(w.message, w.category, stacklevel=3)
+    if ds.attrs.get("mass_left_grid", 0) and not fixed:
+        warnings.warn(f"scene {scene.name!r}: mass still leaves the automatic grid at its "
+                      f"largest end, {grid.max_size} (meanfield.grid = "
+                      f"{scene.meanfield.grid!r}, N0 = {scene.particles.N0}): runaway growth "
+                      f"(an integer meanfield.max_size goes further)", RuntimeWarning,
+                      stacklevel=3)
+    ds.attrs.update({"max_size_setting": "auto", "grid_extensions": i,
+                     "max_size_cap": int(grids[-1].max_size)})
+    return ds
+
+
+def _total_mass(scene) -> float:
+    """Total mass (primaries per l_f^3) of the scene's initial state."""
+    return float(scene.particles.N0) / float(scene.flow.L) ** 3
+
+
+def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
+              tolerance=None) -> xr.Dataset:
+    """`solve` on the model's grid (no extension)."""
     mf = scene.meanfield
     run = scene.run
     solver = mf.solver if solver is None else solver
@@ -115,7 +183,8 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     if status < 0:
         raise SolverError(f"integration of scene {scene.name!r} stopped: status {status} at "
                           f"t = {float(res.t):.6g}")
-    checks = check_result(res, grid, model.total_mass, mf.atol, strict=strict)
+    checks = check_result(res, grid, model.total_mass, mf.atol, strict=strict,
+                          tolerance=tolerance)
     y_end = np.asarray(res.y)
     n_end = y_end[:K]
     steady = status == 2

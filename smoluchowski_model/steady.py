@@ -26,7 +26,9 @@ import numpy as np
 import xarray as xr
 
 from compare.physics import names
+from compare.physics import shear as shear_laws
 
+from .grid import is_auto
 from .integrate import SolverError
 from .linalg import lu_factor, lu_solve
 from .model import build_model
@@ -119,9 +121,33 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     leaving the grid per tau_f at the solution; steady = 0 and a warning when it would
     move more than rtol of the mass within run.t_end), iterations and the scene.
     initial: starting concentrations (default: the scene's initial state).
+
+    Grid as in `solve`: with meanfield.max_size = "auto" (and no `grid`, `initial` or
+    per-size kernel or closure, which fix it) a grid that leaks more than the above is
+    extended by `grid.AUTO_GROWTH` and the problem solved again, up to `grid.max_size_cap`.
     """
-    model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law,
-                        track_mean=False)
+    if grid is not None or initial is not None or not is_auto(scene):
+        model = build_model(scene, kernel=kernel, closure=closure, grid=grid, law=law,
+                            track_mean=False)
+        return _steady_on(scene, model, closure=closure, kernel=kernel, law=law,
+                          initial=initial, max_iter=max_iter)
+    from .solve import _auto
+
+    if law is None:
+        law = shear_laws.shear_law(scene)
+
+    def attempt(g, tolerance):
+        model = build_model(scene, kernel=kernel, closure=closure, grid=g, law=law,
+                            track_mean=False)
+        return _steady_on(scene, model, closure=closure, kernel=kernel, law=law,
+                          initial=None, max_iter=max_iter)
+
+    return _auto(attempt, scene, kernel=kernel, closure=closure, law=law)
+
+
+def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter) -> xr.Dataset:
+    """`steady_state` on the model's grid (no extension); attrs mass_left_grid = 1 where
+    the solution leaks mass off the grid (steady = 0)."""
     if model.closure.operator is None and not model.closure.maps:
         raise ValueError(f"scene {scene.name!r} has no fragmentation (closure "
                          f"{model.closure.name!r}): aggregation alone has no steady state")
@@ -132,6 +158,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     jax.block_until_ready(res.n)
     grid = model.grid
     method = "pseudo-transient continuation"
+    marched_leak = False
     if bool(res.converged):
         n = np.asarray(res.n)
     else:
@@ -145,12 +172,13 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
                               f"state")
         warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
                       f"in {int(res.iterations)} iterations: integrating in time instead",
-                      RuntimeWarning, stacklevel=2)
+                      RuntimeWarning, stacklevel=3)
         marched = solve(scene, closure=closure, kernel=kernel, grid=grid, law=law,
                         snapshots=2)
         if not marched.attrs["steady"]:
             raise SolverError(f"steady state of scene {scene.name!r}: neither the direct "
                               f"solve nor time integration reached one")
+        marched_leak = bool(marched.attrs["mass_left_grid"])
         n = marched[names.STEADY_DISTRIBUTION].values / model.box_volume
         method = "time integration (the direct solve did not converge)"
         y = jnp.concatenate([jnp.asarray(n), jnp.zeros(model.system.size - grid.K)])
@@ -162,7 +190,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
         warnings.warn(f"scene {scene.name!r}: at the direct solution mass leaves the grid at "
                       f"rate {float(res.outflow):.3g} per tau_f (total {model.total_mass:.3g}):"
                       f" no true steady state on this grid (too small, or runaway growth)",
-                      RuntimeWarning, stacklevel=2)
+                      RuntimeWarning, stacklevel=3)
     V = model.box_volume
     S = names.SIZE
     attrs = model_attrs(model)
@@ -170,7 +198,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     attrs.update({"alpha_inf": float(np.dot(grid.x, n) / N) if N > 0 else float("nan"),
                   "iterations": int(res.iterations), "residual": float(res.residual),
                   "outflow": float(res.outflow), "steady": int(not leak),
-                  "method": method})
+                  "method": method, "mass_left_grid": int(leak or marched_leak)})
     return xr.Dataset(
         {
             names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(
