@@ -194,6 +194,11 @@ class Aggregates(_Section):
                            doc="spread of the Eq. 19 fragment fraction")
     eq19_prefactor: str = _spec("volume", kind="str", choices=PREFACTORS,
                                 doc="Eq. 19 prefactor: volume = 3/4 (correct), printed = 4/3")
+    zeta_threshold: str | float = _spec(
+        "rule", kind="float", lo=0.0, hi=1.0, hi_open=True, words=("rule",),
+        doc="zeta in the break-up threshold Eq. 17 (S_crit, m*(S)): rule = the rule's zeta "
+            "(above), a number = that zeta for every rule (0: the zeta-free threshold); "
+            "the fragment sizes (Eq. 19) keep the rule's zeta")
 
     @property
     def zeta_value(self) -> float:
@@ -204,8 +209,14 @@ class Aggregates(_Section):
 
     @property
     def zeta_break(self) -> float:
-        """zeta used in the break condition Eq. 17 (the uniform rule uses 0 unless set)."""
-        return self.zeta_value
+        """zeta used in the break condition Eq. 17 and in m*(S) (MODEL.md section 6).
+
+        zeta_threshold = "rule": the rule's own zeta (`zeta_value`: 0 for large-scale and
+        uniform, 0.6 for erosion, unless zeta is set); a number: that zeta, whatever the
+        rule. The fragment sizes (Eq. 19) always use `zeta_value`."""
+        if self.zeta_threshold == "rule":
+            return self.zeta_value
+        return float(self.zeta_threshold)
 
 
 @dataclass(frozen=True)
@@ -378,6 +389,10 @@ class Scene:
         data.pop("name")
         # how many seeds run changes no single run's result: per-seed results are shared
         data["run"].pop("target_error", None)
+        # added after results were cached: left out at its default (the behaviour from
+        # before it existed), so those results keep their hash
+        if data["aggregates"].get("zeta_threshold") == "rule":
+            data["aggregates"].pop("zeta_threshold")
         for section in without:
             data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
@@ -393,7 +408,8 @@ class Scene:
                 value = getattr(section, f.name)
                 lines.append(f"    {f.name:<16} = {value!r:<14} # {f.metadata['doc']}")
         agg = self.aggregates
-        lines.append(f"  zeta used: {agg.zeta_value}")
+        lines.append(f"  zeta used: {agg.zeta_value} in the fragment sizes (Eq. 19), "
+                     f"{agg.zeta_break} in the break-up threshold (Eq. 17)")
         return "\n".join(lines)
 
 

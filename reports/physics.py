@@ -110,7 +110,8 @@ def main(out_dir: str | Path, scene: Scene | None = None) -> Path:
         f"| <S> tau_f (target {scene.flow.mean_shear}) | {law.mean:.8g} |",
         f"| S_rms tau_f | {law.rms:.8g} |",
         f"| isotropy ratio <S_xx^2>/<S_xy^2> (4/3 if isotropic) | {law.isotropy_ratio:.6f} |",
-        f"| largest stable size at <S>, m*(<S>) | {m_mean} |",
+        f"| largest stable size at <S>, m*(<S>) (Eq. 17 with zeta = "
+        f"{scene.aggregates.zeta_break}) | {m_mean} |",
         f"| Eq. 19 cap fraction c(zeta = {scene.aggregates.zeta_value}) | "
         f"{fr.cap_fraction(scene.aggregates.zeta_value, scene.aggregates.eq19_prefactor):.6f} |",
         "",
