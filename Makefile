@@ -28,8 +28,12 @@ bench: $(STAMP)
 benchmarks: $(STAMP)
 	$(VENV)/bin/compare report benchmarks
 
+# the paper's study at its own scale (reports/paper/): compute the rows not yet in
+# points.csv (hours; WORKERS=N, SCHEDULER=tcp://host:8786), then render the page (also when
+# some rows failed: the page lists them as missing)
 report: $(STAMP)
-	$(VENV)/bin/compare report paper --scale full
+	-$(PY) -m reports.study fill $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+	$(PY) -m reports.study render
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache

@@ -1,6 +1,9 @@
 """The paper's figures with both models, the agreement tables, and its findings checked.
 
-    compare report paper --scale reduced        (make report: --scale full)
+    compare report paper --scale reduced
+
+At the paper's own scale (`--scale full`, `make report`) the report is the study of
+`reports/study.py`, kept as data in reports/paper/; it uses `findings` below.
 
 Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both models:
 1. alpha_inf ordering: large-scale > uniform > erosion;

@@ -20,6 +20,7 @@ REPORTS = {
     "fig8": "reports.fig8_df",
     "fig9": "reports.fig9_distributions_df",
     "benchmarks": "reports.benchmarks.report",
+    "study": "reports.study",
 }
 SCALED = {"paper", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9"}
 
@@ -28,6 +29,13 @@ def run_report(name: str, *, out_dir: Path | None = None, scheduler: str | None 
                scale: str = "reduced") -> Path:
     if name not in REPORTS:
         raise SceneError(f"report {name!r} is unknown: must be one of " + ", ".join(REPORTS))
+    if name == "study" or (name == "paper" and scale == "full"):
+        # the paper's report at its own scale is the study, kept as data in reports/paper/:
+        # fill what is missing, then render
+        from reports import study
+
+        return study.main(out_dir, scheduler=scheduler,
+                          study="tiny" if scale == "tiny" else "full")
     module = importlib.import_module(REPORTS[name])
     out = Path(out_dir) if out_dir else Path("reports") / "out" / (
         f"{name}_{scale}" if name in SCALED else name)

@@ -45,6 +45,7 @@ FIGURES = ["fig2_mean_size", "fig3_fragments", "fig4_gamma", "fig5_distributions
            "fig6_N0", "fig7_distributions_N0", "fig8_df", "fig9_distributions_df"]
 for _name in FIGURES:
     TESTED.add(_name)
+TESTED.add("study")   # tests/test_study.py
 
 
 @pytest.mark.parametrize("name", FIGURES)

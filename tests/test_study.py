@@ -1,0 +1,199 @@
+"""The paper study as data (reports/study.py): its plan, a tiny study filled and rendered,
+resuming by key, merging two machines' data, and NaN rows for failed mean-field solves."""
+
+import csv
+import math
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from reports import study as st
+
+REQUIRED = ("model", "closure", "rule", "zeta_threshold", "gamma", "N0", "df", "dt", "W1",
+            "seed", "alpha_inf", "alpha_inf_se", "tau_inf", "steady", "wall_s", "version",
+            "point", "key")
+
+
+def test_the_full_study_plan():
+    s = st.full_study()
+    b = s.base
+    assert (b.aggregates.gamma, b.particles.N0, b.aggregates.df, b.run.dt, b.particles.W1,
+            b.run.t_end, b.meanfield.kernel) == (8.0, 100_000, 2.0, 0.01, 0.1, 500.0, "ghost")
+    points = s.points()
+    # 1 base + 4 + 5 + 3 + 2 + 1 other values, each for the four variants: shared points once
+    assert len(points) == 4 * 16 == len({p.key for p in points})
+    base = points[:4]
+    assert [p.variant.name for p in base] == ["large_scale", "uniform", "erosion",
+                                              "erosion_zeta0"]
+    assert all(len(p.groups) == 6 for p in base)      # the base point is in every group
+    assert base[3].scene.aggregates.zeta_break == 0.0
+    assert base[2].scene.aggregates.zeta_break == 0.6
+    rows = s.rows()
+    assert len(rows) == 64 * 3 + 64 * 5 == len({r.key for r in rows})
+    # the base point's 12 mean-field solves and 20 realizations come first, then gamma
+    assert {r.point.key for r in rows[:32]} == {p.key for p in base}
+    assert rows[32].point.groups[0][0] == "gamma"
+    assert [r.point.groups[0][0] for r in rows][-1] == "W1"
+    assert {r.seed for r in rows if r.model == "particle"} == {0, 1, 2, 3, 4}
+    assert {r.closure for r in rows if r.model == "meanfield"} == set(st.CLOSURES)
+    # an asked group includes the shared base point
+    gamma = s.rows(only=("gamma",))
+    assert len(gamma) == 4 * 5 * (3 + 5)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    return replace(st.tiny_study(), folder=folder, checkpoints=folder / "ckpt")
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def filled(tiny):
+    res = st.fill(tiny, only=("base",), local=True, progress=False)
+    return tiny, res
+
+
+def test_fill_writes_one_row_per_realization_and_solve(filled):
+    tiny, res = filled
+    assert res["failed"] == [] and res["computed"] == 4 * (1 + 2) == res["planned"]
+    rows = _csv(tiny.folder / st.CSV_NAME)
+    assert set(REQUIRED) <= set(rows[0]) and tuple(rows[0]) == st.COLUMNS
+    part = [r for r in rows if r["model"] == "particle"]
+    mf = [r for r in rows if r["model"] == "meanfield"]
+    assert len(part) == 8 and len(mf) == 4
+    assert all(r["closure"] == "" and r["seed"] in ("0", "1") for r in part)
+    assert all(r["closure"] == "formation" and r["seed"] == "" for r in mf)
+    assert {r["zeta_threshold"] for r in rows if r["variant"] == "erosion_zeta0"} == {"0.0"}
+    assert {r["zeta_threshold"] for r in rows if r["variant"] != "erosion_zeta0"} == {"rule"}
+    assert all(r["steady"] in ("true", "false") for r in rows)
+    assert all(math.isfinite(float(r["alpha_inf"])) for r in part)
+    # a mean-field solve without a steady state is a row with NaN values
+    for r in mf:
+        if r["steady"] == "false":
+            assert math.isnan(float(r["alpha_inf"])) and math.isnan(float(r["tau_inf"]))
+    assert all("+" in r["version"] for r in rows)
+    # the rows of a point share its key; each row has its summary
+    assert len({r["point"] for r in rows}) == 4
+    sums = st.Store(tiny.folder).summaries()
+    assert set(sums) == {r["key"] for r in rows}
+    s = sums[part[0]["key"]]
+    assert len(s["distribution"]) == len(s["edges"]) - 1 and 0 < len(s["time"]) <= st.SAMPLES
+    assert s["distribution"].sum() > 0
+    assert any(sums[r["key"]]["fragment_events"].sum() > 0 for r in part)
+    assert not list(tiny.folder.glob("*.tmp"))
+    assert not list((tiny.folder / "ckpt").rglob("*.ckpt"))   # removed once stored
+
+
+def test_a_second_fill_computes_nothing_and_a_removed_row_comes_back(filled):
+    tiny, _ = filled
+    assert st.fill(tiny, only=("base",), local=True, progress=False)["computed"] == 0
+    path = tiny.folder / st.CSV_NAME
+    rows = _csv(path)
+    gone = next(r for r in rows if r["model"] == "particle" and r["variant"] == "erosion")
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=st.COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(r for r in rows if r["key"] != gone["key"])
+    res = st.fill(tiny, only=("base",), local=True, progress=False)
+    assert res["computed"] == 1
+    again = {r["key"]: r for r in _csv(path)}[gone["key"]]
+    assert float(again["alpha_inf"]) == float(gone["alpha_inf"])   # same seed, same run
+    assert len(_csv(path)) == len(rows)
+
+
+def test_limit_and_groups(filled):
+    tiny, _ = filled
+    res = st.fill(tiny, only=("W1",), models=("particle",), limit=1, local=True,
+                  progress=False)
+    assert res["computed"] == 1
+    with pytest.raises(ValueError, match="group 'alpha' is unknown"):
+        st.fill(tiny, only=("alpha",), local=True, progress=False)
+
+
+def test_render_lists_what_is_missing(filled):
+    tiny, _ = filled
+    page = st.render(tiny).read_text()
+    for section in ("## Reading", "## Base point", "## Findings of the paper at this scale",
+                    "## dt convergence", "## Settling velocity W1", "## Missing rows",
+                    "## Where the numbers come from", "seeds: 0, 1", "versions:"):
+        assert section in page
+    for fig in ("fig2_mean_size", "fig3_fragments", "fig4_gamma", "fig5_distributions_gamma",
+                "fig6_N0", "fig7_distributions_N0", "fig8_df", "fig9_distributions_df"):
+        assert (tiny.folder / f"{fig}.png").stat().st_size > 5_000
+        assert f"{fig}.png" in page
+    missing = page.split("## Missing rows")[1]
+    assert "| gamma | large-scale | 1.5 |" in missing
+    assert "formation" in missing and "0, 1" in missing
+    # the findings checklist has rows for the particles under both readings
+    table = page.split("## Findings of the paper at this scale")[1].split("## dt")[0]
+    assert table.count("| zeta-free threshold") >= 2 and table.count("| zeta in Eq. 17") >= 2
+
+
+def test_merge_adds_the_other_machines_rows(filled, tmp_path):
+    tiny, _ = filled
+    ours = tmp_path / "ours"
+    shutil.copytree(tiny.folder, ours, ignore=shutil.ignore_patterns("*.png", "ckpt"))
+    rows = _csv(ours / st.CSV_NAME)
+    keep = rows[: len(rows) // 2]
+    with open(ours / st.CSV_NAME, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=st.COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(keep)
+    assert st.Store(ours).merge(tiny.folder) == len(rows) - len(keep)
+    assert st.Store(ours).merge(tiny.folder) == 0
+    assert st.Store(ours).done() == st.Store(tiny.folder).done()
+
+
+def test_command_line(filled, capsys):
+    tiny, _ = filled
+    assert st.cli(["status", "--study", "tiny", "--out", str(tiny.folder)]) == 0
+    out = capsys.readouterr().out
+    assert "base   particle      8 of 8" in out
+    assert st.cli(["fill", "--study", "tiny", "--out", str(tiny.folder), "--only", "base",
+                   "--local", "--quiet"]) == 0
+    assert st.cli(["fill", "--study", "nope"]) == 2
+    assert "study 'nope' is unknown" in capsys.readouterr().err
+
+
+def test_a_failed_mean_field_solve_is_a_nan_row(monkeypatch):
+    import json
+
+    import smoluchowski_model
+    from smoluchowski_model.integrate import SolverError
+
+    def fail(scene, **kwargs):
+        raise SolverError("integration stopped: max steps")
+
+    monkeypatch.setattr(smoluchowski_model, "solve", fail)
+    scene = st.tiny_study().base
+    measured, summary = st.compute_row(json.dumps({"model": "meanfield",
+                                                   "scene": scene.to_json()}))
+    assert measured["steady"] is False and math.isnan(measured["alpha_inf"])
+    assert math.isnan(measured["tau_inf"]) and "SolverError" in measured["note"]
+    assert np.isnan(summary["distribution"]).all()
+
+
+def test_downsample_keeps_the_mean():
+    t = np.linspace(0, 500, 5001)
+    y = np.sin(t) + t
+    ts, ys = st.downsample(t, y)
+    assert ts.size == st.SAMPLES
+    assert ys.mean() == pytest.approx(y.mean(), rel=1e-3)
+
+
+def test_compare_report_routes_the_full_paper_report_to_the_study(monkeypatch, tmp_path):
+    from reports import registry
+
+    calls = []
+    monkeypatch.setattr(st, "main", lambda out, **kw: calls.append((out, kw)) or tmp_path)
+    registry.run_report("paper", scale="full")
+    registry.run_report("study", out_dir=tmp_path, scale="tiny", scheduler="tcp://x:1")
+    assert calls == [(None, {"scheduler": None, "study": "full"}),
+                     (tmp_path, {"scheduler": "tcp://x:1", "study": "tiny"})]
