@@ -82,7 +82,8 @@ def given_size(kernel=None, closure=None) -> int | None:
 def auto_grids(scene, *, kernel=None, closure=None, law=None):
     """The grids an automatic (meanfield.max_size = "auto") solve tries, first to last:
     from `grid.auto_max_size` by factors `grid.AUTO_GROWTH` up to `grid.max_size_cap`.
-    A kernel or closure given per size fixes the grid: then that one grid only."""
+    A kernel or closure given per size fixes the grid: then that one grid only; so does
+    aggregation without fragmentation (it has no steady state on any grid)."""
     from .grid import AUTO_GROWTH, auto_max_size, max_size_cap
 
     fixed = given_size(kernel, closure)
@@ -91,6 +92,9 @@ def auto_grids(scene, *, kernel=None, closure=None, law=None):
         return
     cap = max_size_cap(scene)
     size = auto_max_size(scene, law)
+    name = scene.meanfield.closure if closure is None else closure
+    if not scene.run.fragmentation or (isinstance(name, str) and name == "none"):
+        cap = size
     while True:
         yield grid_from_scene(scene, size)
         if size >= cap:

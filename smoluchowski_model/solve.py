@@ -133,7 +133,7 @@ def _auto(attempt, scene, *, kernel, closure, law):
         warnings.warn(w.message, w.category, stacklevel=3)
     if ds.attrs.get("mass_left_grid", 0) and not fixed:
         warnings.warn(f"scene {scene.name!r}: mass still leaves the automatic grid at its "
-                      f"largest end, {grid.max_size} (meanfield.grid = "
+                      f"last end, {grid.max_size}, after {i} extensions (meanfield.grid = "
                       f"{scene.meanfield.grid!r}, N0 = {scene.particles.N0}): runaway growth "
                       f"(an integer meanfield.max_size goes further)", RuntimeWarning,
                       stacklevel=3)
@@ -197,7 +197,7 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     else:
         alpha = tau = float("nan")
         warnings.warn(f"scene {scene.name!r}: no steady state by t = {t_final:.6g} "
-                      f"(alpha_inf and tau_inf are nan)", RuntimeWarning, stacklevel=2)
+                      f"(alpha_inf and tau_inf are nan)", RuntimeWarning, stacklevel=3)
     V = model.box_volume
     T, S, TS = names.TIME, names.SIZE, names.SNAPSHOT_TIME
     ds = concentration_dataset(grid, t_snap, snaps, {})

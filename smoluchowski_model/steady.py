@@ -140,14 +140,17 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
         model = build_model(scene, kernel=kernel, closure=closure, grid=g, law=law,
                             track_mean=False)
         return _steady_on(scene, model, closure=closure, kernel=kernel, law=law,
-                          initial=None, max_iter=max_iter)
+                          initial=None, max_iter=max_iter, tolerance=tolerance)
 
     return _auto(attempt, scene, kernel=kernel, closure=closure, law=law)
 
 
-def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter) -> xr.Dataset:
+def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
+               tolerance=None) -> xr.Dataset:
     """`steady_state` on the model's grid (no extension); attrs mass_left_grid = 1 where
-    the solution leaks mass off the grid (steady = 0)."""
+    the solution leaks mass off the grid (steady = 0), or where the time integration that
+    replaces a stagnating direct solve lost more than `solve` flags (above `tolerance`,
+    absolute, where given)."""
     if model.closure.operator is None and not model.closure.maps:
         raise ValueError(f"scene {scene.name!r} has no fragmentation (closure "
                          f"{model.closure.name!r}): aggregation alone has no steady state")
@@ -164,7 +167,7 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter) -> xr.D
     else:
         # the direct solve stagnates on some scenes (almost all monomers; rtol <= 1e-10):
         # march in time to the steady state instead, which always gets there or says not
-        from .solve import solve
+        from .solve import _solve_on
 
         if initial is not None:
             raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
@@ -173,8 +176,10 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter) -> xr.D
         warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
                       f"in {int(res.iterations)} iterations: integrating in time instead",
                       RuntimeWarning, stacklevel=3)
-        marched = solve(scene, closure=closure, kernel=kernel, grid=grid, law=law,
-                        snapshots=2)
+        marched = _solve_on(scene, build_model(scene, kernel=kernel, closure=closure,
+                                               grid=grid, law=law),
+                            t_end=None, solver=None, snapshots=2, steady_limit=None,
+                            strict=False, tolerance=tolerance)
         if not marched.attrs["steady"]:
             raise SolverError(f"steady state of scene {scene.name!r}: neither the direct "
                               f"solve nor time integration reached one")
