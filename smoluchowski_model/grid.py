@@ -13,10 +13,10 @@ On the discrete grid every integer is a pivot and the weights are 0 or 1, so the
 equations reduce to the discrete ones.
 
 `meanfield.max_size = "auto"` (the default) sizes the grid from the physics: the first
-grid ends at `auto_max_size` (twice the largest size stable at the 5 % quantile of the
-law of S), and `solve` / `steady_state` extend it fourfold and solve again while more than
-rtol of the mass reaches its end, up to `max_size_cap`, where the loss is reported as
-runaway growth.
+grid reaches `auto_max_size` (twice the largest size stable at the 5 % quantile of the
+law of S; `auto_grid` continues it to a multiple of 16 pivots), and `solve` /
+`steady_state` extend it fourfold and solve again while more than rtol of the mass reaches
+its end, up to `max_size_cap`, where the loss is reported as runaway growth.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Grid", "discrete_grid", "sectional_grid", "grid_from_scene", "AUTO",
-           "is_auto", "auto_max_size", "max_size_cap", "AUTO_GROWTH"]
+           "is_auto", "auto_max_size", "max_size_cap", "auto_grid", "AUTO_GROWTH"]
 
 AUTO = "auto"
 AUTO_QUANTILE = 0.05      # the grid's first end: m* at this quantile of the law of S ...
@@ -36,7 +36,10 @@ AUTO_FLOOR = 64           # and never below this
 AUTO_GROWTH = 4           # each extension multiplies the end by this
 AUTO_CAP_PER_N0 = 100     # the automatic grid ends at most at this many times N0 ...
 AUTO_CAP = 10**8          # ... and at most here (the largest meanfield.max_size)
-DISCRETE_AUTO_CAP = 4000  # ... and at most here on the discrete grid (dense, O(K^3))
+DISCRETE_AUTO_CAP = 4096  # ... and at most here on the discrete grid (dense, O(K^3))
+SECTIONAL_BUCKET = 16     # an automatic sectional grid has a multiple of this many pivots,
+DISCRETE_BUCKET = 256     # a discrete one a multiple of this: few distinct array shapes,
+                          # so a new gamma reuses the compiled solver
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,15 +197,31 @@ def auto_max_size(scene, law=None) -> int:
     return int(min(max(size, AUTO_FLOOR, 2 * int(scene.particles.a0)), cap))
 
 
+def auto_grid(scene, size: int) -> Grid:
+    """The scene's grid (meanfield.grid, grid_ratio, discrete_below) reaching at least
+    `size`, continued to a multiple of SECTIONAL_BUCKET pivots (sectional) or of
+    DISCRETE_BUCKET sizes (discrete), so that nearby scenes share array shapes and with
+    them the compiled solver."""
+    mf = scene.meanfield
+    size = int(size)
+    if mf.grid == "discrete":
+        return discrete_grid(-(-size // DISCRETE_BUCKET) * DISCRETE_BUCKET)
+    grid = sectional_grid(size, mf.grid_ratio, mf.discrete_below)
+    while grid.K % SECTIONAL_BUCKET:
+        size = max(size + 1, int(math.ceil(size * mf.grid_ratio)))
+        grid = sectional_grid(size, mf.grid_ratio, mf.discrete_below)
+    return grid
+
+
 def grid_from_scene(scene, max_size=None) -> Grid:
     """The grid named by meanfield.grid, max_size, grid_ratio and discrete_below.
 
-    max_size overrides meanfield.max_size; "auto" gives the automatic grid's first end
-    (`auto_max_size`)."""
+    max_size overrides meanfield.max_size; "auto" gives the automatic grid's first grid,
+    `auto_grid` at `auto_max_size`."""
     mf = scene.meanfield
     size = mf.max_size if max_size is None else max_size
     if size == AUTO:
-        size = auto_max_size(scene)
+        return auto_grid(scene, auto_max_size(scene))
     if mf.grid == "discrete":
         return discrete_grid(size)
     return sectional_grid(size, mf.grid_ratio, mf.discrete_below)

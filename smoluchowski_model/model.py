@@ -81,10 +81,11 @@ def given_size(kernel=None, closure=None) -> int | None:
 
 def auto_grids(scene, *, kernel=None, closure=None, law=None):
     """The grids an automatic (meanfield.max_size = "auto") solve tries, first to last:
-    from `grid.auto_max_size` by factors `grid.AUTO_GROWTH` up to `grid.max_size_cap`.
+    `grid.auto_grid` from `grid.auto_max_size`, each next one reaching `grid.AUTO_GROWTH`
+    times further than the last, up to `grid.max_size_cap`.
     A kernel or closure given per size fixes the grid: then that one grid only; so does
     aggregation without fragmentation (it has no steady state on any grid)."""
-    from .grid import AUTO_GROWTH, auto_max_size, max_size_cap
+    from .grid import AUTO_GROWTH, auto_grid, auto_max_size, max_size_cap
 
     fixed = given_size(kernel, closure)
     if fixed is not None:
@@ -96,10 +97,11 @@ def auto_grids(scene, *, kernel=None, closure=None, law=None):
     if not scene.run.fragmentation or (isinstance(name, str) and name == "none"):
         cap = size
     while True:
-        yield grid_from_scene(scene, size)
-        if size >= cap:
+        grid = auto_grid(scene, size)
+        yield grid
+        if grid.max_size >= cap:
             return
-        size = min(AUTO_GROWTH * size, cap)
+        size = min(AUTO_GROWTH * grid.max_size, cap)
 
 
 def build_model(scene, *, kernel=None, closure=None, grid: Grid | None = None,

@@ -76,7 +76,7 @@ def test_first_end_is_twice_m_star_at_the_low_quantile():
     assert grids.auto_max_size(scene) > grids.auto_max_size(load_scene("paper"))
     assert grids.max_size_cap(scene) == 100 * scene.particles.N0
     disc = scene.updated({"meanfield.grid": "discrete"})
-    assert grids.max_size_cap(disc) == grids.DISCRETE_AUTO_CAP
+    assert grids.max_size_cap(disc) == grids.DISCRETE_AUTO_CAP == 4096
     assert grids.auto_max_size(disc) <= grids.DISCRETE_AUTO_CAP
     # weak aggregates: never below the floor
     weak = load_scene("quick").updated({"aggregates.gamma": 0.01,
@@ -86,10 +86,19 @@ def test_first_end_is_twice_m_star_at_the_low_quantile():
 
 def test_grids_grow_fourfold_to_the_cap_and_a_given_size_fixes_them():
     scene = load_scene("paper")
-    ends = [g.max_size for g in auto_grids(scene)]
-    assert ends[0] == grids.auto_max_size(scene) and ends[-1] == grids.max_size_cap(scene)
-    assert all(b == min(4 * a, ends[-1]) for a, b in zip(ends, ends[1:]))
+    tried = list(auto_grids(scene))
+    ends = [g.max_size for g in tried]
+    cap = grids.max_size_cap(scene)
+    assert ends[0] >= grids.auto_max_size(scene)
+    assert ends[-1] >= cap and all(e < cap for e in ends[:-1])
+    assert all(b >= min(4 * a, cap) for a, b in zip(ends, ends[1:]))
+    # pivot counts in steps of 16 (few array shapes to compile for)
+    assert all(g.K % grids.SECTIONAL_BUCKET == 0 for g in tried)
+    assert tried[0].K == sm.sectional_grid(ends[0], 1.1, 32).K
+    assert sm.sectional_grid(grids.auto_max_size(scene), 1.1, 32).K > tried[0].K - 16
     disc = scene.updated({"meanfield.grid": "discrete"})
+    assert [g.max_size for g in auto_grids(disc)] == [4096]
+    assert grids.auto_grid(disc, 300).max_size == 512
     assert [g.max_size for g in auto_grids(disc, kernel=np.ones((30, 30)))] == [30]
     assert build_model(disc, kernel=np.ones((30, 30))).grid.max_size == 30
     assert len(list(auto_grids(scene.updated({"run.fragmentation": False})))) == 1
@@ -115,20 +124,24 @@ def fitted(small):
 def test_a_grid_that_fits_is_used_as_is(fitted, small):
     a = fitted.attrs
     assert a["steady"] == 1 and np.isfinite(a["alpha_inf"]) and np.isfinite(a["tau_inf"])
-    assert a["max_size"] == grids.auto_max_size(small) and a["grid_extensions"] == 0
+    assert a["max_size"] == grids.grid_from_scene(small).max_size >= grids.auto_max_size(small)
+    assert a["grid_extensions"] == 0 and a["n_pivots"] % grids.SECTIONAL_BUCKET == 0
     assert a["max_size_setting"] == "auto" and a["mass_left_grid"] == 0
     assert a["mass_lost"] <= small.meanfield.rtol * small.particles.N0 / small.flow.L ** 3
 
 
 def test_a_short_first_grid_is_extended_and_solved_again(small, fitted, monkeypatch):
     monkeypatch.setattr(grids, "AUTO_MARGIN", 0.02)   # first end far too short
+    monkeypatch.setattr(grids, "SECTIONAL_BUCKET", 1)
     first = grids.auto_max_size(small)
     assert first < fitted.attrs["max_size"] / 4
     with warnings.catch_warnings():
         warnings.simplefilter("error")   # the short grid's loss warning is not passed on
         ds = sm.solve(small, snapshots=3)
     a = ds.attrs
-    assert a["grid_extensions"] >= 1 and a["max_size"] == first * 4 ** a["grid_extensions"]
+    tried = [g.max_size for g in auto_grids(small)]
+    assert a["grid_extensions"] >= 1 and a["max_size"] == tried[a["grid_extensions"]]
+    assert tried[0] == first
     assert a["steady"] == 1 and a["mass_left_grid"] == 0
     assert a["alpha_inf"] == pytest.approx(fitted.attrs["alpha_inf"], rel=1e-4)
     assert a["tau_inf"] == pytest.approx(fitted.attrs["tau_inf"], rel=1e-4)
@@ -140,6 +153,7 @@ def test_a_short_first_grid_is_extended_and_solved_again(small, fitted, monkeypa
 @pytest.mark.filterwarnings("ignore:.*no steady state")
 def test_loss_at_the_cap_is_reported_as_runaway(small, monkeypatch):
     monkeypatch.setattr(grids, "AUTO_MARGIN", 0.02)
+    monkeypatch.setattr(grids, "SECTIONAL_BUCKET", 1)
     monkeypatch.setattr(grids, "max_size_cap", lambda scene: 4 * grids.AUTO_FLOOR)
     with pytest.warns(RuntimeWarning, match="runaway growth"):
         ds = sm.solve(small, snapshots=3, steady_limit=200.0)
