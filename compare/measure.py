@@ -304,29 +304,12 @@ def separated_start_run(scene: Scene, *, seed: int, t_end: float | None = None,
                         snapshot_interval: float | None = None) -> xr.Dataset:
     """A particle run whose initial aggregates do not overlap (uniform positions redrawn
     until no two collision spheres intersect); otherwise `particle_model.run`."""
-    from scipy.spatial import cKDTree
-
-    from particle_model import flow
-    from particle_model.engine import Simulation
-    from particle_model.output import to_dataset
+    import particle_model
 
     if snapshot_interval is None:
         snapshot_interval = scene.run.dt
-    sim = Simulation(scene, seed=seed, t_end=t_end, snapshot_interval=snapshot_interval)
-    n, L = sim.n, scene.flow.L
-    dmin = 2.0 * float(sim.tables.r[scene.particles.a0])
-    rng = np.random.default_rng([seed, 0x5E9])
-    x = sim.x[:n]
-    while True:
-        pairs = cKDTree(x, boxsize=L).query_pairs(dmin, output_type="ndarray")
-        if len(pairs) == 0:
-            break
-        bad = np.unique(pairs[:, 1])
-        x[bad] = rng.uniform(0.0, L, (bad.size, 3))
-    u_hat = flow.projected(sim.modes, sim.v_hat)
-    flow.velocity(sim.modes, u_hat, sim.x, out=sim.v, lo=0, hi=n)
-    sim.advance()
-    return to_dataset(sim)
+    return particle_model.run(scene, seed=seed, t_end=t_end, initial="separated",
+                              snapshot_interval=snapshot_interval)
 
 
 # ------------------------------------------------------------------------ the decisive test

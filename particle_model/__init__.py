@@ -15,7 +15,7 @@ first use.
 
 from __future__ import annotations
 
-__all__ = ["run", "Simulation", "CheckpointError"]
+__all__ = ["run", "Simulation", "Skips", "CheckpointError"]
 
 
 def run(scene, **options):
@@ -26,10 +26,10 @@ def run(scene, **options):
 
 
 def __getattr__(name):
-    if name == "Simulation":
-        from .engine import Simulation
+    if name in ("Simulation", "Skips"):
+        from . import engine
 
-        return Simulation
+        return getattr(engine, name)
     if name == "CheckpointError":
         from .checkpoint import CheckpointError
 

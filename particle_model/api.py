@@ -8,14 +8,15 @@ from pathlib import Path
 import xarray as xr
 
 from . import checkpoint as ckpt
-from .engine import Simulation
+from .engine import Simulation, Skips
 from .output import to_dataset
 
-__all__ = ["run"]
+__all__ = ["run", "Skips"]
 
 
 def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, average_from=None,
-        snapshot_interval=None, checkpoint_every: float = 300.0) -> xr.Dataset:
+        snapshot_interval=None, checkpoint_every: float = 300.0, skips: Skips = Skips(),
+        initial="uniform") -> xr.Dataset:
     """Run the particle model on `scene` and return its Dataset (`output.to_dataset`).
 
     seed: flow realization and every other random draw (default scene.run.seed);
@@ -26,10 +27,12 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
         seconds of wall time and at the end; the result is identical to an uninterrupted run;
     average_from: start of the window of the time-averaged size distribution (default
         t_end / 2); snapshot_interval: spacing of the size snapshots (default about t_end/20,
-        a multiple of run.output_interval).
+        a multiple of run.output_interval);
+    skips: the work the engine may skip (`Skips`: all on; off costs time, changes nothing);
+    initial: "uniform", "separated" (no overlaps) or arrays x, a (, v) (`Simulation`).
     """
     sim = Simulation(scene, seed=seed, t_end=t_end, average_from=average_from,
-                     snapshot_interval=snapshot_interval)
+                     snapshot_interval=snapshot_interval, skips=skips, initial=initial)
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         ckpt.load(path, sim)

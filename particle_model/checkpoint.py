@@ -25,9 +25,9 @@ from .tallies import PairTally, Tallies
 __all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "particle_model.checkpoint"
-FORMAT_VERSION = 2  # bump with every change of the array layout below
-KEYS = ("x", "v", "a", "v_hat", "acc_e", "acc_dx", "dyn", "dyn_list", "nb_start", "nb_zkey",
-        "nb_pairs_i", "nb_pairs_j", "nb_xbig", "count", "exposure", "last", "breakups",
+FORMAT_VERSION = 3  # bump with every change of the array layout below
+KEYS = ("x", "v", "a", "v_hat", "acc_e", "xref", "dyn", "dyn_list", "nb_start", "nb_zkey",
+        "nb_pairs_i", "nb_pairs_j", "nb_R", "count", "exposure", "last", "breakups",
         "fragments_per_event", "collision_keys", "collision_counts", "fragment_keys",
         "fragment_counts", "record_steps", "record_n", "snapshot_steps", "snapshot_lengths",
         "snapshot_sizes", "snapshot_counts", "exposure_from")
@@ -67,10 +67,10 @@ def save(sim, path) -> Path:
         "x": sim.x[:n].copy(), "v": sim.v[:n].copy(), "a": sim.a[:n].copy(),
         "v_hat": sim.v_hat.copy(),
         # contact-search state: the candidate list of the last build and the drifts since
-        "acc_e": sim.acc_e[:n].copy(), "acc_dx": sim.acc_dx[:n].copy(),
+        "acc_e": sim.acc_e[:n].copy(), "xref": sim.xref[:n].copy(),
         "dyn": sim.dyn[:n].copy(), "dyn_list": sim.dyn_list[:sim.n_dyn].copy(),
         "nb_start": sim.nb.start, "nb_zkey": sim.nb.zkey, "nb_pairs_i": sim.nb.pairs_i,
-        "nb_pairs_j": sim.nb.pairs_j, "nb_xbig": sim.nb.xbig,
+        "nb_pairs_j": sim.nb.pairs_j, "nb_R": sim.nb.R,
         "count": tal.count[:K].copy(), "exposure": tal.exposure[:K].copy(),
         "last": tal.last[:K].copy(), "breakups": tal.breakups[:K].copy(),
         "fragments_per_event": tal.fragments_per_event[:K].copy(),
@@ -92,9 +92,10 @@ def save(sim, path) -> Path:
                 scene=sim.scene.to_json(), seed=sim.seed, plan=_plan_dict(sim.plan),
                 step=sim.step, done=sim.done, n=n, n_live=sim.n_live, n_dyn=sim.n_dyn,
                 a_max=tal.a_max,
-                nb=dict(nc=sim.nb.grid.nc, e_cut=sim.nb.grid.e_cut, lam=sim.nb.grid.lam,
+                counters=sim.counters,
+                nb=dict(nc=sim.nb.grid.nc, R_cut=sim.nb.grid.R_cut, life=sim.nb.grid.life,
                         n_build=sim.nb.n_build, first_big=sim.nb.first_big, P=sim.nb.P,
-                        steps=sim.nb.steps),
+                        steps=sim.nb.steps, pair_cap=sim.nb.pair_cap),
                 has_exposure_from=tal.exposure_from is not None, digest=_digest(arrays))
     arrays["meta"] = np.array(json.dumps(meta))
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
@@ -153,19 +154,21 @@ def load(path, sim) -> None:
     sim.v[:n] = arrays["v"]
     sim.a[:n] = arrays["a"]
     sim.acc_e[:n] = arrays["acc_e"]
-    sim.acc_dx[:n] = arrays["acc_dx"]
+    sim.xref[:n] = arrays["xref"]
     sim.dyn[:] = 0
     sim.dyn[:n] = arrays["dyn"]
     sim.n_dyn = int(meta["n_dyn"])
     sim.dyn_list[:sim.n_dyn] = arrays["dyn_list"]
     g = meta["nb"]
     sim.nb = neighbours.NeighbourList(
-        grid=cells.ColumnGrid(nc=int(g["nc"]), e_cut=float(g["e_cut"]), lam=float(g["lam"]),
-                              L=sim.L),
+        grid=cells.ColumnGrid(nc=int(g["nc"]), R_cut=float(g["R_cut"]), L=sim.L,
+                              life=int(g["life"])),
         start=arrays["nb_start"].copy(), zkey=arrays["nb_zkey"].copy(),
         n_build=int(g["n_build"]), first_big=int(g["first_big"]),
         pairs_i=arrays["nb_pairs_i"].copy(), pairs_j=arrays["nb_pairs_j"].copy(),
-        xbig=arrays["nb_xbig"].copy(), P=float(g["P"]), steps=int(g["steps"]))
+        R=arrays["nb_R"].copy(), P=float(g["P"]), steps=int(g["steps"]),
+        pair_cap=int(g["pair_cap"]))
+    sim.counters.update({k: int(v) for k, v in meta["counters"].items()})
     sim.v_hat = arrays["v_hat"].copy()
     sim.step = int(meta["step"])
     sim.done = bool(meta["done"])

@@ -179,16 +179,22 @@ def _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout, out_s, o
     return nout
 
 
+@jit(inline="always")
+def _leads(reach, p, p2, o, o2):
+    """Whether the dynamic pair (p, p2) is tested from p."""
+    return reach[p] > reach[p2] or (reach[p] == reach[p2] and o < o2)
+
+
 @jit
-def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, dyn, alive, nc, start, zkey,
-                 xbig, first_big, L, e_cut, b_reach, lip, M, P, out_s, out_i, out_j):
+def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, alive, nc, start,
+                 zkey, L, lip, M, P, out_s, out_i, out_j):
     """Every first contact of the step among live aggregates: listed pairs of listed
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
     number of events (may exceed the buffers: then the caller retries).
 
-    A big aggregate unchanged since the build (dyn = 1) is searched around its build position
-    xbig within (e lip + A + M) / P (the drift bound of `cells`); any other dynamic one
-    (dyn = 2) around its position now within r + |dx| + e_cut + b_reach."""
+    A dynamic slot with dyn = 1 is searched around its reference position xref within
+    (e lip + A + M) / P (the drift bound of `cells`); with dyn = 2 (all-pairs grids) it
+    meets only the other dynamic ones."""
     nout = 0
     for p in range(pi.shape[0]):
         i = pi[p]
@@ -218,43 +224,53 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, dyn, alive, nc
         reach[p] = r[a[q]] + math.sqrt(dx[q, 0] ** 2 + dx[q, 1] ** 2 + dx[q, 2] ** 2)
     # dynamic pairs: a sweep in x3 (periodic) within the largest possible reach
     order = np.argsort(px[:, 2])
-    rmax = 0.0
-    for p in range(m):
-        rmax = max(rmax, reach[p])
-    for p in range(m):
-        q = live[p]
-        if nc > 0:
-            if dyn[q] == 1:
-                b = q - first_big
-                nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                    xbig[b, 0], xbig[b, 1], xbig[b, 2],
-                                    (e[q] * lip + acc_e[q] + M) / P, ss, ks, 0)
-            else:
-                nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                    x0[q, 0], x0[q, 1], x0[q, 2],
-                                    reach[p] + e_cut + b_reach, ss, ks, 0)
+    if nc > 0:
+        for p in range(m):
+            q = live[p]
+            nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
+                                xref[q, 0], xref[q, 1], xref[q, 2],
+                                (e[q] * lip + acc_e[q] + M) / P, ss, ks, 0)
             for k in range(min(nq, size)):
                 nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
             nout += max(0, nq - size)
+    # each dynamic pair from its member of larger reach (ties: lower position in the
+    # order), within twice that reach in x3 on both sides (periodic)
+    zs = np.empty(m)
+    for o in range(m):
+        zs[o] = px[order[o], 2]
     for o in range(m):
         p = order[o]
-        window = reach[p] + rmax
-        if 2.0 * window >= L:  # reaches half the box: every later one
-            for o2 in range(o + 1, m):
-                nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L,
-                                     nout, out_s, out_i, out_j)
+        window = 2.0 * reach[p]
+        if 2.0 * window >= L:  # reaches half the box: every other one
+            for o2 in range(m):
+                p2 = order[o2]
+                if o2 != o and _leads(reach, p, p2, o, o2):
+                    nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L,
+                                         nout, out_s, out_i, out_j)
             continue
-        zp = px[p, 2]
-        o2 = o + 1
-        while o2 < m and px[order[o2], 2] - zp <= window:
-            nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L, nout,
-                                 out_s, out_i, out_j)
-            o2 += 1
-        o2 = m - 1
-        while o2 > o and px[order[o2], 2] >= zp + L - window:
-            nout = _dynamic_pair(p, order[o2], px, reach, live, x0, dx, a, r, L, inv_L, nout,
-                                 out_s, out_i, out_j)
-            o2 -= 1
+        zp = zs[o]
+        for step in range(1, m):  # upwards in x3, past L to the bottom
+            o2 = (o + step) % m
+            dz = zs[o2] - zp
+            if dz < 0.0:
+                dz += L
+            if dz > window:
+                break
+            p2 = order[o2]
+            if _leads(reach, p, p2, o, o2):
+                nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout,
+                                     out_s, out_i, out_j)
+        for step in range(1, m):  # downwards, past 0 to the top
+            o2 = (o - step) % m
+            dz = zp - zs[o2]
+            if dz < 0.0:
+                dz += L
+            if dz > window:
+                break
+            p2 = order[o2]
+            if _leads(reach, p, p2, o, o2):
+                nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout,
+                                     out_s, out_i, out_j)
     return nout
 
 
@@ -263,11 +279,10 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
     its start, before any merge: arrays (s, i, j) with i < j, in no particular order.
 
     nb: the candidate list of the last build (`neighbours.NeighbourList`); dyn, dyn_list,
-    n_dyn: the dynamic slots (1: big at the build, unchanged; 2: changed since);
-    drift = (e, acc_e, lip, M, b_reach): extents, accumulated |eps| since the build, the
-    step's lip, max over listed slots of A + e lip, and the largest distance a listed
-    aggregate can be from its build position by the end of this step."""
-    e, acc_e, lip, M, b_reach = drift
+    n_dyn: the dynamic slots (1: searched around xref, 2: all-pairs grid);
+    drift = (e, acc_e, xref, lip, M): extents, accumulated |eps| since the build, reference
+    positions, the step's lip and the largest A + e lip over the listed slots."""
+    e, acc_e, xref, lip, M = drift
     alive = (a > 0).astype(np.uint8)
     size = max(256, 2 * nb.pairs_i.shape[0] // 64 + 64)
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
@@ -275,10 +290,9 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
         out_s = np.empty(size)
         out_i = np.empty(size, dtype=np.int64)
         out_j = np.empty(size, dtype=np.int64)
-        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, dyn,
-                         alive, nc, nb.start, nb.zkey, nb.xbig, nb.first_big, nb.grid.L,
-                         nb.grid.e_cut, b_reach, lip, M, max(nb.P, 1e-300), out_s, out_i,
-                         out_j)
+        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, e, acc_e,
+                         xref, dyn, alive, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
+                         max(nb.P, 1e-300), out_s, out_i, out_j)
         if k <= size:
             return out_s[:k], out_i[:k], out_j[:k]
         size = 2 * k
@@ -294,9 +308,14 @@ def retally(count, exposure, last, size, delta, t):
 
 
 @jit
-def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc, start, zkey,
-                    L, e_cut, b_reach, t0, h, count, exposure, last, coll_a, coll_b):
-    """Merge the contacts in time order, chaining; returns (merges, dynamic count)."""
+def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
+                    nc, start, zkey, L, lip, M, P, t0, h, count, exposure, last, coll_a,
+                    coll_b):
+    """Merge the contacts in time order, chaining; returns (merges, dynamic count).
+
+    The merged aggregate keeps slot i and its reference position; it leaves i's line by at
+    most f (r_i + r_j + |dx_j - dx_i|) over the step, f = a_j / (a_i + a_j), which is added
+    to its extent e[i] (so to its drift A at the end of the step)."""
     n = a.shape[0]
     alive = np.empty(n, dtype=np.uint8)
     for k in range(n):
@@ -318,6 +337,10 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
         aj = a[j]
         anew = ai + aj
         f = aj / anew
+        wij = 0.0
+        for d in range(3):
+            wij += (dx[j, d] - dx[i, d]) ** 2
+        e[i] = r[anew] + (e[i] - r[ai]) + f * (r[ai] + r[aj] + math.sqrt(wij))
         for d in range(3):
             rel = _wrap_delta(x0[j, d] - x0[i, d] + (dx[j, d] - dx[i, d]) * s, L)
             dnew = dx[i, d] + f * (dx[j, d] - dx[i, d])
@@ -340,14 +363,13 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn, nc,
         if dyn[i] == 0:
             dyn_list[n_dyn] = i
             n_dyn += 1
-        dyn[i] = 2
+            dyn[i] = 1
         # search the merged aggregate again for the rest of the step
         if nc > 0:
-            dq = math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
             while True:
                 nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                    x0[i, 0], x0[i, 1], x0[i, 2],
-                                    r[anew] + dq + e_cut + b_reach, buf_s, buf_k, 0)
+                                    xref[i, 0], xref[i, 1], xref[i, 2],
+                                    (e[i] * lip + acc_e[i] + M) / P, buf_s, buf_k, 0)
                 if nq <= buf_s.shape[0]:
                     break
                 buf_s = np.empty(2 * nq)
@@ -373,22 +395,24 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
     """Merge every contact of the step in time order, chaining, in place.
 
     x0, dx, v, a are the slots (a = 0: dead) at the start of the step and their
-    displacements; merged slots get their centre-of-mass line and become dynamic, absorbed
-    slots get a = 0. count, exposure, last are the size tallies (`retally`), closed at each
-    merge time t0 + s h. drift: see `candidate_events`. Returns (sizes a_i, sizes a_j of each
-    merge in merge order, new dynamic count).
+    displacements; merged slots get their centre-of-mass line (and a wider extent in
+    drift's e) and become dynamic, absorbed slots get a = 0. count, exposure, last are the
+    size tallies (`retally`), closed at each merge time t0 + s h. drift: see
+    `candidate_events`. Returns (sizes a_i, sizes a_j of each merge in merge order, new
+    dynamic count).
     """
     ev_s, ev_i, ev_j = candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift)
-    b_reach = drift[4]
     if ev_s.shape[0] == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), n_dyn
+    e, acc_e, xref, lip, M = drift
     n = a.shape[0]
     coll_a = np.empty(n, dtype=np.int64)
     coll_b = np.empty(n, dtype=np.int64)
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
-    merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, dyn, dyn_list, n_dyn,
-                                    nc, nb.start, nb.zkey, nb.grid.L, nb.grid.e_cut, b_reach,
-                                    t0, h, count, exposure, last, coll_a, coll_b)
+    merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn,
+                                    dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
+                                    max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
+                                    coll_b)
     return coll_a[:merges], coll_b[:merges], n_dyn
 
 

@@ -35,7 +35,14 @@ from . import collide, flow, fragment, motion, neighbours
 from ._jit import jit, pjit, prange
 from .tallies import Tallies
 
-__all__ = ["Plan", "Simulation"]
+__all__ = ["Plan", "Simulation", "Skips", "DYNAMIC_FRACTION", "INITIAL_STATES"]
+
+INITIAL_STATES = ("uniform", "separated")
+
+# the candidate list is rebuilt once more than this fraction of the live aggregates has
+# become dynamic since the build (each searched through the columns every step) or dead
+# (skipped, but kept in the columns until a build)
+DYNAMIC_FRACTION = 0.005
 
 # purposes of the random streams, the second word of every SeedSequence entropy
 _INIT, _OU, _BREAK = 0, 1, 2
@@ -54,6 +61,24 @@ def _steps(length: float, h: float, what: str) -> int:
     if k < 1 or abs(k * h - length) > 1e-9 * max(length, h):
         raise ValueError(f"{what} = {length!r} is not a whole number of steps run.dt = {h!r}")
     return k
+
+
+@dataclass(frozen=True)
+class Skips:
+    """The work the engine may skip, each on by default; turning one off changes no result
+    beyond round-off (tests/stress/test_particle_skips.py), only the cost.
+
+    inertialess: velocity set to the local w where h/St > `motion.INERTIALESS_RATIO`;
+    shear_bound: S evaluated only where S_crit(a) is below the box-wide bound of S;
+    list_reuse: the candidate-pair list kept between builds (off: a build every step)."""
+
+    inertialess: bool = True
+    shear_bound: bool = True
+    list_reuse: bool = True
+
+
+COUNTERS = ("steps", "builds", "shear_points", "breakup_passes", "breakup_passes_skipped",
+            "listed_pair_steps", "dynamic_slot_steps", "made_dynamic")
 
 
 @dataclass(frozen=True)
@@ -109,6 +134,24 @@ def _wrap_positions(x, dx, a, n, L):
             x[i, d] = xi - L if xi >= L else xi
 
 
+@pjit
+def _wrap_and_drift(x, dx, a, n, L, e, r, acc_e):
+    """`_wrap_positions`, and this step's |eps| = e - r added to each slot's drift A."""
+    for i in prange(n):
+        s = a[i]
+        if s == 0:
+            continue
+        acc_e[i] += e[i] - r[s]
+        for d in range(3):
+            # |dx| <= L / 8 (`_collide`), so one fold is the floor's: the same bits
+            xi = x[i, d] + dx[i, d]
+            if xi < 0.0:
+                xi += L
+            elif xi >= L:
+                xi -= L
+            x[i, d] = xi - L if xi >= L else xi
+
+
 @jit
 def _compact(x, v, u, a, n):
     """Drop the dead slots (a = 0), keeping the order; returns the number left."""
@@ -125,11 +168,28 @@ def _compact(x, v, u, a, n):
     return k
 
 
+def _separate(x, dmin, L, rng) -> None:
+    """Redraw positions x [n, 3] (in place, uniform in the box) until no two lie closer than
+    dmin (periodic)."""
+    from scipy.spatial import cKDTree
+
+    while True:
+        pairs = cKDTree(x, boxsize=L).query_pairs(dmin, output_type="ndarray")
+        if len(pairs) == 0:
+            return
+        bad = np.unique(pairs[:, 1])
+        x[bad] = rng.uniform(0.0, L, (bad.size, 3))
+
+
 class Simulation:
     """A particle run of one scene and seed; `advance` moves it on, `dataset` reports it."""
 
     def __init__(self, scene, *, seed=None, t_end=None, average_from=None,
-                 snapshot_interval=None, _empty=False):
+                 snapshot_interval=None, skips: Skips = Skips(), initial="uniform"):
+        """initial: "uniform" (paper Sec. 2.6: uniform positions), "separated" (uniform
+        positions redrawn until no two aggregates overlap), or a mapping with arrays x [n, 3]
+        in [0, L) and a [n] (sizes summing to N0) and optionally v [n, 3] (default: the
+        fluid velocity). Counters of what each skip did are in `counters`."""
         self.scene = scene
         self.seed = int(scene.run.seed if seed is None else seed)
         self.plan = Plan.from_scene(scene, t_end=t_end, average_from=average_from,
@@ -138,7 +198,9 @@ class Simulation:
         self.N0 = p.N0
         self.L = scene.flow.L
         self.modes = flow.modes_from_scene(scene)
-        self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0)
+        self.skips = skips
+        self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0,
+                                              inertialess=skips.inertialess)
         self.law = fragment.scene_law(scene)
         self.aggregation = scene.run.aggregation
         self.fragmentation = scene.run.fragmentation
@@ -149,9 +211,10 @@ class Simulation:
         self.dx = np.zeros((cap, 3))
         self.u = np.zeros((cap, 3))
         self.e = np.zeros(cap)
-        # contact-search state (`cells`, `neighbours`): drifts since the build, dynamic slots
+        # contact-search state (`cells`, `neighbours`): drifts since the build and reference
+        # positions, dynamic slots
         self.acc_e = np.zeros(cap)
-        self.acc_dx = np.zeros(cap)
+        self.xref = np.zeros((cap, 3))
         self.dyn = np.zeros(cap, np.uint8)
         self.dyn_list = np.zeros(cap, np.int64)
         self.n_dyn = 0
@@ -160,20 +223,61 @@ class Simulation:
                        np.zeros(cap, np.int64), np.zeros(cap))
         self.step = 0
         self.done = False
+        self.counters = dict.fromkeys(COUNTERS, 0)
         self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
         self._warned_big = False
-        if _empty:
-            return
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
         rng = _generator(self.seed, _INIT)
-        self.n = self.N0 // p.a0       # slots in use (a = 0: dead until the next build)
-        self.n_live = self.n
-        self.x[: self.n] = rng.uniform(0.0, self.L, (self.n, 3))
         self.v_hat = flow.stationary_amplitudes(self.modes, rng)
-        _initial_sizes(self.a, self.n, p.a0)
+        if isinstance(initial, str):
+            if initial not in INITIAL_STATES:
+                raise ValueError(f"initial = {initial!r} is unknown: must be one of "
+                                 f"{', '.join(map(repr, INITIAL_STATES))} or a mapping of "
+                                 f"arrays x, a (and v)")
+            self.n = self.N0 // p.a0       # slots in use (a = 0: dead until the next build)
+            self.x[: self.n] = rng.uniform(0.0, self.L, (self.n, 3))
+            _initial_sizes(self.a, self.n, p.a0)
+            if initial == "separated":
+                _separate(self.x[: self.n], 2.0 * float(self.tables.r[p.a0]), self.L,
+                          np.random.default_rng([self.seed, 0x5E9]))
+            given_v = None
+        else:
+            given_v = self._given_state(initial)
+        self.n_live = self.n
         u_hat = flow.projected(self.modes, self.v_hat)
         flow.velocity(self.modes, u_hat, self.x, out=self.v, lo=0, hi=self.n)
+        if given_v is not None:
+            self.v[: self.n] = given_v
         self.tallies = Tallies.start(self.N0, p.a0)
+        if not isinstance(initial, str):
+            sizes = self.a[: self.n]
+            self.tallies.count[:] = np.bincount(sizes, minlength=self.N0 + 1)
+            self.tallies.a_max = int(sizes.max())
+
+    def _given_state(self, initial):
+        try:
+            x = np.asarray(initial["x"], dtype=float)
+            a = np.asarray(initial["a"])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"initial state needs arrays 'x' [n, 3] and 'a' [n]: {exc}") from None
+        n = a.shape[0] if a.ndim == 1 else -1
+        if x.shape != (n, 3) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"initial state: x must be [n, 3] and a [n] integers, got x "
+                             f"{x.shape}, a {a.shape} {a.dtype}")
+        if (a < 1).any() or int(a.sum()) != self.N0:
+            raise ValueError(f"initial state: sizes must be >= 1 and sum to particles.N0 = "
+                             f"{self.N0}, got sum {int(a.sum())}")
+        if not (np.isfinite(x).all() and (x >= 0).all() and (x < self.L).all()):
+            raise ValueError(f"initial state: positions must lie in [0, L = {self.L})")
+        self.n = n
+        self.x[:n] = x
+        self.a[:n] = a
+        if "v" not in initial:
+            return None
+        v = np.asarray(initial["v"], dtype=float)
+        if v.shape != (n, 3) or not np.isfinite(v).all():
+            raise ValueError(f"initial state: v must be finite [n, 3], got {v.shape}")
+        return v
 
     # -- the loop --------------------------------------------------------------------
     @property
@@ -209,7 +313,7 @@ class Simulation:
         # bound of |grad u| over the box: of S (break-up) and of relative motion (contacts)
         grad_bound = flow.shear_bound(self.modes, u_hat)
         if self.fragmentation and self.step > 0:
-            self._break_up(u_hat, grad_bound, t)
+            self._break_up(u_hat, grad_bound if self.skips.shear_bound else math.inf, t)
             n = self.n
         t2 = clock()
         T["fragmentation"] += t2 - t1
@@ -238,6 +342,7 @@ class Simulation:
         T["collisions"] += t5 - t4
         self.v_hat = flow.ou_step(self.v_hat, self.modes, h, _generator(self.seed, _OU, s))
         self.step += 1
+        self.counters["steps"] += 1
         T["other"] += clock() - t5
 
     def _break_up(self, u_hat, bound, t) -> None:
@@ -245,11 +350,16 @@ class Simulation:
         s_crit = self.tables.s_crit
         # smallest size that may break anywhere in the box now (S_crit falls with a)
         a_min = 2 + int(np.searchsorted(-s_crit[2:], -bound, side="right"))
+        c = self.counters
         if a_min > self.tallies.a_max:
+            c["breakup_passes_skipped"] += 1
             return
         rows = np.flatnonzero(self.a[:n] >= a_min)
         if rows.shape[0] == 0:
+            c["breakup_passes_skipped"] += 1
             return
+        c["breakup_passes"] += 1
+        c["shear_points"] += rows.shape[0]
         S = flow.shear(self.modes, u_hat, self.x, rows)
         breaks = S > s_crit[self.a[rows]]
         if not breaks.any():
@@ -269,15 +379,22 @@ class Simulation:
         tal.add_breakups(parents, n_frag, sizes)
         # fragments need the fluid velocity at their own positions for the coming step
         flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=n, hi=n_new)
-        # broken and new slots are searched as dynamic ones until the next build
-        self._make_dynamic(np.concatenate([rows, np.arange(n, n_new)]))
+        # the fragments are dynamic until the next build, with their parent's reference
+        # position and its drift plus their offset from it; a listed parent stays listed (same
+        # position, smaller extent)
+        self._add_fragments(np.repeat(rows, n_frag - 1), n, n_new)
         self.n_live += n_new - n
         self.n = n_new
 
-    def _make_dynamic(self, slots) -> None:
-        """Mark slots as changed since the build (searched with the plain bound)."""
-        new = slots[self.dyn[slots] == 0]
-        self.dyn[slots] = 2
+    def _add_fragments(self, parents, lo, hi) -> None:
+        new = np.arange(lo, hi)
+        if new.shape[0] == 0:
+            return
+        off = self.x[new] - self.x[parents]
+        off -= self.L * np.round(off / self.L)
+        self.xref[new] = self.xref[parents]
+        self.acc_e[new] = self.acc_e[parents] + np.sqrt((off ** 2).sum(1))
+        self.dyn[new] = 1 if self.nb.usable() else 2
         self.dyn_list[self.n_dyn:self.n_dyn + new.shape[0]] = new
         self.n_dyn += new.shape[0]
 
@@ -299,16 +416,24 @@ class Simulation:
                           f"L/4 = {self.L / 4:.3g}: contacts across the box are taken at the "
                           f"nearest image", RuntimeWarning, stacklevel=3)
             self._warned_big = True
-        nb = self.nb
-        M, B = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e, self.dx, self.acc_e,
-                                       self.acc_dx, lip)
-        limit = max(64, 2 * int(math.sqrt(self.n_live)))
-        if not nb.valid(M) or self.n_dyn > limit or n - self.n_live > limit:
+        nb, c = self.nb, self.counters
+        M = math.inf
+        if nb.usable():
+            M, self.n_dyn, failed = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e,
+                                                            self.acc_e, self.dyn_list,
+                                                            self.n_dyn, lip)
+            c["made_dynamic"] += failed
+        limit = max(64, int(DYNAMIC_FRACTION * self.n_live))
+        if (not nb.usable() or not self.skips.list_reuse or self.n_dyn > nb.n_big + limit
+                or n - self.n_live > limit):
             self._build(lip)
             n, nb = self.n, self.nb
-            M, B = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e, self.dx,
-                                           self.acc_e, self.acc_dx, lip)
-        drift = (self.e, self.acc_e, lip, M, B)
+            M, self.n_dyn, _ = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e,
+                                                       self.acc_e, self.dyn_list, self.n_dyn,
+                                                       lip)
+        drift = (self.e, self.acc_e, self.xref, lip, M)
+        c["listed_pair_steps"] += nb.pairs_i.shape[0]
+        c["dynamic_slot_steps"] += self.n_dyn
         ai, aj, self.n_dyn = collide.resolve(
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
             self.dyn_list, self.n_dyn, drift, t, self.plan.h, tal.count, tal.exposure,
@@ -316,25 +441,26 @@ class Simulation:
         if len(ai):
             tal.add_collisions(ai, aj)
             self.n_live -= len(ai)
-        _wrap_positions(self.x, self.dx, self.a, n, self.L)
-        neighbours.accumulate(nb, n, self.a, self.e, self.tables.r, self.dx, self.acc_e,
-                              self.acc_dx, 1.0 - Gh)
+        _wrap_and_drift(self.x, self.dx, self.a, n, self.L, self.e, self.tables.r, self.acc_e)
+        nb.advance(1.0 - Gh)
 
     def _build(self, lip: float) -> None:
         """Sort the live slots into column order (dropping dead ones) and list close pairs."""
         old = (self.x, self.dx, self.v, self.a, self.e)
-        nb, new, n = neighbours.build(self.L, self.n, self.n_live, old, self._spare, lip)
+        nb, new, n = neighbours.build(self.L, self.n, self.n_live, old, self._spare,
+                                      self.tables.r, lip, pair_cap=self.nb.pair_cap)
         self.x, self.dx, self.v, self.a, self.e = new
         self._spare = old
         self.dyn[:self.n] = 0
         self.n = n
         self.nb = nb
+        self.counters["builds"] += 1
         first = 0 if nb.grid.all_pairs else nb.first_big
         self.dyn[first:n] = 2 if nb.grid.all_pairs else 1
         self.n_dyn = n - first
         self.dyn_list[:self.n_dyn] = np.arange(first, n)
         self.acc_e[:n] = 0.0
-        self.acc_dx[:n] = 0.0
+        self.xref[:n] = self.x[:n]
 
     # -- views -----------------------------------------------------------------------
     @property

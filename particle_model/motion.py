@@ -49,13 +49,15 @@ class SizeTables:
     s_crit: np.ndarray
 
     @classmethod
-    def build(cls, scene, h: float, a_max: int) -> "SizeTables":
+    def build(cls, scene, h: float, a_max: int, inertialess: bool = True) -> "SizeTables":
+        """The tables of `scene` at step h for sizes up to a_max; with inertialess = False
+        every size gets the exact exponential update (no switch)."""
         p, g = scene.particles, scene.aggregates
         a = np.arange(a_max + 1, dtype=float)
         a[0] = 1.0
         St = laws.stokes_number(a, p.St1, g.df, p.density_ratio)
         ratio = np.divide(h, St, out=np.full_like(St, np.inf), where=St > 0)
-        inert = ratio <= INERTIALESS_RATIO
+        inert = ratio <= (INERTIALESS_RATIO if inertialess else math.inf)
         decay = np.where(inert, np.exp(-np.where(inert, ratio, 0.0)), 0.0)
         lag = np.where(St > 0, St * -np.expm1(-np.where(St > 0, ratio, 0.0)), 0.0)
         s_crit = laws.critical_shear(a, g.gamma, g.df, g.zeta_break)

@@ -1,14 +1,14 @@
-"""The candidate list of the contact search and when to rebuild it (`cells` explains why a
-list stays valid between builds).
+"""The candidate list of the contact search, each slot's check of it, and when to rebuild
+(`cells` explains why a list stays valid between builds).
 
-Dynamic slots: 1 for a big aggregate unchanged since the build (searched around its build
-position with the drift bound), 2 for one merged, broken or created since (searched around
-its position now with the plain bound); 0 for listed ones.
+Dynamic slots: 1 for a slot searched around its reference position with the drift bound (big
+at the build, failed its check, merged, or created since: `xref`, `acc_e`), 2 for one
+searched around its position now with the plain bound (all-pairs grids only); 0 for listed
+ones.
 
-Between builds the engine keeps, per slot, A (accumulated |eps|) and B (accumulated |dx|)
-since the build and a flag for dynamic slots, and globally P = prod (1 - G h). A step may use
-the list if P lam > 2 max over listed slots of (A + e lip), lip = 1 / (1 - G h) of the step;
-dynamic slots are searched with reach B_max = max over listed slots of (B + |dx|).
+Between builds the engine keeps, per slot, A (accumulated |eps|, `acc_e`) since the build and
+the reference position, and globally P = prod (1 - G h). A listed slot stays listed while
+P R > A + e lip, lip = 1 / (1 - G h) of the step; one that fails is made dynamic on the spot.
 """
 
 from __future__ import annotations
@@ -19,15 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cells
-from ._jit import pjit, prange
+from ._jit import jit, pjit, prange
 
-__all__ = ["NeighbourList", "build", "drift_bounds", "accumulate"]
+__all__ = ["NeighbourList", "build", "drift_bounds"]
 
 
 @dataclass
 class NeighbourList:
     """The columns and listed pairs of one build. Rows 0..n_build-1 were the live slots in
-    column order at the build (big ones from first_big); later slots are dynamic."""
+    column order at the build (big ones from first_big), with list radii R; later slots are
+    dynamic. pair_cap: the per-chunk pair buffer that held the sweep (the next build's
+    first try)."""
 
     grid: cells.ColumnGrid
     start: np.ndarray
@@ -36,69 +38,89 @@ class NeighbourList:
     first_big: int
     pairs_i: np.ndarray
     pairs_j: np.ndarray
-    xbig: np.ndarray
+    R: np.ndarray
     P: float = 1.0
     steps: int = 0
+    pair_cap: int = 256
+
+    @property
+    def n_big(self) -> int:
+        """Slots dynamic from the build on (not listed)."""
+        return self.n_build - self.first_big
 
     @classmethod
-    def empty(cls, L: float) -> "NeighbourList":
+    def empty(cls, L: float, pair_cap: int = 256) -> "NeighbourList":
         z = np.zeros(0, np.int64)
-        return cls(grid=cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L),
-                   start=np.zeros(3, np.int64), zkey=np.zeros(0), n_build=0, first_big=0,
-                   pairs_i=z, pairs_j=z, xbig=np.zeros((0, 3)), P=0.0)
+        return cls(grid=cells.ColumnGrid(nc=1, R_cut=-1.0, L=L), start=np.zeros(3, np.int64),
+                   zkey=np.zeros(0), n_build=0, first_big=0, pairs_i=z, pairs_j=z,
+                   R=np.zeros(0), P=0.0, pair_cap=pair_cap)
 
-    def valid(self, M: float) -> bool:
-        """Whether the list holds every pair that can touch in this step (M = max over
-        listed slots of A + e lip)."""
-        return self.grid.nc >= 3 and self.P * self.grid.lam > 2.0 * M
+    def advance(self, shrink: float) -> None:
+        """One more step on this list: P <- P (1 - G h). (Each slot's A is advanced with its
+        position, `engine`.)"""
+        self.P *= shrink
+        self.steps += 1
+
+    def usable(self) -> bool:
+        """Whether a list was built over columns (otherwise the step rebuilds)."""
+        return self.n_build > 0 and not self.grid.all_pairs
 
 
-def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, lip: float, grid=None):
+def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, r: np.ndarray,
+          lip: float, grid=None, pair_cap: int = 256):
     """Sort the live slots of state = (x, dx, v, a, e) into column order (into spare) and list
-    their close pairs (columns from `cells.plan_grid` unless `grid` is given). Returns
-    (NeighbourList, sorted state, n_live)."""
+    their close pairs (columns from `cells.plan_grid` unless `grid` is given; r: radius by
+    size). Returns (NeighbourList, sorted state, n_live)."""
     x, dx, v, a, e = state
+    R = np.empty(n)
+    life, _ = cells.list_radii(L, n, n_live, a, e, r, lip, R)
     if grid is None:
-        grid = cells.plan_grid(L, n, n_live, e, a, lip)
-    start, n_sorted, srt = cells.sort_by_column(grid, n, state, spare)
+        grid = cells.plan_grid(L, n, n_live, R, a, life)
+    cells.cap_radii(n, a, e, lip, grid.R_cut, R)
+    start, n_sorted, srt, R_sorted = cells.sort_by_column(grid, n, state, spare, R)
     first_big = int(start[grid.nc ** 2])
-    pi, pj = cells.list_pairs(grid, start, srt[0])
+    pi, pj, cap = cells.list_pairs(grid, start, srt[0], R_sorted, pair_cap)
     nb = NeighbourList(grid=grid, start=start, zkey=np.ascontiguousarray(srt[0][:first_big, 2]),
-                       n_build=n_sorted, first_big=first_big, pairs_i=pi, pairs_j=pj,
-                       xbig=srt[0][first_big:n_sorted].copy())
+                       n_build=n_sorted, first_big=first_big,
+                       pairs_i=pi, pairs_j=pj, R=R_sorted, pair_cap=cap)
     return nb, srt, n_sorted
 
 
 @pjit
-def _drift_kernel(n, n_build, a, dyn, e, dx, acc_e, acc_dx, lip):
+def _drift_kernel(n, R, P, a, dyn, e, acc_e, lip):
+    """M over the listed slots that pass their check; those that fail get dyn = 3 (to be
+    made dynamic). Returns (M, number failed)."""
     M = 0.0
-    B = 0.0
+    failed = 0
     for i in prange(n):
-        if i < n_build and a[i] > 0 and not dyn[i]:
-            step = math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
-            M = max(M, acc_e[i] + e[i] * lip)
-            B = max(B, acc_dx[i] + step)
-    return M, B
+        if a[i] > 0 and dyn[i] == 0:
+            need = acc_e[i] + e[i] * lip
+            if need < P * R[i]:
+                M = max(M, need)
+            else:
+                dyn[i] = 3
+                failed += 1
+    return M, failed
 
 
-def drift_bounds(nb: NeighbourList, n, a, dyn, e, dx, acc_e, acc_dx, lip):
-    """(M, B_max) of this step over the listed slots (see the module docstring)."""
+@jit
+def _demote(n, dyn, dyn_list, n_dyn):
+    for i in range(n):
+        if dyn[i] == 3:
+            dyn[i] = 1
+            dyn_list[n_dyn] = i
+            n_dyn += 1
+    return n_dyn
+
+
+def drift_bounds(nb: NeighbourList, n, a, dyn, e, acc_e, dyn_list, n_dyn, lip):
+    """Check every listed slot for this step (see the module docstring): those that fail are
+    made dynamic (appended to dyn_list in slot order). Returns (M, new n_dyn, number made
+    dynamic), M the largest A + e lip over the slots still listed."""
     if nb.n_build == 0:
-        return math.inf, math.inf
-    return _drift_kernel(min(n, nb.n_build), nb.n_build, a, dyn, e, dx, acc_e, acc_dx, lip)
-
-
-@pjit
-def _accumulate_kernel(n, a, e, r, dx, acc_e, acc_dx):
-    for i in prange(n):
-        s = a[i]
-        if s > 0:
-            acc_e[i] += e[i] - r[s]
-            acc_dx[i] += math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
-
-
-def accumulate(nb: NeighbourList, n, a, e, r, dx, acc_e, acc_dx, shrink):
-    """Add this step's |eps| and |dx| to the slots' drifts and its factor to P."""
-    _accumulate_kernel(n, a, e, r, dx, acc_e, acc_dx)
-    nb.P *= shrink
-    nb.steps += 1
+        return math.inf, n_dyn, 0
+    m = min(n, nb.n_build)
+    M, failed = _drift_kernel(m, nb.R, nb.P, a, dyn, e, acc_e, lip)
+    if failed:
+        n_dyn = _demote(m, dyn, dyn_list, n_dyn)
+    return M, n_dyn, int(failed)

@@ -33,10 +33,9 @@ PARTS = ("flow", "motion", "collisions", "fragmentation")
 TARGETS = dict(ratio=2.0, rate_1e5=1e7, flatness=0.25, paper_minutes=15.0)
 
 
-def _mixed_state(sim, rng):
-    """Regroup the primaries into aggregates with sizes 1 + geometric (mean 8), capped at 400,
-    at uniform positions (a transient: the largest break up in the first steps)."""
-    N0 = sim.N0
+def _mixed_state(N0, L, rng) -> dict:
+    """The primaries regrouped into aggregates with sizes 1 + geometric (mean 8), capped at
+    400, at uniform positions (a transient: the largest break up in the first steps)."""
     sizes = []
     left = N0
     while left > 0:
@@ -44,16 +43,7 @@ def _mixed_state(sim, rng):
         sizes.append(s)
         left -= s
     a = np.array(sizes, np.int64)
-    n = a.shape[0]
-    sim.n = n
-    sim.n_live = n
-    sim.a[:n] = a
-    sim.x[:n] = rng.uniform(0.0, sim.L, (n, 3))
-    u_hat = flow.projected(sim.modes, sim.v_hat)
-    flow.velocity(sim.modes, u_hat, sim.x, out=sim.v, lo=0, hi=n)
-    tal = sim.tallies
-    tal.count[:] = np.bincount(a, minlength=tal.count.shape[0])
-    tal.a_max = int(a.max())
+    return dict(x=rng.uniform(0.0, L, (a.shape[0], 3)), a=a)
 
 
 def _bare_flow(sim, repeats=3):
@@ -70,9 +60,10 @@ def _bare_flow(sim, repeats=3):
 def measure(N0, state, *, steps, repeats, seed=0):
     scene = load_scene("paper").updated({"particles.N0": N0})
     warm = max(20, steps)
-    sim = Simulation(scene, seed=seed, t_end=(warm + steps * repeats + 1) * scene.run.dt)
-    if state == "mixed":
-        _mixed_state(sim, np.random.default_rng(seed))
+    initial = ("uniform" if state == "start" else
+               _mixed_state(N0, scene.flow.L, np.random.default_rng(seed)))
+    sim = Simulation(scene, seed=seed, t_end=(warm + steps * repeats + 1) * scene.run.dt,
+                     initial=initial)
     # warm-up: compilation, the first build, the merges of pairs that overlap at t = 0
     sim.advance(warm)
     blocks = []

@@ -29,7 +29,6 @@ wall times (also recorded) move with the neighbours' load, which is printed.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import math
 import os
@@ -155,24 +154,9 @@ def _run_one(scene_json: str, seed: int) -> dict:
 
 
 # ------------------------------------------------------------------ skips, in a worker
-@contextlib.contextmanager
-def _patched(obj, name, value):
-    old = getattr(obj, name)
-    setattr(obj, name, value)
-    try:
-        yield
-    finally:
-        setattr(obj, name, old)
-
-
 def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
     """One run of the skip study with the skip `variant` turned off (or "base")."""
-    from particle_model import flow, motion, neighbours
-    from particle_model.engine import Simulation
-
-    class EveryGradient(Simulation):
-        def _break_up(self, u_hat, bound, t):
-            super()._break_up(u_hat, math.inf, t)
+    from particle_model.engine import Simulation, Skips
 
     variant, _, tag = variant.partition("@")
     scene = Scene.from_json(scene_json)
@@ -182,45 +166,26 @@ def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
         scene = scene.updated({"run.aggregation": False})
     if variant == "fragmentation_off":
         scene = scene.updated({"run.fragmentation": False})
-    points = []
-    builds = []
+    off = {"inertialess_off": "inertialess", "shear_bound_off": "shear_bound",
+           "list_reuse_off": "list_reuse"}.get(variant)
     tally_cost = [0.0]
-    original_shear = flow.shear
-    original_build = Simulation._build
-
-    def shear(modes, u_hat, x, rows=None):
-        points.append(x.shape[0] if rows is None else len(rows))
-        return original_shear(modes, u_hat, x, rows)
-
-    def build(self, lip):
-        builds.append(self.step)
-        return original_build(self, lip)
 
     def histogram(s):  # the per-step tally the engine does not keep
         start = time.process_time()
         np.bincount(s.a[: s.n][s.a[: s.n] > 0], minlength=s.N0 + 1)
         tally_cost[0] += time.process_time() - start
 
-    cls = EveryGradient if variant == "shear_bound_off" else Simulation
-    with contextlib.ExitStack() as stack:
-        stack.enter_context(_patched(flow, "shear", shear))
-        stack.enter_context(_patched(Simulation, "_build", build))
-        if variant == "inertialess_off":
-            stack.enter_context(_patched(motion, "INERTIALESS_RATIO", math.inf))
-        if variant == "list_reuse_off":
-            stack.enter_context(_patched(neighbours.NeighbourList, "valid",
-                                         lambda self, M: False))
-        sim = cls(scene, seed=seed)
-        live = []
-        cpu = time.process_time()
-        sim.advance(on_step=(histogram if variant == "base" else
-                             lambda s: live.append(s.n_live)))
-        cpu = time.process_time() - cpu - tally_cost[0]
+    sim = Simulation(scene, seed=seed, skips=Skips(**({off: False} if off else {})))
+    live = []
+    cpu = time.process_time()
+    sim.advance(on_step=(histogram if variant == "base" else
+                         lambda s: live.append(s.n_live)))
+    cpu = time.process_time() - cpu - tally_cost[0]
     steps = sim.plan.n_steps
     return dict(variant=variant + ("@" + tag if tag else ""), cpu=cpu,
                 timers=dict(sim.timers), steps=steps,
-                shear_points=sum(points), builds=len(builds), n_live_mean=(
-                    float(np.mean(live)) if live else float("nan")),
+                shear_points=sim.counters["shear_points"], builds=sim.counters["builds"],
+                n_live_mean=(float(np.mean(live)) if live else float("nan")),
                 tally_cost=tally_cost[0],
                 inertialess_up_to=int(np.flatnonzero(sim.tables.inert[1:] == 0).max(initial=-1)
                                       + 1))

@@ -29,19 +29,22 @@ def _build(x0, dx, a, e, lip, grid=None, v=None):
     v = np.zeros((n, 3)) if v is None else v
     state = (x0.copy(), dx.copy(), v.copy(), a.copy(), e.copy())
     spare = tuple(np.empty_like(s) for s in state)
-    nb, (xs, dxs, vs, as_, es), n = neighbours.build(L, n, n, state, spare, lip, grid=grid)
+    nb, (xs, dxs, vs, as_, es), n = neighbours.build(L, n, n, state, spare, R_TABLE, lip,
+                                                     grid=grid)
     first = 0 if nb.grid.all_pairs else nb.first_big
     dyn = np.zeros(n, np.uint8)
     dyn[first:] = 2 if nb.grid.all_pairs else 1
-    dyn_list = np.arange(first, n, dtype=np.int64)
-    M, B = neighbours.drift_bounds(nb, n, as_, dyn, es, dxs, np.zeros(n), np.zeros(n), lip)
-    drift = (es, np.zeros(n), lip, M, B)
-    return nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift
+    dyn_list = np.zeros(n, dtype=np.int64)
+    dyn_list[:n - first] = np.arange(first, n)
+    M, n_dyn, failed = neighbours.drift_bounds(nb, n, as_, dyn, es, np.zeros(n), dyn_list,
+                                               n - first, lip)
+    assert failed == 0  # a fresh list holds every listed slot
+    drift = (es, np.zeros(n), xs.copy(), lip, M)
+    return nb, xs, dxs, vs, as_, es, dyn, dyn_list[:n_dyn], M, drift
 
 
 def _candidates_vs_brute_force(x0, dx, a, e, lip, grid=None):
     nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, lip, grid)
-    assert nb.grid.all_pairs or nb.valid(M)
     s, i, j = collide.candidate_events(nb, xs, dxs, as_, R_TABLE, dyn, dyn_list,
                                        dyn_list.shape[0], drift)
     bs, bi, bj = collide.brute_force_events(xs, dxs, as_, R_TABLE, L)
@@ -74,10 +77,12 @@ def test_column_search_finds_the_brute_force_contacts(kind):
     e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))  # plain bound: |w| <= |dx_i| + |dx_j|
     grid = None
     if kind == "three_columns":
-        auto = cells.plan_grid(L, a.shape[0], a.shape[0], e, a, 1.0)
-        grid = cells.ColumnGrid(nc=3, e_cut=auto.e_cut, lam=auto.lam, L=L)
+        R = np.empty(a.shape[0])
+        life, _ = cells.list_radii(L, a.shape[0], a.shape[0], a, e, R_TABLE, 1.0, R)
+        auto = cells.plan_grid(L, a.shape[0], a.shape[0], R, a, life)
+        grid = cells.ColumnGrid(nc=3, R_cut=auto.R_cut, L=L, life=life)
     if kind == "all_pairs":
-        grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L)
+        grid = cells.ColumnGrid(nc=1, R_cut=-1.0, L=L)
     contacts, dynamic = _candidates_vs_brute_force(x0, dx, a, e, 1.0, grid)
     assert contacts > 300
     assert dynamic >= 6
@@ -105,9 +110,8 @@ def test_column_search_with_the_flow_lipschitz_bound():
     e = np.zeros(n)
     motion.move(tables, a, v, u, h, dx, e)
     lip = 1.0 / (1.0 - G * h)
-    grid = cells.plan_grid(L, n, n, e, a, lip)
-    plain = cells.plan_grid(L, n, n, R_TABLE[a] + np.sqrt((dx ** 2).sum(1)), a, 1.0)
-    assert grid.lam < plain.lam  # tighter than the plain bound
+    plain = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
+    assert e.mean() < plain.mean()  # tighter than the plain bound on average
     contacts, _ = _candidates_vs_brute_force(x0, dx, a, e, lip)
     assert contacts > 50
 
@@ -267,7 +271,7 @@ def test_merge_keeps_the_periodic_centre_of_mass():
     v = np.array([[1.0, 0.0, 0.0], [-2.0, 0.5, 0.0]])
     a = np.array([3, 1], np.int64)
     e = R_TABLE[a] + 0.05
-    grid = cells.ColumnGrid(nc=1, e_cut=-1.0, lam=0.0, L=L)
+    grid = cells.ColumnGrid(nc=1, R_cut=-1.0, L=L)
     nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0, grid, v)
     count = np.zeros(8, np.int64)
     count[[1, 3]] = 1

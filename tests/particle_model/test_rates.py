@@ -63,9 +63,9 @@ def measure_early_rate(seeds, *, N0=20000, r1=0.025, dt=0.02, T=0.5, points=256)
     directions = _sphere(400)
     measured = ghost = formula = 0.0
     for seed in seeds:
-        sim = Simulation(scene, seed=seed)
         rng = np.random.default_rng([seed, 99])
-        sim.x[:N0] = _non_overlapping(rng, N0, L, R)
+        sim = Simulation(scene, seed=seed, initial=dict(x=_non_overlapping(rng, N0, L, R),
+                                                        a=np.ones(N0, np.int64)))
         for step in range(sim.plan.n_steps):
             N1 = float(sim.tallies.count[1])
             u_hat = flow.projected(sim.modes, sim.v_hat)

@@ -1,9 +1,9 @@
-"""Work the particle engine skips, each against the engine with the skip turned off (where
-the engine has no switch, the test turns it off from outside) or against an independent
-reference (issue 6). What each saves is measured by `reports.benchmarks.particle_accuracy`.
+"""Work the particle engine skips, each against the engine with the skip turned off
+(`particle_model.Skips`) or against an independent reference. What each saves is measured
+by `reports.benchmarks.particle_accuracy`.
 
 1. inertialess motion where h/St > 40: the velocity set to w, no decay arithmetic
-   (reference: the exact exponential update everywhere, `motion.INERTIALESS_RATIO` = inf);
+   (reference: the exact exponential update everywhere, `Skips(inertialess=False)`);
 2. S only at aggregates that can break at the box-wide bound of S (`flow.shear_bound`), and
    no break-up pass at all when even the largest cannot (reference: S at every aggregate);
 3. no break-up pass when fragmentation is off (reference: a scene where nothing can break);
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from compare.scene import load_scene
-from particle_model import collide, flow, motion, neighbours
-from particle_model.engine import Simulation
+from particle_model import collide, flow
+from particle_model.engine import Simulation, Skips
 from particle_model.output import to_dataset
 
 L = 4.0
@@ -36,8 +36,8 @@ def _scene(**changes):
     return load_scene("quick").updated(base)
 
 
-def _run(scene, seed, cls=Simulation):
-    sim = cls(scene, seed=seed)
+def _run(scene, seed, **skips):
+    sim = Simulation(scene, seed=seed, skips=Skips(**skips))
     sim.advance()
     return sim, to_dataset(sim)
 
@@ -64,7 +64,7 @@ def _sorted_state(sim):
 
 
 @pytest.mark.parametrize("St1", [1e-5, 2.4e-4, 0.0])
-def test_inertialess_skip_changes_nothing(monkeypatch, St1):
+def test_inertialess_skip_changes_nothing(St1):
     """Runs with merges and break-ups, with the skip and with the exact exponential update
     for every size, at the paper's stiffness (h/St1 = 1000: e^(-h/St) is 0), just above the
     switch (h/St1 = 42: e^(-h/St) = 6e-19) and at St1 = 0: the same run, bit for bit, but
@@ -72,8 +72,7 @@ def test_inertialess_skip_changes_nothing(monkeypatch, St1):
     St (V - w) on both paths."""
     scene = _scene(particles__St1=St1, aggregates__gamma=1.5, run__t_end=1.0)
     skip, ds_skip = _run(scene, 1)
-    monkeypatch.setattr(motion, "INERTIALESS_RATIO", math.inf)
-    exact, ds_exact = _run(scene, 1)
+    exact, ds_exact = _run(scene, 1, inertialess=False)
     assert exact.tables.inert.all() and not skip.tables.inert[1]
     assert ds_skip.identical(ds_exact)
     assert int(ds_skip.collisions.sum()) > 300 and int(ds_skip.breakups.sum()) > 50
@@ -85,40 +84,19 @@ def test_inertialess_skip_changes_nothing(monkeypatch, St1):
 # -- 2. S only where an aggregate can break ---------------------------------------------
 
 
-class _EveryGradient(Simulation):
-    """The engine with the bound skip off: S at every aggregate of size >= 2, every pass."""
-
-    def _break_up(self, u_hat, bound, t):
-        super()._break_up(u_hat, math.inf, t)
-
-
-def _count_shear_points(monkeypatch):
-    points = []
-    original = flow.shear
-
-    def counted(modes, u_hat, x, rows=None):
-        points.append(x.shape[0] if rows is None else len(rows))
-        return original(modes, u_hat, x, rows)
-
-    monkeypatch.setattr(flow, "shear", counted)
-    return points
-
-
 @pytest.mark.parametrize("gamma", [1.5, 4.0, 20.0])
-def test_shear_bound_skip_changes_nothing(monkeypatch, gamma):
+def test_shear_bound_skip_changes_nothing(gamma):
     """Bit for bit the same run as evaluating S at every aggregate, with fewer points."""
-    points = _count_shear_points(monkeypatch)
     scene = _scene(aggregates__gamma=gamma)
-    _, skip = _run(scene, 2)
-    skipped = sum(points)
-    points.clear()
-    _, every = _run(scene, 2, _EveryGradient)
+    skip_sim, skip = _run(scene, 2)
+    every_sim, every = _run(scene, 2, shear_bound=False)
     assert skip.identical(every)
-    assert skipped <= sum(points)
+    skipped, all_points = (s.counters["shear_points"] for s in (skip_sim, every_sim))
+    assert skipped <= all_points
     if gamma < 2.0:  # S_crit(2) below any bound: everybody is checked, many break
         assert int(skip.breakups.sum()) > 50
     if gamma > 10.0:  # small aggregates are never checked
-        assert skipped < 0.5 * sum(points)
+        assert skipped < 0.5 * all_points
 
 
 def test_shear_bound_holds_at_every_point():
@@ -161,29 +139,15 @@ def test_aggregation_off_equals_contacts_that_cannot_happen():
 # -- 5. candidate-pair list reused between builds ---------------------------------------
 
 
-def _rebuild_every_step(monkeypatch):
-    monkeypatch.setattr(neighbours.NeighbourList, "valid", lambda self, M: False)
-
-
-def test_list_reuse_equals_a_rebuild_every_step(monkeypatch):
+def test_list_reuse_equals_a_rebuild_every_step():
     """Without break-ups (whose random draws follow the slot order, which builds change),
     reuse and a rebuild every step give the same merges at the same times: the same
     counts and tallies, and exposures and positions equal to round-off."""
     scene = _scene(run__fragmentation=False)
-    builds = []
-    original = Simulation._build
-
-    def counted(self, lip):
-        builds.append(self.step)
-        return original(self, lip)
-
-    monkeypatch.setattr(Simulation, "_build", counted)
     reuse, ds_reuse = _run(scene, 6)
-    n_reuse = len(builds)
-    _rebuild_every_step(monkeypatch)
-    builds.clear()
-    fresh, ds_fresh = _run(scene, 6)
-    assert n_reuse < 0.5 * len(builds) and len(builds) == fresh.plan.n_steps
+    fresh, ds_fresh = _run(scene, 6, list_reuse=False)
+    n_reuse, n_fresh = reuse.counters["builds"], fresh.counters["builds"]
+    assert n_reuse < 0.5 * n_fresh and n_fresh == fresh.plan.n_steps
     for name in ("n_aggregates", "collisions", "size_snapshots"):
         assert np.array_equal(ds_reuse[name].values, ds_fresh[name].values), name
     _same_data(ds_reuse, ds_fresh, rtol=1e-12)
@@ -266,8 +230,6 @@ def test_benchmark_measures_every_skip():
     from reports.benchmarks import particle_accuracy as pa
 
     scene = pa.accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
-    before = (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
-              Simulation._build)
     runs = {f"skip:{v}": [pa._skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
     text = "\n".join(pa._skip_lines(runs))
     for skip in ("inertialess", "S_crit(a) <", "list reused", "aggregation is off",
@@ -278,9 +240,7 @@ def test_benchmark_measures_every_skip():
     assert by["list_reuse_off"]["builds"] == base["steps"] > base["builds"]
     assert by["shear_bound_off"]["shear_points"] >= base["shear_points"]
     assert by["fragmentation_off"]["shear_points"] == 0
-    # the study restores what it turned off
-    assert before == (motion.INERTIALESS_RATIO, neighbours.NeighbourList.valid, flow.shear,
-                      Simulation._build)
+    assert by["inertialess_off"]["inertialess_up_to"] == 0 < base["inertialess_up_to"]
 
 
 # -- 7. realizations beyond run.target_error ----------------------------------------------

@@ -336,16 +336,14 @@ def test_everything_merges_into_one_aggregate():
     assert int(ds[nm.BREAKUPS].sum()) == 0
 
 
-def test_nothing_can_break(monkeypatch):
+def test_nothing_can_break():
     """gamma so large that S_crit(N0) exceeds the box-wide bound of S at every step: no
     break-up, and S is never evaluated."""
-    calls = []
-    original = flow.shear
-    monkeypatch.setattr(flow, "shear", lambda *a, **k: calls.append(1) or original(*a, **k))
     scene = _scene(particles__N0=3000, particles__r1=0.05, aggregates__gamma=1e6,
                    run__t_end=3.0)
     sim, ds = _run_checked(scene, seed=9)
-    assert int(ds[nm.BREAKUPS].sum()) == 0 and not calls
+    assert int(ds[nm.BREAKUPS].sum()) == 0 and sim.counters["shear_points"] == 0
+    assert sim.counters["breakup_passes_skipped"] == sim.plan.n_steps  # steps 1.. and t_end
     assert int(ds[nm.COLLISIONS].sum()) > 300
     assert (np.diff(ds[nm.N_AGGREGATES].values) <= 0).all()
 
