@@ -309,13 +309,16 @@ def retally(count, exposure, last, size, delta, t):
 
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
-                    nc, start, zkey, L, lip, M, P, t0, h, count, exposure, last, coll_a,
-                    coll_b):
+                    nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
+                    last, coll_a, coll_b):
     """Merge the contacts in time order, chaining; returns (merges, dynamic count).
 
     The merged aggregate keeps slot i and its reference position; it leaves i's line by at
     most f (r_i + r_j + |dx_j - dx_i|) over the step, f = a_j / (a_i + a_j), which is added
-    to its extent e[i] (so to its drift A at the end of the step)."""
+    to its extent e[i] (so to its drift A at the end of the step). A listed slot whose check
+    P R > A + e lip still holds with that extent stays listed (its listed partners are
+    tested again); otherwise it becomes dynamic and is searched through the columns."""
+    n_build = R.shape[0]
     n = a.shape[0]
     alive = np.empty(n, dtype=np.uint8)
     for k in range(n):
@@ -360,12 +363,25 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         coll_a[merges] = ai
         coll_b[merges] = aj
         merges += 1
-        if dyn[i] == 0:
+        listed = dyn[i] == 0 and i < n_build and acc_e[i] + e[i] * lip < P * R[i]
+        if listed:
+            # search the merged aggregate again for the rest of the step: its listed
+            # partners (a pair not listed cannot touch while both pass their check)
+            for p in range(adj_start[i], adj_start[i + 1]):
+                k = adj[p]
+                if not alive[k] or dyn[k]:
+                    continue
+                sk = _pair_time(x0, dx, i, k, r[anew] + r[a[k]], L, s)
+                if sk >= 0.0:
+                    lo = min(i, k)
+                    hi = max(i, k)
+                    heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
+        elif dyn[i] == 0:
             dyn_list[n_dyn] = i
             n_dyn += 1
             dyn[i] = 1
-        # search the merged aggregate again for the rest of the step
-        if nc > 0:
+        # a dynamic one through the columns
+        if nc > 0 and not listed:
             while True:
                 nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
                                     xref[i, 0], xref[i, 1], xref[i, 2],
@@ -396,7 +412,8 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
 
     x0, dx, v, a are the slots (a = 0: dead) at the start of the step and their
     displacements; merged slots get their centre-of-mass line (and a wider extent in
-    drift's e) and become dynamic, absorbed slots get a = 0. count, exposure, last are the
+    drift's e) and stay listed while their check holds, else become dynamic; absorbed slots
+    get a = 0. count, exposure, last are the
     size tallies (`retally`), closed at each merge time t0 + s h. drift: see
     `candidate_events`. Returns (sizes a_i, sizes a_j of each merge in merge order, new
     dynamic count).
@@ -410,7 +427,8 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
     coll_b = np.empty(n, dtype=np.int64)
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
     merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn,
-                                    dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
+                                    dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.R,
+                                    nb.adj_start, nb.adj, nb.grid.L, lip, M,
                                     max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
                                     coll_b)
     return coll_a[:merges], coll_b[:merges], n_dyn

@@ -42,7 +42,11 @@ INITIAL_STATES = ("uniform", "separated")
 # the candidate list is rebuilt once more than this fraction of the live aggregates has
 # become dynamic since the build (each searched through the columns every step) or dead
 # (skipped, but kept in the columns until a build)
-DYNAMIC_FRACTION = 0.005
+DYNAMIC_FRACTION = 0.02
+# ... and once the dynamic slots made since the build, summed over its steps, exceed this
+# many per live aggregate: a build costs about as much as REBUILD_COST / live aggregate of
+# dynamic searches (ski rental: rebuild when the extra search has cost one build)
+REBUILD_COST = 0.05
 
 # purposes of the random streams, the second word of every SeedSequence entropy
 _INIT, _OU, _BREAK = 0, 1, 2
@@ -224,6 +228,7 @@ class Simulation:
         self.step = 0
         self.done = False
         self.counters = dict.fromkeys(COUNTERS, 0)
+        self._dyn_steps = 0
         self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
         self._warned_big = False
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
@@ -424,8 +429,9 @@ class Simulation:
                                                             self.n_dyn, lip)
             c["made_dynamic"] += failed
         limit = max(64, int(DYNAMIC_FRACTION * self.n_live))
-        if (not nb.usable() or not self.skips.list_reuse or self.n_dyn > nb.n_big + limit
-                or n - self.n_live > limit):
+        self._dyn_steps += self.n_dyn - nb.n_big
+        if (not nb.usable() or not self.skips.list_reuse or n - self.n_live > limit
+                or self._dyn_steps > REBUILD_COST * self.n_live):
             self._build(lip)
             n, nb = self.n, self.nb
             M, self.n_dyn, _ = neighbours.drift_bounds(nb, n, self.a, self.dyn, self.e,
@@ -461,6 +467,7 @@ class Simulation:
         self.dyn_list[:self.n_dyn] = np.arange(first, n)
         self.acc_e[:n] = 0.0
         self.xref[:n] = self.x[:n]
+        self._dyn_steps = 0
 
     # -- views -----------------------------------------------------------------------
     @property

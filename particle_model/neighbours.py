@@ -42,6 +42,14 @@ class NeighbourList:
     P: float = 1.0
     steps: int = 0
     pair_cap: int = 256
+    adj_start: np.ndarray | None = None
+    adj: np.ndarray | None = None
+
+    def __post_init__(self):
+        # each listed slot's partners (both ways), for re-testing a merged slot that stays
+        # listed: rows adj_start[i]..adj_start[i+1]-1 of adj
+        if self.adj is None:
+            self.adj_start, self.adj = _adjacency(self.n_build, self.pairs_i, self.pairs_j)
 
     @property
     def n_big(self) -> int:
@@ -84,6 +92,24 @@ def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, r: np.ndarr
                        n_build=n_sorted, first_big=first_big,
                        pairs_i=pi, pairs_j=pj, R=R_sorted, pair_cap=cap)
     return nb, srt, n_sorted
+
+
+@jit
+def _adjacency(n, pi, pj):
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(pi.shape[0]):
+        start[pi[p] + 1] += 1
+        start[pj[p] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:n].copy()
+    adj = np.empty(2 * pi.shape[0], dtype=np.int64)
+    for p in range(pi.shape[0]):
+        adj[fill[pi[p]]] = pj[p]
+        fill[pi[p]] += 1
+        adj[fill[pj[p]]] = pi[p]
+        fill[pj[p]] += 1
+    return start, adj
 
 
 @pjit
