@@ -4,12 +4,18 @@
     >>> ds = sm.solve(load_scene("quick"))            # doctest: +SKIP
     >>> ds.attrs["alpha_inf"], ds.attrs["tau_inf"]    # doctest: +SKIP
 
-float64 throughout: importing this package enables JAX's 64-bit mode.
+float64 throughout: importing this package enables JAX's 64-bit mode. It also switches on
+JAX's persistent compilation cache (in ~/.cache/aggfrag-compare/jax, or $AGGFRAG_CACHE_DIR;
+"off" switches it off, see `cache`), so a new process loads the compiled solver.
 """
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+from .cache import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()
 
 from .closures import CLOSURES, MeasuredClosure  # noqa: E402
 from .grid import Grid, discrete_grid, grid_from_scene, sectional_grid  # noqa: E402

@@ -70,7 +70,8 @@ __all__ = [
 
 CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal",
             "formation_crossing", "measured")
-_CROSSING_NODES = 40     # interpolation nodes of the crossing probability in log S_crit
+_CROSSING_NODES = 192    # nodes of the crossing probability's table, equispaced in log S
+_CROSSING_TAIL = 1e-40   # the table spans the thresholds where cdf and sf exceed this
 _SUBCELLS = 16           # sub-intervals per sectional cell for the fragment mean
 
 
@@ -115,21 +116,21 @@ def daughters_on_grid(grid: Grid, law_kwargs: dict) -> np.ndarray:
     x = grid.x
     K = grid.K
     B = np.zeros((K, K))
+    u = np.linspace(0.0, 1.0, _SUBCELLS + 1)
     for n in range(1, K):
         a = x[n]
-        lo_cells, hi_cells, k_cells = [], [], []
-        for k in range(n + 1):
-            lo = 0.0 if k == 0 else x[k - 1]
-            hi = min(x[k], a - 1.0)
-            if hi <= lo:
-                continue
-            edges = np.unique(np.round(np.linspace(lo, hi, _SUBCELLS + 1)))
-            lo_cells.append(edges[:-1])
-            hi_cells.append(edges[1:])
-            k_cells.append(np.full(edges.size - 1, k))
-        p = np.concatenate(lo_cells)
-        q = np.concatenate(hi_cells)
-        kk = np.concatenate(k_cells)
+        # cells k = 0..n: (x_{k-1}, min(x_k, a - 1)], x_{-1} = 0, each cut at the rounded
+        # points of 16 equal parts; empty parts (repeated edges) hold no integer: dropped
+        k_all = np.arange(n + 1)
+        lo = np.concatenate([[0.0], x[:n]])
+        hi = np.minimum(x[: n + 1], a - 1.0)
+        k_all, lo, hi = k_all[hi > lo], lo[hi > lo], hi[hi > lo]
+        edges = np.round(lo[:, None] + (hi - lo)[:, None] * u[None, :])
+        edges[:, 0], edges[:, -1] = lo, hi
+        width = edges[:, 1:] > edges[:, :-1]
+        p = edges[:, :-1][width]
+        q = edges[:, 1:][width]
+        kk = np.broadcast_to(k_all[:, None], width.shape)[width]
         first = frag_laws.fragment_interval(np.full(p.shape, a), p, q, **law_kwargs)
         second = frag_laws.fragment_interval(np.full(p.shape, a), a - q - 1.0, a - p - 1.0,
                                              **law_kwargs)
@@ -240,22 +241,56 @@ def renewal_closure(B, law, s_crit, tau):
 
 
 @functools.lru_cache(maxsize=32)
-def _crossing_spline(kmax2, L, beta, mean_shear, rho, s_lo, s_hi, n_nodes):
+def _crossing_spline(kmax2, L, beta, mean_shear, rho):
+    """P(S_n <= s < S_{n+1}) at lag parameter rho as a vectorised function of s, tabulated
+    once per flow and check interval on the fixed range where it can exceed 1e-40.
+
+    P <= min(cdf(s), sf(s)), so outside [quantile(1e-40), isf(1e-40)] of the law of S it
+    is below 1e-40 (a break-up rate of 1e-40 / dt) and is set to 0. Inside, the smooth
+    log(P / (cdf sf)) (P / (cdf sf) = 1 at rho = 0) is a cubic spline in log s on
+    `_CROSSING_NODES` equispaced nodes (relative error ~1e-5 for the paper's flow). The
+    thresholds, and with them gamma, d_f and the rule, do not enter: a new scene of a sweep
+    reuses the table (kept on disk by `cache.table`)."""
+    from .cache import source_hash, table
+
     law = shear_laws._scene_law(kmax2, L, beta, mean_shear)
-    u = np.cos(np.pi * (np.arange(n_nodes) + 0.5) / n_nodes)[::-1]     # Chebyshev nodes
-    logs = np.log(s_lo) + (u + 1.0) * 0.5 * (np.log(s_hi) - np.log(s_lo))
-    logs = np.concatenate([[np.log(s_lo)], logs, [np.log(s_hi)]])
-    P = shear_laws.crossing_probability(law, np.exp(logs), rho)
-    return CubicSpline(logs, np.log(np.maximum(P, 1e-300)))
+    lo, hi = float(law.quantile(_CROSSING_TAIL)), float(law.isf(_CROSSING_TAIL))
+    logs = np.linspace(math.log(lo), math.log(hi), _CROSSING_NODES)
+
+    def log_cs(s):
+        with np.errstate(divide="ignore"):
+            return np.log(law.cdf(s)) + np.log(law.sf(s))
+
+    def compute():
+        s = np.exp(logs)
+        P = shear_laws.crossing_probability(law, s, rho)
+        return {"g": np.log(np.maximum(P, 1e-300)) - log_cs(s)}
+
+    key = {"flow": [int(kmax2), float(L), float(beta), float(mean_shear)], "rho": float(rho),
+           "range": [lo, hi], "nodes": _CROSSING_NODES,
+           "source": source_hash("compare.physics.shear")}
+    spline = CubicSpline(logs, table("crossing", key, compute)["g"])
+
+    def P(s):
+        s = np.asarray(s, dtype=float)
+        out = np.zeros(s.shape)
+        inside = (s > lo) & (s < hi)
+        if np.any(inside):
+            v = s[inside]
+            out[inside] = np.exp(spline(np.log(v)) + log_cs(v))
+        return out
+
+    P.range = (lo, hi)
+    return P
 
 
 def crossing_rates(s_crit, dt, rho, *, law=None, scene=None, exact=None):
     """F3 rates P(S_n <= s < S_{n+1}) / dt at the critical shears s_crit [K] (inf: 0).
 
-    With `scene`, the scene's law is used and, for more than 48 distinct thresholds,
-    log P is interpolated by a cubic spline in log s on 40 Chebyshev nodes (the shared
-    crossing probability costs ~0.1 s per threshold for a cubic mode set); otherwise
-    `law` is evaluated at every threshold (exact=True forces that).
+    With `scene`, the scene's law is used and, for more than 48 distinct thresholds, P is
+    interpolated in a table of the flow (`_crossing_spline`: 0 where it is below 1e-40;
+    the shared crossing probability costs ~0.01-0.1 s per threshold for a cubic mode set);
+    otherwise `law` is evaluated at every threshold (exact=True forces that).
     """
     s = np.asarray(s_crit, dtype=float)
     finite = np.isfinite(s)
@@ -266,10 +301,9 @@ def crossing_rates(s_crit, dt, rho, *, law=None, scene=None, exact=None):
     use_spline = scene is not None and not exact and np.unique(vals).size > 48
     if use_spline:
         f = scene.flow
-        spline = _crossing_spline(int(f.kmax2), float(f.L), float(f.beta),
-                                  float(f.mean_shear), float(rho), float(vals.min()),
-                                  float(vals.max()), _CROSSING_NODES)
-        P[finite] = np.exp(spline(np.log(vals)))
+        table = _crossing_spline(int(f.kmax2), float(f.L), float(f.beta),
+                                 float(f.mean_shear), float(rho))
+        P[finite] = table(vals)
     else:
         if law is None:
             law = shear_laws.shear_law(scene)

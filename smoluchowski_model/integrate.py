@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
-import xarray as xr
 
 from compare.physics import names
 
@@ -15,11 +15,14 @@ from .grid import Grid, discrete_grid
 from .kernels import kernel_parts
 from .ndf import STATUS, ndf_solve
 from .operators import build_system
-from .reference import DIFFRAX_SOLVERS, diffrax_solve
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVERS",
-           "mass_left_threshold"]
+           "DIFFRAX_SOLVERS", "mass_left_threshold"]
 
+DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")   # `reference` (diffrax imported there only)
 SOLVERS = ("auto", "bdf") + DIFFRAX_SOLVERS
 
 
@@ -54,6 +57,8 @@ def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=
     if solver in DIFFRAX_SOLVERS:
         if observe is not None:
             raise ValueError("the diffrax reference solvers return full states only")
+        from .reference import diffrax_solve
+
         return diffrax_solve(system, y0, t_out, name=solver, rtol=rtol, atol=atol,
                              t_end=t_end, steady=steady)
     return ndf_solve(system, y0, t_out, rtol=rtol, atol=atol, t_end=t_end, t_obs=t_obs,
@@ -165,6 +170,8 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
 
 def concentration_dataset(grid: Grid, t, ys, attrs) -> xr.Dataset:
     """Dataset of n(time, size) and its moments from states ys [time, K + extra]."""
+    import xarray as xr
+
     n = ys[:, : grid.K]
     lost = ys[:, grid.K]
     number = n.sum(1)

@@ -234,6 +234,9 @@ def _mean_negative_part(mu, sigma):
     return sigma * np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) - mu * special.ndtr(-z)
 
 
+_GHOST_FACTORS: dict = {}     # in-process: (covariance bytes, n_nodes) -> F
+
+
 def ghost_flux_factor(cov4, n_nodes=481):
     """F(w) with flux(R, dW) = R^3 F(dW / R): the ghost-collision flux at unit radius.
 
@@ -242,9 +245,23 @@ def ghost_flux_factor(cov4, n_nodes=481):
     F(w) -> pi w for w -> inf (pure settling). Returned as a vectorised callable that
     interpolates F(w) / (F(0) + pi w) (smooth, between 1/2 and 1) by a cubic spline in
     log w on nodes from 1e-6 to 1e6 times the strain scale; exact outside.
+
+    It depends on the flow only (not on gamma or the sizes): cached in the process by the
+    covariance and its node values on disk (`cache.table`).
     """
+    cov4 = np.ascontiguousarray(cov4, dtype=float)
+    key = (cov4.tobytes(), int(n_nodes))
+    F = _GHOST_FACTORS.get(key)
+    if F is None:
+        F = _GHOST_FACTORS[key] = _ghost_flux_factor(cov4, int(n_nodes))
+    return F
+
+
+def _ghost_flux_factor(cov4, n_nodes):
+    from .cache import source_hash, table
+
     n, wq = _sphere_rule()
-    sig = _normal_strain_std(np.asarray(cov4, dtype=float), n)
+    sig = _normal_strain_std(cov4, n)
     scale = float(np.sqrt(np.sum(wq * sig**2) / (4.0 * math.pi)))
 
     def exact(w):
@@ -252,11 +269,17 @@ def ghost_flux_factor(cov4, n_nodes=481):
         mu = -w[:, None] * n[None, :, 1]
         return (_mean_negative_part(mu, sig[None, :]) * wq[None, :]).sum(1)
 
-    F0 = float(exact(0.0)[0])
     logw = np.linspace(math.log(1e-6 * scale), math.log(1e6 * scale), n_nodes)
     nodes = np.exp(logw)
-    ratio = exact(nodes) / (F0 + math.pi * nodes)
-    spline = CubicSpline(logw, ratio)
+
+    def compute():
+        F0 = float(exact(0.0)[0])
+        return {"F0": np.asarray(F0), "ratio": exact(nodes) / (F0 + math.pi * nodes)}
+
+    tab = table("ghost_flux", {"cov4": cov4, "n_nodes": n_nodes,
+                               "source": source_hash("smoluchowski_model.kernels")}, compute)
+    F0 = float(tab["F0"])
+    spline = CubicSpline(logw, tab["ratio"])
 
     def F(w):
         w = np.abs(np.asarray(w, dtype=float))

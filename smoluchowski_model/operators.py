@@ -37,6 +37,7 @@ from .grid import Grid
 __all__ = ["Aggregation", "System", "build_aggregation", "build_system"]
 
 _FFT_MIN_K = 192  # below this the direct anti-diagonal sum is as fast and exact
+_PAIR_BUCKET = 512  # sectional pair lists are padded (weight 0) to a multiple of this
 
 
 def _antidiagonal_sums(M):
@@ -168,8 +169,15 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
         ii, jj = ii[keep], jj[keep]
         t, w_lo, w_hi, _ = grid.locate(x[ii] + x[jj])
         half = np.where(ii == jj, 0.5, 1.0)
+        vals = [m[ii, jj] for m in parts]
+        # padded with pairs of weight 0 to a multiple of _PAIR_BUCKET: grids with as many
+        # pivots (nearby scenes of a sweep) then share array shapes and compiled code
+        pad = -ii.size % _PAIR_BUCKET
+        ii, jj, t = (np.concatenate([v, np.zeros(pad, dtype=v.dtype)]) for v in (ii, jj, t))
+        w_lo, w_hi, half, *vals = (np.concatenate([v, np.zeros(pad)])
+                                   for v in (w_lo, w_hi, half, *vals))
         pairs = tuple(jnp.asarray(v) for v in (ii, jj, t, w_lo, w_hi, half))
-        part_pairs = tuple(jnp.asarray(m[ii, jj]) for m in parts)
+        part_pairs = tuple(jnp.asarray(v) for v in vals)
     return Aggregation(
         x=jnp.asarray(x), kmat=jnp.asarray(kmat), kout=jnp.asarray(kout),
         parts=tuple(jnp.asarray(m) for m in parts),

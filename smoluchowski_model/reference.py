@@ -18,11 +18,10 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from .integrate import DIFFRAX_SOLVERS
 from .ndf import NDFResult
 
 __all__ = ["diffrax_solve", "DIFFRAX_SOLVERS"]
-
-DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")
 
 
 @jax.custom_jvp

@@ -5,20 +5,22 @@ from __future__ import annotations
 import math
 import warnings
 from importlib import metadata
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import xarray as xr
 
 from compare.physics import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto
-from .integrate import (GridOverflowError, SolverError, check_result, concentration_dataset,
-                        run_system)
+from .integrate import (DIFFRAX_SOLVERS, GridOverflowError, SolverError, check_result,
+                        concentration_dataset, run_system)
 from .model import MeanFieldModel, auto_grids, build_model, given_size
-from .reference import DIFFRAX_SOLVERS
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["solve", "model_attrs", "version"]
 

@@ -17,13 +17,12 @@ smaller delta. Everything runs in one `lax.while_loop` with the analytic Jacobia
 from __future__ import annotations
 
 import warnings
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import xarray as xr
 
 from compare.physics import names
 from compare.physics import shear as shear_laws
@@ -33,6 +32,9 @@ from .integrate import SolverError
 from .linalg import lu_factor, lu_solve
 from .model import build_model
 from .solve import model_attrs
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["steady_state", "solve_steady", "SteadyResult"]
 
@@ -204,6 +206,8 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
                   "iterations": int(res.iterations), "residual": float(res.residual),
                   "outflow": float(res.outflow), "steady": int(not leak),
                   "method": method, "mass_left_grid": int(leak or marched_leak)})
+    import xarray as xr
+
     return xr.Dataset(
         {
             names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(

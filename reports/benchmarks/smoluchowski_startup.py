@@ -1,0 +1,112 @@
+"""Start-up cost of the mean field: a first result in a new process, a new gamma in a warm one.
+
+    python -m reports.benchmarks.smoluchowski_startup [--repeats 3] [--root DIR] [--json F]
+
+- first result: a new Python process imports `smoluchowski_model`, loads the `paper` scene
+  and solves it (wall time from outside, interpreter start included); once with an empty
+  cache directory (AGGFRAG_CACHE_DIR: the persistent caches cold) and `repeats` times with
+  the caches it left (median);
+- new gamma: one process solves the paper scene, then each of a few new gammas (median
+  over them): gamma 8.5, 8.75, 9 share the base point's grid shape (96 pivots), the
+  paper's own sweep values 4, 6, 10, 12 need two more shapes (80 and 112 pivots).
+
+`--root` runs the same measurement on another source tree (e.g. a worktree of an earlier
+commit), so before and after are measured on the same machine at the same time. On a
+shared 2-core machine the absolute numbers move by factors of 2 with the neighbours' load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+FIRST = """
+import time, json
+t0 = time.perf_counter()
+import smoluchowski_model as sm
+from compare.scene import load_scene
+t1 = time.perf_counter()
+ds = sm.solve(load_scene("paper"))
+t2 = time.perf_counter()
+print(json.dumps(dict(import_s=t1 - t0, solve_s=t2 - t1, alpha=ds.attrs["alpha_inf"])))
+"""
+
+WARM = """
+import time, json, warnings
+import smoluchowski_model as sm
+from compare.scene import load_scene
+base = load_scene("paper")
+sm.solve(base)
+out = {}
+for g in GAMMAS:
+    t = time.perf_counter()
+    ds = sm.solve(base.updated({"aggregates.gamma": g}))
+    out[repr(g)] = dict(s=time.perf_counter() - t, alpha=ds.attrs["alpha_inf"],
+                        pivots=int(ds.attrs["n_pivots"]))
+t = time.perf_counter()
+sm.solve(base)
+out["again"] = dict(s=time.perf_counter() - t)
+print(json.dumps(out))
+"""
+
+SAME_SHAPE = (8.5, 8.75, 9.0)
+SWEEP = (4.0, 6.0, 10.0, 12.0)
+
+
+def _run(code: str, root: Path, env: dict) -> tuple[float, dict]:
+    t = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
+                         text=True, check=True)
+    wall = time.perf_counter() - t
+    return wall, json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def measure(root: Path, repeats: int = 3) -> dict:
+    root = Path(root).resolve()
+    cache = Path(tempfile.mkdtemp(prefix="aggfrag-cache-"))
+    env = {**os.environ, "AGGFRAG_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    cold_wall, cold = _run(FIRST, root, env)
+    firsts = [_run(FIRST, root, env) for _ in range(repeats)]
+    out = {"root": str(root), "load": os.getloadavg(),
+           "first_cold_s": cold_wall, "first_cold": cold,
+           "first_s": statistics.median(w for w, _ in firsts),
+           "first": [dict(wall_s=w, **d) for w, d in firsts]}
+    for name, gammas in (("same_shape", SAME_SHAPE), ("sweep", SWEEP)):
+        _, d = _run(WARM.replace("GAMMAS", repr(gammas)), root, env)
+        out[name] = d
+        out[name + "_median_s"] = statistics.median(d[repr(g)]["s"] for g in gammas)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--root", default=".")
+    ap.add_argument("--json", default=None, help="write the numbers here")
+    args = ap.parse_args(argv)
+    out = measure(Path(args.root), args.repeats)
+    print(f"{out['root']} (load {out['load'][0]:.1f})")
+    print(f"  first result, new process: cold caches {out['first_cold_s']:.1f} s, "
+          f"warm caches {out['first_s']:.1f} s (median of {args.repeats}; "
+          + ", ".join(f"{f['wall_s']:.1f}" for f in out["first"]) + ")")
+    for name in ("same_shape", "sweep"):
+        d = out[name]
+        print(f"  new gamma, warm process ({name}): median {out[name + '_median_s']:.2f} s ("
+              + ", ".join(f"gamma {k} {v['s']:.2f} s [{v['pivots']}]"
+                          for k, v in d.items() if k != "again")
+              + f"; the base again {d['again']['s']:.2f} s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
