@@ -8,13 +8,17 @@
     compare report NAME                  regenerate a report page
     compare bench                        the benchmarks
 
-Errors in the user's input are one line on stderr and exit status 2, never a traceback.
+Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
+run that cannot go on (runaway growth, a corrupt checkpoint, a full disk, Ctrl-C) is one line
+naming the cause and what to do, exit status 1 (130 for Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import warnings
 from pathlib import Path
 
 from compare.scene import SceneError, load_scene, scene_names
@@ -66,10 +70,12 @@ def _cmd_run(args) -> int:
 
     scene = _scene_with_overrides(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
-    paths = runner.run_models(scene, models=args.model, out_dir=out_dir,
-                              realizations=args.realizations, progress=not args.quiet)
-    for path in paths:
-        print(f"wrote {path}")
+
+    def report(path: Path, computed: bool):
+        print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
+
+    runner.run_models(scene, models=args.model, out_dir=out_dir,
+                      realizations=args.realizations, progress=not args.quiet, report=report)
     return 0
 
 
@@ -159,17 +165,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line each: no source line, no path of the installed package."""
+    text = " ".join(str(message).split())
+    print(f"compare: warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def main(argv: list[str] | None = None) -> int:
+    from compare.runner import RunError, os_message
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # the reader went away (`compare show paper | head -1`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (SceneError, FileNotFoundError, ValueError) as exc:
-        print(f"compare: error: {exc}", file=sys.stderr)
+        print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except RunError as exc:
+        print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
+    except OSError as exc:
+        print(f"compare: error: {os_message(exc, f'running compare {args.command}')}",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("compare: interrupted", file=sys.stderr)
+        print("compare: interrupted: results finished so far are kept; run the same command "
+              "again to go on", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import uuid
 from pathlib import Path
 
 import xarray as xr
@@ -11,16 +12,19 @@ ENGINE = "h5netcdf"
 
 
 def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write `ds` to `path` via a temporary file and an atomic rename."""
+    """Write `ds` to `path` via a temporary file in the same folder (flushed to disk) and an
+    atomic rename: `path` is either absent, the old file or the complete new one, and no
+    temporary file is left behind, whatever stops the write (a full disk, Ctrl-C)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         ds.to_netcdf(tmp, engine=ENGINE)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -250,7 +250,6 @@ def test_target_error_stops_at_the_first_sufficient_realization(monkeypatch):
     """With run.target_error the runs stop at the first R >= 3 whose standard error of
     alpha_inf is within the target (checked by brute force on the full set); the runs made
     are the first R of the full set, bit for bit; a target no R meets runs them all."""
-    import particle_model
     from compare import runner
 
     scene = _scene(particles__N0=1500, run__t_end=3.0, run__dt=0.05, run__realizations=6)
@@ -262,9 +261,9 @@ def test_target_error_stops_at_the_first_sufficient_realization(monkeypatch):
     target = min(rel[1:4])
     expected = next(R for R in range(3, 7) if rel[R - 2] <= target)
     calls = []
-    real = particle_model.run
-    monkeypatch.setattr(particle_model, "run",
-                        lambda *a, **k: calls.append(k["seed"]) or real(*a, **k))
+    real = runner.run_realization
+    monkeypatch.setattr(runner, "run_realization",
+                        lambda scene, seed, **k: calls.append(seed) or real(scene, seed, **k))
     got = runner.run_particle(scene.updated({"run.target_error": target}), progress=False)
     assert len(got) == expected < 6 and calls == list(range(expected))
     for one, two in zip(got, full):
