@@ -1,11 +1,11 @@
 """The `compare` command line.
 
     compare scenes                       list the named scenes
-    compare show SCENE                   print every field of a scene
+    compare show SCENE                   every field of a scene: meaning, unit, range, equation
     compare run SCENE --model MODEL      run one model (or both) and write netCDF
-    compare quick                        the main job on the embedded `quick` scene
+    compare quick [SCENE]                both models and the agreement page (default: quick)
     compare sweep NAME                   a parameter sweep on dask.distributed
-    compare report NAME                  regenerate a report page
+    compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
     compare bench                        the benchmarks
 
 Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
@@ -24,6 +24,35 @@ from pathlib import Path
 from compare.scene import SceneError, load_scene, scene_names
 
 OUT_ROOT = Path("reports") / "out"
+MODELS = ("particle", "smoluchowski", "both")
+SCALES = ("full", "reduced", "tiny")
+# the fields that set a run's cost: a scene file that leaves them out is told so
+COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
+
+SET_HELP = ("change one field of the scene, e.g. --set aggregates.gamma=9 or --set "
+            "aggregates.rule=erosion; repeat for more; values are TOML (numbers, true/false, "
+            "quoted or bare words); `compare show SCENE` lists every field (default: none)")
+SCENE_HELP = ("a named scene (`compare scenes`: paper, quick) or the path of a .toml file "
+              "with any of the sections [particles] [aggregates] [flow] [run] [meanfield]; "
+              "fields it leaves out take the defaults `compare show` marks")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (and exit status 2) like every other input error."""
+
+    def error(self, message):
+        self.exit(2, f"compare: error: {self.prog}: {' '.join(message.split())} (see "
+                     f"{self.prog} --help)\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return value
 
 
 def _cmd_scenes(args) -> int:
@@ -36,8 +65,13 @@ def _cmd_scenes(args) -> int:
 
 
 def _cmd_show(args) -> int:
+    from compare import fields
+
     scene = _scene_with_overrides(args)
-    print(scene.describe())
+    source = fields.scene_file(args.scene)
+    print(fields.describe(scene, given=fields.given_fields(args.scene),
+                          changed=set(_parse_overrides(args.set or [])),
+                          source=str(source) if source else None))
     return 0
 
 
@@ -65,11 +99,31 @@ def _scene_with_overrides(args):
     return scene
 
 
+def _note_defaults(args) -> None:
+    """Say which cost-setting fields a user's scene file leaves at their defaults."""
+    from compare import fields
+
+    if args.scene in scene_names():
+        return
+    given = fields.given_fields(args.scene)
+    if given is None:
+        return
+    changed = set(_parse_overrides(args.set or []))
+    left = [f for f in COST_FIELDS if f not in given and f not in changed]
+    if left:
+        scene = _scene_with_overrides(args)
+        values = ", ".join(f"{f} = {getattr(getattr(scene, f.split('.')[0]), f.split('.')[1])!r}"
+                           for f in left)
+        print(f"note: {args.scene} does not set {values}: the defaults (`compare show "
+              f"{args.scene}` marks every default)", flush=True)
+
+
 def _cmd_run(args) -> int:
     from compare import runner
 
     scene = _scene_with_overrides(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+    _note_defaults(args)
 
     def report(path: Path, computed: bool):
         print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
@@ -79,13 +133,28 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _command(name: str, args, out_dir: Path) -> str:
+    """The command line that regenerates a page (for its provenance)."""
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    return f"compare {name} {args.scene}{sets} --out {out_dir}"
+
+
 def _cmd_quick(args) -> int:
     from compare import runner
 
-    scene = load_scene("quick")
-    print(scene.describe())
-    out_dir = Path(args.out) if args.out else OUT_ROOT / "quick"
-    page = runner.quick(scene, out_dir, progress=not args.quiet)
+    scene = _scene_with_overrides(args)
+    if args.scene == "quick" and not args.set:
+        from compare import fields
+
+        print(fields.describe(scene))
+        out_dir = Path(args.out) if args.out else OUT_ROOT / "quick"
+        page = runner.quick(scene, out_dir, progress=not args.quiet)
+    else:
+        _note_defaults(args)
+        out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+        page = runner.scene_report(scene, out_dir, progress=not args.quiet,
+                                   realizations=args.realizations,
+                                   command=_command("quick", args, out_dir))
     print(f"wrote {page}")
     return 0
 
@@ -93,14 +162,32 @@ def _cmd_quick(args) -> int:
 def _cmd_sweep(args) -> int:
     from compare import sweep
 
+    # the workers write the point files themselves: an absolute path, so that a worker on
+    # another machine (started in another folder) writes where this process reads
+    root = (Path(args.out) if args.out else sweep.DEFAULT_ROOT).resolve()
     result = sweep.run_sweep(args.name, scheduler=args.scheduler, workers=args.workers,
-                             out_dir=Path(args.out) if args.out else None,
-                             progress=not args.quiet, scale=args.scale)
+                             out_dir=root, progress=not args.quiet, scale=args.scale)
     print(f"wrote {result}")
     return 0
 
 
 def _cmd_report(args) -> int:
+    if args.name == "scene":
+        if not args.scene:
+            raise SceneError("compare report scene needs a scene: compare report scene "
+                             "my.toml (a path or a named scene)")
+        from compare import runner
+
+        scene = _scene_with_overrides(args)
+        _note_defaults(args)
+        out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+        page = runner.scene_report(scene, out_dir, progress=not args.quiet,
+                                   command=_command("report scene", args, out_dir))
+        print(f"wrote {page}")
+        return 0
+    if args.scene or args.set:
+        raise SceneError(f"compare report {args.name} takes no scene: only `compare report "
+                         f"scene SCENE` does")
     from reports import registry
 
     page = registry.run_report(args.name, out_dir=Path(args.out) if args.out else None,
@@ -116,51 +203,180 @@ def _cmd_bench(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="compare", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+RUN_EPILOG = """\
+files written into the output folder (created if missing):
+  particle_<key>_seed<S>.nc  one per realization, written as soon as it finishes
+  smoluchowski_<hash>.nc     the mean-field solve
+  checkpoints/               the unfinished realization (resumed by running again)
+A result already in the folder is kept, not computed again; <key> leaves out [meanfield],
+so a change of the mean-field options reruns only the mean field. Ctrl-C stops at the end
+of the current step and saves its checkpoint; the same command resumes.
 
-    p = sub.add_parser("scenes", help="list the named scenes")
+examples:
+  compare run quick --model both
+  compare run my_scene.toml --model smoluchowski --set meanfield.closure=formation
+  compare run paper --set particles.N0=20000 --realizations 2 --out /tmp/paper20k
+"""
+
+QUICK_EPILOG = """\
+`compare quick` runs the embedded quick scene (minutes on 2 cores) into reports/out/quick/;
+`compare quick my.toml` does the same for any scene into reports/out/<name>/, reusing the
+results `compare run my.toml` wrote there (same as `compare report scene my.toml`).
+"""
+
+SWEEP_EPILOG = """\
+scales (compare/sweep.py):
+  full     the paper's own parameters (scene paper, 5 realizations): hours on 2 cores,
+           meant for a cluster
+  reduced  the quick scene's denser, weaker system, fewer values: about a minute per point
+  tiny     a few hundred primaries for a few tau_f: checks the machinery, numbers mean nothing
+
+Every point (scene, model, seed) is its own netCDF file under OUT/points/, named by the
+scene's content hash and written atomically: an interrupted sweep run again computes only
+the missing points. Without --scheduler a local cluster with one single-threaded worker
+per core (or --workers) runs them.
+
+on a dask cluster, step by step:
+  1. on the scheduler machine:  dask scheduler            (prints tcp://HOST:8786)
+  2. on each worker machine, with this project installed in its Python environment
+     (a clone of the same commit and `python -m pip install -e .` in it):
+       NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 dask worker tcp://HOST:8786 \\
+           --nworkers 16 --nthreads 1
+     (one single-threaded worker per core: the points are the parallelism)
+  3. choose an output folder on a filesystem every worker and this machine share (NFS or
+     similar, the same path everywhere): the workers write the point files themselves
+  4. here:  compare sweep gamma --scale full --scheduler tcp://HOST:8786 --out /shared/sweeps
+The summary sweep_<name>_<hash>.nc is written here into the same folder.
+
+examples:
+  compare sweep gamma --scale tiny --workers 2
+  compare sweep df --scale reduced --out /tmp/sweeps
+"""
+
+REPORT_EPILOG = """\
+names:
+  scene       the agreement page of any scene: compare report scene my.toml (reuses the
+              results `compare run my.toml` wrote into the same folder)
+  quick       the quick scene's page; physics: the shared physics of the quick scene
+  paper       the paper's figures and findings (--scale reduced: about an hour; full: the
+              study kept as data in reports/paper/, see `python -m reports.study`)
+  fig2..fig9  one of the paper's figures at --scale
+  benchmarks  run time against error for both models (reuses reports/out/benchmarks/)
+  study       the paper's study at its own scale (same as paper --scale full)
+
+examples:
+  compare report scene my_scene.toml --set aggregates.gamma=5
+  compare report paper --scale reduced --scheduler tcp://HOST:8786
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = _Parser(prog="compare", description=__doc__.split("\n\n")[0] + "\n\n"
+                     + __doc__.split("\n\n")[1], formatter_class=fmt)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
+
+    p = sub.add_parser("scenes", help="list the named scenes",
+                       description="List the named scenes (compare/scenes/*.toml) with their "
+                                   "main fields.")
     p.set_defaults(func=_cmd_scenes)
 
-    p = sub.add_parser("show", help="print a scene")
-    p.add_argument("scene", help="scene name or path to a .toml file")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
+    p = sub.add_parser(
+        "show", help="every field of a scene: meaning, unit, allowed values, equation",
+        description="Print every field of a scene: its value, meaning, unit, allowed values "
+                    "or range and where it enters the model (equation numbers of the paper). "
+                    "Fields a scene file leaves out are marked as defaults.",
+        epilog="examples:\n  compare show paper\n  compare show my.toml --set "
+               "aggregates.gamma=9", formatter_class=fmt)
+    p.add_argument("scene", help=SCENE_HELP)
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
     p.set_defaults(func=_cmd_show)
 
-    p = sub.add_parser("run", help="run a model on a scene and write netCDF")
-    p.add_argument("scene", help="scene name or path to a .toml file")
-    p.add_argument("--model", choices=["particle", "smoluchowski", "both"], default="both")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
-    p.add_argument("--realizations", type=int, default=None,
-                   help="particle realizations (default: run.realizations)")
-    p.add_argument("--out", help="output folder (default reports/out/SCENE)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p = sub.add_parser("run", help="run a model on a scene and write netCDF",
+                       description="Run the particle model, the mean field or both on a "
+                                   "scene and write their results as netCDF.",
+                       epilog=RUN_EPILOG, formatter_class=fmt)
+    p.add_argument("scene", help=SCENE_HELP)
+    p.add_argument("--model", choices=MODELS, default="both",
+                   help="particle (the simulation), smoluchowski (the mean field) or both "
+                        "(default: both)")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
+                   help="particle realizations, seeds run.seed .. run.seed + R - 1 "
+                        "(default: run.realizations of the scene; with run.target_error "
+                        "fewer may run)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="output folder, created if missing (default: reports/out/<scene "
+                        "name> under the current folder)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (default: shown)")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("quick", help="the main job on the embedded quick scene")
-    p.add_argument("--out", help="output folder (default reports/out/quick)")
-    p.add_argument("--quiet", action="store_true")
+    p = sub.add_parser("quick", help="both models and the agreement page for a scene "
+                                     "(default: the quick scene)",
+                       description="Both models on a scene, the agreement table and the "
+                                   "figures, in minutes for the embedded quick scene.",
+                       epilog=QUICK_EPILOG, formatter_class=fmt)
+    p.add_argument("scene", nargs="?", default="quick",
+                   help="a named scene or a .toml file (default: quick)")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
+                   help="particle realizations (default: run.realizations of the scene)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="output folder (default: reports/out/quick, or reports/out/<scene "
+                        "name> for another scene)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (default: shown)")
     p.set_defaults(func=_cmd_quick)
 
-    p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)")
-    p.add_argument("name", help="gamma, N0 or df")
-    p.add_argument("--scale", default="full", help="full, reduced or tiny (compare/sweep.py)")
-    p.add_argument("--scheduler", help="address of an existing dask scheduler")
-    p.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
-    p.add_argument("--out", help="result folder")
-    p.add_argument("--quiet", action="store_true")
+    p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)",
+                       description="One of the paper's sweeps (gamma: Figs. 4-5, N0: Figs. "
+                                   "6-7, df: Figs. 8-9) for the three fragmentation rules "
+                                   "with both models, on dask.distributed.",
+                       epilog=SWEEP_EPILOG, formatter_class=fmt)
+    p.add_argument("name", help="the swept field: gamma, N0 or df")
+    p.add_argument("--scale", choices=SCALES, default="full",
+                   help="full, reduced or tiny (default: full, the paper's own parameters: "
+                        "hours; try --scale tiny first)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running dask scheduler, e.g. tcp://HOST:8786 (default: "
+                        "a local cluster on this machine; see the steps below)")
+    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="workers of the local cluster (default: one per core; ignored with "
+                        "--scheduler)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="result folder: points in FOLDER/points/, the summary in FOLDER "
+                        "(default: reports/out/cache)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (default: shown)")
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("report", help="regenerate a report page")
-    p.add_argument("name", help="report name (paper, quick, benchmarks, or a figure)")
-    p.add_argument("--scale", default="reduced", help="full, reduced or tiny")
-    p.add_argument("--out", help="output folder")
-    p.add_argument("--scheduler", help="address of an existing dask scheduler")
+    from reports.registry import REPORTS
+
+    p = sub.add_parser("report", help="regenerate a report page",
+                       description="Regenerate a report page (Markdown and figures).",
+                       epilog=REPORT_EPILOG, formatter_class=fmt)
+    p.add_argument("name", choices=["scene", *REPORTS], metavar="NAME",
+                   help="scene, " + ", ".join(REPORTS) + " (see below)")
+    p.add_argument("scene", nargs="?", default=None,
+                   help="for `report scene` only, and needed there (no default): a named scene "
+                        "or a .toml file")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
+                   help="for `report scene` only: " + SET_HELP)
+    p.add_argument("--scale", choices=SCALES, default="reduced",
+                   help="full, reduced or tiny, for paper and fig2..fig9 (default: reduced)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="output folder (default: reports/out/<name>_<scale>, reports/out/"
+                        "<name>, or reports/out/<scene name> for `report scene`)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running dask scheduler for the points of paper and fig2..fig9 "
+                        "(default: a local cluster; see `compare sweep --help`)")
+    p.add_argument("--quiet", action="store_true",
+                   help="for `report scene` only: no progress bars (default: shown)")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("bench", help="run the benchmarks")
-    p.add_argument("--only", choices=["particle", "smoluchowski"], default=None)
+    p = sub.add_parser("bench", help="run the speed benchmarks",
+                       description="Run the speed benchmarks (reports/benchmarks/).")
+    p.add_argument("--only", choices=["particle", "smoluchowski"], default=None,
+                   help="one model's benchmarks only (default: both)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

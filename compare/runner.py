@@ -399,6 +399,77 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
     return paths
 
 
+def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
+                 realizations: int | None = None, command: str | None = None) -> Path:
+    """The agreement page of any scene (`compare report scene`, `compare quick SCENE`): both
+    models, reusing the results `compare run` wrote into out_dir and computing (and writing
+    there) only the missing ones, then the agreement table, the figures and the page
+    out_dir/report.md with the scene's physics page beside it."""
+    from compare.comparison import compare_scene
+    from reports import physics
+    from reports import quick as quick_report
+    from reports._page import provenance, write_page
+
+    out_dir = prepare_folder(out_dir)
+    start = time.perf_counter()
+    found: list[bool] = []
+    runs = run_particle(scene, realizations=realizations, progress=progress, out_dir=out_dir,
+                        report=lambda path, computed: found.append(not computed))
+    try:
+        (out_dir / "checkpoints").rmdir()
+    except OSError:
+        pass
+    path = smoluchowski_path(out_dir, scene)
+    if path.exists():
+        meanfield = read_dataset(path)
+        found.append(True)
+    else:
+        meanfield = run_smoluchowski(scene)
+        _write(meanfield, path)
+        found.append(False)
+    elapsed = time.perf_counter() - start
+    comp = compare_scene(scene, runs, meanfield)
+    try:
+        physics_page = physics.main(out_dir, scene)
+        figs = quick_report.figures(comp, out_dir)
+    except OSError as exc:
+        raise RunError(os_message(exc, f"writing the figures into {out_dir}")) from None
+    seeds = [int(r.attrs["seed"]) for r in runs]
+    reused = sum(found)
+    if reused == len(found):
+        origin = f"all {reused} results read from {out_dir} (computed before)"
+    elif reused:
+        origin = (f"{reused} of {len(found)} results read from {out_dir}, the others "
+                  f"computed in {elapsed:.0f} s")
+    else:
+        origin = f"computed in {elapsed:.0f} s"
+    body = [
+        f"Scene `{scene.name}`: {scene.particles.N0} primaries, df = {scene.aggregates.df}, "
+        f"gamma = {scene.aggregates.gamma}, rule {scene.aggregates.rule}; mean field with "
+        f"kernel `{scene.meanfield.kernel}` and closure `{scene.meanfield.closure}`. "
+        f"{len(runs)} particle realizations and the mean field: {origin}.",
+        "",
+        "## Agreement",
+        "",
+        comp.table(),
+        "",
+        f"Particle statistics: {len(runs)} realizations, "
+        f"{comp.n_aggregates:.0f} aggregates per box in the steady window, "
+        f"{comp.n_effective:.0f} effective independent aggregates; steady windows "
+        + ", ".join(f"[{w.start:.0f}, {w.end:.0f}]" for w in comp.windows) + ".",
+        "",
+        *(f"![{p.stem}]({p.name})\n" for p in figs),
+        f"The shared physics of this scene: [physics.md]({physics_page.name}).",
+    ]
+    command = command or f"compare report scene SCENE.toml --out {out_dir}"
+    try:
+        return write_page(out_dir / "report.md",
+                          f"Particles against mean field: scene '{scene.name}'", body,
+                          provenance(scene, command=command, seeds=seeds), scene=scene)
+    except OSError as exc:
+        raise RunError(os_message(exc, f"writing {out_dir / 'report.md'}")) from None
+
+
 def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
     """The main job: both models on the scene, the agreement table and the figures."""
     from reports import quick as quick_report

@@ -298,3 +298,32 @@ def test_warnings_are_one_line_without_source(capsys):
     err = capsys.readouterr().err
     assert err == "compare: warning: a mass loss of 1e-11\n"
     assert warnings.showwarning is shown
+
+
+def test_report_scene_reuses_what_compare_run_wrote(tmp_path):
+    _tiny(tmp_path, realizations=2)
+    run = _compare(["run", "tiny.toml", "--quiet", "--out", "o"], tmp_path)
+    assert run.returncode == 0, run.stderr
+    results = {p: p.stat().st_mtime_ns for p in (tmp_path / "o").glob("*.nc")}
+    assert len(results) == 3
+    for command in (["report", "scene", "tiny.toml"], ["quick", "tiny.toml"]):
+        proc = _compare([*command, "--quiet", "--out", "o"], tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert "Traceback" not in proc.stderr
+        page = (tmp_path / "o" / "report.md").read_text()
+        assert "all 3 results read from o (computed before)" in page
+        assert "| alpha_inf |" in page and "![distribution](distribution.png)" in page
+        assert f"regenerate: `compare {' '.join(command)} --out o`" in page
+        assert {p: p.stat().st_mtime_ns for p in (tmp_path / "o").glob("*.nc")} == results
+
+
+def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_path):
+    _tiny(tmp_path, realizations=1)
+    proc = _compare(["report", "scene", "tiny.toml", "--quiet", "--out", "o",
+                     "--set", "aggregates.gamma=5"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "o" / "report.md").exists()
+    again = _compare(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
+                      "aggregates.gamma=5"], tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
