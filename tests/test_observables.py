@@ -54,9 +54,11 @@ def test_noisy_relaxation_recovers_alpha_within_its_error():
         values.append((a, a_se))
     a = np.array(values)
     z = (a[:, 0] - alpha) / a[:, 1]
-    # block standard errors are honest: z-scores have mean ~0 and spread ~1
+    # block standard errors are honest: z-scores have mean ~0 and spread ~1. With 30
+    # samples the sample spread of a unit normal lies in [0.72, 1.28] with probability
+    # 0.995 (chi-square, 29 degrees of freedom); a standard error wrong by 2x gives 0.5 or 2
     assert abs(z.mean()) < 3 / np.sqrt(len(z)) + 0.35
-    assert 0.4 < z.std() < 2.0
+    assert 0.72 < z.std(ddof=1) < 1.28
 
 
 def test_a_run_that_never_settles_warns():

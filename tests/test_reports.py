@@ -66,7 +66,9 @@ def test_paper_report_at_tiny_scale(cache, tmp_path):
     assert "## Findings of the paper" in page
     # every finding row carries a verdict, and the seeds and versions are stated
     rows = [line for line in page.splitlines() if line.startswith("| ") and "**" in line]
-    assert sum("reproduced" in r for r in rows) >= 6
+    verdicts = [r.rsplit("|", 2)[-2].strip() for r in rows]
+    assert len(verdicts) >= 6
+    assert set(verdicts) <= {"**reproduced**", "**not reproduced**"}
     assert "seeds:" in page and "versions:" in page
     for fig in FIGURES:
         assert f"{fig}.png" in page

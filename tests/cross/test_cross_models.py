@@ -285,7 +285,7 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "a rate closure B_k / E_k averages break-up over the shear, but in the particle model "
     "aggregates formed in high shear (new ones, and the re-merged halves of binary "
     "break-ups, test_half_of_the_binary_breakups_re_merge_in_the_next_step) break at "

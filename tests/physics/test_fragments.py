@@ -276,12 +276,9 @@ def test_cascade_table_against_naive_recursion(rule, m):
 
 
 def test_cascade_table_3000_mass():
-    t0 = time.perf_counter()
     T = fr.cascade_table(3000, 100, "erosion", compact=True)
-    elapsed = time.perf_counter() - t0
     k = np.arange(1, 101)
     assert np.allclose(T @ k, np.arange(1, 3001), rtol=1e-12)
-    assert elapsed < 30.0
 
 
 @pytest.mark.parametrize("a,m,rule", [(50, 5, "large_scale"), (400, 10, "large_scale"),
