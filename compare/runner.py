@@ -33,9 +33,11 @@ from typing import Callable
 import numpy as np
 
 from compare.io import read_dataset, write_dataset
-from compare.scene import MeanField, Scene
+from compare.scene import MeanField, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
+MODEL_SETS = {"particle": ("particle",), "smoluchowski": ("smoluchowski",),
+              "both": ("particle", "smoluchowski")}
 
 # runaway growth: this fraction of the primaries in aggregates of radius >= this fraction of
 # the box period L (the engine takes contacts at the nearest image, which needs r < L/4)
@@ -373,6 +375,10 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
     """Run `models` ("particle", "smoluchowski" or "both") and write netCDF files into
     out_dir (created); results already there are kept and not computed again.
     report(path, computed) is called as each result is written or found."""
+    if models not in MODEL_SETS:
+        raise ValueError(f"models = {models!r} is unknown: must be one of "
+                         + ", ".join(MODEL_SETS))
+    check_runnable(scene, MODEL_SETS[models])
     out_dir = prepare_folder(out_dir)
     paths: list[Path] = []
 
@@ -410,6 +416,7 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
     from reports import quick as quick_report
     from reports._page import provenance, write_page
 
+    check_runnable(scene)
     out_dir = prepare_folder(out_dir)
     start = time.perf_counter()
     found: list[bool] = []
@@ -474,4 +481,5 @@ def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
     """The main job: both models on the scene, the agreement table and the figures."""
     from reports import quick as quick_report
 
+    check_runnable(scene)
     return quick_report.main(out_dir, scene, progress=progress)

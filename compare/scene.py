@@ -173,6 +173,9 @@ class Particles(_Section):
     a0: int = _spec(1, kind="int", lo=1, doc="initial size of every aggregate (primaries: 1)")
 
     def _check_relations(self):
+        if self.a0 > self.N0:
+            raise SceneError(f"particles.a0 = {self.a0} exceeds particles.N0 = {self.N0}: "
+                             f"the initial aggregates hold a0 of the N0 primaries each")
         if self.N0 % self.a0:
             raise SceneError(f"particles.a0 = {self.a0} does not divide particles.N0 = "
                              f"{self.N0}: must be a divisor of N0")
@@ -303,6 +306,7 @@ class Scene:
             if not isinstance(getattr(self, key), cls):
                 raise SceneError(f"[{key}] must be a {cls.__name__}, not "
                                  f"{type(getattr(self, key)).__name__}")
+        _check_scene_relations(self)
 
     # -- conversions -------------------------------------------------------------------
     @classmethod
@@ -411,6 +415,97 @@ class Scene:
         lines.append(f"  zeta used: {agg.zeta_value} in the fragment sizes (Eq. 19), "
                      f"{agg.zeta_break} in the break-up threshold (Eq. 17)")
         return "\n".join(lines)
+
+
+# -- relations between fields of different sections ----------------------------------
+# the densest packing of equal spheres: N0 primaries of radius r1 cannot fill more of the box
+DENSEST_PACKING = math.pi / (3 * math.sqrt(2))
+MODELS = ("particle", "smoluchowski")
+
+
+def _check_scene_relations(scene: "Scene") -> None:
+    """Combinations of fields no model can run, refused with one line naming the fields."""
+    p, L = scene.particles, scene.flow.L
+    if p.r1 >= L / 4:
+        raise SceneError(f"particles.r1 = {p.r1!r} is at least flow.L / 4 = {L / 4:g}: a "
+                         f"primary must be much smaller than the periodic box (lower "
+                         f"particles.r1 or enlarge flow.L)")
+    fill = p.N0 * (4.0 / 3.0) * math.pi * p.r1 ** 3 / L ** 3
+    if fill > DENSEST_PACKING:
+        raise SceneError(f"particles.N0 = {p.N0} primaries of particles.r1 = {p.r1!r} would "
+                         f"fill {fill:.3g} of the box flow.L^3 = {L ** 3:g}, more than the "
+                         f"densest packing of spheres ({DENSEST_PACKING:.2f}): lower "
+                         f"particles.N0 or particles.r1, or enlarge flow.L")
+
+
+def _whole_steps(length: float, dt: float) -> bool:
+    """length is a whole number (>= 1) of steps dt (the particle engine's own test)."""
+    k = int(round(length / dt))
+    return k >= 1 and abs(k * dt - length) <= 1e-9 * max(length, dt)
+
+
+def check_runnable(scene: "Scene", models=MODELS) -> None:
+    """Refuse, before anything runs, a scene whose fields cannot work together in the given
+    models ("particle", "smoluchowski"): one line naming the fields. (Kept apart from the
+    schema's own checks because the library also builds scenes for one model only, e.g. a
+    mean-field solve stopped at an arbitrary t_end.)"""
+    models = (models,) if isinstance(models, str) else tuple(models)
+    unknown = sorted(set(models) - set(MODELS))
+    if unknown:
+        raise SceneError(f"model {unknown[0]!r} is unknown: must be one of "
+                         + ", ".join(MODELS))
+    r, mf = scene.run, scene.meanfield
+    if r.output_interval > r.t_end:
+        raise SceneError(f"run.output_interval = {r.output_interval!r} exceeds run.t_end = "
+                         f"{r.t_end!r}: the results would hold no time series")
+    if r.window > r.t_end:
+        raise SceneError(f"run.window = {r.window!r} is longer than run.t_end = {r.t_end!r}: "
+                         f"the running mean of Eq. 24 and the steady window of alpha_inf "
+                         f"need run.window <= run.t_end")
+    if "particle" in models:
+        if not _whole_steps(r.t_end, r.dt):
+            k = max(1, int(r.t_end // r.dt))
+            raise SceneError(f"run.t_end = {r.t_end!r} is not a whole number of steps "
+                             f"run.dt = {r.dt!r}: the particle model needs a multiple, "
+                             f"e.g. run.t_end = {k * r.dt:.12g} or {(k + 1) * r.dt:.12g}")
+        if not _whole_steps(r.output_interval, r.dt):
+            raise SceneError(f"run.output_interval = {r.output_interval!r} is not a whole "
+                             f"number of steps run.dt = {r.dt!r}: the particle model records "
+                             f"at step boundaries (use a multiple of run.dt)")
+    if "smoluchowski" in models:
+        for name in ("kernel", "closure"):
+            if getattr(mf, name) == "measured":
+                raise SceneError(
+                    f"meanfield.{name} = 'measured' is measured from particle runs "
+                    f"(compare.measure.measured_meanfield), not given by a scene: choose "
+                    f"another meanfield.{name} to run the mean field")
+        if mf.max_size != "auto" and scene.particles.a0 > mf.max_size:
+            raise SceneError(f"particles.a0 = {scene.particles.a0} exceeds meanfield.max_size "
+                             f"= {mf.max_size}: the initial aggregates must lie on the "
+                             f"mean-field grid")
+        if mf.grid == "discrete" and mf.max_size != "auto":
+            need = DISCRETE_MATRICES * 8.0 * float(mf.max_size) ** 2
+            have = _physical_memory()
+            if have and need > have:
+                raise SceneError(f"meanfield.grid = 'discrete' with meanfield.max_size = "
+                                 f"{mf.max_size} needs about {need / 2**30:.0f} GiB of "
+                                 f"{mf.max_size} x {mf.max_size} matrices, more than this "
+                                 f"machine's {have / 2**30:.0f} GiB: use meanfield.grid = "
+                                 f"'sectional' or a smaller meanfield.max_size")
+
+
+# dense size x size matrices the mean-field solver holds on a discrete grid (kernel,
+# fragmentation, formation map, Jacobian and its LU factors, work space): about
+DISCRETE_MATRICES = 8
+
+
+def _physical_memory() -> float | None:
+    import os
+
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def _toml_value(value: Any) -> str:
