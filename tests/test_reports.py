@@ -65,7 +65,8 @@ def test_paper_report_at_tiny_scale(cache, tmp_path):
     page = paper.main(tmp_path, root=cache, **TINY).read_text()
     assert "## Findings of the paper" in page
     # every finding row carries a verdict, and the seeds and versions are stated
-    rows = [line for line in page.splitlines() if line.startswith("| ") and "**" in line]
+    section = page.split("## Findings of the paper", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "**" in line]
     verdicts = [r.rsplit("|", 2)[-2].strip() for r in rows]
     assert len(verdicts) >= 6
     assert set(verdicts) <= {"**reproduced**", "**not reproduced**"}
