@@ -55,6 +55,33 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _scheduler_address(text: str) -> str:
+    """A dask scheduler address: PROTOCOL://HOST:PORT (e.g. tcp://10.0.0.5:8786) or
+    HOST:PORT."""
+    import re
+
+    if not re.fullmatch(r"([a-z][a-z0-9+]*://)?[^\s:/]+:\d+/?", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a dask scheduler address: must be "
+                                         f"like tcp://HOST:8786 (what `dask scheduler` prints)")
+    return text
+
+
+def _cluster_errors(args, run):
+    """run(), with a scheduler that cannot be reached said so in one line."""
+    from compare.runner import RunError
+
+    try:
+        return run()
+    except OSError as exc:
+        if getattr(args, "scheduler", None) and ("connect" in str(exc).lower()
+                                                  or isinstance(exc, TimeoutError)):
+            raise RunError(f"cannot reach the dask scheduler at {args.scheduler} "
+                           f"({_one_line(exc)}): start it there with `dask scheduler` and "
+                           f"its workers with `dask worker` (compare sweep --help), or leave "
+                           f"out --scheduler to run on this machine") from None
+        raise
+
+
 def _cmd_scenes(args) -> int:
     for name in scene_names():
         scene = load_scene(name)
@@ -165,8 +192,9 @@ def _cmd_sweep(args) -> int:
     # the workers write the point files themselves: an absolute path, so that a worker on
     # another machine (started in another folder) writes where this process reads
     root = (Path(args.out) if args.out else sweep.DEFAULT_ROOT).resolve()
-    result = sweep.run_sweep(args.name, scheduler=args.scheduler, workers=args.workers,
-                             out_dir=root, progress=not args.quiet, scale=args.scale)
+    result = _cluster_errors(args, lambda: sweep.run_sweep(
+        args.name, scheduler=args.scheduler, workers=args.workers, out_dir=root,
+        progress=not args.quiet, scale=args.scale))
     print(f"wrote {result}")
     return 0
 
@@ -190,8 +218,9 @@ def _cmd_report(args) -> int:
                          f"scene SCENE` does")
     from reports import registry
 
-    page = registry.run_report(args.name, out_dir=Path(args.out) if args.out else None,
-                               scheduler=args.scheduler, scale=args.scale)
+    page = _cluster_errors(args, lambda: registry.run_report(
+        args.name, out_dir=Path(args.out) if args.out else None, scheduler=args.scheduler,
+        scale=args.scale))
     print(f"wrote {page}")
     return 0
 
@@ -337,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale", choices=SCALES, default="full",
                    help="full, reduced or tiny (default: full, the paper's own parameters: "
                         "hours; try --scale tiny first)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
+    p.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
                    help="address of a running dask scheduler, e.g. tcp://HOST:8786 (default: "
                         "a local cluster on this machine; see the steps below)")
     p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
@@ -366,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FOLDER",
                    help="output folder (default: reports/out/<name>_<scale>, reports/out/"
                         "<name>, or reports/out/<scene name> for `report scene`)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
+    p.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
                    help="a running dask scheduler for the points of paper and fig2..fig9 "
                         "(default: a local cluster; see `compare sweep --help`)")
     p.add_argument("--quiet", action="store_true",

@@ -110,6 +110,8 @@ def test_sweep_help_explains_a_dask_cluster_step_by_step():
     (["run", "quick", "--realizations", "0"], "--realizations"),
     (["run", "quick", "--realizations", "two"], "--realizations"),
     (["sweep", "gamma", "--workers", "-1"], "--workers"),
+    (["sweep", "gamma", "--scheduler", "nowhere"], "--scheduler"),
+    (["report", "paper", "--scheduler", "http//x"], "--scheduler"),
     (["run", "quick", "--model", "meanfield"], "--model"),
     (["report", "no_such_report"], "no_such_report"),
     (["report", "scene"], "needs a scene"),

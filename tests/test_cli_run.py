@@ -327,3 +327,14 @@ def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_pa
                       "aggregates.gamma=5"], tmp_path)
     assert again.returncode == 0, again.stderr
     assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
+
+
+def test_an_unreachable_scheduler_is_one_line_saying_what_to_start(tmp_path):
+    env = {**ENV, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"}
+    proc = subprocess.run([sys.executable, "-m", "compare.cli", "sweep", "gamma", "--scale",
+                           "tiny", "--scheduler", "tcp://127.0.0.1:9", "--out", "sw",
+                           "--quiet"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1
+    _one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9",
+                    "dask scheduler", "dask worker")
