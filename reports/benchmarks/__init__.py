@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ("particle", "smoluchowski")
+MODULES = ("particle", "particle_run", "smoluchowski")
 
 
 def run_all(only: str | None = None, out_dir=None) -> None:

@@ -181,3 +181,15 @@ def test_importing_the_package_compiles_nothing():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_run_benchmark_phases_add_up():
+    """`reports.benchmarks.particle_run` on a few steps: each phase counts its own steps, and
+    the stage shares add up to the phase's CPU time."""
+    from reports.benchmarks import particle_run as pr
+
+    dense, steady = pr.paper_run(t_end=0.2)
+    assert dense["steps"] == 19 and steady["steps"] == 0  # step 0 ran before the timing
+    assert abs(sum(dense["stages"].values()) - dense["cpu"]) <= 1e-9 * max(dense["cpu"], 1)
+    assert dense["pairs_per_aggregate"] > 0  # the list built at step 0 is in use
+    assert pr.fixed_cost(steps=10) > 0
