@@ -170,18 +170,11 @@ def _cmd_quick(args) -> int:
     from compare import runner
 
     scene = _scene_with_overrides(args)
-    if args.scene == "quick" and not args.set:
-        from compare import fields
-
-        print(fields.describe(scene))
-        out_dir = Path(args.out) if args.out else OUT_ROOT / "quick"
-        page = runner.quick(scene, out_dir, progress=not args.quiet)
-    else:
-        _note_defaults(args)
-        out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
-        page = runner.scene_report(scene, out_dir, progress=not args.quiet,
-                                   realizations=args.realizations,
-                                   command=_command("quick", args, out_dir))
+    _note_defaults(args)
+    out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+    page = runner.scene_report(scene, out_dir, progress=not args.quiet,
+                               realizations=args.realizations,
+                               command=_command("quick", args, out_dir))
     print(f"wrote {page}")
     return 0
 
@@ -249,8 +242,9 @@ examples:
 
 QUICK_EPILOG = """\
 `compare quick` runs the embedded quick scene (minutes on 2 cores) into reports/out/quick/;
-`compare quick my.toml` does the same for any scene into reports/out/<name>/, reusing the
-results `compare run my.toml` wrote there (same as `compare report scene my.toml`).
+`compare quick my.toml` does the same for any scene into reports/out/<name>/. Results that
+`compare run` wrote into that folder are reused, not computed again (the same as
+`compare report scene`); the page is report.md there, with its figures and physics.md.
 """
 
 SWEEP_EPILOG = """\

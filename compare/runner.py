@@ -478,8 +478,6 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
 
 
 def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
-    """The main job: both models on the scene, the agreement table and the figures."""
-    from reports import quick as quick_report
-
-    check_runnable(scene)
-    return quick_report.main(out_dir, scene, progress=progress)
+    """The main job: both models on the scene, the agreement table and the figures
+    (`scene_report`)."""
+    return scene_report(scene, out_dir, progress=progress)
