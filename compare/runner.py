@@ -135,6 +135,15 @@ def prepare_folder(out_dir: Path) -> Path:
     return out_dir
 
 
+def _read_result(path: Path):
+    """A result written before; a damaged one is a one-line error saying what to do."""
+    try:
+        return read_dataset(path)
+    except Exception as exc:   # h5py, h5netcdf and xarray each raise their own kinds
+        raise RunError(f"result {path} cannot be read ({_one_line(exc)}): it is damaged; "
+                       f"delete it (rm '{path}') to compute it again") from None
+
+
 def _write(ds, path: Path) -> Path:
     try:
         return write_dataset(ds, path)
@@ -312,11 +321,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                         / f"particle_{run_scene.content_hash()}_seed{seed}.ckpt")
             path = None if out_dir is None else particle_path(out_dir, scene, seed)
             if path is not None and path.exists():
-                try:
-                    ds = read_dataset(path)
-                except (OSError, ValueError) as exc:
-                    raise RunError(f"result {path} cannot be read ({exc}); delete it to "
-                                   f"compute it again") from None
+                ds = _read_result(path)
                 computed = False
             else:
                 try:
@@ -428,7 +433,7 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
         pass
     path = smoluchowski_path(out_dir, scene)
     if path.exists():
-        meanfield = read_dataset(path)
+        meanfield = _read_result(path)
         found.append(True)
     else:
         meanfield = run_smoluchowski(scene)

@@ -338,3 +338,15 @@ def test_an_unreachable_scheduler_is_one_line_saying_what_to_start(tmp_path):
     assert proc.returncode == 1
     _one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9",
                     "dask scheduler", "dask worker")
+
+
+@pytest.mark.parametrize("command", [["run"], ["report", "scene"]])
+def test_a_damaged_result_file_is_one_line_naming_it(tmp_path, command):
+    scene = load_scene(_tiny(tmp_path, realizations=1))
+    out = tmp_path / "o"
+    out.mkdir()
+    damaged = runner.particle_path(out, scene, 0)
+    damaged.write_bytes(b"\x89HDF\r\n\x1a\n truncated")
+    proc = _compare([*command, "tiny.toml", "--quiet", "--out", "o"], tmp_path)
+    assert proc.returncode == 1
+    _one_line_error(proc, damaged.name, "damaged", "rm ")
