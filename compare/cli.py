@@ -193,6 +193,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_report(args) -> int:
+    if args.name == "quick" and not args.scene:
+        args.name, args.scene = "scene", "quick"    # the same page as `compare quick`
     if args.name == "scene":
         if not args.scene:
             raise SceneError("compare report scene needs a scene: compare report scene "
@@ -280,7 +282,8 @@ REPORT_EPILOG = """\
 names:
   scene       the agreement page of any scene: compare report scene my.toml (reuses the
               results `compare run my.toml` wrote into the same folder)
-  quick       the quick scene's page; physics: the shared physics of the quick scene
+  quick       the quick scene's page (the same as compare quick)
+  physics     the shared physics of the quick scene
   paper       the paper's figures and findings (--scale reduced: about an hour; full: the
               study kept as data in reports/paper/, see `python -m reports.study`)
   fig2..fig9  one of the paper's figures at --scale
