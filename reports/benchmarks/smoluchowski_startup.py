@@ -12,7 +12,8 @@
 
 `--root` runs the same measurement on another source tree (e.g. a worktree of an earlier
 commit), so before and after are measured on the same machine at the same time. On a
-shared 2-core machine the absolute numbers move by factors of 2 with the neighbours' load.
+shared machine the wall times move by factors of 2 to 4 with the neighbours' load: the CPU
+times (process time of the new process, or of the solve) are reported beside them.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -29,13 +32,14 @@ from pathlib import Path
 
 FIRST = """
 import time, json
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 import smoluchowski_model as sm
 from compare.scene import load_scene
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 ds = sm.solve(load_scene("paper"))
-t2 = time.perf_counter()
-print(json.dumps(dict(import_s=t1 - t0, solve_s=t2 - t1, alpha=ds.attrs["alpha_inf"])))
+t2, c2 = time.perf_counter(), time.process_time()
+print(json.dumps(dict(import_s=t1 - t0, solve_s=t2 - t1, import_cpu_s=c1 - c0,
+                      solve_cpu_s=c2 - c1, alpha=ds.attrs["alpha_inf"])))
 """
 
 WARM = """
@@ -46,13 +50,13 @@ base = load_scene("paper")
 sm.solve(base)
 out = {}
 for g in GAMMAS:
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     ds = sm.solve(base.updated({"aggregates.gamma": g}))
-    out[repr(g)] = dict(s=time.perf_counter() - t, alpha=ds.attrs["alpha_inf"],
-                        pivots=int(ds.attrs["n_pivots"]))
-t = time.perf_counter()
+    out[repr(g)] = dict(s=time.perf_counter() - t, cpu_s=time.process_time() - c,
+                        alpha=ds.attrs["alpha_inf"], pivots=int(ds.attrs["n_pivots"]))
+t, c = time.perf_counter(), time.process_time()
 sm.solve(base)
-out["again"] = dict(s=time.perf_counter() - t)
+out["again"] = dict(s=time.perf_counter() - t, cpu_s=time.process_time() - c)
 print(json.dumps(out))
 """
 
@@ -61,11 +65,16 @@ SWEEP = (4.0, 6.0, 10.0, 12.0)
 
 
 def _run(code: str, root: Path, env: dict) -> tuple[float, dict]:
+    """(wall time, printed JSON + the process's CPU time "cpu_s") of `code` in a new process."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
                          text=True, check=True)
     wall = time.perf_counter() - t
-    return wall, json.loads(res.stdout.strip().splitlines()[-1])
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    out["cpu_s"] = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall, out
 
 
 def measure(root: Path, repeats: int = 3) -> dict:
@@ -78,11 +87,16 @@ def measure(root: Path, repeats: int = 3) -> dict:
     out = {"root": str(root), "load": os.getloadavg(),
            "first_cold_s": cold_wall, "first_cold": cold,
            "first_s": statistics.median(w for w, _ in firsts),
+           "first_cpu_s": statistics.median(d["cpu_s"] for _, d in firsts),
            "first": [dict(wall_s=w, **d) for w, d in firsts]}
-    for name, gammas in (("same_shape", SAME_SHAPE), ("sweep", SWEEP)):
+    # the sweep twice: new pivot counts compile in the first process, load in the second
+    for name, gammas in (("same_shape", SAME_SHAPE), ("sweep", SWEEP), ("sweep_again", SWEEP)):
         _, d = _run(WARM.replace("GAMMAS", repr(gammas)), root, env)
         out[name] = d
         out[name + "_median_s"] = statistics.median(d[repr(g)]["s"] for g in gammas)
+        out[name + "_median_cpu_s"] = statistics.median(d[repr(g)]["cpu_s"] for g in gammas)
+    out["load_end"] = os.getloadavg()
+    shutil.rmtree(cache, ignore_errors=True)
     return out
 
 
@@ -93,16 +107,18 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write the numbers here")
     args = ap.parse_args(argv)
     out = measure(Path(args.root), args.repeats)
-    print(f"{out['root']} (load {out['load'][0]:.1f})")
-    print(f"  first result, new process: cold caches {out['first_cold_s']:.1f} s, "
-          f"warm caches {out['first_s']:.1f} s (median of {args.repeats}; "
-          + ", ".join(f"{f['wall_s']:.1f}" for f in out["first"]) + ")")
-    for name in ("same_shape", "sweep"):
+    print(f"{out['root']} (load {out['load'][0]:.1f} .. {out['load_end'][0]:.1f})")
+    print(f"  first result, new process: cold caches {out['first_cold_s']:.1f} s "
+          f"(CPU {out['first_cold']['cpu_s']:.1f} s), warm caches {out['first_s']:.1f} s, "
+          f"CPU {out['first_cpu_s']:.1f} s (medians of {args.repeats}; "
+          + ", ".join(f"{f['wall_s']:.1f}/{f['cpu_s']:.1f}" for f in out["first"]) + ")")
+    for name in ("same_shape", "sweep", "sweep_again"):
         d = out[name]
-        print(f"  new gamma, warm process ({name}): median {out[name + '_median_s']:.2f} s ("
-              + ", ".join(f"gamma {k} {v['s']:.2f} s [{v['pivots']}]"
+        print(f"  new gamma, warm process ({name}): median {out[name + '_median_s']:.2f} s, "
+              f"CPU {out[name + '_median_cpu_s']:.2f} s ("
+              + ", ".join(f"gamma {k} {v['s']:.2f}/{v['cpu_s']:.2f} s [{v['pivots']}]"
                           for k, v in d.items() if k != "again")
-              + f"; the base again {d['again']['s']:.2f} s)")
+              + f"; the base again {d['again']['s']:.2f}/{d['again']['cpu_s']:.2f} s)")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     return 0
