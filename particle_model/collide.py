@@ -249,28 +249,18 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, ali
                                          nout, out_s, out_i, out_j)
             continue
         zp = zs[o]
-        for step in range(1, m):  # upwards in x3, past L to the bottom
-            o2 = (o + step) % m
-            dz = zs[o2] - zp
-            if dz < 0.0:
-                dz += L
-            if dz > window:
-                break
-            p2 = order[o2]
-            if _leads(reach, p, p2, o, o2):
-                nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout,
-                                     out_s, out_i, out_j)
-        for step in range(1, m):  # downwards, past 0 to the top
-            o2 = (o - step) % m
-            dz = zp - zs[o2]
-            if dz < 0.0:
-                dz += L
-            if dz > window:
-                break
-            p2 = order[o2]
-            if _leads(reach, p, p2, o, o2):
-                nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L, nout,
-                                     out_s, out_i, out_j)
+        for sign in (1, -1):  # upwards in x3 past L to the bottom, downwards past 0
+            for step in range(1, m):
+                o2 = (o + sign * step) % m
+                dz = sign * (zs[o2] - zp)
+                if dz < 0.0:
+                    dz += L
+                if dz > window:
+                    break
+                p2 = order[o2]
+                if _leads(reach, p, p2, o, o2):
+                    nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L,
+                                         nout, out_s, out_i, out_j)
     return nout
 
 
