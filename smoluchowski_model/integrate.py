@@ -44,8 +44,9 @@ def mass_left_threshold(grid: Grid, atol: float) -> float:
 
 
 def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=None,
-               t_obs=None, observe=None, steady=False, first_step=None):
-    """Integrate a `System` with the named solver; returns the `NDFResult`."""
+               t_obs=None, observe=None, steady=False, first_step=None, progress=None):
+    """Integrate a `System` with the named solver; returns the `NDFResult`.
+    progress(t, steps, y): called while the NDF integrator runs (`ndf.ndf_solve`)."""
     solver = "auto" if solver is None else solver
     if solver not in SOLVERS:
         raise ValueError(f"solver = {solver!r} is unknown: must be one of "
@@ -62,7 +63,8 @@ def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=
         return diffrax_solve(system, y0, t_out, name=solver, rtol=rtol, atol=atol,
                              t_end=t_end, steady=steady)
     return ndf_solve(system, y0, t_out, rtol=rtol, atol=atol, t_end=t_end, t_obs=t_obs,
-                     observe=observe, steady_mask=mask, first_step=first_step)
+                     observe=observe, steady_mask=mask, first_step=first_step,
+                     progress=progress)
 
 
 def _stats_attrs(result, solver):

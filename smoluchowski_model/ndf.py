@@ -17,11 +17,13 @@ method's order. What makes it cheap for large systems is the reuse of linear alg
 Linear invariants c.f(y) = 0 (mass) are preserved to round-off: the predictor and the
 Newton corrections stay on the invariant hyperplane because c.J = 0 for every Jacobian.
 
-The whole integration is one `lax.while_loop`, compiled once per state size.
+The whole integration is one `lax.while_loop`, compiled once per state size; with a
+progress report it runs in chunks of the same compiled loop, the state carried between.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Callable, NamedTuple
 
 import equinox as eqx
@@ -43,6 +45,8 @@ _GAMMA = np.hstack((0.0, np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))))
 _ALPHA = (1.0 - _KAPPA) * _GAMMA
 _ERROR_CONST = _KAPPA * _GAMMA + 1.0 / np.arange(1, MAX_ORDER + 2)
 _EPS = float(np.finfo(float).eps)
+
+PROGRESS_CHUNK = 0.25   # seconds of integration between progress reports
 
 STATUS = {0: "running", 1: "reached the end time", 2: "reached a steady state",
           -1: "step size too small", -2: "too many steps", -3: "non-finite state"}
@@ -128,14 +132,17 @@ def _fill(buf, i0, t_grid, t_until, value_fn):
     return buf, i
 
 
+def _obs_fn(system, observe):
+    return (lambda y: observe(system, y)) if observe is not None else (lambda y: jnp.zeros(1))
+
+
 @eqx.filter_jit
-def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, mask, *,
-         observe, steady, max_steps):
+def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, observe):
+    """The integrator's state at t0: initial step, Jacobian, outputs at t0."""
     rhs, jac = system.rhs, system.jac
     n = y0.shape[0]
     eye = jnp.eye(n)
-    newton_tol = jnp.maximum(10.0 * _EPS / rtol, jnp.minimum(0.03, jnp.sqrt(rtol)))
-    obs_fn = (lambda y: observe(system, y)) if observe is not None else (lambda y: jnp.zeros(1))
+    obs_fn = _obs_fn(system, observe)
     f0 = rhs(y0)
 
     # initial step (Hairer, Norsett & Wanner, as scipy's select_initial_step, order 1)
@@ -164,6 +171,20 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
                    lu_valid=jnp.asarray(False), ys=ys0, i_out=i_out0, obs=obs0, i_obs=i_obs0,
                    status=i32(0), y_last=y0, n_steps=i32(0), n_rej=i32(0), n_rhs=i32(2),
                    n_jac=i32(1), n_lu=i32(0))
+    return state
+
+
+@eqx.filter_jit
+def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, stop_at, *,
+         observe, steady, max_steps):
+    """Steps from `state` until the integration ends or stop_at steps (accepted and
+    rejected) are taken: the state, and the result as it stands."""
+    rhs, jac = system.rhs, system.jac
+    n = state.y_last.shape[0]
+    eye = jnp.eye(n)
+    newton_tol = jnp.maximum(10.0 * _EPS / rtol, jnp.minimum(0.03, jnp.sqrt(rtol)))
+    obs_fn = _obs_fn(system, observe)
+    i32 = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
 
     def newton(y_pred, c, psi, lu, rc, scale):
         shrink = 2.0 / (1.0 + rc)
@@ -302,7 +323,8 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
                       y_last=jnp.where(accept, y_new, s.y_last), n_steps=n_steps,
                       n_rej=n_rej, n_rhs=n_rhs, n_jac=n_jac, n_lu=n_lu)
 
-    s = lax.while_loop(lambda s: s.status == 0, step, state)
+    s = lax.while_loop(lambda s: (s.status == 0) & (s.n_steps + s.n_rej < stop_at), step,
+                       state)
     # after a steady state the solution no longer changes: fill the remaining outputs
     y_end = s.y_last
     ys = jnp.where((s.status == 2) & (jnp.arange(t_out.shape[0]) >= s.i_out)[:, None],
@@ -312,12 +334,12 @@ def _ndf(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, lu_reuse, 
                     ob_end[None, :], s.obs)
     stats = dict(n_steps=s.n_steps, n_rejected=s.n_rej, n_rhs=s.n_rhs, n_jac=s.n_jac,
                  n_lu=s.n_lu)
-    return NDFResult(ys=ys, obs=obs, t=s.t, y=y_end, status=s.status, stats=stats)
+    return s, NDFResult(ys=ys, obs=obs, t=s.t, y=y_end, status=s.status, stats=stats)
 
 
 def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t_obs=None,
               observe: Callable | None = None, steady_mask=None, max_steps=1_000_000,
-              first_step=None, lu_reuse=2.0) -> NDFResult:
+              first_step=None, lu_reuse=2.0, progress: Callable | None = None) -> NDFResult:
     """Integrate dy/dt = system.rhs(y) from y0 at t0 to t_end (default: last of t_out).
 
     t_out: sorted output times for the full state; t_obs / observe(system, y): a second,
@@ -325,6 +347,9 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     rms(mask f) (t - t0) <= atol + rtol rms(mask y), i.e. the relative rate of change is
     below rtol per elapsed time (the outputs after that hold the final state).
     lu_reuse: keep LU factors while c / c_LU stays within [1/lu_reuse, lu_reuse].
+    progress: if given, the loop runs in chunks of about PROGRESS_CHUNK seconds and
+    progress(t, steps, y) is called between them (the same compiled code, so the same
+    result to the bit).
     """
     t_out = jnp.atleast_1d(jnp.asarray(t_out, dtype=float))
     t_obs = jnp.zeros(0) if t_obs is None else jnp.atleast_1d(jnp.asarray(t_obs, dtype=float))
@@ -335,6 +360,26 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     steady = steady_mask is not None
     mask = jnp.asarray(steady_mask if steady else np.ones(y0.shape[0]), dtype=float)
     scalar = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731  (traced, not static)
-    return _ndf(system, y0, t_out, t_obs, scalar(t0), scalar(t_end), scalar(rtol),
-                scalar(atol), scalar(first_step or 0.0), scalar(lu_reuse), mask,
-                observe=observe, steady=steady, max_steps=int(max_steps))
+    t0, t_end, rtol, atol = scalar(t0), scalar(t_end), scalar(rtol), scalar(atol)
+    state = _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol,
+                       scalar(first_step or 0.0), observe=observe)
+    max_steps = int(max_steps)
+
+    def run(state, stop_at):
+        return _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, scalar(lu_reuse),
+                    mask, jnp.asarray(stop_at, jnp.int32), observe=observe, steady=steady,
+                    max_steps=max_steps)
+
+    if progress is None:
+        return run(state, max_steps)[1]
+    chunk, taken = 8, 0
+    while True:
+        start = time.perf_counter()
+        taken = min(taken + chunk, max_steps)
+        state, result = run(state, taken)
+        if int(state.status) != 0:
+            return result
+        progress(float(state.t), int(state.n_steps), state.y_last)
+        # the next chunk about PROGRESS_CHUNK seconds long (the first one compiles)
+        spent = max(time.perf_counter() - start, 1e-4)
+        chunk = int(min(8 * chunk, max(1, chunk * PROGRESS_CHUNK / spent)))

@@ -67,7 +67,7 @@ def model_attrs(model: MeanFieldModel) -> dict:
 
 
 def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, solver=None,
-          snapshots=101, steady_limit=None, strict=False) -> xr.Dataset:
+          snapshots=101, steady_limit=None, strict=False, progress=False) -> xr.Dataset:
     """Integrate the scene's mean-field model from N0 / a0 aggregates of size a0.
 
     The output time grid is run.output_interval up to t_end (default run.t_end); the full
@@ -95,19 +95,39 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     loss is reported as above (runaway growth); attrs max_size (the end used),
     max_size_setting and grid_extensions say what happened. A kernel or closure given per
     size fixes the grid to its size.
+
+    progress: True prints a line on stderr while the solve runs longer than a second (time
+    reached, steps, mass on the grid; `progress.Progress`, which may also be given itself,
+    e.g. with another stream or clock). The NDF integrator only; the result is the same.
     """
-    if grid is not None or not is_auto(scene):
-        return _solve_on(scene, build_model(scene, kernel=kernel, closure=closure, grid=grid,
-                                            law=law),
-                         t_end=t_end, solver=solver, snapshots=snapshots,
-                         steady_limit=steady_limit, strict=strict)
-    if law is None:
-        law = shear_laws.shear_law(scene)
-    return _auto(lambda g, tol: _solve_on(
-        scene, build_model(scene, kernel=kernel, closure=closure, grid=g, law=law),
-        t_end=t_end, solver=solver, snapshots=snapshots, steady_limit=steady_limit,
-        strict=strict, tolerance=tol),
-        scene, kernel=kernel, closure=closure, law=law)
+    reporter = _reporter(progress, scene)
+    try:
+        if grid is not None or not is_auto(scene):
+            return _solve_on(scene, build_model(scene, kernel=kernel, closure=closure,
+                                                grid=grid, law=law),
+                             t_end=t_end, solver=solver, snapshots=snapshots,
+                             steady_limit=steady_limit, strict=strict, reporter=reporter)
+        if law is None:
+            law = shear_laws.shear_law(scene)
+        return _auto(lambda g, tol: _solve_on(
+            scene, build_model(scene, kernel=kernel, closure=closure, grid=g, law=law),
+            t_end=t_end, solver=solver, snapshots=snapshots, steady_limit=steady_limit,
+            strict=strict, tolerance=tol, reporter=reporter),
+            scene, kernel=kernel, closure=closure, law=law)
+    finally:
+        if reporter is not None:
+            reporter.close()
+
+
+def _reporter(progress, scene):
+    """The `Progress` of a solve (started now), or None."""
+    if progress is None or progress is False:
+        return None
+    from .progress import Progress
+
+    reporter = progress if isinstance(progress, Progress) else Progress(
+        f"mean field {scene.name}")
+    return reporter.start()
 
 
 def _auto(attempt, scene, *, kernel, closure, law):
@@ -150,7 +170,7 @@ def _total_mass(scene) -> float:
 
 
 def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
-              tolerance=None) -> xr.Dataset:
+              tolerance=None, reporter=None) -> xr.Dataset:
     """`solve` on the model's grid (no extension)."""
     mf = scene.meanfield
     run = scene.run
@@ -175,9 +195,11 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
         obs = obs[np.searchsorted(t_all, t_obs)]
         snaps = ys[np.searchsorted(t_all, t_snap)]
     else:
+        report = None if reporter is None else reporter.for_grid(
+            grid.x, model.total_mass, limit, grid.max_size)
         res = run_system(model.system, grid, y0, t_snap, rtol=mf.rtol, atol=mf.atol,
                          solver=solver, t_end=limit, t_obs=t_obs, observe=_observe,
-                         steady=True)
+                         steady=True, progress=report)
         jax.block_until_ready(res.ys)
         obs = np.asarray(res.obs)
         snaps = np.asarray(res.ys)
