@@ -4,6 +4,7 @@
     compare show SCENE                   every field of a scene: meaning, unit, range, equation
     compare run SCENE --model MODEL      run one model (or both) and write netCDF
     compare quick [SCENE]                both models and the agreement page (default: quick)
+    compare decompose SCENE              which part of the mean field carries its error
     compare sweep NAME                   a parameter sweep on dask.distributed
     compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
     compare bench                        the benchmarks
@@ -52,6 +53,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
     return value
 
 
@@ -179,6 +190,45 @@ def _cmd_quick(args) -> int:
     return 0
 
 
+def _cmd_decompose(args) -> int:
+    from compare import runner
+    from compare.decompose import decompose
+    from compare.scene import check_runnable
+
+    scene = _scene_with_overrides(args)
+    _note_defaults(args)
+    check_runnable(scene)
+    out_dir = runner.prepare_folder(Path(args.out) if args.out else OUT_ROOT / scene.name)
+
+    def report(path: Path, computed: bool):
+        print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
+
+    runs = runner.run_particle(scene, realizations=args.realizations,
+                               progress=not args.quiet, out_dir=out_dir, report=report)
+    try:
+        (out_dir / "checkpoints").rmdir()
+    except OSError:
+        pass
+
+    def step(kernel, closure, previous):
+        if not args.quiet and kernel is not None:
+            print(f"mean field: kernel {kernel}, closure {closure}", file=sys.stderr,
+                  flush=True)
+
+    result = decompose(scene, runs, case_timeout=args.case_timeout, progress=step)
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    command = (f"compare decompose {args.scene}{sets} --out {out_dir}"
+               + (f" --realizations {args.realizations}" if args.realizations else ""))
+    try:
+        paths = result.write(out_dir, command=command)
+    except OSError as exc:
+        raise runner.RunError(runner.os_message(exc, f"writing into {out_dir}")) from None
+    print(result.table())
+    for path in paths.values():
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_sweep(args) -> int:
     from compare import sweep
 
@@ -247,6 +297,24 @@ QUICK_EPILOG = """\
 `compare quick my.toml` does the same for any scene into reports/out/<name>/. Results that
 `compare run` wrote into that folder are reused, not computed again (the same as
 `compare report scene`); the page is report.md there, with its figures and physics.md.
+"""
+
+DECOMPOSE_EPILOG = """\
+The mean field is solved four times: the scene's kernel and closure (theory) and those
+measured in the particle runs, crossed. Each cell gives alpha_inf, tau_inf and the TV
+distance of the steady distribution against the particles (the reference row, with its
+standard errors). The change from the theory row to the measured-kernel row is the
+kernel's share of the error, to the measured-closure row the closure's share; what is
+left with both measured is what no rate kernel and closure expresses.
+
+Particle realizations that `compare run` wrote into the output folder are reused, the
+missing ones run and written there. Written there: decomposition_<hash>.md (the table),
+.csv and .nc (the numbers with the scene); `compare report scene` and `compare quick` put
+the table on the agreement page.
+
+examples:
+  compare decompose quick
+  compare decompose my_scene.toml --realizations 5 --out /tmp/mine
 """
 
 SWEEP_EPILOG = """\
@@ -335,7 +403,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FOLDER",
                    help="output folder, created if missing (default: reports/out/<scene "
                         "name> under the current folder)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars (default: shown)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bars, and no progress line (time reached, steps, mass "
+                        "on the grid) while a mean-field solve runs longer than a second "
+                        "(default: shown; the line on a terminal only)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("quick", help="both models and the agreement page for a scene "
@@ -353,6 +424,26 @@ def build_parser() -> argparse.ArgumentParser:
                         "name> for another scene)")
     p.add_argument("--quiet", action="store_true", help="no progress bars (default: shown)")
     p.set_defaults(func=_cmd_quick)
+
+    p = sub.add_parser("decompose", help="which part of the mean field carries its error "
+                                         "(kernel x closure, theory x measured)",
+                       description="The 2 x 2 table aggregation kernel {theory, measured} x "
+                                   "break-up closure {theory, measured} of a scene against "
+                                   "its particle runs.",
+                       epilog=DECOMPOSE_EPILOG, formatter_class=fmt)
+    p.add_argument("scene", help=SCENE_HELP)
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
+                   help="particle realizations, seeds run.seed .. run.seed + R - 1 "
+                        "(default: run.realizations of the scene)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="output folder, where `compare run` wrote the particle results "
+                        "(default: reports/out/<scene name>)")
+    p.add_argument("--case-timeout", type=_positive_float, default=300.0, metavar="S",
+                   help="stop a mean-field solve after S seconds of wall time; its cell then "
+                        "says so (default: 300)")
+    p.add_argument("--quiet", action="store_true", help="no progress (default: shown)")
+    p.set_defaults(func=_cmd_decompose)
 
     p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)",
                        description="One of the paper's sweeps (gamma: Figs. 4-5, N0: Figs. "

@@ -337,6 +337,15 @@ class MeanFieldTable:
     kernel_info: dict
     breakup_info: dict
     mean_size_end: float = float("nan")      # particles' <a> at t_end, realization mean
+    # what the rows were computed from: the measured kernel K [S, S], break-up rate [S]
+    # and daughters [S, S] fed to the solver, the particles' steady distribution on the
+    # radius bins `edges` with its effective number of independent aggregates, and the
+    # time the solves ran to at most
+    measured: dict = field(default_factory=dict)
+    dist_particle: np.ndarray | None = None
+    edges: np.ndarray | None = None
+    n_effective: float = float("nan")
+    steady_limit: float = float("nan")
 
     def table(self) -> str:
         a, t = self.alpha_particle, self.tau_particle
@@ -368,9 +377,9 @@ def _note(message: str) -> str:
     return message.split(" (alpha_inf")[0].split(": the grid")[0]
 
 
-def _solve_case(scene_json, kernel, closure, limit, queue):
-    """One mean-field solve in a child process: its attrs, steady counts, <a>(t_end) and
-    the RuntimeWarnings, or the error, put on `queue`."""
+def _solve_one(scene_json, kernel, closure, limit) -> dict:
+    """One mean-field solve: its attrs, steady counts, <a>(t_end) and the RuntimeWarnings,
+    or the error (reported as the row's note)."""
     try:
         import smoluchowski_model as sm
 
@@ -383,20 +392,28 @@ def _solve_case(scene_json, kernel, closure, limit, queue):
         notes = sorted({_note(str(w.message)) for w in caught
                         if issubclass(w.category, RuntimeWarning)})
         keep = ("alpha_inf", "tau_inf", "steady", "mass_left_grid")
-        queue.put({"attrs": {k: float(ds.attrs.get(k, 0)) for k in keep},
-                   "steady_counts": ds[names.STEADY_DISTRIBUTION].values,
-                   "mean_size_end": float(ds[names.MEAN_SIZE].values[-1]), "notes": notes})
-    except Exception as exc:   # reported as the row's note
-        queue.put({"error": f"{type(exc).__name__}: {exc}"[:120]})
+        return {"attrs": {k: float(ds.attrs.get(k, 0)) for k in keep},
+                "steady_counts": ds[names.STEADY_DISTRIBUTION].values,
+                "mean_size_end": float(ds[names.MEAN_SIZE].values[-1]), "notes": notes}
+    except Exception as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"[:120]}
+
+
+def _solve_case(scene_json, kernel, closure, limit, queue):
+    """`_solve_one` in a child process, its result put on `queue`."""
+    queue.put(_solve_one(scene_json, kernel, closure, limit))
 
 
 def _solve_with_timeout(scene, kernel, closure, limit, timeout):
     """`_solve_case` in a spawned process (JAX does not survive a fork), stopped after
     `timeout` seconds of wall time: some stiff cases take the implicit solver ever smaller
-    steps, and the table should still come back."""
+    steps, and the table should still come back. timeout None: in this process, no
+    limit."""
     import multiprocessing as mp
     import queue as queue_mod
 
+    if timeout is None:
+        return _solve_one(scene.to_json(), kernel, closure, limit)
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     proc = ctx.Process(target=_solve_case, args=(scene.to_json(), kernel, closure, limit, q),
@@ -417,7 +434,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                        kernels=("shear", "ghost"), closures=THEORETICAL_CLOSURES,
                        hybrids=("formation_crossing",), measured_closure_with=("ghost",),
                        shape: str = "ghost",
-                       steady_limit: float | None = None, case_timeout: float = 300.0,
+                       steady_limit: float | None = None,
+                       case_timeout: float | None = 300.0,
                        n_boot: int = 1000, progress=None) -> MeanFieldTable:
     """The mean field with the kernel and break-up closure measured in `runs`, against the
     same with each theoretical kernel x closure, all against the particles' steady state.
@@ -428,7 +446,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
     runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
     away gives alpha_inf = nan, noted in its row, and <a>(t_end) still compares), each in
-    its own process stopped after `case_timeout` seconds.
+    its own process stopped after `case_timeout` seconds (None: all in this process, no
+    limit).
     Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
     realization spread), and the total-variation distance of the steady distributions on
     shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
@@ -506,4 +525,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     a_end_p = float(np.mean([r[names.MEAN_SIZE].values[-1] for r in runs]))
     if progress is not None:
         progress(None, None, rows[-1] if rows else None)
-    return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p)
+    return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p,
+                          measured={"kernel": K_meas, "rate": rate, "daughters": D},
+                          dist_particle=dist_p, edges=edges,
+                          n_effective=float(comp.n_effective), steady_limit=limit)

@@ -361,11 +361,23 @@ def _alpha(ds, scene: Scene) -> float:
 
 
 # -- the mean field ---------------------------------------------------------------------
-def run_smoluchowski(scene: Scene):
+def _terminal() -> bool:
+    """Whether stderr is a terminal (where progress lines go)."""
+    import sys
+
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def run_smoluchowski(scene: Scene, *, progress: bool = False):
+    """The mean-field solve; progress: a line on stderr while it runs longer than a second
+    (`smoluchowski_model.solve(progress=True)`)."""
     import smoluchowski_model
 
     try:
-        return smoluchowski_model.solve(scene)
+        return smoluchowski_model.solve(scene, progress=progress)
     except RuntimeError as exc:
         advice = ("raise meanfield.max_size or set it to \"auto\""
                   if "max_size" in str(exc) or "grid" in str(exc)
@@ -379,7 +391,8 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
                ) -> list[Path]:
     """Run `models` ("particle", "smoluchowski" or "both") and write netCDF files into
     out_dir (created); results already there are kept and not computed again.
-    report(path, computed) is called as each result is written or found."""
+    report(path, computed) is called as each result is written or found. progress: bars
+    for the particle runs, and the mean field's progress line when stderr is a terminal."""
     if models not in MODEL_SETS:
         raise ValueError(f"models = {models!r} is unknown: must be one of "
                          + ", ".join(MODEL_SETS))
@@ -405,7 +418,7 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
         path = smoluchowski_path(out_dir, scene)
         computed = not path.exists()
         if computed:
-            _write(run_smoluchowski(scene), path)
+            _write(run_smoluchowski(scene, progress=progress and _terminal()), path)
         note(path, computed)
     return paths
 
@@ -436,7 +449,7 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
         meanfield = _read_result(path)
         found.append(True)
     else:
-        meanfield = run_smoluchowski(scene)
+        meanfield = run_smoluchowski(scene, progress=progress and _terminal())
         _write(meanfield, path)
         found.append(False)
     elapsed = time.perf_counter() - start
@@ -447,6 +460,7 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
     except OSError as exc:
         raise RunError(os_message(exc, f"writing the figures into {out_dir}")) from None
     seeds = [int(r.attrs["seed"]) for r in runs]
+    decomposition = _decomposition_section(scene, out_dir)
     reused = sum(found)
     if reused == len(found):
         origin = f"all {reused} results read from {out_dir} (computed before)"
@@ -470,6 +484,7 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
         f"{comp.n_effective:.0f} effective independent aggregates; steady windows "
         + ", ".join(f"[{w.start:.0f}, {w.end:.0f}]" for w in comp.windows) + ".",
         "",
+        *decomposition,
         *(f"![{p.stem}]({p.name})\n" for p in figs),
         f"The shared physics of this scene: [physics.md]({physics_page.name}).",
     ]
@@ -480,6 +495,24 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
                           provenance(scene, command=command, seeds=seeds), scene=scene)
     except OSError as exc:
         raise RunError(os_message(exc, f"writing {out_dir / 'report.md'}")) from None
+
+
+def _decomposition_section(scene: Scene, out_dir: Path) -> list[str]:
+    """The page's section on which part of the mean field carries the error: the table
+    `compare decompose` wrote into out_dir for this scene, or how to make it."""
+    from compare.decompose import Decomposition, decomposition_paths
+
+    title = ["## Which part of the mean field carries the error", ""]
+    paths = decomposition_paths(out_dir, scene)
+    if not paths["nc"].exists():
+        return [*title, f"Not made yet: `compare decompose` on this scene with `--out "
+                        f"{out_dir}` solves the mean field with the measured kernel and "
+                        f"closure crossed with the scene's and puts the table here.", ""]
+    dec = Decomposition.from_dataset(_read_result(paths["nc"]))
+    return [*title, f"Aggregation kernel x break-up closure, each theory (the scene's) or "
+                    f"measured in {len(dec.seeds)} particle realizations (`compare "
+                    f"decompose`; numbers in {paths['csv'].name}, {paths['nc'].name}).", "",
+            dec.table(), ""]
 
 
 def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
