@@ -1,6 +1,6 @@
 """The one parameter schema shared by both models: a frozen, validated `Scene`.
 
-Everything is dimensionless (MODEL.md section 0): lengths in the flow scale l_f, times in the
+Everything is dimensionless (docs/physics.md#units-and-parameters): lengths in l_f, times in the
 flow correlation time tau_f. A scene is a tree of frozen dataclasses; every field declares its
 type and allowed range, and bad input raises `SceneError` naming the field, the value and
 what is allowed. Nothing is coerced silently (an integer is accepted where a float is
@@ -205,14 +205,15 @@ class Aggregates(_Section):
 
     @property
     def zeta_value(self) -> float:
-        """zeta with its rule default filled in (MODEL.md section 1)."""
+        """zeta with its rule default filled in (docs/physics.md#units-and-parameters)."""
         if self.zeta is not None:
             return self.zeta
         return 0.6 if self.rule == "erosion" else 0.0
 
     @property
     def zeta_break(self) -> float:
-        """zeta used in the break condition Eq. 17 and in m*(S) (MODEL.md section 6).
+        """zeta used in the break condition Eq. 17 and in m*(S)
+        (docs/physics.md#two-readings-of-zeta).
 
         zeta_threshold = "rule": the rule's own zeta (`zeta_value`: 0 for large-scale and
         uniform, 0.6 for erosion, unless zeta is set); a number: that zeta, whatever the
@@ -261,7 +262,7 @@ class Run(_Section):
 
 @dataclass(frozen=True)
 class MeanField(_Section):
-    """Smoluchowski model options (MODEL.md section 8)."""
+    """Smoluchowski model options (docs/meanfield.md, docs/numerics.md#size-grids)."""
 
     _name = "meanfield"
     kernel: str = _spec("shear", kind="str", choices=KERNELS, doc="aggregation kernel")

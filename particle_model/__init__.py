@@ -1,5 +1,6 @@
 """Particle model of aggregation and fragmentation of fractal aggregates in a synthetic
-turbulent flow (Zahnow, Maerz, Feudel, Physica D 2011, Sec. 2; MODEL.md sections 2-7).
+turbulent flow (Zahnow, Maerz, Feudel, Physica D 2011, Sec. 2; docs/physics.md and
+docs/numerics.md#the-particle-step).
 
     >>> from compare.scene import load_scene
     >>> import particle_model

@@ -1,5 +1,5 @@
 """Column cells and the candidate-pair list for contact search (paper Sec. 2.6, link cells;
-MODEL.md section 5).
+docs/numerics.md#contact-detection).
 
 Columns. The box is cut into nc x nc columns along x3 (side L / nc in x1, x2). At a build,
 the live aggregates are sorted by column (stable counting sort) and, within a column, by x3

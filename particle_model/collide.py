@@ -1,4 +1,5 @@
-"""Continuous-in-time contact detection and merging within one step (MODEL.md section 5).
+"""Continuous-in-time contact detection and merging within one step
+(docs/numerics.md#contact-detection).
 
 Over a step every aggregate moves on the straight line X(s) = x0 + s dx, s = t / h in [0, 1]
 (x0 in [0, L), dx its displacement). A pair with relative position d (minimum image) and

@@ -1,4 +1,4 @@
-"""The synthetic flow at the aggregates (MODEL.md section 4; paper Eqs. 20-22).
+"""The synthetic flow at the aggregates (docs/physics.md#flow; paper Eqs. 20-22).
 
 u(x, t) = sum_k 2 Re(u_k(t) exp(i 2 pi k.x / L)) over one of each +/-k pair, with
 u_k = (I - k k^T / |k|^2) v_k and every complex component of v_k an Ornstein-Uhlenbeck

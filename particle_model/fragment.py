@@ -1,4 +1,4 @@
-"""Shear break-up after each step (MODEL.md section 6; paper Sec. 2.4, Eq. 17).
+"""Shear break-up after each step (docs/numerics.md#break-up-pass; paper Sec. 2.4, Eq. 17).
 
 An aggregate of size a >= 2 breaks when the shear S at its centre exceeds S_crit(a); it then
 breaks in a cascade at that S until every piece is at most m*(S) (`max_stable_size`). The law

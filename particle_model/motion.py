@@ -1,4 +1,4 @@
-"""Motion of inertial aggregates over one step (MODEL.md section 3; paper Eq. 1).
+"""Motion of inertial aggregates over one step (docs/numerics.md#motion-update; paper Eq. 1).
 
 dV/dt = (u(X, t) - V - W_a n) / St_a, dX/dt = V, n = +x2 (gravity along -x2). With u frozen
 over the step h the update is exact and unconditionally stable:

@@ -108,8 +108,8 @@ VARIANTS = (
     Variant("erosion", "erosion", "rule", "erosion (zeta 0.6 in Eq. 17)"),
     Variant("erosion_zeta0", "erosion", 0.0, "erosion, zeta-free threshold"),
 )
-# the two readings of Eq. 17 (MODEL.md section 6): which erosion variant each one uses;
-# large-scale and uniform have zeta = 0, so both readings share them
+# the two readings of Eq. 17 (docs/physics.md#two-readings-of-zeta): which erosion variant
+# each one uses; large-scale and uniform have zeta = 0, so both readings share them
 READINGS = {"rule": ("zeta in Eq. 17 (as derived)", "erosion"),
             "zeta_free": ("zeta-free threshold (zeta sizes the fragments only)",
                           "erosion_zeta0")}

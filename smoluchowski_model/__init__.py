@@ -1,4 +1,4 @@
-"""Mean-field (Smoluchowski) model of aggregation and fragmentation (MODEL.md section 8).
+"""Mean-field (Smoluchowski) model of aggregation and fragmentation (docs/meanfield.md).
 
     >>> import smoluchowski_model as sm
     >>> ds = sm.solve(load_scene("quick"))            # doctest: +SKIP

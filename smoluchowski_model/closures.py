@@ -1,4 +1,4 @@
-"""Fragmentation closures of the mean-field model (MODEL.md section 8).
+"""Fragmentation closures of the mean-field model (docs/meanfield.md#fragmentation-closures).
 
 The particle model breaks an aggregate of size a whenever the local shear S exceeds
 S_crit(a) (Eq. 17) at a check, and every piece is re-checked at the same S (the cascade).

@@ -6,11 +6,11 @@ settling (closure F1 weights the shear at a collision by the collision rate only
 former), plus separable factors `K_ij = sum_r a_r(i) b_r(j)` where the kernel has them, so
 the discrete gain is a few convolutions (FFT) instead of an O(K^2) sum.
 
-Analytic kernels (MODEL.md section 10) carry their closed-form solutions from a
+Analytic kernels (docs/numerics.md#analytic-checks) carry their closed-form solutions from a
 monodisperse start `n_k(0) = M delta_k1`, which the tests use.
 
-Scene kernels (MODEL.md section 8), with R = r_i + r_j from `compare.physics.aggregates`
-and the law of S from `compare.physics.shear`:
+Scene kernels (docs/meanfield.md#aggregation-kernels), with R = r_i + r_j from
+`compare.physics.aggregates` and the law of S from `compare.physics.shear`:
 
 - shear (Saffman & Turner 1956): sqrt(8 pi / 15) R^3 S_rms;
 - settling: pi R^2 |W_i - W_j|;
@@ -18,7 +18,7 @@ and the law of S from `compare.physics.shear`:
 - ghost: the exact mean flux of ghost particles through the collision sphere when the
   relative velocity is a Gaussian strain plus the settling difference,
   R^2 \\int_{S^2} E[(R n.S.n - dW n_up)^-] dOmega, with the flow's own strain covariance
-  (for an isotropic covariance this is the closed form of MODEL.md section 8).
+  (for an isotropic covariance this is the closed form in docs/meanfield.md#aggregation-kernels).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Fragment laws of one break-up (Eq. 19 and the uniform rule), shared by both models.
 
-MODEL.md section 6. A break-up of an aggregate of `a` primaries gives a first fragment `a1`
-and a second `a2 = a - a1`:
+docs/physics.md#fragment-sizes. A break-up of an aggregate of `a` primaries gives a first
+fragment `a1` and a second `a2 = a - a1`:
 
 - Gaussian rule (large-scale splitting, zeta = 0, and erosion, zeta = 0.6): Eq. 19 with the
   volume prefactor 3/4, `a1 = round((c + xi) a)`, `xi ~ N(0, sigma^2)`, redrawn until
@@ -80,7 +80,7 @@ _GL_X, _GL_W = _GL_X[4:], 2.0 * _GL_W[4:]  # the symmetric pairs, summed as cosh
 # parameters
 # ---------------------------------------------------------------------------------------
 def cap_fraction(zeta, prefactor="volume"):
-    """Fraction c of the volume cut off at distance zeta r_a (Eq. 19, MODEL.md section 6).
+    """Fraction c of the volume cut off at zeta r_a (Eq. 19, docs/physics.md#eq-19-misprint).
 
     volume (correct): c = (3/4)(2/3 - zeta + zeta^3/3) = (1 - zeta)^2 (2 + zeta) / 4, which is
     1/2 at zeta = 0 and 0.104 at zeta = 0.6; printed: the misprinted prefactor 4/3, i.e.
@@ -325,8 +325,9 @@ def _solve_cascade(amax, m, head, code, c, sigma, *, identity_head=False, block=
 def cascade_table(amax, m, rule, *, zeta=None, sigma=0.2, prefactor="volume", compact=False):
     """Expected fragments after the full cascade, T[a-1, k-1] = E_m(a, k), for all a <= amax.
 
-    E_m(a, k) = delta_ak for a <= m, else sum_j b(j | a) E_m(j, k) (MODEL.md section 6): every
-    piece larger than m breaks again at the same shear. Only k <= m can be nonzero, so
+    E_m(a, k) = delta_ak for a <= m, else sum_j b(j | a) E_m(j, k)
+    (docs/physics.md#cascade-and-placement): every piece larger than m breaks again at the
+    same shear. Only k <= m can be nonzero, so
     compact=True returns the (amax, min(m, amax)) block holding every nonzero entry; the
     default returns the full (amax, amax) array. Cost O(amax^2 m) flops in BLAS products.
     The uniform rule has E_m(a, k) = 2a / (m (m + 1)) for every k <= m < a (so a mean of

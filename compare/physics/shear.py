@@ -1,4 +1,5 @@
-"""The shear rate S of the synthetic flow: mode set, strain covariance, law of S (MODEL.md 4).
+"""The shear rate S of the synthetic flow: mode set, strain covariance, law of S
+(docs/physics.md#flow).
 
 Paper Eqs. 18, 20-22. Units are dimensionless: lengths in l_f, times in the scene's time unit
 (tau_f = 1 in the shipped scenes).
@@ -21,8 +22,8 @@ metric 2 S_ij S_ij: a generalised chi distribution, chi_5 only for an isotropic 
 cdf, sf and pdf are evaluated with Ruben's series (a mixture of scaled chi-square laws with
 positive weights), which keeps full relative accuracy in both tails. At a fixed point the
 strain is a vector OU process with component correlation rho(t) = exp(-|t| / tau_f); the
-threshold-crossing probability of the time-sampled S (closure F3, MODEL.md section 8) and the
-correlation times of S follow from it without Monte Carlo.
+threshold-crossing probability of the time-sampled S (closure F3,
+docs/meanfield.md#f3-crossing) and the correlation times of S follow from it without Monte Carlo.
 """
 
 from __future__ import annotations
@@ -157,7 +158,7 @@ def ou_coefficients(modes: FlowModes, h: float):
     """Exact OU update over a step h: v <- decay v + noise (xi_r + i xi_i), xi standard normal.
 
     Returns (decay, noise[M]) with decay = exp(-h / tau_f) and
-    noise = sigma sqrt(tau_f (1 - exp(-2 h / tau_f)) / 2) (MODEL.md section 4).
+    noise = sigma sqrt(tau_f (1 - exp(-2 h / tau_f)) / 2) (docs/numerics.md#flow-evaluation).
     """
     decay = math.exp(-h / modes.tau_f)
     noise = modes.sigma * math.sqrt(modes.tau_f * -math.expm1(-2.0 * h / modes.tau_f) / 2.0)

@@ -1,4 +1,4 @@
-"""The exact exponential motion update (MODEL.md section 3): terminal settling, the
+"""The exact exponential motion update (docs/numerics.md#motion-update): terminal settling, the
 inertialess limit, and first-order convergence to a fine-step reference at St ~ h."""
 
 import math

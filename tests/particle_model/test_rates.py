@@ -2,10 +2,11 @@
 
 The ghost rate counts every inward crossing of the contact sphere by pairs that stay
 uniformly distributed: per unit volume (n^2 / 2) R^3 <(1/2) oint |n.s.n| dOmega>, s the
-strain, which is (n^2 / 2) sqrt(8 pi / 15) R^3 S_rms for isotropic Gaussian strain (MODEL.md
-section 8). Real first contacts remove the pairs that touched, so pairs that leave and come
-back (the flow decorrelates over tau_f) are not counted again, and the rate falls below the
-ghost rate as the pair distribution near contact is depleted; at t -> 0 from uniform,
+strain, which is (n^2 / 2) sqrt(8 pi / 15) R^3 S_rms for isotropic Gaussian strain
+(docs/meanfield.md#aggregation-kernels). Real first contacts remove the pairs that touched,
+so pairs that leave and come back (the flow decorrelates over tau_f) are not counted again,
+and the rate falls below the ghost rate as the pair distribution near contact is depleted;
+at t -> 0 from uniform,
 non-overlapping positions the two agree. So over the first half tau_f the measured rate must
 lie a little below the ghost rate: we assert 0.75 <= measured / ghost <= 1 + 3 sigma, sigma
 the Poisson error. The ghost rate is evaluated for each realization's own strain at the

@@ -1,5 +1,6 @@
-"""Fragment laws (Eq. 19, uniform rule; MODEL.md section 6): sum rules, hand and analytic
-values, independent brute-force evaluations, and the Numba samplers against the exact laws."""
+"""Fragment laws (Eq. 19, uniform rule; docs/physics.md#fragment-sizes): sum rules, hand and
+analytic values, independent brute-force evaluations, and the Numba samplers against the exact
+laws."""
 
 import time
 
@@ -252,7 +253,7 @@ def test_uniform_cascade_analytic():
 
 
 def naive_cascade(amax, m, rule):
-    """E_m(a, .) by the recursion of MODEL.md section 6, one size at a time."""
+    """E_m(a, .) by the recursion of docs/physics.md#cascade-and-placement, one size at a time."""
     E = np.zeros((amax + 1, amax + 1))
     for a in range(1, amax + 1):
         if a <= m:

@@ -1,4 +1,5 @@
-"""The law of S for the synthetic flow (MODEL.md section 4; closure F3, section 8).
+"""The law of S for the synthetic flow (docs/physics.md#law-of-s; closure F3,
+docs/meanfield.md#f3-crossing).
 
 Analytic checks (chi_5 when isotropic, chi_3 for the |k| = 1 shell, Kibble's series),
 independent quadratures of the same quantities, and statistical checks against random flow

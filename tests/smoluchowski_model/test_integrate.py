@@ -21,7 +21,7 @@ def _mono(K, M=1.0):
     (sm.AdditiveKernel(1.0), [0.05, 0.2, 0.4, 0.6], 1.0),
 ])
 def test_closed_form_solutions_in_time(kernel, times, M):
-    """Constant and additive kernels from a monodisperse start (MODEL.md section 10)."""
+    """Constant and additive kernels, monodisperse start (docs/numerics.md#analytic-checks)."""
     ds = sm.integrate(_mono(K, M), kernel, t_eval=times, rtol=1e-10, atol=1e-16)
     ref = kernel.solution(times, np.arange(1, K + 1), M)
     n = ds.concentration.values

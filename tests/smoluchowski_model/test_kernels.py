@@ -39,7 +39,8 @@ def test_shear_kernel_factors_and_value():
 
 
 def _isotropic_ghost(R, dW, mean_square):
-    """MODEL.md section 8: 2 pi R^2 s [((u^2+1)/2) erf(u/sqrt 2) + u phi(u)] / u."""
+    """docs/meanfield.md#aggregation-kernels:
+    2 pi R^2 s [((u^2+1)/2) erf(u/sqrt 2) + u phi(u)] / u."""
     s = R * math.sqrt(mean_square / 15.0)
     u = dW / s
     phi = math.exp(-0.5 * u * u) / math.sqrt(2 * math.pi)

@@ -6,7 +6,7 @@ against something independent of the solver or a clear error / a reported runawa
 Cases:
 1. Kernel magnitudes over 12 decades. (a) Time-scaling invariance: c K at t / c is K at t,
    for c = 1e-6, 1, 1e6 and the constant and additive kernels, against their closed forms
-   (MODEL.md section 10). (b) The shear kernel (r_i + r_j)^3 at d_f = 1.5 on a sectional
+   (docs/numerics.md#analytic-checks). (b) The shear kernel (r_i + r_j)^3, d_f = 1.5, on a sectional
    grid to 1e7 (entries from 8 to 8e14) with break-up at rate 1e-9 (x - 1)^3: its steady
    state (mean size 3.6e4, mass up to 1e6) is checked with an independent NumPy assembly
    of the fixed-pivot equations.
