@@ -107,6 +107,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write the numbers here")
     args = ap.parse_args(argv)
     out = measure(Path(args.root), args.repeats)
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
     print(f"{out['root']} (load {out['load'][0]:.1f} .. {out['load_end'][0]:.1f})")
     print(f"  first result, new process: cold caches {out['first_cold_s']:.1f} s "
           f"(CPU {out['first_cold']['cpu_s']:.1f} s), warm caches {out['first_s']:.1f} s, "
@@ -117,10 +119,8 @@ def main(argv=None) -> int:
         print(f"  new gamma, warm process ({name}): median {out[name + '_median_s']:.2f} s, "
               f"CPU {out[name + '_median_cpu_s']:.2f} s ("
               + ", ".join(f"gamma {k} {v['s']:.2f}/{v['cpu_s']:.2f} s [{v['pivots']}]"
-                          for k, v in d.items() if k != "again")
+                          for k, v in d.items() if isinstance(v, dict) and k != "again")
               + f"; the base again {d['again']['s']:.2f}/{d['again']['cpu_s']:.2f} s)")
-    if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=1))
     return 0
 
 
