@@ -1,4 +1,5 @@
-"""The xarray Dataset of a particle run (names from `compare.physics.names`).
+"""The xarray Dataset of a particle run (names, dims, units and long names from the shared
+vocabulary, `compare.physics.names.VOCABULARY`).
 
 Counts are per periodic box of volume L^3, so they compare directly with the mean-field model
 (which multiplies its concentrations by L^3). Every variable and coordinate carries `units`
@@ -14,7 +15,7 @@ from compare.physics import names as nm
 
 __all__ = ["to_dataset", "PAIR_SIZE_CAP", "VERSION"]
 
-VERSION = "1"
+VERSION = "2"   # 2: sizes in units "primaries", as in the mean-field files
 # largest size kept on the (size_i, size_j) tallies; pairs beyond are counted in attributes
 PAIR_SIZE_CAP = 1024
 
@@ -50,37 +51,26 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
     coll, coll_out = tal.collisions.dense(Kp)
     bfrag, bfrag_out = tal.breakup_fragments.dense(Kp)
 
-    size_attrs = nm.attrs("1", "aggregate size (number of primaries)")
     coords = {
-        nm.TIME: (nm.TIME, t_rec, nm.attrs("tau_f", "time")),
-        nm.SNAPSHOT_TIME: (nm.SNAPSHOT_TIME, t_snap, nm.attrs("tau_f", "time of size snapshot")),
-        nm.SIZE: (nm.SIZE, sizes, size_attrs),
-        nm.SIZE_I: (nm.SIZE_I, np.arange(1, Kp + 1), nm.attrs("1", "first size of a pair")),
-        nm.SIZE_J: (nm.SIZE_J, np.arange(1, Kp + 1), nm.attrs("1", "second size of a pair")),
-        nm.FRAGMENTS: (nm.FRAGMENTS, frag_coord,
-                       nm.attrs("1", "number of fragments of a break-up event")),
+        nm.TIME: nm.variable(nm.TIME, t_rec),
+        nm.SNAPSHOT_TIME: nm.variable(nm.SNAPSHOT_TIME, t_snap),
+        nm.SIZE: nm.variable(nm.SIZE, sizes),
+        nm.SIZE_I: nm.variable(nm.SIZE_I, np.arange(1, Kp + 1)),
+        nm.SIZE_J: nm.variable(nm.SIZE_J, np.arange(1, Kp + 1)),
+        nm.FRAGMENTS: nm.variable(nm.FRAGMENTS, frag_coord),
     }
     data = {
-        nm.N_AGGREGATES: (nm.TIME, n_rec, nm.attrs("1", "number of aggregates in the box")),
-        nm.MEAN_SIZE: (nm.TIME, sim.N0 / n_rec,
-                       nm.attrs("1", "mean aggregate size <a> = N0 / N (Eq. 23)")),
-        nm.SIZE_SNAPSHOTS: ((nm.SNAPSHOT_TIME, nm.SIZE), snaps,
-                            nm.attrs("1", "aggregates of each size in the box")),
-        nm.STEADY_DISTRIBUTION: (nm.SIZE, steady, nm.attrs(
-            "1", "time-averaged aggregates of each size in the box", t_from=t_from,
-            t_to=t_now)),
-        nm.FRAGMENTS_PER_EVENT: (nm.FRAGMENTS, n_frag[2:F + 1].copy(),
-                                 nm.attrs("1", "break-up events with this many fragments")),
-        nm.COLLISIONS: ((nm.SIZE_I, nm.SIZE_J), coll, nm.attrs(
-            "1", "collisions (merges) of sizes i <= j in the box",
-            not_listed=coll_out)),
-        nm.EXPOSURE: (nm.SIZE, exposure, nm.attrs(
-            "tau_f", "time-integrated number of aggregates of each size in the box")),
-        nm.BREAKUPS: (nm.SIZE, tal.breakups[1:K + 1].copy(),
-                      nm.attrs("1", "break-up events of each parent size in the box")),
-        nm.BREAKUP_FRAGMENTS: ((nm.SIZE_I, nm.SIZE_J), bfrag, nm.attrs(
-            "1", "fragments of size j from break-ups of parent size i",
-            not_listed=bfrag_out)),
+        nm.N_AGGREGATES: nm.variable(nm.N_AGGREGATES, n_rec),
+        nm.MEAN_SIZE: nm.variable(nm.MEAN_SIZE, sim.N0 / n_rec),
+        nm.SIZE_SNAPSHOTS: nm.variable(nm.SIZE_SNAPSHOTS, snaps),
+        nm.STEADY_DISTRIBUTION: nm.variable(
+            nm.STEADY_DISTRIBUTION, steady, t_from=t_from, t_to=t_now,
+            comment="time average over [t_from, t_to]"),
+        nm.FRAGMENTS_PER_EVENT: nm.variable(nm.FRAGMENTS_PER_EVENT, n_frag[2:F + 1].copy()),
+        nm.COLLISIONS: nm.variable(nm.COLLISIONS, coll, not_listed=coll_out),
+        nm.EXPOSURE: nm.variable(nm.EXPOSURE, exposure),
+        nm.BREAKUPS: nm.variable(nm.BREAKUPS, tal.breakups[1:K + 1].copy()),
+        nm.BREAKUP_FRAGMENTS: nm.variable(nm.BREAKUP_FRAGMENTS, bfrag, not_listed=bfrag_out),
     }
     attrs = {
         nm.ATTR_MODEL: "particle",

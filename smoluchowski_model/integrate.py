@@ -180,24 +180,23 @@ def concentration_dataset(grid: Grid, t, ys, attrs) -> xr.Dataset:
     mass = n @ grid.x
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.where(number > 0, mass / number, np.nan)
-    T, S = names.TIME, names.SIZE
+    var = names.variable
     ds = xr.Dataset(
         {
-            names.CONCENTRATION: ((T, S), n, names.attrs(
-                "l_f^-3", "number concentration on the grid's pivots")),
-            names.MEAN_SIZE: (T, mean, names.attrs("primaries", "mean size <a> (Eq. 23)")),
-            names.TOTAL_NUMBER: (T, number, names.attrs("l_f^-3", "total number concentration")),
-            names.TOTAL_MASS: (T, mass, names.attrs(
-                "primaries l_f^-3", "mass concentration on the grid")),
-            names.MASS_LOST: (T, lost, names.attrs(
-                "primaries l_f^-3", "mass that left the grid (aggregates beyond max size)")),
+            names.CONCENTRATION: var(names.CONCENTRATION, n),
+            names.MEAN_SIZE: var(names.MEAN_SIZE, mean),
+            names.TOTAL_NUMBER: var(names.TOTAL_NUMBER, number),
+            names.TOTAL_MASS: var(names.TOTAL_MASS, mass),
+            names.MASS_LOST: var(names.MASS_LOST, lost),
         },
-        coords={
-            T: (T, np.asarray(t, dtype=float), names.attrs("tau_f", "time")),
-            S: (S, grid.x.astype(np.int64), names.attrs("primaries", "pivot size")),
-            "size_width": (S, grid.widths, names.attrs(
-                "primaries", "sizes represented by each pivot")),
-        },
+        coords=size_coords(grid) | {names.TIME: var(names.TIME, np.asarray(t, dtype=float))},
         attrs=attrs,
     )
     return ds
+
+
+def size_coords(grid: Grid) -> dict:
+    """The size coordinates of a grid's Dataset: the pivots and the sizes each stands for."""
+    return {names.SIZE: names.variable(names.SIZE, grid.x.astype(np.int64),
+                                       comment="grid pivot; size_width: the sizes it stands for"),
+            names.SIZE_WIDTH: names.variable(names.SIZE_WIDTH, grid.widths)}

@@ -16,7 +16,7 @@ from compare.physics import shear as shear_laws
 
 from .grid import is_auto
 from .integrate import (DIFFRAX_SOLVERS, GridOverflowError, SolverError, check_result,
-                        concentration_dataset, run_system)
+                        run_system, size_coords)
 from .model import MeanFieldModel, auto_grids, build_model, given_size
 
 if TYPE_CHECKING:
@@ -223,25 +223,20 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
         warnings.warn(f"scene {scene.name!r}: no steady state by t = {t_final:.6g} "
                       f"(alpha_inf and tau_inf are nan)", RuntimeWarning, stacklevel=3)
     V = model.box_volume
-    T, S, TS = names.TIME, names.SIZE, names.SNAPSHOT_TIME
-    ds = concentration_dataset(grid, t_snap, snaps, {})
-    ds = ds.rename({T: TS})
-    ds[TS].attrs = names.attrs("tau_f", "snapshot time")
-    keep = [names.CONCENTRATION]
-    ds = ds[keep]
-    ds[names.SIZE_SNAPSHOTS] = ((TS, S), snaps[:, :K] * V,
-                                names.attrs("1", "aggregates per box at each pivot"))
-    ds[names.STEADY_DISTRIBUTION] = ((S,), n_end * V, names.attrs(
-        "1", "aggregates per box at each pivot in the steady state"))
-    ds = ds.assign_coords({T: (T, t_obs, names.attrs("tau_f", "time"))})
-    ds[names.N_AGGREGATES] = ((T,), obs[:, 0] * V, names.attrs("1", "aggregates in the box"))
-    ds[names.MEAN_SIZE] = ((T,), obs[:, 3], names.attrs("primaries", "mean size <a> (Eq. 23)"))
-    ds[names.TOTAL_NUMBER] = ((T,), obs[:, 0], names.attrs("l_f^-3", "total number "
-                                                             "concentration"))
-    ds[names.TOTAL_MASS] = ((T,), obs[:, 1], names.attrs("primaries l_f^-3",
-                                                           "mass concentration on the grid"))
-    ds[names.MASS_LOST] = ((T,), obs[:, 2], names.attrs(
-        "primaries l_f^-3", "mass that left the grid (aggregates beyond max size)"))
+    import xarray as xr
+
+    var = names.variable
+    ds = xr.Dataset(
+        {names.SIZE_SNAPSHOTS: var(names.SIZE_SNAPSHOTS, snaps[:, :K] * V),
+         names.STEADY_DISTRIBUTION: var(names.STEADY_DISTRIBUTION, n_end * V,
+                                        comment="the last state (the steady state where attrs steady = 1)"),
+         names.N_AGGREGATES: var(names.N_AGGREGATES, obs[:, 0] * V),
+         names.MEAN_SIZE: var(names.MEAN_SIZE, obs[:, 3]),
+         names.TOTAL_NUMBER: var(names.TOTAL_NUMBER, obs[:, 0]),
+         names.TOTAL_MASS: var(names.TOTAL_MASS, obs[:, 1]),
+         names.MASS_LOST: var(names.MASS_LOST, obs[:, 2])},
+        coords=size_coords(grid) | {names.SNAPSHOT_TIME: var(names.SNAPSHOT_TIME, t_snap),
+                                    names.TIME: var(names.TIME, t_obs)})
     attrs = model_attrs(model)
     attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
                   "steady_time": t_final if steady else float("nan"),

@@ -28,7 +28,7 @@ from compare.physics import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto
-from .integrate import SolverError
+from .integrate import SolverError, size_coords
 from .linalg import lu_factor, lu_solve
 from .model import build_model
 from .solve import model_attrs
@@ -119,7 +119,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
     """The scene's steady distribution by a direct solve (no time integration).
 
     Returns a Dataset with STEADY_DISTRIBUTION (aggregates per box at each pivot),
-    CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow (mass
+    STEADY_CONCENTRATION (per l_f^3) and attrs alpha_inf (mean size), residual, outflow (mass
     leaving the grid per tau_f at the solution; steady = 0 and a warning when it would
     move more than rtol of the mass within run.t_end), iterations and the scene.
     initial: starting concentrations (default: the scene's initial state).
@@ -199,7 +199,6 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
                       f" no true steady state on this grid (too small, or runaway growth)",
                       RuntimeWarning, stacklevel=3)
     V = model.box_volume
-    S = names.SIZE
     attrs = model_attrs(model)
     N = n.sum()
     attrs.update({"alpha_inf": float(np.dot(grid.x, n) / N) if N > 0 else float("nan"),
@@ -210,11 +209,7 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
 
     return xr.Dataset(
         {
-            names.STEADY_DISTRIBUTION: (S, n * V, names.attrs(
-                "1", "aggregates per box at each pivot in the steady state")),
-            names.CONCENTRATION: (S, n, names.attrs("l_f^-3", "steady number concentration")),
+            names.STEADY_DISTRIBUTION: names.variable(names.STEADY_DISTRIBUTION, n * V),
+            names.STEADY_CONCENTRATION: names.variable(names.STEADY_CONCENTRATION, n),
         },
-        coords={S: (S, grid.x.astype(np.int64), names.attrs("primaries", "pivot size")),
-                "size_width": (S, grid.widths, names.attrs(
-                    "primaries", "sizes represented by each pivot"))},
-        attrs=attrs)
+        coords=size_coords(grid), attrs=attrs)

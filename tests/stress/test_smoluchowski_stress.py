@@ -85,13 +85,13 @@ def _check_scene(ds, scene, *, mass_tol=1e-12):
     M0 = scene.particles.N0 / scene.flow.L**3
     atol = scene.meanfield.atol
     for name in (nm.MEAN_SIZE, nm.TOTAL_MASS, nm.TOTAL_NUMBER, nm.MASS_LOST,
-                 nm.CONCENTRATION, nm.STEADY_DISTRIBUTION, nm.N_AGGREGATES):
+                 nm.SIZE_SNAPSHOTS, nm.STEADY_DISTRIBUTION, nm.N_AGGREGATES):
         assert np.isfinite(ds[name].values).all(), name
     books = np.abs(ds[nm.TOTAL_MASS].values + ds[nm.MASS_LOST].values - M0) / M0
     assert books.max() <= mass_tol
     assert ds.attrs["mass_error"] <= mass_tol
-    assert ds[nm.CONCENTRATION].values.min() >= -atol
     V = scene.flow.L**3
+    assert ds[nm.SIZE_SNAPSHOTS].values.min() / V >= -atol
     assert ds[nm.STEADY_DISTRIBUTION].values.min() / V >= -atol
     return float(books.max())
 
@@ -499,7 +499,7 @@ def test_steady_sweep_points_equal_the_direct_steady_state(sweep, key, value):
     if fell_back:
         assert ss.attrs["method"].startswith("time integration")
         # the time-marched stop criterion: rms(dn/dt) t <= atol + rtol rms(n)
-        n = ss[nm.CONCENTRATION].values
+        n = ss[nm.STEADY_CONCENTRATION].values
         mf = scene.meanfield
         bound = (mf.atol + mf.rtol * np.sqrt(np.mean(n**2))) / ds.attrs["steady_time"]
         assert ss.attrs["residual"] <= bound
