@@ -33,8 +33,15 @@ class Verdict:
     note: str = ""
 
     def row(self) -> str:
-        return (f"| {self.quantity} | {self.particle} | {self.meanfield} | {self.statistic} | "
-                f"**{self.verdict}** | {self.note} |")
+        cells = (self.quantity, self.particle, self.meanfield, self.statistic,
+                 f"**{self.verdict}**", self.note)
+        return "| " + " | ".join(md_cell(c) for c in cells) + " |"
+
+
+def md_cell(text) -> str:
+    """Text for one cell of a Markdown table: pipes escaped (`|z| < 2` would split the
+    cell), line breaks as spaces."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 TABLE_HEADER = ("| quantity | particle model | mean field | statistic | verdict | note |\n"

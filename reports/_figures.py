@@ -48,64 +48,119 @@ def save(fig, path: Path) -> Path:
     return path
 
 
-def mean_size_by_rule(comps: dict, path: Path) -> Path:
-    fig, axes = plt.subplots(1, len(comps), figsize=(4.2 * len(comps), 3.6), sharey=False)
-    for ax, (rule, comp) in zip(np.atleast_1d(axes), comps.items()):
+def _rule_colours() -> dict:
+    return {rule: f"C{k}" for k, rule in enumerate(RULES)}
+
+
+def draw_mean_size_by_rule(comps: dict):
+    """Fig. 2: <a>(t) per rule, both models, each realization's steady window."""
+    fig, axes = plt.subplots(1, len(comps), figsize=(4.6 * len(comps), 4.2), sharey=False,
+                             squeeze=False)
+    for ax, (rule, comp) in zip(axes[0], comps.items()):
         _plots.mean_size(ax, comp)
-        ax.set_title(f"{rule}, gamma = {comp.scene.aggregates.gamma:g}")
-    np.atleast_1d(axes)[0].legend(fontsize=8)
-    return save(fig, path)
+        ax.set_title(f"{rule}, gamma = {comp.scene.aggregates.gamma:g}", fontsize=9)
+        _plots.legend(ax, fontsize=6)
+    return fig
+
+
+def mean_size_by_rule(comps: dict, path: Path) -> Path:
+    return save(draw_mean_size_by_rule(comps), path)
+
+
+def draw_fragments_by_rule(comps: dict):
+    """Fig. 3: % of break-up events with n fragments per rule: particle bars with error bars
+    from the realizations, the mean field's expected share (shared cascade law) as markers."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    width = 0.8 / max(1, len(comps))
+    colours = _rule_colours()
+    for i, (rule, comp) in enumerate(comps.items()):
+        offset = (i - (len(comps) - 1) / 2) * width
+        colour = colours.get(rule, f"C{i}")
+        _plots.fragments(ax, comp.particle, label=rule, offset=offset, width=width,
+                         colour=colour, meanfield=_plots.meanfield_fragments(comp),
+                         meanfield_colour=colour)
+    _plots.legend(ax, fontsize=7, ncol=2)
+    ax.set_title("fragments per break-up event (bars: particles, whole run; "
+                 "circles: mean field, steady state)", fontsize=9)
+    return fig
 
 
 def fragments_by_rule(comps: dict, path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(6, 4))
-    width = 0.8 / len(comps)
-    for i, (rule, comp) in enumerate(comps.items()):
-        _plots.fragments(ax, comp.particle, label=rule, offset=(i - 1) * width, width=width)
-    ax.legend()
-    ax.set_title("fragments per break-up event (particles)")
-    return save(fig, path)
+    return save(draw_fragments_by_rule(comps), path)
 
 
-def alpha_tau_sweep(by_rule: dict, which: str, path: Path) -> Path:
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+def draw_alpha_tau_sweep(by_rule: dict, which: str):
+    """Figs. 4, 6, 8: alpha_inf and tau_inf against a parameter, both models per rule."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    colours = _rule_colours()
+    xs, ys = [], {"alpha": [], "tau": []}
     for k, rule in enumerate(RULES):
         pts = by_rule.get(rule, [])
         if not pts:
             continue
         x = np.array([v for v, _ in pts], float)
-        colour = f"C{k}"
+        xs += list(x)
+        colour = colours.get(rule, f"C{k}")
         for ax, q in zip(axes, ("alpha", "tau")):
             p = [getattr(c, f"{q}_particle") for _, c in pts]
             m = [getattr(c, f"{q}_meanfield") for _, c in pts]
             ax.errorbar(x, [e.value for e in p], yerr=[e.stderr for e in p], fmt="o-",
-                        color=colour, capsize=3, label=f"{rule}, particles")
-            if all(e is not None for e in m):
+                        color=colour, capsize=3,
+                        label=f"{rule}, particles (mean ± standard error)")
+            ys[q] += [e.value for e in p]
+            if all(e is not None for e in m) and any(np.isfinite(e.value) for e in m):
                 ax.plot(x, [e.value for e in m], "s--", color=colour, mfc="none",
                         label=f"{rule}, mean field")
-    axes[0].set_ylabel(r"$\alpha_\infty$ (Eq. 25)")
+                ys[q] += [e.value for e in m]
+    axes[0].set_ylabel(r"$\alpha_\infty$ (primaries, Eq. 25)")
     axes[1].set_ylabel(r"$\tau_\infty / \tau_f$ (Eq. 24)")
-    if which in ("N0",):
-        for ax in axes:
-            ax.set_xscale("log")
-    axes[0].set_yscale("log")
-    for ax in axes:
+    for ax, q in zip(axes, ("alpha", "tau")):
         ax.set_xlabel(SWEEP_LABELS[which])
-    axes[0].legend(fontsize=7)
-    return save(fig, path)
+        if which == "N0" and xs:
+            _plots.log_axis(ax, "x", min(xs) / 1.2, max(xs) * 1.2)
+        if q == "alpha" and ys[q]:
+            v = np.array([y for y in ys[q] if np.isfinite(y) and y > 0])
+            if v.size:
+                _plots.log_axis(ax, "y", v.min() / 1.5, v.max() * 1.5)
+        else:
+            _plots.log_if_decades(ax, "y", ys[q])
+    _plots.legend(axes[0], fontsize=6)
+    return fig
+
+
+def alpha_tau_sweep(by_rule: dict, which: str, path: Path) -> Path:
+    return save(draw_alpha_tau_sweep(by_rule, which), path)
+
+
+def draw_distributions_sweep(by_rule: dict, which: str):
+    """Figs. 5, 7, 9: steady dN/d ln r for each value of a parameter, per rule: particles
+    solid with a band of one standard error over the realizations, the mean field dashed."""
+    fig, axes = plt.subplots(1, len(RULES), figsize=(4.6 * len(RULES), 4.2), squeeze=False)
+    for ax, rule in zip(axes[0], RULES):
+        pts = by_rule.get(rule, [])
+        if not pts:
+            ax.set_axis_off()
+            ax.text(0.5, 0.5, f"{rule}: no points", ha="center", transform=ax.transAxes)
+            continue
+        drawn = []                            # (edges, density) of every drawn line
+        for k, (value, comp) in enumerate(pts):
+            _plots.distribution(ax, comp, label=f"{which} = {value:g}", colour=f"C{k}")
+            drawn.append((comp.edges, _plots.per_log_radius(comp.dist_particle, comp.edges)))
+            if comp.dist_meanfield is not None:
+                drawn.append((comp.edges,
+                              _plots.per_log_radius(comp.dist_meanfield, comp.edges)))
+        # one radius range (the occupied bins) and one density range over the whole panel
+        floor = _plots._positive_floor(*(v for _, v in drawn))
+        spans = [(e[idx[0]], e[idx[-1] + 1], v[idx]) for e, v in drawn
+                 for idx in [np.flatnonzero(np.nan_to_num(v) > floor)] if idx.size]
+        if spans:
+            _plots.log_axis(ax, "x", min(a for a, _, _ in spans), max(b for _, b, _ in spans))
+            top = max(float(v.max()) for _, _, v in spans)
+            _plots.log_axis(ax, "y", floor, top * 2)
+        ax.set_title(f"{rule} (solid: particles ± 1 s.e., dashed: mean field)", fontsize=8)
+        _plots.legend(ax, fontsize=5.5)
+    return fig
 
 
 def distributions_sweep(by_rule: dict, which: str, path: Path) -> Path:
-    fig, axes = plt.subplots(1, len(RULES), figsize=(4.2 * len(RULES), 3.6))
-    for ax, rule in zip(axes, RULES):
-        for k, (value, comp) in enumerate(by_rule.get(rule, [])):
-            centres = np.sqrt(comp.edges[1:] * comp.edges[:-1])
-            ax.step(centres, comp.dist_particle, where="mid", color=f"C{k}",
-                    label=f"{which} = {value:g}")
-            if comp.dist_meanfield is not None:
-                ax.plot(centres, comp.dist_meanfield, "--", color=f"C{k}", lw=0.9)
-        _plots.log_radius_axis(ax)
-        ax.set_title(f"{rule} (solid: particles, dashed: mean field)", fontsize=9)
-    axes[0].set_ylabel("aggregates per box")
-    axes[0].legend(fontsize=7)
-    return save(fig, path)
+    return save(draw_distributions_sweep(by_rule, which), path)

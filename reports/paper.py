@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.agreement import md_cell
 from compare.physics import names
 from compare.sweep import get_scale
 from reports import _figures
@@ -190,7 +191,7 @@ def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
             f"kernel `{base.meanfield.kernel}`, closure `{base.meanfield.closure}`. "
             f"Points computed or read from the cache in {elapsed:.0f} s.", "",
             "## Findings of the paper", "", "| finding | numbers | verdict |", "|---|---|---|"]
-    body += [f"| {f} | {n} | **{v}** |" for f, n, v in findings(rules, sweeps)]
+    body += [f"| {md_cell(f)} | {md_cell(n)} | **{v}** |" for f, n, v in findings(rules, sweeps)]
     body += ["", "## Agreement at the base point, per rule", ""]
     for rule, comp in rules.items():
         body += [f"### {rule}", "", comp.table(), ""]

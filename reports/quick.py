@@ -21,24 +21,32 @@ from reports._figures import save  # noqa: E402
 from reports._page import provenance, write_page  # noqa: E402
 
 
-def figures(comp, out: Path) -> list[Path]:
+def draw_figures(comp) -> dict:
+    """{file name: Figure} of the scene's page: <a>(t), dN/d ln r and fragments per event,
+    both models overlaid."""
+    scene = comp.scene
     panels = [
         ("mean_size.png", lambda ax: _plots.mean_size(ax, comp),
-         f"mean size, scene {comp.scene.name} (grey: steady window)"),
+         f"mean size, scene {scene.name} (shaded: each realization's steady window)"),
         ("distribution.png", lambda ax: _plots.distribution(ax, comp),
-         "steady size distribution"),
-        ("fragments.png", lambda ax: _plots.fragments(ax, comp.particle, label="particles"),
-         "fragments per break-up event (paper Fig. 3)"),
+         "steady size distribution, both models"),
+        ("fragments.png", lambda ax: _plots.fragments(
+            ax, comp.particle, meanfield=_plots.meanfield_fragments(comp)),
+         "fragments per break-up event (paper Fig. 3; particles: whole run,\n"
+         "mean field: expected at its steady state from its closure and the cascade law)"),
     ]
-    paths = []
+    figs = {}
     for name, draw, title in panels:
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
         draw(ax)
-        ax.set_title(title)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend()
-        paths.append(save(fig, out / name))
-    return paths
+        ax.set_title(title, fontsize=8)
+        _plots.legend(ax)
+        figs[name] = fig
+    return figs
+
+
+def figures(comp, out: Path) -> list[Path]:
+    return [save(fig, out / name) for name, fig in draw_figures(comp).items()]
 
 
 def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = True,

@@ -904,18 +904,20 @@ def _figures(data: Data, out: Path) -> list[Path]:
                 if v is None:
                     continue
                 colour = cmap(k / max(1, len(values) - 1))
-                centres = np.sqrt(v.edges[1:] * v.edges[:-1])
+                # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
                 if v.dist_particle is not None:
-                    ax.step(centres, v.dist_particle, where="mid", color=colour,
-                            label=f"{group} = {x:g}")
+                    ax.stairs(_plots.per_log_radius(v.dist_particle, v.edges), v.edges,
+                              color=colour, label=f"particles, {group} = {x:g}")
                 if v.dist_meanfield is not None:
-                    ax.plot(centres, v.dist_meanfield, "--", color=colour, lw=0.9)
+                    ax.stairs(_plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
+                              color=colour, ls="--", lw=0.9,
+                              label=f"mean field, {group} = {x:g}")
             _plots.log_radius_axis(ax)
             ax.set_yscale("log")
             ax.set_ylim(bottom=1e-2)
             ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
                          fontsize=8)
-        np.atleast_1d(axes)[0].set_ylabel("aggregates per box")
+        np.atleast_1d(axes)[0].set_ylabel(_plots.DENSITY_LABEL)
         _legend(np.atleast_1d(axes)[0], fontsize=7)
         paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
     return paths

@@ -67,6 +67,18 @@ def test_table_has_a_row_per_verdict():
     assert text.count("\n| alpha") == 2
 
 
+def test_table_rows_keep_six_cells_whatever_the_text():
+    """`|z| < 2.0 agrees` in the note must not split the Markdown row (escaped pipes)."""
+    v = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), Estimate(30.0, 0.0, 1))
+    assert "|z|" in v.note
+    header, rule, row = ag.table([v]).splitlines()
+    def cells(line):
+        return [c for c in line.replace("\\|", "").split("|")][1:-1]
+    assert len(cells(row)) == len(cells(header)) == 6
+    assert cells(row)[-1].strip() == v.note.replace("|", "")
+    assert "\\|z\\|" in row
+
+
 def test_round_off_negatives_are_zeros_and_nan_is_refused():
     q = _geometric(20.0, K)
     q_noisy = q.copy()

@@ -423,7 +423,9 @@ def fragments_per_event_table(amax, m, rule, *, nmax=None, tol=1e-16, zeta=None,
     Q[: min(m, amax), 0] = 1.0
     lo = np.ones(amax, dtype=np.int64)
     hi = np.ones(amax, dtype=np.int64)
-    for a in range(m + 1, amax + 1):
+    # every fragment has at most m primaries, so N >= a / m: beyond a = nmax m no count
+    # is listed, and those rows (zero) feed no row listed either
+    for a in range(m + 1, min(amax, nmax * m) + 1):
         p = _pmf_values(a, np.arange(1, a), code, c, sigma)
         _fragments_row(Q, lo, hi, a, p, nmax, tol)
     return Q

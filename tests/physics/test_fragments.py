@@ -345,6 +345,17 @@ def test_fragments_per_event_sums_and_mean(rule):
                        rtol=1e-12, atol=1e-300)
 
 
+@pytest.mark.parametrize("rule", RULES)
+def test_fragments_table_beyond_nmax_times_m_is_exactly_empty(rule):
+    """N >= a / m (no fragment exceeds m): rows a > nmax m list nothing, and the table
+    skips them; every listed entry is the untruncated one."""
+    amax, m, nmax = 260, 6, 20
+    full = fr.fragments_per_event_table(amax, m, rule, tol=0.0)
+    cut = fr.fragments_per_event_table(amax, m, rule, nmax=nmax, tol=0.0)
+    np.testing.assert_allclose(cut, full[:, :nmax], rtol=1e-12, atol=1e-300)
+    assert not cut[nmax * m:].any() and not full[nmax * m:, :nmax].any()
+
+
 @pytest.mark.parametrize("a,m,rule", [(60, 5, "large_scale"), (400, 30, "erosion"),
                                       (200, 11, "uniform")])
 def test_fragments_per_event_against_monte_carlo(a, m, rule):
