@@ -17,6 +17,7 @@ quick: $(STAMP)
 	$(VENV)/bin/compare quick
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 test-slow: $(STAMP)

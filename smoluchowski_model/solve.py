@@ -15,8 +15,14 @@ from compare.physics import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto
-from .integrate import (DIFFRAX_SOLVERS, GridOverflowError, SolverError, check_result,
-                        run_system, size_coords)
+from .integrate import (
+    DIFFRAX_SOLVERS,
+    GridOverflowError,
+    SolverError,
+    check_result,
+    run_system,
+    size_coords,
+)
 from .model import MeanFieldModel, auto_grids, build_model, given_size
 
 if TYPE_CHECKING:
@@ -229,7 +235,8 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     ds = xr.Dataset(
         {names.SIZE_SNAPSHOTS: var(names.SIZE_SNAPSHOTS, snaps[:, :K] * V),
          names.STEADY_DISTRIBUTION: var(names.STEADY_DISTRIBUTION, n_end * V,
-                                        comment="the last state (the steady state where attrs steady = 1)"),
+                                        comment="the last state (the steady state where "
+                                                "attrs steady = 1)"),
          names.N_AGGREGATES: var(names.N_AGGREGATES, obs[:, 0] * V),
          names.MEAN_SIZE: var(names.MEAN_SIZE, obs[:, 3]),
          names.TOTAL_NUMBER: var(names.TOTAL_NUMBER, obs[:, 0]),
