@@ -298,6 +298,16 @@ def retally(count, exposure, last, size, delta, t):
     count[size] += delta
 
 
+@jit(inline="always")
+def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
+    """Queue the first contact of (i, k) from s on, if there is one before the step's end."""
+    sk = _pair_time(x0, dx, i, k, R, L, s)
+    if sk >= 0.0:
+        lo = min(i, k)
+        hi = max(i, k)
+        heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
+
+
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
@@ -360,13 +370,8 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
             # partners (a pair not listed cannot touch while both pass their check)
             for p in range(adj_start[i], adj_start[i + 1]):
                 k = adj[p]
-                if not alive[k] or dyn[k]:
-                    continue
-                sk = _pair_time(x0, dx, i, k, r[anew] + r[a[k]], L, s)
-                if sk >= 0.0:
-                    lo = min(i, k)
-                    hi = max(i, k)
-                    heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
+                if alive[k] and not dyn[k]:
+                    _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
         elif dyn[i] == 0:
             dyn_list[n_dyn] = i
             n_dyn += 1
@@ -387,13 +392,8 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
                 heapq.heappush(heap, (buf_s[k], lo, hi, ver[lo], ver[hi]))
         for p in range(n_dyn):
             k = dyn_list[p]
-            if k == i or not alive[k]:
-                continue
-            sk = _pair_time(x0, dx, i, k, r[anew] + r[a[k]], L, s)
-            if sk >= 0.0:
-                lo = min(i, k)
-                hi = max(i, k)
-                heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
+            if k != i and alive[k]:
+                _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
     return merges, n_dyn
 
 
