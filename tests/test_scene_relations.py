@@ -90,13 +90,21 @@ COMMANDS = {"run both": ["run", "{scene}", "--model", "both"],
             "quick": ["quick", "{scene}"]}
 
 
-@pytest.mark.parametrize("command", sorted(COMMANDS))
-@pytest.mark.parametrize("case", range(len(RUNNABLE) + len(SCHEMA)))
+def _refusing_cases():
+    """(command, case) pairs that must be refused: every schema case for every command;
+    a runnability case for `run particle` only where the particle model cannot run it."""
+    for command in sorted(COMMANDS):
+        for case in range(len(RUNNABLE) + len(SCHEMA)):
+            if (command == "run particle" and case < len(RUNNABLE)
+                    and "particle" not in RUNNABLE[case][1]):
+                continue
+            yield command, case
+
+
+@pytest.mark.parametrize("command,case", list(_refusing_cases()))
 def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case):
     if case < len(RUNNABLE):
         changes, refused, needles = RUNNABLE[case]
-        if command == "run particle" and "particle" not in refused:
-            pytest.skip("runnable by the particle model")
         sets = [x for k, v in changes.items() for x in ("--set", f"{k}={v}")]
         name = _toml(tmp_path, {})
     else:
