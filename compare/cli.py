@@ -8,6 +8,7 @@
     compare sweep NAME                   a parameter sweep on dask.distributed
     compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
     compare bench                        the benchmarks
+    compare calibrate [POINTS]           fit the mean field's correction factors to particles
 
 Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
 run that cannot go on (runaway growth, a corrupt checkpoint, a full disk, Ctrl-C) is one line
@@ -26,6 +27,9 @@ from compare.scene import SceneError, load_scene, scene_names
 
 OUT_ROOT = Path("reports") / "out"
 MODELS = ("particle", "smoluchowski", "both")
+CALIBRATE_PARAMETERS = ("meanfield.collision_efficiency", "meanfield.breakup_rate_factor")
+CALIBRATE_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
+                      "formation_crossing")
 SCALES = ("full", "reduced", "tiny")
 # the fields that set a run's cost: a scene file that leaves them out is told so
 COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
@@ -229,6 +233,34 @@ def _cmd_decompose(args) -> int:
     return 0
 
 
+def _cmd_calibrate(args) -> int:
+    from compare import calibrate as cal
+
+    base = _scene_with_overrides(args)
+    observations = cal.read_points(args.points)
+    every = args.holdout_every if (args.holdout_every or args.holdout) else 3
+    held = cal.holdout_mask(observations, every=every, where=args.holdout)
+    result = cal.calibrate(observations, base, parameters=_names(args.parameters),
+                           targets=_names(args.targets), closure=args.closure,
+                           held_out=held,
+                           progress=None if args.quiet else cal.print_progress())
+    out_dir = Path(args.out) if args.out else OUT_ROOT / "calibration"
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
+    command = (f"compare calibrate {args.points} --scene {args.scene}{sets}{rule}"
+               + (f" --closure {args.closure}" if args.closure else "")
+               + f" --out {out_dir}")
+    paths = result.write(out_dir, command=command)
+    print(result.table())
+    for path in paths.values():
+        print(f"wrote {path}")
+    return 0
+
+
+def _names(text: str) -> tuple:
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
 def _cmd_sweep(args) -> int:
     from compare import sweep
 
@@ -315,6 +347,23 @@ the table on the agreement page.
 examples:
   compare decompose quick
   compare decompose my_scene.toml --realizations 5 --out /tmp/mine
+"""
+
+CALIBRATE_EPILOG = """\
+Each particle point (realizations pooled into a mean with its standard error) becomes a
+mean-field scene: the base scene with the point's rule, zeta_threshold, gamma, N0, df, dt,
+W1 and t_end. The factors start at the base scene's values (1: no correction) and are fitted
+in their logarithms; their standard errors come from the realization errors through the
+Jacobian. A fit solves the mean field with its sensitivities
+(smoluchowski_model.sensitivity) a few times per fitted point: seconds per solve on small
+scenes, longer at the paper's scale. Written: calibration.md (the fitted values, the
+held-out errors before and after, every point), calibration.png (particles, uncorrected and
+calibrated mean field, fitted and held-out points) and calibration.csv.
+
+examples:
+  compare calibrate
+  compare calibrate reports/paper/points.csv --holdout variant=uniform
+  compare calibrate mine.csv --scene mine.toml --holdout-every 2 --out /tmp/cal
 """
 
 SWEEP_EPILOG = """\
@@ -489,6 +538,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true",
                    help="for `report scene` only: no progress bars (default: shown)")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("calibrate", help="fit the mean field's correction factors to "
+                                         "particle runs, with held-out points",
+                       description="Fit meanfield.collision_efficiency and "
+                                   "meanfield.breakup_rate_factor (mean field only) to the "
+                                   "particle alpha_inf and tau_inf of a points table by "
+                                   "least squares with exact gradients, and compare the "
+                                   "calibrated mean field with the particles on held-out "
+                                   "points.", epilog=CALIBRATE_EPILOG, formatter_class=fmt)
+    p.add_argument("points", nargs="?", default=str(Path("reports") / "paper" / "points.csv"),
+                   help="points table with particle rows (default: reports/paper/points.csv, "
+                        "the paper study's; read only)")
+    p.add_argument("--scene", default="paper",
+                   help="base scene the points' fields are set on (default: paper)")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    p.add_argument("--closure", default=None, choices=[c for c in CALIBRATE_CLOSURES],
+                   help="mean-field closure (default: the scene's meanfield.closure)")
+    p.add_argument("--parameters", default=",".join(CALIBRATE_PARAMETERS),
+                   metavar="FIELD,FIELD",
+                   help="comma-separated fields to fit (default: "
+                        + ",".join(CALIBRATE_PARAMETERS) + ")")
+    p.add_argument("--targets", default="alpha_inf,tau_inf", metavar="NAME,NAME",
+                   help="particle results to fit, alpha_inf and/or tau_inf (default: "
+                        "alpha_inf,tau_inf)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--holdout-every", type=_positive_int, default=None, metavar="K",
+                       help="hold out every K-th point (K >= 2) (default: 3 when neither "
+                            "option is given)")
+    group.add_argument("--holdout", default=None, metavar="COLUMN=VALUE",
+                       help="hold out the points with this column value, e.g. "
+                            "variant=uniform or gamma=4 (default: every 3rd point)")
+    p.add_argument("--out", metavar="FOLDER",
+                   help="output folder for calibration.md, .png and .csv (default: "
+                        "reports/out/calibration)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no line per mean-field solve (default: shown)")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("bench", help="run the speed benchmarks",
                        description="Run the speed benchmarks (reports/benchmarks/).")

@@ -75,6 +75,14 @@ FIELDS: dict[str, tuple[str, str]] = {
                        "steady solve"),
     "meanfield.atol": ("1 / l_f^3 (a concentration)", "the absolute tolerance on the "
                        "concentrations"),
+    "meanfield.collision_efficiency": ("1 (fraction of collisions)", "the mean field only: "
+                                       "K_ij -> collision_efficiency K_ij in the Smoluchowski "
+                                       "equation; a correction `compare calibrate` fits to "
+                                       "particle runs (1: none)"),
+    "meanfield.breakup_rate_factor": ("1 (factor on a rate)", "the mean field only: the "
+                                      "break-up rate of existing aggregates (F2, F3, measured) "
+                                      "times this; F1 at formation is unchanged; a correction "
+                                      "`compare calibrate` fits to particle runs (1: none)"),
 }
 
 # meanings that say more than the schema's one-line doc

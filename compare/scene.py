@@ -282,7 +282,20 @@ class MeanField(_Section):
     solver: str = _spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
     rtol: float = _spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
     atol: float = _spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
+    collision_efficiency: float = _spec(
+        1.0, kind="float", lo=0.0, lo_open=True,
+        doc="mean field only: fraction of the kernel's collisions that merge (multiplies "
+            "the aggregation kernel; 1: every contact merges, as in the particle model)")
+    breakup_rate_factor: float = _spec(
+        1.0, kind="float", lo=0.0, lo_open=True,
+        doc="mean field only: multiplies the break-up rate of existing aggregates (closures "
+            "F2, F3, measured; not the break-up at formation, F1)")
 
+
+# mean-field correction factors a calibration moves (compare.calibrate): at these neutral
+# values the model is the uncorrected one, and the scene hash leaves them out, so results
+# cached before they existed keep their hash
+NEUTRAL_MEANFIELD = {"collision_efficiency": 1.0, "breakup_rate_factor": 1.0}
 
 _SECTIONS = {"particles": Particles, "aggregates": Aggregates, "flow": Flow, "run": Run,
              "meanfield": MeanField}
@@ -398,6 +411,9 @@ class Scene:
         # before it existed), so those results keep their hash
         if data["aggregates"].get("zeta_threshold") == "rule":
             data["aggregates"].pop("zeta_threshold")
+        for key in NEUTRAL_MEANFIELD:
+            if data["meanfield"].get(key) == NEUTRAL_MEANFIELD[key]:
+                data["meanfield"].pop(key)
         for section in without:
             data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))

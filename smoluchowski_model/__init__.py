@@ -3,6 +3,7 @@
     >>> import smoluchowski_model as sm
     >>> ds = sm.solve(load_scene("quick"))            # doctest: +SKIP
     >>> ds.attrs["alpha_inf"], ds.attrs["tau_inf"]    # doctest: +SKIP
+    >>> sm.sensitivity(load_scene("quick"), ["aggregates.gamma"])   # doctest: +SKIP
 
 float64 throughout: importing this package enables JAX's 64-bit mode. It also switches on
 JAX's persistent compilation cache (in ~/.cache/aggfrag-compare/jax, or $AGGFRAG_CACHE_DIR;
@@ -22,6 +23,7 @@ from .grid import Grid, discrete_grid, grid_from_scene, sectional_grid  # noqa: 
 from .integrate import GridOverflowError, SolverError, integrate  # noqa: E402
 from .kernels import AdditiveKernel, ConstantKernel, ProductKernel  # noqa: E402
 from .model import build_model  # noqa: E402
+from .sensitivity import SENSITIVITY_FIELDS, sensitivity  # noqa: E402
 from .solve import solve  # noqa: E402
 from .steady import steady_state  # noqa: E402
 
@@ -29,6 +31,8 @@ __all__ = [
     "integrate",
     "solve",
     "steady_state",
+    "sensitivity",
+    "SENSITIVITY_FIELDS",
     "build_model",
     "MeasuredClosure",
     "CLOSURES",

@@ -65,6 +65,7 @@ __all__ = [
     "check_fragments",
     "renewal_closure",
     "crossing_rates",
+    "crossing_rate_slope",
     "build_closure",
 ]
 
@@ -280,7 +281,20 @@ def _crossing_spline(kmax2, L, beta, mean_shear, rho):
             out[inside] = np.exp(spline(np.log(v)) + log_cs(v))
         return out
 
+    def slope(s):
+        """dP/ds of the table: P (g'(log s) / s + pdf / cdf - pdf / sf), 0 outside."""
+        s = np.asarray(s, dtype=float)
+        out = np.zeros(s.shape)
+        inside = (s > lo) & (s < hi)
+        if np.any(inside):
+            v = s[inside]
+            f = law.pdf(v)
+            dlog = spline(np.log(v), 1) / v + f / law.cdf(v) - f / law.sf(v)
+            out[inside] = np.exp(spline(np.log(v)) + log_cs(v)) * dlog
+        return out
+
     P.range = (lo, hi)
+    P.slope = slope
     return P
 
 
@@ -309,6 +323,21 @@ def crossing_rates(s_crit, dt, rho, *, law=None, scene=None, exact=None):
             law = shear_laws.shear_law(scene)
         P[finite] = shear_laws.crossing_probability(law, vals, rho)
     return P / dt
+
+
+def crossing_rate_slope(s_crit, dt, rho, *, scene):
+    """d(rate)/d(s_crit) of the F3 rates `crossing_rates(s_crit, dt, rho, scene=scene)`
+    [K] (0 where s_crit is inf): the derivative of the flow's crossing table
+    (`_crossing_spline`), used for the rates' sensitivities (`sensitivity`)."""
+    s = np.asarray(s_crit, dtype=float)
+    finite = np.isfinite(s)
+    out = np.zeros(s.shape)
+    if np.any(finite):
+        f = scene.flow
+        table = _crossing_spline(int(f.kmax2), float(f.L), float(f.beta),
+                                 float(f.mean_shear), float(rho))
+        out[finite] = table.slope(s[finite])
+    return out / dt
 
 
 # ------------------------------------------------------------------------ from a scene

@@ -289,6 +289,8 @@ def _ghost_flux_factor(cov4, n_nodes):
 
     F.F0 = F0
     F.exact = exact
+    F.spline = spline          # in log w on [nodes[0], nodes[-1]]: `sensitivity` ports it to JAX
+    F.nodes = (float(nodes[0]), float(nodes[-1]))
     return F
 
 

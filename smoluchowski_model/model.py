@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -13,7 +13,8 @@ from .grid import Grid, grid_from_scene, is_auto
 from .kernels import KernelParts, kernel_parts, scene_kernel
 from .operators import System, build_system
 
-__all__ = ["MeanFieldModel", "build_model", "initial_state", "given_size", "auto_grids"]
+__all__ = ["MeanFieldModel", "build_model", "initial_state", "given_size", "auto_grids",
+           "scaled_breakup"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +62,18 @@ def _kernel(scene, grid, kernel, law):
         raise ValueError("a measured or user kernel is given per size: use meanfield.grid = "
                          "'discrete'")
     return kernel_parts(kernel, grid.x), "measured"
+
+
+def scaled_breakup(closure: Closure, factor: float) -> Closure:
+    """The closure with the break-up rate of existing aggregates (the operator F = B
+    diag(rate) - diag(rate), linear in the rate) times `factor`; the formation maps (F1)
+    unchanged. meanfield.breakup_rate_factor; factor 1 returns the closure itself."""
+    if factor == 1.0 or closure.operator is None:
+        return closure
+    info = {**closure.info, "breakup_rate_factor": factor}
+    return replace(closure, operator=factor * np.asarray(closure.operator),
+                   rate=None if closure.rate is None else factor * np.asarray(closure.rate),
+                   info=info)
 
 
 def given_size(kernel=None, closure=None) -> int | None:
@@ -115,11 +128,15 @@ def build_model(scene, *, kernel=None, closure=None, grid: Grid | None = None,
     if law is None:
         law = shear_laws.shear_law(scene)
     parts, kname = _kernel(scene, grid, kernel, law)
+    efficiency = float(scene.meanfield.collision_efficiency)
+    if parts is not None and efficiency != 1.0:
+        parts = parts.scaled(efficiency)
     drivers = [] if parts is None else [d for d, _ in parts.parts]
     if closure is None:
         closure = scene.meanfield.closure
     clo = build_closure(scene, grid, drivers, closure, law=law) \
         if not isinstance(closure, Closure) else closure
+    clo = scaled_breakup(clo, float(scene.meanfield.breakup_rate_factor))
     maps = None if parts is None else [clo.maps.get(d) for d in drivers]
     system = build_system(grid, parts, maps=maps, fragmentation=clo.operator,
                           track_mean=track_mean)

@@ -132,6 +132,20 @@ def _fill(buf, i0, t_grid, t_until, value_fn):
     return buf, i
 
 
+def _blocks(system) -> int:
+    """Equal diagonal blocks of the Newton matrix: a system with attribute `jac_blocks` = b
+    returns from `jac` the one block [n / b, n / b] of a block-diagonal Jacobian (the
+    forward sensitivities of `sensitivity.sensitivity`: the state and its tangents share the
+    Jacobian J); factors and solves then work on that block."""
+    return int(getattr(system, "jac_blocks", 1))
+
+
+def _solve_blocks(lu, r, blocks):
+    if blocks == 1:
+        return lu_solve(lu, r)
+    return jax.vmap(lambda v: lu_solve(lu, v))(r.reshape(blocks, -1)).reshape(-1)
+
+
 def _obs_fn(system, observe):
     return (lambda y: observe(system, y)) if observe is not None else (lambda y: jnp.zeros(1))
 
@@ -141,7 +155,7 @@ def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, o
     """The integrator's state at t0: initial step, Jacobian, outputs at t0."""
     rhs, jac = system.rhs, system.jac
     n = y0.shape[0]
-    eye = jnp.eye(n)
+    eye = jnp.eye(n // _blocks(system))
     obs_fn = _obs_fn(system, observe)
     f0 = rhs(y0)
 
@@ -181,7 +195,8 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
     rejected) are taken: the state, and the result as it stands."""
     rhs, jac = system.rhs, system.jac
     n = state.y_last.shape[0]
-    eye = jnp.eye(n)
+    blocks = _blocks(system)
+    eye = jnp.eye(n // blocks)
     newton_tol = jnp.maximum(10.0 * _EPS / rtol, jnp.minimum(0.03, jnp.sqrt(rtol)))
     obs_fn = _obs_fn(system, observe)
     i32 = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
@@ -197,7 +212,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
             k, y, d, old, conv, stop, nf = s
             f = rhs(y)
             finite = jnp.all(jnp.isfinite(f))
-            dy = shrink * lu_solve(lu, c * f - psi - d)
+            dy = shrink * _solve_blocks(lu, c * f - psi - d, blocks)
             dy_norm = _rms(dy / scale)
             rate = jnp.where(k > 0, dy_norm / jnp.where(old > 0, old, 1.0), 0.0)
             diverge = (k > 0) & ((rate >= 1.0) | (

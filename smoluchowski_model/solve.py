@@ -69,6 +69,8 @@ def model_attrs(model: MeanFieldModel) -> dict:
     for k, v in model.closure.info.items():
         if k != "closure":
             attrs[k] = v
+    if mf.collision_efficiency != 1.0:
+        attrs["collision_efficiency"] = float(mf.collision_efficiency)
     return attrs
 
 

@@ -25,6 +25,7 @@ SIZE_I = "size_i"              # first size of a pair (kernels, tallies)
 SIZE_J = "size_j"
 FRAGMENTS = "fragments"        # number of fragments produced by one break-up event
 REALIZATION = "realization"
+FIELD = "field"                # a dotted scene field, e.g. "aggregates.gamma" (sensitivities)
 
 # variables
 N_AGGREGATES = "n_aggregates"          # (time) aggregates in the box
@@ -41,6 +42,12 @@ STEADY_CONCENTRATION = "steady_concentration"  # (size) mean-field steady n_k pe
 TOTAL_MASS = "total_mass"              # (time) sum k n_k, primaries per l_f^3
 TOTAL_NUMBER = "total_number"          # (time) sum n_k per l_f^3
 MASS_LOST = "mass_lost"                # (time) mass that left the grid, primaries per l_f^3
+ALPHA_INF = "alpha_inf"                # () steady mean size (Eq. 25)
+TAU_INF = "tau_inf"                    # () relaxation time (Eq. 24)
+FIELD_VALUE = "field_value"            # (field) the scene's value of each field
+D_ALPHA_INF = "d_alpha_inf"            # (field) d alpha_inf / d field
+D_TAU_INF = "d_tau_inf"                # (field) d tau_inf / d field
+D_CONCENTRATION = "d_concentration"    # (field, size) d steady_concentration / d field
 
 # attribute keys
 ATTR_SCENE = "scene"                   # Scene.to_json()
@@ -97,6 +104,19 @@ VOCABULARY: dict[str, Variable] = {
     TOTAL_MASS: Variable((TIME,), "primaries l_f^-3", "mass concentration on the grid"),
     MASS_LOST: Variable((TIME,), "primaries l_f^-3",
                         "mass that left the grid (aggregates beyond its largest size)"),
+    # mean-field sensitivities (smoluchowski_model.sensitivity); a derivative is per unit of
+    # its field, whose unit `compare show` lists
+    FIELD: Variable((FIELD,), "1", "dotted scene field"),
+    ALPHA_INF: Variable((), PRIMARIES, "steady mean size alpha_inf (Eq. 25)"),
+    TAU_INF: Variable((), "tau_f", "relaxation time tau_inf (Eq. 24)"),
+    FIELD_VALUE: Variable((FIELD,), "unit of the field", "the scene's value of the field"),
+    D_ALPHA_INF: Variable((FIELD,), "primaries per unit of the field",
+                          "derivative of alpha_inf with respect to the field"),
+    D_TAU_INF: Variable((FIELD,), "tau_f per unit of the field",
+                        "derivative of tau_inf with respect to the field"),
+    D_CONCENTRATION: Variable((FIELD, SIZE), "l_f^-3 per unit of the field",
+                              "derivative of the steady concentration with respect to the "
+                              "field"),
 }
 
 

@@ -1,0 +1,486 @@
+"""Calibrating the mean field on particle runs (docs/meanfield.md#calibration).
+
+`calibrate(observations, base)` fits the mean field's correction factors (by default
+meanfield.collision_efficiency and meanfield.breakup_rate_factor, `PARAMETERS`) to the
+particle model's alpha_inf and tau_inf over a set of parameter points, by weighted least
+squares with the exact gradients of `smoluchowski_model.sensitivity`
+(`scipy.optimize.least_squares`, trust region, in the logarithms of the factors), holding
+out some points to show whether the fit predicts them.
+
+- Observations (`read_points`): the particle rows of a points table such as the paper
+  study's `reports/paper/points.csv` (model "particle"), pooled per parameter point into
+  the mean of the realizations with its standard error (their standard deviation over the
+  square root of their number; one realization: its own error). Rows without a steady window
+  (steady false) are left out.
+- Residuals: (mean field - particles) / standard error for each target, the standard error
+  floored at `SE_FLOOR` of the value (a point with one realization and no error would
+  otherwise weigh without bound).
+- Uncertainties: the covariance (J^T J)^-1 of the weighted residuals' Jacobian at the
+  solution, i.e. the realization errors propagated to the fitted factors; with the reduced
+  chi^2 (a value well above 1 says the mean field cannot follow the particles within their
+  errors, whatever the factors) and the uncertainties scaled by its square root.
+- Held-out points: every k-th point (`holdout_every`) or those matching column = value
+  (`holdout`, e.g. "variant=uniform"); their errors before (the base scene's factors) and
+  after the fit are the measure of predictive power.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from compare.scene import Scene
+
+__all__ = ["PARAMETERS", "TARGETS", "Observation", "Calibration", "read_points",
+           "point_scene", "calibrate", "holdout_mask", "SE_FLOOR"]
+
+PARAMETERS = ("meanfield.collision_efficiency", "meanfield.breakup_rate_factor")
+TARGETS = ("alpha_inf", "tau_inf")
+SE_FLOOR = 1e-3            # relative: the smallest standard error a residual is divided by
+LOG_BOUND = 5.0            # the fit keeps each factor within exp(+-5) of its start
+FIRST_STEP = 0.25          # the first trust region: factors within exp(+-0.25) of the start
+FAILED_RESIDUAL = 1e6      # residual of a trial point without a steady state
+# points-table column: (scene field, type)
+POINT_FIELDS = {"rule": ("aggregates.rule", str),
+                "zeta_threshold": ("aggregates.zeta_threshold", "zeta"),
+                "gamma": ("aggregates.gamma", float), "N0": ("particles.N0", int),
+                "df": ("aggregates.df", float), "dt": ("run.dt", float),
+                "W1": ("particles.W1", float), "t_end": ("run.t_end", float)}
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A parameter point's particle result: means over its realizations with their
+    standard errors. `changes`: the dotted scene fields of the point; `columns`: its columns
+    in the points table (for labels and hold-out selection)."""
+
+    label: str
+    changes: dict
+    columns: dict
+    alpha_inf: float
+    alpha_inf_se: float
+    tau_inf: float
+    tau_inf_se: float
+    realizations: int
+
+    def value(self, target: str) -> float:
+        return getattr(self, target)
+
+    def error(self, target: str) -> float:
+        return getattr(self, f"{target}_se")
+
+
+def _convert(column: str, text: str):
+    kind = POINT_FIELDS[column][1]
+    if kind is str:
+        return text
+    if kind == "zeta":
+        return "rule" if text == "rule" else float(text)
+    if kind is int:
+        return int(float(text))
+    return float(text)
+
+
+def _pooled(values, errors):
+    values = np.asarray(values, dtype=float)
+    if values.size >= 2:
+        return float(values.mean()), float(values.std(ddof=1) / math.sqrt(values.size))
+    return float(values[0]), float(errors[0])
+
+
+def read_points(path: str | Path) -> list[Observation]:
+    """The particle observations of a points table (columns: model, the point columns of
+    `POINT_FIELDS` that it has, alpha_inf, alpha_inf_se, tau_inf, tau_inf_se, steady; an
+    optional variant names the point), one per parameter point, in the table's order."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise FileNotFoundError(f"points table {path} cannot be read: {exc}") from None
+    if not rows:
+        raise ValueError(f"points table {path} has no rows")
+    need = {"model", "alpha_inf", "tau_inf"}
+    missing = sorted(need - set(rows[0]))
+    if missing:
+        raise ValueError(f"points table {path} lacks the column {missing[0]!r}: it needs "
+                         + ", ".join(sorted(need)))
+    columns = [c for c in POINT_FIELDS if c in rows[0]]
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        if row["model"] != "particle":
+            continue
+        if row.get("steady", "true").strip().lower() == "false":
+            continue
+        try:
+            a, t = float(row["alpha_inf"]), float(row["tau_inf"])
+        except ValueError:
+            continue
+        if not (math.isfinite(a) and math.isfinite(t)):
+            continue
+        key = tuple(row[c] for c in columns) + (row.get("variant", ""),)
+        groups.setdefault(key, []).append(row)
+    out = []
+    for key, members in groups.items():
+        cols = {c: _convert(c, v) for c, v in zip(columns, key)}
+        changes = {POINT_FIELDS[c][0]: v for c, v in cols.items()}
+        variant = key[-1]
+        label = " ".join([variant or cols.get("rule", "")]
+                         + [f"{c}={cols[c]:g}" for c in ("gamma", "N0", "df", "dt", "W1")
+                            if c in cols])
+        errs = {t: [float(r.get(f"{t}_se") or 0.0) for r in members] for t in TARGETS}
+        a, a_se = _pooled([float(r["alpha_inf"]) for r in members], errs["alpha_inf"])
+        t, t_se = _pooled([float(r["tau_inf"]) for r in members], errs["tau_inf"])
+        out.append(Observation(label=label, changes=changes,
+                               columns={**{k: str(v) for k, v in cols.items()},
+                                        "variant": variant},
+                               alpha_inf=a, alpha_inf_se=a_se, tau_inf=t, tau_inf_se=t_se,
+                               realizations=len(members)))
+    if not out:
+        raise ValueError(f"points table {path} has no particle rows with alpha_inf and "
+                         f"tau_inf (model = 'particle', steady not false)")
+    return out
+
+
+def point_scene(base: Scene, obs: Observation, *, closure: str | None = None) -> Scene:
+    """The mean-field scene of an observation: the base scene with the point's fields (and
+    the closure, where given)."""
+    changes = dict(obs.changes)
+    if closure is not None:
+        changes["meanfield.closure"] = closure
+    return base.updated({**changes, "name": f"{base.name}_calibration"})
+
+
+def holdout_mask(observations, *, every: int | None = None,
+                 where: str | None = None) -> np.ndarray:
+    """Which observations are held out: every k-th (k = every; the 2nd, ..., of each k),
+    or those whose column equals the value in `where` ("column=value", e.g.
+    "variant=uniform" or "gamma=4"); neither: none."""
+    n = len(observations)
+    if every is not None and where is not None:
+        raise ValueError("hold out by one rule: every k-th point or column=value, not both")
+    if every is not None:
+        if int(every) < 2:
+            raise ValueError(f"holdout every = {every!r} is out of range: must be an "
+                             f"integer >= 2 (every k-th point held out)")
+        return (np.arange(n) % int(every)) == int(every) - 1
+    if where is not None:
+        column, sep, value = where.partition("=")
+        column, value = column.strip(), value.strip()
+        known = sorted(set().union(*(o.columns for o in observations)))
+        if not sep or column not in known:
+            raise ValueError(f"holdout {where!r} is not column=value with a column among "
+                             + ", ".join(known))
+
+        def same(text):
+            try:
+                return float(text) == float(value)
+            except ValueError:
+                return text == value
+
+        return np.array([same(o.columns.get(column, "")) for o in observations])
+    return np.zeros(n, dtype=bool)
+
+
+@dataclass
+class Calibration:
+    """A fit's result: factors (start, fitted, their standard errors), the points with
+    their particle values and the mean field's before and after, and the fit's record."""
+
+    parameters: tuple
+    targets: tuple
+    start: np.ndarray
+    fitted: np.ndarray
+    sigma: np.ndarray            # from the realization errors (J^T J)^-1
+    chi2_red: float
+    observations: list
+    held_out: np.ndarray         # bool per observation
+    before: np.ndarray           # [point, target] mean field at the start
+    after: np.ndarray            # [point, target] mean field at the fitted factors
+    evaluations: int
+    wall_s: float
+    closure: str
+    base: str
+    message: str = ""
+    notes: list = field(default_factory=list)
+
+    @property
+    def sigma_scaled(self) -> np.ndarray:
+        return self.sigma * math.sqrt(max(self.chi2_red, 1.0))
+
+    def observed(self) -> np.ndarray:
+        return np.array([[o.value(t) for t in self.targets] for o in self.observations])
+
+    def errors(self) -> np.ndarray:
+        return np.array([[o.error(t) for t in self.targets] for o in self.observations])
+
+    def relative_errors(self, which: str, held_out: bool = True) -> np.ndarray:
+        """rms over the (held-out or fitted) points of (mean field - particles) /
+        particles, per target."""
+        pred = self.before if which == "before" else self.after
+        sel = self.held_out if held_out else ~self.held_out
+        if not np.any(sel):
+            return np.full(len(self.targets), np.nan)
+        rel = (pred[sel] - self.observed()[sel]) / self.observed()[sel]
+        return np.sqrt(np.mean(rel**2, axis=0))
+
+    def table(self) -> str:
+        lines = [f"calibration of the mean field ({self.closure}) on {len(self.observations)} "
+                 f"particle points ({int(self.held_out.sum())} held out), "
+                 f"{self.evaluations} evaluations, {self.wall_s:.1f} s",
+                 f"{'parameter':<34} {'start':>8} {'fitted':>10} {'+-':>9} {'+- scaled':>10}"]
+        for p, s0, v, e, es in zip(self.parameters, self.start, self.fitted, self.sigma,
+                                   self.sigma_scaled):
+            lines.append(f"{p:<34} {s0:8.4g} {v:10.5g} {e:9.3g} {es:10.3g}")
+        lines.append(f"reduced chi^2 of the fit: {self.chi2_red:.3g}")
+        for t, b, a in zip(self.targets, self.relative_errors("before"),
+                           self.relative_errors("after")):
+            lines.append(f"held-out rms relative error of {t}: {b:.3g} before, {a:.3g} after")
+        return "\n".join(lines)
+
+    def markdown(self, figure: str | None = None, command: str | None = None) -> str:
+        obs, err = self.observed(), self.errors()
+        out = ["## Calibrated mean field", "",
+               f"The mean field (closure `{self.closure}`, base scene `{self.base}`) with its "
+               f"correction factors fitted to the particle model's "
+               + " and ".join(f"`{t}`" for t in self.targets)
+               + f" on {int((~self.held_out).sum())} points by weighted least squares with "
+               f"exact gradients (`compare.calibrate`), then compared with the particles on "
+               f"{int(self.held_out.sum())} held-out points. The factors act on the mean "
+               f"field only.", ""]
+        if command:
+            out += [f"Made by `{command}`.", ""]
+        out += ["| parameter | start | fitted | std. error (realizations) | "
+                "std. error x sqrt(reduced chi^2) |", "|---|---|---|---|---|"]
+        for p, s0, v, e, es in zip(self.parameters, self.start, self.fitted, self.sigma,
+                                   self.sigma_scaled):
+            out.append(f"| `{p}` | {s0:.4g} | {v:.4g} | {e:.2g} | {es:.2g} |")
+        out += ["", f"Reduced chi^2 of the fit: {self.chi2_red:.3g} "
+                f"({self.evaluations} model evaluations, {self.wall_s:.0f} s). {self.message}",
+                "", "Held-out points, rms relative error of the mean field against the "
+                "particles:", "", "| target | before | after |", "|---|---|---|"]
+        for t, b, a in zip(self.targets, self.relative_errors("before"),
+                           self.relative_errors("after")):
+            out.append(f"| `{t}` | {b:.3g} | {a:.3g} |")
+        out += ["", "| point | role | realizations | "
+                + " | ".join(f"{t} particles | before | after" for t in self.targets) + " |",
+                "|---|---|---|" + "---|---|---|" * len(self.targets)]
+        for i, o in enumerate(self.observations):
+            cells = []
+            for j, _ in enumerate(self.targets):
+                cells += [f"{obs[i, j]:.4g} +- {err[i, j]:.2g}", f"{self.before[i, j]:.4g}",
+                          f"{self.after[i, j]:.4g}"]
+            role = "held out" if self.held_out[i] else "fit"
+            out.append(f"| {o.label} | {role} | {o.realizations} | " + " | ".join(cells)
+                       + " |")
+        if self.notes:
+            out += [""] + [f"- {n}" for n in self.notes]
+        if figure:
+            out += ["", f"![calibrated mean field and particles]({figure})"]
+        return "\n".join(out) + "\n"
+
+    def figure(self, path: Path) -> Path:
+        import matplotlib
+
+        matplotlib.use("agg")
+        import matplotlib.pyplot as plt
+
+        obs, err = self.observed(), self.errors()
+        order = np.concatenate([np.flatnonzero(~self.held_out), np.flatnonzero(self.held_out)])
+        xs = np.arange(order.size)
+        fig, axes = plt.subplots(1, len(self.targets), figsize=(5.2 * len(self.targets), 3.8),
+                                 squeeze=False)
+        for j, (ax, t) in enumerate(zip(axes[0], self.targets)):
+            ax.errorbar(xs, obs[order, j], yerr=err[order, j], fmt="s", color="black",
+                        capsize=3, label="particles (mean +- s.e.)")
+            ax.plot(xs, self.before[order, j], "o", mfc="none", color="tab:gray",
+                    label="mean field, uncorrected")
+            ax.plot(xs, self.after[order, j], "o", color="tab:red",
+                    label="mean field, calibrated")
+            n_fit = int((~self.held_out).sum())
+            if 0 < n_fit < order.size:
+                ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
+                           label="held out")
+            ax.set_xticks(xs, [self.observations[i].label for i in order], rotation=60,
+                          ha="right", fontsize=7)
+            ax.set_ylabel({"alpha_inf": "alpha_inf (primaries)",
+                           "tau_inf": "tau_inf (tau_f)"}.get(t, t))
+            ax.set_title(t)
+        axes[0][0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return path
+
+    def write(self, out_dir: str | Path, *, command: str | None = None) -> dict:
+        """calibration.md, calibration.png and calibration.csv in out_dir."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        png = self.figure(out_dir / "calibration.png")
+        md = out_dir / "calibration.md"
+        md.write_text(self.markdown(figure=png.name, command=command))
+        rows = out_dir / "calibration.csv"
+        obs, err = self.observed(), self.errors()
+        with rows.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["point", "held_out", "realizations"]
+                       + [f"{t}{s}" for t in self.targets
+                          for s in ("", "_se", "_before", "_after")])
+            for i, o in enumerate(self.observations):
+                w.writerow([o.label, int(self.held_out[i]), o.realizations]
+                           + [v for j in range(len(self.targets))
+                              for v in (obs[i, j], err[i, j], self.before[i, j],
+                                        self.after[i, j])])
+        return {"markdown": md, "figure": png, "table": rows}
+
+
+class _Model:
+    """The mean field at each point for factor values theta, with its derivatives
+    (`sensitivity`), remembered per theta (least_squares asks for residuals and Jacobian
+    at the same point separately)."""
+
+    def __init__(self, scenes, parameters, targets, progress):
+        self.scenes = scenes
+        self.parameters = tuple(parameters)
+        self.targets = tuple(targets)
+        self.progress = progress
+        self.cache: dict = {}
+        self.evaluations = 0
+        self.failures: list = []
+
+    def __call__(self, theta, which):
+        """(values [point, target], derivatives [point, target, parameter]) at theta for
+        the points `which` (indices)."""
+        from smoluchowski_model.sensitivity import sensitivity
+
+        theta = tuple(float(v) for v in theta)
+        vals = np.zeros((len(which), len(self.targets)))
+        ders = np.zeros((len(which), len(self.targets), len(self.parameters)))
+        for row, i in enumerate(which):
+            key = (theta, int(i))
+            if key not in self.cache:
+                scene = self.scenes[i].updated(dict(zip(self.parameters, theta)))
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        ds = sensitivity(scene, list(self.parameters))
+                except (ValueError, RuntimeError) as exc:
+                    # no steady state at these factors (runaway growth): a trial step the
+                    # fit must reject
+                    self.failures.append(f"point {i} at factors {theta}: {exc}")
+                    nan = np.full(len(self.targets), np.nan)
+                    self.cache[key] = (nan, np.zeros((len(self.targets),
+                                                      len(self.parameters))))
+                else:
+                    self.cache[key] = (np.array([float(ds[t]) for t in self.targets]),
+                                       np.array([ds[f"d_{t}"].values for t in self.targets]))
+                self.evaluations += 1
+                if self.progress is not None:
+                    self.progress(int(i), theta, self.cache[key][0])
+            vals[row], ders[row] = self.cache[key]
+        return vals, ders
+
+
+def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGETS,
+              closure: str | None = None, held_out=None, progress=None,
+              max_nfev: int = 30) -> Calibration:
+    """Fit `parameters` (dotted mean-field fields of `smoluchowski_model.SENSITIVITY_FIELDS`,
+    positive; the base scene's values are the start) to the particle `targets` of the
+    observations that are not `held_out` (bool per observation), by weighted least squares
+    in the logarithms of the factors with exact Jacobians. closure: the mean-field closure
+    (default: the base scene's). progress(point, theta, values): called after each solve.
+    """
+    from scipy.optimize import least_squares
+
+    from smoluchowski_model.sensitivity import SENSITIVITY_FIELDS
+
+    parameters = tuple(parameters)
+    targets = tuple(targets)
+    fittable = [f for f in SENSITIVITY_FIELDS if f != "particles.N0"]
+    for p in parameters:
+        if p not in fittable:
+            raise ValueError(f"parameter {p!r} cannot be fitted: must be one of "
+                             + ", ".join(repr(f) for f in fittable))
+    if not parameters or len(set(parameters)) != len(parameters):
+        raise ValueError(f"parameters {list(parameters)}: give one or more, each once")
+    bad = sorted(set(targets) - set(TARGETS))
+    if bad or not targets:
+        raise ValueError(f"target {bad[0] if bad else None!r} is unknown: must be among "
+                         + ", ".join(repr(t) for t in TARGETS))
+    observations = list(observations)
+    n = len(observations)
+    held = np.zeros(n, dtype=bool) if held_out is None else np.asarray(held_out, dtype=bool)
+    if held.shape != (n,):
+        raise ValueError(f"held_out has {held.size} entries for {n} observations")
+    fit_idx = np.flatnonzero(~held)
+    if fit_idx.size == 0:
+        raise ValueError("every point is held out: keep at least one to fit")
+    if fit_idx.size * len(targets) < len(parameters):
+        raise ValueError(f"{fit_idx.size} fitted points x {len(targets)} targets cannot "
+                         f"determine {len(parameters)} parameters")
+    closure = base.meanfield.closure if closure is None else closure
+    scenes = [point_scene(base, o, closure=closure) for o in observations]
+    start = np.array([float(getattr(getattr(base, p.split(".")[0]), p.split(".")[1]))
+                      for p in parameters])
+    obs = np.array([[o.value(t) for t in targets] for o in observations])
+    err = np.array([[max(o.error(t), SE_FLOOR * abs(o.value(t))) for t in targets]
+                    for o in observations])
+    model = _Model(scenes, parameters, targets, progress)
+    t0 = time.perf_counter()
+
+    def residuals(u):
+        vals, _ = model(np.exp(u), fit_idx)
+        r = ((vals - obs[fit_idx]) / err[fit_idx]).reshape(-1)
+        # a point without a steady state: a residual no step is accepted with
+        return np.where(np.isfinite(r), r, FAILED_RESIDUAL)
+
+    def jacobian(u):
+        theta = np.exp(u)
+        _, ders = model(theta, fit_idx)
+        J = ders * theta[None, None, :] / err[fit_idx][:, :, None]
+        return J.reshape(-1, len(parameters))
+
+    u0 = np.log(start)
+    res = least_squares(residuals, u0, jac=jacobian, method="trf", max_nfev=max_nfev,
+                        bounds=(u0 - LOG_BOUND, u0 + LOG_BOUND), x_scale=FIRST_STEP)
+    theta = np.exp(res.x)
+    J = jacobian(res.x)
+    dof = max(J.shape[0] - J.shape[1], 1)
+    chi2_red = float(np.sum(res.fun**2) / dof)
+    notes = []
+    try:
+        cov_u = np.linalg.inv(J.T @ J)
+        sigma = theta * np.sqrt(np.maximum(np.diag(cov_u), 0.0))
+    except np.linalg.LinAlgError:
+        sigma = np.full(theta.shape, np.inf)
+        notes.append("the fitted points do not determine the factors (singular J^T J)")
+    if J.shape[0] == J.shape[1]:
+        notes.append("as many residuals as factors: the fit is exact and the reduced chi^2 "
+                     "has no degrees of freedom (shown with one)")
+    all_idx = np.arange(n)
+    before, _ = model(start, all_idx)
+    after, _ = model(theta, all_idx)
+    if model.failures:
+        notes.append(f"{len(model.failures)} trial solves reached no steady state and were "
+                     f"rejected (first: {model.failures[0]})")
+    return Calibration(parameters=parameters, targets=targets, start=start, fitted=theta,
+                       sigma=sigma, chi2_red=chi2_red, observations=observations,
+                       held_out=held, before=before, after=after,
+                       evaluations=model.evaluations, wall_s=time.perf_counter() - t0,
+                       closure=str(closure), base=base.name, message=str(res.message),
+                       notes=notes)
+
+
+def print_progress(stream=sys.stderr):
+    """A progress callback printing one line per mean-field solve."""
+    def report(i, theta, values):
+        print(f"calibrate: point {i}: factors " + ", ".join(f"{v:.5g}" for v in theta)
+              + " -> " + ", ".join(f"{v:.5g}" for v in values), file=stream, flush=True)
+    return report
