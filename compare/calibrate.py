@@ -286,6 +286,18 @@ class Calibration:
             out += ["", f"![calibrated mean field and particles]({figure})"]
         return "\n".join(out) + "\n"
 
+    def short_labels(self) -> list[str]:
+        """Point labels naming only the columns that differ between the points."""
+        cols = ["variant", *POINT_FIELDS]
+        varying = [c for c in cols
+                   if len({o.columns.get(c, "") for o in self.observations}) > 1]
+        out = []
+        for o in self.observations:
+            parts = [o.columns.get("variant", "") if c == "variant" else
+                     f"{c}={o.columns.get(c, '')}" for c in varying]
+            out.append(" ".join(parts) or o.label)
+        return out
+
     def figure(self, path: Path) -> Path:
         import matplotlib
 
@@ -295,26 +307,29 @@ class Calibration:
         obs, err = self.observed(), self.errors()
         order = np.concatenate([np.flatnonzero(~self.held_out), np.flatnonzero(self.held_out)])
         xs = np.arange(order.size)
-        fig, axes = plt.subplots(1, len(self.targets), figsize=(5.2 * len(self.targets), 3.8),
+        labels = self.short_labels()
+        fig, axes = plt.subplots(1, len(self.targets), figsize=(4.8 * len(self.targets), 4.2),
                                  squeeze=False)
+        n_fit = int((~self.held_out).sum())
         for j, (ax, t) in enumerate(zip(axes[0], self.targets)):
-            ax.errorbar(xs, obs[order, j], yerr=err[order, j], fmt="s", color="black",
+            if 0 < n_fit < order.size:
+                ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
+                           label="held out (not fitted)")
+            ax.errorbar(xs - 0.15, obs[order, j], yerr=err[order, j], fmt="s", color="black",
                         capsize=3, label="particles (mean +- s.e.)")
             ax.plot(xs, self.before[order, j], "o", mfc="none", color="tab:gray",
                     label="mean field, uncorrected")
-            ax.plot(xs, self.after[order, j], "o", color="tab:red",
+            ax.plot(xs + 0.15, self.after[order, j], "o", color="tab:red",
                     label="mean field, calibrated")
-            n_fit = int((~self.held_out).sum())
-            if 0 < n_fit < order.size:
-                ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
-                           label="held out")
-            ax.set_xticks(xs, [self.observations[i].label for i in order], rotation=60,
-                          ha="right", fontsize=7)
+            ax.set_xlim(-0.6, order.size - 0.4)
+            ax.set_xticks(xs, [labels[i] for i in order], rotation=30, ha="right",
+                          fontsize=8)
             ax.set_ylabel({"alpha_inf": "alpha_inf (primaries)",
                            "tau_inf": "tau_inf (tau_f)"}.get(t, t))
             ax.set_title(t)
-        axes[0][0].legend(fontsize=7)
-        fig.tight_layout()
+        handles, names_ = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, names_, loc="upper center", ncol=4, fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0, 1, 0.92))
         fig.savefig(path, dpi=120)
         plt.close(fig)
         return path

@@ -45,7 +45,6 @@ from compare.physics import names
 from compare.physics import shear as shear_laws
 
 from .closures import (
-    MeasuredClosure,
     cascade_at_shear,
     crossing_rate_slope,
     daughters_on_grid,
@@ -186,14 +185,16 @@ def _kernel_tangent(scene, model, name, law, d: _Direction):
 
 
 # ------------------------------------------------------------------------ closure (explicit)
-def _closure_tangent(scene, model, name, law, d: _Direction):
-    """(d maps {driver: [K, K]}, d operator [K, K] or None) of the model's closure."""
+def _closure_tangent(scene, model, law, d: _Direction):
+    """(d maps {driver: [K, K]}, d operator [K, K] or None) of the model's closure (a
+    measured one does not depend on the scene's fields but through its factor)."""
     clo = model.closure
+    name = clo.name
     K = model.grid.K
     dmaps = {drv: np.zeros((K, K)) for drv in clo.maps}
     dop = None if clo.operator is None else d.log_breakup * np.asarray(clo.operator)
     moves = d.gamma or d.df or d.log_shear
-    if not isinstance(name, str) or name in ("none", "measured") or not moves:
+    if name in ("none", "measured") or not moves:
         return dmaps, dop
     g = scene.aggregates
     x = model.grid.x
@@ -218,11 +219,11 @@ def _closure_tangent(scene, model, name, law, d: _Direction):
         u, dbetween = cdf_tangent(law.collision_weighted if drv == SHEAR else law)
         dmaps[drv] = np.diag(u) + cascade_at_shear(B, dbetween)
     factor = float(scene.meanfield.breakup_rate_factor)
-    if name.endswith("renewal"):
+    if name.endswith("renewal") and dop is not None:
         tau = clo.info["renewal_time"]
         u, dbetween = cdf_tangent(law)
         dop = dop + factor * (cascade_at_shear(B, dbetween) + np.diag(u)) / tau
-    elif name.endswith("crossing"):
+    elif name.endswith("crossing") and dop is not None:
         dt = scene.run.dt
         rho = math.exp(-dt / scene.flow.tau_f)
         drate = crossing_rate_slope(s, dt, rho, scene=scene) * ds_eff
@@ -245,7 +246,7 @@ def _tables(system):
     return out
 
 
-def _systems(scene, model, name_k, name_c, law, directions):
+def _systems(scene, model, name_k, law, directions):
     """(the system, its tables, the tables' tangents stacked over the fields)."""
     grid = model.grid
     drivers = [] if model.kernel is None else [dr for dr, _ in model.kernel.parts]
@@ -260,7 +261,7 @@ def _systems(scene, model, name_k, name_c, law, directions):
             dparts = _kernel_tangent(scene, model, name_k, law, d)
             total = np.sum(dparts, axis=0)
             kern = KernelParts(total, tuple(zip(drivers, dparts)))
-        dmaps, dop = _closure_tangent(scene, model, name_c, law, d)
+        dmaps, dop = _closure_tangent(scene, model, law, d)
         if maps is not None:
             dmap_list = [None if m is None else dmaps[dr] for m, dr in zip(maps, drivers)]
         tsys = build_system(grid, kern, maps=dmap_list, fragmentation=dop, track_mean=True,
@@ -352,11 +353,7 @@ def sensitivity(scene, fields, *, kernel=None, closure=None) -> xr.Dataset:
                         grid=_grid_of(scene, ds, kernel, closure), law=law)
     name_k = scene.meanfield.kernel if kernel is None else kernel
     name_k = name_k if isinstance(name_k, str) else None
-    name_c = scene.meanfield.closure if closure is None else closure
-    name_c = name_c if isinstance(name_c, str) else None
-    if isinstance(closure, MeasuredClosure):
-        name_c = None
-    system, tables, tangents = _systems(scene, model, name_k, name_c, law, directions)
+    system, tables, tangents = _systems(scene, model, name_k, law, directions)
     grid = model.grid
     K = grid.K
     x = jnp.asarray(grid.x)
