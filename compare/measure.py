@@ -11,6 +11,18 @@ Break-up: rate_k = B_k / E_k (events per aggregate per tau_f), and the fragment 
 D[k, n] = expected number of fragments of size k per break-up event of size n (the whole
 cascade), the same layout as the mean-field solver's `daughters`.
 
+Which tallies (`tallies`): "net" (the default) takes the whole run's tallies net of sibling
+re-merges: a contact between two fragments of one break-up event within a few steps of it
+(half of the binary break-ups: the fragments are placed touching and the flow's symmetry
+brings them back) is read as no break-up, and that contact leaves the collision tally. Both
+fluxes are removed together, so the size balance of the tallies is unchanged, but the mean
+field no longer sees a pair correlation as K_ij n_i n_j (a rate proportional to n_i n_j that
+is really proportional to the parents' break-up rate). "steady" takes the same from the
+averaging window only: there the particles' time-averaged distribution is, up to sampling,
+a fixed point of the measured mean field (the measured rates at that distribution reproduce
+the tallied fluxes, which balance), but the transient's rates are missing, and with them
+tau_inf. "all" takes every contact and break-up of the whole run.
+
 Single sizes are too rare for a per-pair estimate beyond the smallest sizes, so
 `kernel_on_grid` and `breakup_on_grid` pool the tallies on logarithmic size classes and
 carry the measured/theoretical ratio of each class onto every size in it; that is what is
@@ -53,6 +65,7 @@ __all__ = [
 ]
 
 MIN_SNAPSHOTS = 20
+TALLIES = ("net", "steady", "all")
 THEORETICAL_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
                         "formation_crossing")
 
@@ -88,24 +101,69 @@ def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
     return w
 
 
-def pair_exposure(run: xr.Dataset, S: int) -> tuple[np.ndarray, str]:
-    """X[i-1, j-1] of one run for sizes <= S, and the method used (module docstring)."""
+def _uses(run: xr.Dataset, tallies: str) -> str:
+    """The tallies a run gives for `tallies`: "net", "steady" or "all" (a run written before
+    the engine tallied sibling re-merges has only "all", with a warning)."""
+    if tallies not in TALLIES:
+        raise ValueError(f"tallies = {tallies!r} is unknown: must be one of "
+                         f"{', '.join(map(repr, TALLIES))}")
+    need = {"net": names.NET_COLLISIONS, "steady": names.STEADY_COLLISIONS}.get(tallies)
+    if need is not None and need not in run:
+        warnings.warn(f"a particle run has no {need} (written before sibling re-merges were "
+                      f"tallied): its tallies are taken whole, every contact", RuntimeWarning,
+                      stacklevel=4)
+        return "all"
+    return tallies
+
+
+_VARIABLES = {
+    "all": (names.COLLISIONS, names.BREAKUPS, names.BREAKUP_FRAGMENTS),
+    "net": (names.NET_COLLISIONS, names.NET_BREAKUPS, names.NET_BREAKUP_FRAGMENTS),
+    "steady": (names.STEADY_COLLISIONS, names.STEADY_BREAKUPS, names.STEADY_BREAKUP_FRAGMENTS),
+}
+
+
+def _window_span(run: xr.Dataset) -> tuple[float, float]:
+    attrs = run[names.STEADY_COLLISIONS].attrs
+    return float(attrs["t_from"]), float(attrs["t_to"])
+
+
+def _exposure(run: xr.Dataset, S: int, tallies: str) -> np.ndarray:
+    """Per-size exposure E_i (aggregates x tau_f) of the run or of its averaging window."""
+    E = np.zeros(S)
+    if _uses(run, tallies) == "steady":
+        t0, t1 = _window_span(run)
+        e = np.nan_to_num(run[names.STEADY_DISTRIBUTION].values[:S]) * (t1 - t0)
+    else:
+        e = run[names.EXPOSURE].values[:S]
+    E[: e.size] = e
+    return E
+
+
+def pair_exposure(run: xr.Dataset, S: int, tallies: str = "all") -> tuple[np.ndarray, str]:
+    """X[i-1, j-1] of one run (or of its averaging window, tallies="steady") for sizes <= S,
+    and the method used (module docstring)."""
     t = run[names.TIME].values
+    steady = _uses(run, tallies) == "steady"
+    span = _window_span(run) if steady else (-np.inf, np.inf)
     if names.SIZE_SNAPSHOTS in run:
         snaps = run[names.SIZE_SNAPSHOTS]
         ts = snaps[names.SNAPSHOT_TIME].values
-        if ts.size >= MIN_SNAPSHOTS:
+        inside = (ts >= span[0] - 1e-9) & (ts <= span[1] + 1e-9)
+        if inside.sum() >= MIN_SNAPSHOTS:
+            ts = ts[inside]
             N = np.zeros((ts.size, S))
-            vals = snaps.values[:, :S]
+            vals = snaps.values[inside, :S]
             N[:, : vals.shape[1]] = vals
             w = _trapezoid_weights(ts)
             X = (N * w[:, None]).T @ N
             X[np.diag_indices(S)] = ((N * (N - 1) / 2) * w[:, None]).sum(axis=0)
             return X, "snapshots"
-    T = float(t[-1] - t[0]) if t.size > 1 else float(t[-1])
-    E = np.zeros(S)
-    e = run[names.EXPOSURE].values[:S]
-    E[: e.size] = e
+    if np.isfinite(span[0]):
+        T = span[1] - span[0]
+    else:
+        T = float(t[-1] - t[0]) if t.size > 1 else float(t[-1])
+    E = _exposure(run, S, tallies)
     X = np.outer(E, E) / T
     X[np.diag_indices(S)] = np.maximum(E * E / T - E, 0.0) / 2   # N (N - 1) / 2 at constant N
     return X, "product of exposures"
@@ -129,8 +187,10 @@ def _check_cap(runs, S: int, what: str) -> None:
                           stacklevel=3)
 
 
-def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int) -> MeasuredKernel:
-    """K_ij for i, j <= max_size from one or more particle runs of the same scene."""
+def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int,
+                    tallies: str = "net") -> MeasuredKernel:
+    """K_ij for i, j <= max_size from one or more particle runs of the same scene, from the
+    `tallies` named (module docstring)."""
     S = int(max_size)
     V = scene.flow.L ** 3
     C = np.zeros((S, S))
@@ -138,9 +198,9 @@ def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int) -> M
     methods = set()
     _check_cap(runs, S, names.COLLISIONS)
     for run in runs:
-        c = _dense_pairs(run, names.COLLISIONS, S)
+        c = _dense_pairs(run, _VARIABLES[_uses(run, tallies)][0], S)
         C += np.triu(c) + np.triu(c, 1).T   # tallies hold i <= j
-        x, method = pair_exposure(run, S)
+        x, method = pair_exposure(run, S, tallies)
         X += x
         methods.add(method)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -149,19 +209,21 @@ def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int) -> M
     return MeasuredKernel(K, se, C, X, ", ".join(sorted(methods)), float(V))
 
 
-def measured_breakup(runs: list[xr.Dataset], *, max_size: int) -> MeasuredBreakup:
-    """Break-up rate and fragment matrix per parent size from particle runs."""
+def measured_breakup(runs: list[xr.Dataset], *, max_size: int,
+                     tallies: str = "net") -> MeasuredBreakup:
+    """Break-up rate and fragment matrix per parent size from particle runs, from the
+    `tallies` named (module docstring)."""
     S = int(max_size)
     B = np.zeros(S)
     E = np.zeros(S)
     F = np.zeros((S, S))       # F[parent-1, fragment-1]
     _check_cap(runs, S, names.BREAKUP_FRAGMENTS)
     for run in runs:
-        b = run[names.BREAKUPS].values[:S]
-        e = run[names.EXPOSURE].values[:S]
+        _, bvar, fvar = _VARIABLES[_uses(run, tallies)]
+        b = run[bvar].values[:S]
         B[: b.size] += b
-        E[: e.size] += e
-        F += _dense_pairs(run, names.BREAKUP_FRAGMENTS, S)
+        E += _exposure(run, S, tallies)
+        F += _dense_pairs(run, fvar, S)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.where(E > 0, B / E, 0.0)
         rate_se = np.where(E > 0, np.sqrt(B) / E, np.nan)
@@ -237,26 +299,34 @@ def kernel_on_grid(mk: MeasuredKernel, theory: np.ndarray, *, edges=None,
     theory_ij x (sum C / sum E), E the collisions `theory` predicts for the exposures
     (`MeasuredKernel.expected`); the class pairs with fewer are pooled together into one
     ratio. So the measurement sets the level of every class pair, and `theory` only its
-    shape within a class. Returns (K [S, S], info).
+    shape within a class. Only pairs with exposure count, and the kernel of a pair never
+    exposed is 0: such contacts are those of aggregates that lived between two snapshots
+    only (one formed in a merge and touching a third in the same step, before it breaks),
+    a rate the pair's numbers do not set; spread over never-seen pairs with the theory's
+    shape, it would give the mean field the growth of big aggregates that the particles never
+    have (`info` counts those contacts). Returns (K [S, S], info).
     """
     theory = np.asarray(theory, float)
     S = theory.shape[0]
     edges = size_classes(S) if edges is None else edges
     cls = _class_of(S, edges)
     n = edges.size - 1
-    E = mk.expected(theory)
+    exposed = mk.exposure > 0
+    E = mk.expected(theory) * exposed
+    C = mk.collisions * exposed
     flat = (cls[:, None] * n + cls[None, :]).ravel()
-    sC = np.bincount(flat, mk.collisions.ravel(), n * n)
+    sC = np.bincount(flat, C.ravel(), n * n)
     sE = np.bincount(flat, E.ravel(), n * n)
     rich = sC >= min_collisions
     rest_C, rest_E = sC[~rich].sum(), sE[~rich].sum()
     rest = rest_C / rest_E if rest_E > 0 else 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(rich, sC / np.where(sE > 0, sE, 1.0), rest)
-    K = theory * ratio[flat].reshape(S, S)
+    K = theory * ratio[flat].reshape(S, S) * exposed
     K = 0.5 * (K + K.T)
-    total = mk.collisions.sum() / max(E.sum(), 1e-300)
+    total = C.sum() / max(E.sum(), 1e-300)
     info = {"class_pairs_measured": int(rich.sum()), "class_pairs": int(n * n),
+            "collisions_of_unexposed_pairs": float(mk.collisions.sum() - C.sum()) / 2,
             "collisions_in_measured_classes": float(sC[rich].sum()),
             "pooled_ratio_of_sparse_classes": float(rest),
             "overall_ratio": float(total)}
@@ -301,7 +371,8 @@ def breakup_on_grid(mb: MeasuredBreakup, binary: np.ndarray, *, edges=None,
 
 # ------------------------------------------------------------------------ particle runs
 def separated_start_run(scene: Scene, *, seed: int, t_end: float | None = None,
-                        snapshot_interval: float | None = None) -> xr.Dataset:
+                        snapshot_interval: float | None = None,
+                        average_from: float | None = None) -> xr.Dataset:
     """A particle run whose initial aggregates do not overlap (uniform positions redrawn
     until no two collision spheres intersect); otherwise `particle_model.run`."""
     import particle_model
@@ -309,7 +380,7 @@ def separated_start_run(scene: Scene, *, seed: int, t_end: float | None = None,
     if snapshot_interval is None:
         snapshot_interval = scene.run.dt
     return particle_model.run(scene, seed=seed, t_end=t_end, initial="separated",
-                              snapshot_interval=snapshot_interval)
+                              snapshot_interval=snapshot_interval, average_from=average_from)
 
 
 # ------------------------------------------------------------------------ the decisive test
@@ -436,7 +507,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                        shape: str = "ghost",
                        steady_limit: float | None = None,
                        case_timeout: float | None = 300.0,
-                       n_boot: int = 1000, progress=None) -> MeanFieldTable:
+                       n_boot: int = 1000, progress=None,
+                       tallies: str = "net") -> MeanFieldTable:
     """The mean field with the kernel and break-up closure measured in `runs`, against the
     same with each theoretical kernel x closure, all against the particles' steady state.
 
@@ -452,7 +524,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     realization spread), and the total-variation distance of the steady distributions on
     shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
     progress: called as progress(kernel, closure, previous row) before each solve, and
-    with (None, None, last row) at the end.
+    with (None, None, last row) at the end. tallies: which tallies are measured (module
+    docstring).
     """
     from compare import observables as ob
     from compare.agreement import compare_distributions
@@ -470,9 +543,16 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}
-    mk = measured_kernel(runs, scene, max_size=S)
-    mb = measured_breakup(runs, max_size=S)
+    mk = measured_kernel(runs, scene, max_size=S, tallies=tallies)
+    mb = measured_breakup(runs, max_size=S, tallies=tallies)
     K_meas, kinfo = kernel_on_grid(mk, theory[shape])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)    # warned once when measured
+        used = [_uses(r, tallies) for r in runs]
+    kinfo["tallies"] = ", ".join(sorted(set(used)))
+    kinfo["sibling_merges_removed"] = int(sum(
+        r[names.SIBLING_MERGES if u == "net" else names.STEADY_SIBLING_MERGES].values.sum()
+        for r, u in zip(runs, used) if u != "all"))
     binary = frag_laws.daughter_matrix(S, **frag_laws.law_kwargs_from_scene(scene))
     rate, D, binfo = breakup_on_grid(mb, binary)
     measured_closure = (rate, D)       # a MeasuredClosure in the solving process

@@ -234,15 +234,17 @@ def _gather_state(order, n, x, dx, v, a, e, R, x2, dx2, v2, a2, e2, R2):
         R2[i] = R[k]
 
 
-def sort_by_column(grid: ColumnGrid, n: int, state: tuple, spare: tuple, R: np.ndarray):
+def sort_by_column(grid: ColumnGrid, n: int, state: tuple, spare: tuple, R: np.ndarray,
+                   order=None):
     """Permute the live slots among the first n of state = (x, dx, v, a, e) into column order
     (big ones last), into the same-shaped spare arrays; R, the list radii, likewise. Returns
     (start, n_live, sorted state, sorted R): column c holds rows start[c]..start[c+1]-1, the
-    big ones rows start[nc^2]..n_live-1."""
+    big ones rows start[nc^2]..n_live-1. order [>= n] int64, when given, receives the old
+    slot of each new row."""
     nc = grid.nc
     x, dx, v, a, e = state
     start = np.zeros(nc * nc + 2, dtype=np.int64)
-    order = np.empty(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64) if order is None else order[:n]
     n_live = int(_column_sort(x, R, a, n, nc, grid.L, grid.R_cut, start, order))
     R_sorted = np.empty(n_live)
     _gather_state(order, n_live, x, dx, v, a, e, R, *spare, R_sorted)

@@ -25,12 +25,15 @@ from .tallies import PairTally, Tallies
 __all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "particle_model.checkpoint"
-FORMAT_VERSION = 3  # bump with every change of the array layout below
+FORMAT_VERSION = 4  # bump with every change of the array layout below
 KEYS = ("x", "v", "a", "v_hat", "acc_e", "xref", "dyn", "dyn_list", "nb_start", "nb_zkey",
         "nb_pairs_i", "nb_pairs_j", "nb_R", "count", "exposure", "last", "breakups",
         "fragments_per_event", "collision_keys", "collision_counts", "fragment_keys",
         "fragment_counts", "record_steps", "record_n", "snapshot_steps", "snapshot_lengths",
-        "snapshot_sizes", "snapshot_counts", "exposure_from")
+        "snapshot_sizes", "snapshot_counts", "exposure_from", "fam", "sibling_undone")
+# pair tallies kept as (keys, counts): the run's own and, once the averaging window has
+# started, their values at its start (prefix "window_")
+PAIRS = Tallies.PAIRS
 
 
 class CheckpointError(RuntimeError):
@@ -87,11 +90,21 @@ def save(sim, path) -> Path:
                             else np.zeros(0, np.int64)).astype(np.int64),
         "exposure_from": (tal.exposure_from[:K].copy() if tal.exposure_from is not None
                           else np.zeros(0)),
+        "fam": sim.fam[:, :n].copy(), "sibling_undone": tal.sibling_undone[:K].copy(),
     }
+    for name in PAIRS[2:]:
+        pt = getattr(tal, name).copy()
+        arrays[name + "_keys"], arrays[name + "_counts"] = pt.keys, pt.counts
+    if tal.window is not None:
+        for name in PAIRS:
+            arrays["window_" + name + "_keys"] = tal.window[name].keys
+            arrays["window_" + name + "_counts"] = tal.window[name].counts
+        for name in Tallies.SIZED:
+            arrays["window_" + name] = tal.window[name][:K].copy()
     meta = dict(format=FORMAT, version=FORMAT_VERSION, scene_hash=sim.scene.content_hash(),
                 scene=sim.scene.to_json(), seed=sim.seed, plan=_plan_dict(sim.plan),
                 step=sim.step, done=sim.done, n=n, n_live=sim.n_live, n_dyn=sim.n_dyn,
-                a_max=tal.a_max,
+                a_max=tal.a_max, fam_next=sim.fam_next,
                 counters=sim.counters,
                 nb=dict(nc=sim.nb.grid.nc, R_cut=sim.nb.grid.R_cut, life=sim.nb.grid.life,
                         n_build=sim.nb.n_build, first_big=sim.nb.first_big, P=sim.nb.P,
@@ -190,5 +203,18 @@ def load(path, sim) -> None:
     if meta["has_exposure_from"]:
         tal.exposure_from = np.zeros(sim.N0 + 1)
         tal.exposure_from[:K] = arrays["exposure_from"]
+    for name in PAIRS[2:]:
+        setattr(tal, name, PairTally(sim.N0 + 1, arrays[name + "_keys"],
+                                     arrays[name + "_counts"]))
+    tal.sibling_undone[:K] = arrays["sibling_undone"]
+    if "window_breakups" in arrays:
+        tal.window = {name: PairTally(sim.N0 + 1, arrays["window_" + name + "_keys"],
+                                      arrays["window_" + name + "_counts"]) for name in PAIRS}
+        for name in Tallies.SIZED:
+            full = np.zeros(sim.N0 + 1, np.int64)
+            full[:K] = arrays["window_" + name]
+            tal.window[name] = full
+    sim.fam[:, :n] = arrays["fam"]
+    sim.fam_next = int(meta["fam_next"])
     tal.a_max = K - 1
     sim.tallies = tal

@@ -311,8 +311,9 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
-                    last, coll_a, coll_b):
-    """Merge the contacts in time order, chaining; returns (merges, dynamic count).
+                    last, coll_a, coll_b, coll_i, coll_j):
+    """Merge the contacts in time order, chaining; returns (merges, dynamic count). Merge
+    m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m] (absorbed).
 
     The merged aggregate keeps slot i and its reference position; it leaves i's line by at
     most f (r_i + r_j + |dx_j - dx_i|) over the step, f = a_j / (a_i + a_j), which is added
@@ -363,6 +364,8 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         retally(count, exposure, last, anew, 1, t)
         coll_a[merges] = ai
         coll_b[merges] = aj
+        coll_i[merges] = i
+        coll_j[merges] = j
         merges += 1
         listed = dyn[i] == 0 and i < n_build and acc_e[i] + e[i] * lip < P * R[i]
         if listed:
@@ -398,7 +401,7 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
 
 
 def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, exposure,
-            last):
+            last, slots=None):
     """Merge every contact of the step in time order, chaining, in place.
 
     x0, dx, v, a are the slots (a = 0: dead) at the start of the step and their
@@ -407,7 +410,8 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
     get a = 0. count, exposure, last are the
     size tallies (`retally`), closed at each merge time t0 + s h. drift: see
     `candidate_events`. Returns (sizes a_i, sizes a_j of each merge in merge order, new
-    dynamic count).
+    dynamic count); `slots` [2, n] int64, when given, receives each merge's slots (kept in
+    row 0, absorbed in row 1) in the same order.
     """
     ev_s, ev_i, ev_j = candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift)
     if ev_s.shape[0] == 0:
@@ -416,12 +420,14 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
     n = a.shape[0]
     coll_a = np.empty(n, dtype=np.int64)
     coll_b = np.empty(n, dtype=np.int64)
+    coll_i = np.empty(n, dtype=np.int64) if slots is None else slots[0]
+    coll_j = np.empty(n, dtype=np.int64) if slots is None else slots[1]
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
     merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn,
                                     dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.R,
                                     nb.adj_start, nb.adj, nb.grid.L, lip, M,
                                     max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
-                                    coll_b)
+                                    coll_b, coll_i, coll_j)
     return coll_a[:merges], coll_b[:merges], n_dyn
 
 

@@ -35,7 +35,7 @@ from . import collide, flow, fragment, motion, neighbours
 from ._jit import jit, pjit, prange
 from .tallies import Tallies
 
-__all__ = ["Plan", "Simulation", "Skips", "DYNAMIC_FRACTION", "INITIAL_STATES"]
+__all__ = ["Plan", "Simulation", "Skips", "DYNAMIC_FRACTION", "INITIAL_STATES", "SIBLING_WINDOW"]
 
 INITIAL_STATES = ("uniform", "separated")
 
@@ -47,6 +47,11 @@ DYNAMIC_FRACTION = 0.02
 # many per live aggregate: a build costs about as much as REBUILD_COST / live aggregate of
 # dynamic searches (ski rental: rebuild when the extra search has cost one build)
 REBUILD_COST = 0.05
+
+# a contact between two fragments of one break-up event within this many steps of it is a
+# sibling re-merge (tallied apart: `tallies`); touching fragments that approach merge in
+# the first step, half of the binary break-ups (tests/cross/test_cross_models.py)
+SIBLING_WINDOW = 4
 
 # purposes of the random streams, the second word of every SeedSequence entropy
 _INIT, _OU, _BREAK = 0, 1, 2
@@ -172,6 +177,21 @@ def _compact(x, v, u, a, n):
     return k
 
 
+@jit
+def _sibling_merges(slots, m, fam, step, window, since, same):
+    """same[k]: merge k (slots[0, k] kept, slots[1, k] absorbed) joins two fragments of one
+    break-up event at most window - 1 steps old and of step >= since. In merge order, so
+    that a merged slot stays in its event's family only when both halves were; every other
+    merge leaves it without."""
+    for k in range(m):
+        i = slots[0, k]
+        j = slots[1, k]
+        same[k] = (fam[0, i] > 0 and fam[0, i] == fam[0, j] and step - fam[1, i] < window
+                   and fam[1, i] >= since)
+        if not same[k]:
+            fam[0, i] = 0
+
+
 def _separate(x, dmin, L, rng) -> None:
     """Redraw positions x [n, 3] (in place, uniform in the box) until no two lie closer than
     dmin (periodic)."""
@@ -223,6 +243,12 @@ class Simulation:
         self.dyn_list = np.zeros(cap, np.int64)
         self.n_dyn = 0
         self.nb = neighbours.NeighbourList.empty(self.L)
+        # break-up family of each slot: the event its aggregate is a fragment of (0: none,
+        # or merged with a non-sibling since), the event's step and its parent's size
+        self.fam = np.zeros((3, cap), np.int64)
+        self.fam_next = 1
+        self._slots = np.zeros((2, cap), np.int64)
+        self._order = np.zeros(cap, np.int64)
         self._spare = (np.zeros((cap, 3)), np.zeros((cap, 3)), np.zeros((cap, 3)),
                        np.zeros(cap, np.int64), np.zeros(cap))
         self.step = 0
@@ -329,6 +355,7 @@ class Simulation:
             tal.snapshot(s)
         if s == plan.average_from:
             tal.exposure_from = tal.closed_exposure(t)
+            tal.open_window()
         t3 = clock()
         T["other"] += t3 - t2
         if final:
@@ -382,6 +409,13 @@ class Simulation:
             self.law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
             self.L, _numba_seed(self.seed, self.step), t, tal.count, tal.exposure, tal.last)
         tal.add_breakups(parents, n_frag, sizes)
+        ids = self.fam_next + np.arange(rows.shape[0])
+        self.fam_next += rows.shape[0]
+        fam = self.fam
+        fam[0, rows], fam[1, rows], fam[2, rows] = ids, self.step, parents
+        fam[0, n:n_new] = np.repeat(ids, n_frag - 1)
+        fam[1, n:n_new] = self.step
+        fam[2, n:n_new] = np.repeat(parents, n_frag - 1)
         # fragments need the fluid velocity at their own positions for the coming step
         flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=n, hi=n_new)
         # the fragments are dynamic until the next build, with their parent's reference
@@ -406,6 +440,8 @@ class Simulation:
     def _compact_slots(self) -> None:
         """Drop the dead slots now; the candidate list is rebuilt at the next contact search."""
         old = self.n
+        keep = np.flatnonzero(self.a[:old] > 0)
+        self.fam[:, :keep.shape[0]] = self.fam[:, keep]
         self.n = _compact(self.x, self.v, self.u, self.a, old)
         self.nb = neighbours.NeighbourList.empty(self.L)
         self.n_dyn = 0
@@ -443,20 +479,36 @@ class Simulation:
         ai, aj, self.n_dyn = collide.resolve(
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
             self.dyn_list, self.n_dyn, drift, t, self.plan.h, tal.count, tal.exposure,
-            tal.last)
+            tal.last, slots=self._slots)
         if len(ai):
             tal.add_collisions(ai, aj)
             self.n_live -= len(ai)
+            self._siblings(ai, aj)
         _wrap_and_drift(self.x, self.dx, self.a, n, self.L, self.e, self.tables.r, self.acc_e)
         nb.advance(1.0 - Gh)
+
+    def _siblings(self, ai, aj) -> None:
+        """Tally this step's merges that join two fragments of one recent break-up event."""
+        m = ai.shape[0]
+        same = np.zeros(m, np.bool_)
+        # once the averaging window has started only events inside it, so that no window
+        # tally is corrected for an event it did not count (an earlier event's re-merge is a
+        # plain contact there)
+        since = self.plan.average_from + 1 if self.step >= self.plan.average_from else 0
+        _sibling_merges(self._slots, m, self.fam, self.step, SIBLING_WINDOW, since, same)
+        if same.any():
+            self.tallies.add_sibling_merges(self.fam[2, self._slots[0, :m][same]], ai[same],
+                                            aj[same])
 
     def _build(self, lip: float) -> None:
         """Sort the live slots into column order (dropping dead ones) and list close pairs."""
         old = (self.x, self.dx, self.v, self.a, self.e)
         nb, new, n = neighbours.build(self.L, self.n, self.n_live, old, self._spare,
-                                      self.tables.r, lip, pair_cap=self.nb.pair_cap)
+                                      self.tables.r, lip, pair_cap=self.nb.pair_cap,
+                                      order=self._order)
         self.x, self.dx, self.v, self.a, self.e = new
         self._spare = old
+        self.fam[:, :n] = self.fam[:, self._order[:n]]
         self.dyn[:self.n] = 0
         self.n = n
         self.nb = nb

@@ -75,17 +75,19 @@ class NeighbourList:
 
 
 def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, r: np.ndarray,
-          lip: float, grid=None, pair_cap: int = 256):
+          lip: float, grid=None, pair_cap: int = 256, order=None):
     """Sort the live slots of state = (x, dx, v, a, e) into column order (into spare) and list
     their close pairs (columns from `cells.plan_grid` unless `grid` is given; r: radius by
-    size). Returns (NeighbourList, sorted state, n_live)."""
+    size). Returns (NeighbourList, sorted state, n_live); order, when given, receives the old
+    slot of each new row (`cells.sort_by_column`)."""
     x, dx, v, a, e = state
     R = np.empty(n)
     life, _ = cells.list_radii(L, n, n_live, a, e, r, lip, R)
     if grid is None:
         grid = cells.plan_grid(L, n, n_live, R, a, life)
     cells.cap_radii(n, a, e, lip, grid.R_cut, R)
-    start, n_sorted, srt, R_sorted = cells.sort_by_column(grid, n, state, spare, R)
+    start, n_sorted, srt, R_sorted = cells.sort_by_column(grid, n, state, spare, R,
+                                                              order)
     first_big = int(start[grid.nc ** 2])
     pi, pj, cap = cells.list_pairs(grid, start, srt[0], R_sorted, pair_cap)
     nb = NeighbourList(grid=grid, start=start, zkey=np.ascontiguousarray(srt[0][:first_big, 2]),

@@ -13,9 +13,11 @@ import xarray as xr
 
 from compare.physics import names as nm
 
+from .engine import SIBLING_WINDOW
+
 __all__ = ["to_dataset", "PAIR_SIZE_CAP", "VERSION"]
 
-VERSION = "2"   # 2: sizes in units "primaries", as in the mean-field files
+VERSION = "3"   # 2: sizes in units "primaries"; 3: tallies net of sibling re-merges
 # largest size kept on the (size_i, size_j) tallies; pairs beyond are counted in attributes
 PAIR_SIZE_CAP = 1024
 
@@ -51,6 +53,9 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
     coll, coll_out = tal.collisions.dense(Kp)
     bfrag, bfrag_out = tal.breakup_fragments.dense(Kp)
 
+    net_coll, sib, net_breaks, net_frag, _ = _net_tallies(tal, Kp)
+    window = _net_tallies(tal, Kp, since=tal.window) if tal.window is not None else None
+
     coords = {
         nm.TIME: nm.variable(nm.TIME, t_rec),
         nm.SNAPSHOT_TIME: nm.variable(nm.SNAPSHOT_TIME, t_snap),
@@ -72,6 +77,23 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
         nm.BREAKUPS: nm.variable(nm.BREAKUPS, tal.breakups[1:K + 1].copy()),
         nm.BREAKUP_FRAGMENTS: nm.variable(nm.BREAKUP_FRAGMENTS, bfrag, not_listed=bfrag_out),
     }
+    data.update({
+        nm.NET_COLLISIONS: nm.variable(nm.NET_COLLISIONS, net_coll),
+        nm.SIBLING_MERGES: nm.variable(nm.SIBLING_MERGES, sib, window_steps=SIBLING_WINDOW),
+        nm.NET_BREAKUPS: nm.variable(nm.NET_BREAKUPS, net_breaks[1:K + 1]),
+        nm.NET_BREAKUP_FRAGMENTS: nm.variable(nm.NET_BREAKUP_FRAGMENTS, net_frag),
+    })
+    if window is not None:
+        coll_w, sib_w, breaks_w, frag_w, out_w = window
+        span = dict(t_from=t_from, t_to=t_now)
+        data.update({
+            nm.STEADY_COLLISIONS: nm.variable(nm.STEADY_COLLISIONS, coll_w, **span,
+                                              not_listed=out_w),
+            nm.STEADY_SIBLING_MERGES: nm.variable(nm.STEADY_SIBLING_MERGES, sib_w, **span),
+            nm.STEADY_BREAKUPS: nm.variable(nm.STEADY_BREAKUPS, breaks_w[1:K + 1], **span),
+            nm.STEADY_BREAKUP_FRAGMENTS: nm.variable(nm.STEADY_BREAKUP_FRAGMENTS, frag_w,
+                                                     **span),
+        })
     attrs = {
         nm.ATTR_MODEL: "particle",
         nm.ATTR_VERSION: VERSION,
@@ -87,3 +109,25 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
         "pair_size_cap": Kp,
     }
     return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
+
+
+def _net_tallies(tal, Kp: int, since=None):
+    """The pair and break-up tallies net of sibling re-merges on sizes <= Kp, of the run or,
+    with since = the tallies at the window's start, of the averaging window: (collisions,
+    sibling merges, break-ups [size], fragments, contacts left out)."""
+
+    def diff(name):
+        now, out_now = getattr(tal, name).dense(Kp)
+        if since is None:
+            return now, out_now
+        then, out_then = since[name].dense(Kp)
+        return now - then, out_now - out_then
+
+    def sized(name):
+        return getattr(tal, name) - (since[name] if since is not None else 0)
+
+    coll, coll_out = diff("collisions")
+    sib, sib_out = diff("sibling_merges")
+    frag = diff("breakup_fragments")[0] - diff("sibling_removed")[0] + diff("sibling_added")[0]
+    breaks = sized("breakups") - sized("sibling_undone")
+    return coll - sib, sib, breaks, frag, coll_out - sib_out

@@ -6,7 +6,13 @@
 - break-up events per parent size and the number of fragments per event;
 - n_aggregates on the output grid, size snapshots, and the exposure at the start of the
   averaging window (the time-averaged distribution is the exposure difference over the
-  window length).
+  window length);
+- sibling re-merges: contacts between fragments of one break-up event within
+  `engine.SIBLING_WINDOW` steps of it (size pairs), and what they change in the break-up
+  tallies when read as no break-up (two siblings i, j of a parent k that merge are one
+  fragment i + j; when i + j = k the event is undone);
+- the pair and break-up tallies at the start of the averaging window, so that the window's
+  own tallies are the difference (`window`).
 """
 
 from __future__ import annotations
@@ -39,6 +45,10 @@ class PairTally:
         self._n_pending += len(lo)
         if self._n_pending > 1 << 20:
             self.compact()
+
+    def copy(self) -> "PairTally":
+        self.compact()
+        return PairTally(self.base, self.keys.copy(), self.counts.copy())
 
     def compact(self) -> None:
         if not self._pending:
@@ -88,6 +98,19 @@ class Tallies:
     snapshots: list = field(default_factory=list)  # (sizes, counts) of each snapshot
     exposure_from: np.ndarray | None = None
     a_max: int = 1
+    sibling_merges: PairTally | None = None       # (i, j) sizes of sibling re-merges
+    sibling_removed: PairTally | None = None      # (parent, fragment) entries they remove
+    sibling_added: PairTally | None = None        # (parent, i + j) entries they add
+    sibling_undone: np.ndarray | None = None      # [parent] events they undo
+    window: dict | None = None                    # the tallies above at the window's start
+
+    def __post_init__(self):
+        base = self.N0 + 1
+        for name in ("sibling_merges", "sibling_removed", "sibling_added"):
+            if getattr(self, name) is None:
+                setattr(self, name, PairTally(base))
+        if self.sibling_undone is None:
+            self.sibling_undone = np.zeros(base, np.int64)
 
     @classmethod
     def start(cls, N0: int, a0: int) -> "Tallies":
@@ -113,6 +136,27 @@ class Tallies:
             np.add.at(self.breakups, parents, 1)
             np.add.at(self.fragments_per_event, n_frag, 1)
             self.breakup_fragments.add(np.repeat(parents, n_frag), sizes, ordered=True)
+
+    def add_sibling_merges(self, parents, ai, aj) -> None:
+        """Sibling re-merges of sizes ai, aj, fragments of events of parent sizes `parents`."""
+        if not len(ai):
+            return
+        ai, aj, parents = (np.asarray(v, np.int64) for v in (ai, aj, parents))
+        self.sibling_merges.add(ai, aj)
+        self.sibling_removed.add(np.concatenate([parents, parents]), np.concatenate([ai, aj]),
+                                 ordered=True)
+        whole = ai + aj == parents
+        self.sibling_added.add(parents[~whole], (ai + aj)[~whole], ordered=True)
+        np.add.at(self.sibling_undone, parents[whole], 1)
+
+    PAIRS = ("collisions", "breakup_fragments", "sibling_merges", "sibling_removed",
+             "sibling_added")
+    SIZED = ("breakups", "sibling_undone")
+
+    def open_window(self) -> None:
+        """Keep the pair and break-up tallies as they are now: the averaging window starts."""
+        self.window = {name: getattr(self, name).copy() for name in self.PAIRS}
+        self.window.update({name: getattr(self, name).copy() for name in self.SIZED})
 
     def record(self, step: int, n: int) -> None:
         self.record_steps.append(step)

@@ -201,10 +201,12 @@ def test_measured_kernel_of_primaries_matches_the_ghost_kernel_in_a_real_run():
     scene = _early_scene()
     ghost = scene_kernel("ghost", scene, np.arange(1.0, 3.0)).matrix
     runs = [measure.separated_start_run(scene, seed=s) for s in range(3)]
-    mk = measure.measured_kernel(runs, scene, max_size=2)
+    # the early transient itself: the whole run's tallies
+    mk = measure.measured_kernel(runs, scene, max_size=2, tallies="all")
     assert mk.exposure_method == "snapshots"
     ratio = [mk.collisions[0, 0] / mk.expected(ghost)[0, 0]
-             for mk in (measure.measured_kernel([r], scene, max_size=2) for r in runs)]
+             for mk in (measure.measured_kernel([r], scene, max_size=2, tallies="all")
+                        for r in runs)]
     r = mk.K[0, 0] / ghost[0, 0]
     sigma = max(float(np.std(ratio, ddof=1)) / math.sqrt(len(runs)),
                 1.0 / math.sqrt(mk.collisions[0, 0]))
@@ -214,5 +216,27 @@ def test_measured_kernel_of_primaries_matches_the_ghost_kernel_in_a_real_run():
     import particle_model
 
     uniform = particle_model.run(scene, seed=0, snapshot_interval=0.02)
-    K11 = measure.measured_kernel([uniform], scene, max_size=2).K[0, 0]
+    K11 = measure.measured_kernel([uniform], scene, max_size=2, tallies="all").K[0, 0]
     assert K11 / ghost[0, 0] > 2.0
+
+
+def test_kernel_on_grid_gives_no_kernel_to_pairs_never_exposed():
+    """Contacts of a pair the snapshots never saw together (a fleeting aggregate) set no
+    kernel: the pair's kernel is 0, and they count neither in its class nor in the pooled
+    ratio of the sparse classes."""
+    S = 8
+    theory = np.ones((S, S))
+    X = np.full((S, S), 100.0)
+    X[6:, 6:] = 0.0                       # sizes 7 and 8 never seen together
+    C = np.full((S, S), 3.0)
+    C[6:, 6:] = 50.0
+    mk = measure.MeasuredKernel(K=np.where(X > 0, C / np.where(X > 0, X, 1), np.nan),
+                                stderr=np.zeros((S, S)), collisions=C, exposure=X,
+                                exposure_method="snapshots", volume=1.0)
+    K, info = measure.kernel_on_grid(mk, theory, edges=np.array([1, 2, 3, 5, 7, 9]),
+                                     min_collisions=10)
+    assert (K[6:, 6:] == 0).all()
+    exposed = X > 0
+    # every exposed pair: 3 contacts over an exposure of 100 at a kernel of 1
+    np.testing.assert_allclose(K[exposed], 0.03, rtol=1e-12)
+    assert info["collisions_of_unexposed_pairs"] == pytest.approx(C[~exposed].sum() / 2)

@@ -37,6 +37,16 @@ COLLISIONS = "collisions"              # (size_i, size_j) collision tally, i <= 
 EXPOSURE = "exposure"                  # (size) time-integrated count, aggregates * tau_f
 BREAKUPS = "breakups"                  # (size) break-up events of each parent size
 BREAKUP_FRAGMENTS = "breakup_fragments"  # (size_i=parent, size_j=fragment) fragment tally
+# the same net of sibling re-merges, over the run and in the averaging window
+# (particle_model.tallies)
+NET_COLLISIONS = "net_collisions"                  # (size_i, size_j) i <= j
+SIBLING_MERGES = "sibling_merges"                  # (size_i, size_j) i <= j
+NET_BREAKUPS = "net_breakups"                      # (size)
+NET_BREAKUP_FRAGMENTS = "net_breakup_fragments"    # (size_i=parent, size_j=fragment)
+STEADY_COLLISIONS = "steady_collisions"            # (size_i, size_j) i <= j
+STEADY_SIBLING_MERGES = "steady_sibling_merges"    # (size_i, size_j) i <= j
+STEADY_BREAKUPS = "steady_breakups"                # (size)
+STEADY_BREAKUP_FRAGMENTS = "steady_breakup_fragments"  # (size_i=parent, size_j=fragment)
 CONCENTRATION = "concentration"        # (time, size) mean-field n_k per l_f^3
 STEADY_CONCENTRATION = "steady_concentration"  # (size) mean-field steady n_k per l_f^3
 TOTAL_MASS = "total_mass"              # (time) sum k n_k, primaries per l_f^3
@@ -96,6 +106,29 @@ VOCABULARY: dict[str, Variable] = {
     BREAKUPS: Variable((SIZE,), COUNT, "break-up events of each parent size in the box"),
     BREAKUP_FRAGMENTS: Variable((SIZE_I, SIZE_J), COUNT,
                                 "fragments of size j from break-ups of parent size i"),
+    NET_COLLISIONS: Variable((SIZE_I, SIZE_J), COUNT,
+                             "collisions of sizes i <= j less the sibling re-merges"),
+    SIBLING_MERGES: Variable((SIZE_I, SIZE_J), COUNT,
+                             "merges of two fragments of one break-up event (sizes i <= j)"),
+    NET_BREAKUPS: Variable((SIZE,), COUNT,
+                           "break-up events of each parent size less those undone by "
+                           "sibling re-merges"),
+    NET_BREAKUP_FRAGMENTS: Variable((SIZE_I, SIZE_J), COUNT,
+                                    "fragments of size j from break-ups of parent size i, "
+                                    "re-merged siblings counted as one fragment"),
+    STEADY_COLLISIONS: Variable((SIZE_I, SIZE_J), COUNT,
+                                "collisions of sizes i <= j in the averaging window, less "
+                                "the sibling re-merges"),
+    STEADY_SIBLING_MERGES: Variable((SIZE_I, SIZE_J), COUNT,
+                                    "merges of two fragments of one break-up event (sizes "
+                                    "i <= j) in the averaging window"),
+    STEADY_BREAKUPS: Variable((SIZE,), COUNT,
+                              "break-up events of each parent size in the averaging "
+                              "window, less those undone by sibling re-merges"),
+    STEADY_BREAKUP_FRAGMENTS: Variable((SIZE_I, SIZE_J), COUNT,
+                                       "fragments of size j from break-ups of parent size i "
+                                       "in the averaging window, re-merged siblings counted "
+                                       "as one fragment"),
     # mean-field model
     CONCENTRATION: Variable((TIME, SIZE), "l_f^-3", "number concentration of each size"),
     STEADY_CONCENTRATION: Variable((SIZE,), "l_f^-3",

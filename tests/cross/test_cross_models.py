@@ -163,9 +163,9 @@ def capture_volume(r1, df, *, n=400_000, seed=0):
 def test_early_collision_rates_per_pair_match_the_mean_field_kernels(early_runs):
     scene, runs = early_runs
     kernels = _kernels(scene, 2)
-    mk = measure.measured_kernel(runs, scene, max_size=2)
+    mk = measure.measured_kernel(runs, scene, max_size=2, tallies="all")
     assert mk.exposure_method == "snapshots"
-    per_run = [measure.measured_kernel([r], scene, max_size=2) for r in runs]
+    per_run = [measure.measured_kernel([r], scene, max_size=2, tallies="all") for r in runs]
     V = scene.flow.L ** 3
     lines = []
     for (i, j) in ((1, 1), (1, 2)):
@@ -236,15 +236,28 @@ def test_half_of_the_binary_breakups_re_merge_in_the_next_step():
         "particles.a0": 2, "particles.N0": 400, "aggregates.gamma": 1.2, "run.dt": 0.05,
         "run.t_end": 0.05, "run.output_interval": 0.05})
     twice = base.updated({"run.t_end": 0.1})
-    binary = remerged = skipped = 0
+    binary = remerged = siblings = skipped = 0
     for seed in range(150):
         first = measure.separated_start_run(base, seed=seed)
         if first["collisions"].values.sum():     # a doublet pair met before the check
             skipped += 1
             continue
         binary += int(first["breakups"].values[1])
-        remerged += int(measure.separated_start_run(twice, seed=seed)["collisions"][0, 0])
+        second = measure.separated_start_run(twice, seed=seed, average_from=0.0)
+        met = int(second["collisions"][0, 0])
+        remerged += met
+        # the engine's sibling re-merges (fragments of one event; a rare contact of two
+        # primaries of different doublets is not one): its window tallies, net of them,
+        # hold neither their contacts nor their break-ups
+        sib = int(second["steady_sibling_merges"][0, 0])
+        siblings += sib
+        assert int(second["steady_collisions"][0, 0]) == met - sib
+        assert int(second["steady_breakups"][1]) == int(second["breakups"][1]) - sib
     assert skipped < 15
+    z_sib = (siblings - binary / 2) / math.sqrt(binary / 4)
+    print(f"engine's sibling re-merges {siblings} ({siblings / binary:.4f}; z = "
+          f"{z_sib:+.2f})")
+    assert abs(z_sib) < 4.0
     z = (remerged - binary / 2) / math.sqrt(binary / 4)
     print(f"\nbinary break-ups {binary}, re-merged in the next step {remerged} "
           f"({remerged / binary:.4f}; z = {z:+.2f} against 1/2)")
@@ -262,6 +275,7 @@ def decisive_table():
     table = measure.measured_meanfield(scene, runs)
     print("\n" + table.table())
     print(f"kernel: {table.kernel_info}\nbreak-up: {table.breakup_info}")
+    table.runs = runs
     return table
 
 
@@ -285,15 +299,35 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "a rate closure B_k / E_k averages break-up over the shear, but in the particle model "
-    "aggregates formed in high shear (new ones, and the re-merged halves of binary "
-    "break-ups, test_half_of_the_binary_breakups_re_merge_in_the_next_step) break at "
-    "once and long-lived ones in low shear do not: with the measured rates the freshly "
-    "formed aggregates live too long, and with the measured kernel (re-merges included) "
-    "the mean field runs away"))
 def test_mean_field_with_measured_kernel_and_closure_reproduces_the_particles(
         decisive_table):
-    a = decisive_table.alpha_particle.value
-    measured = decisive_table.row("measured", "measured")
-    assert measured.steady and abs(measured.alpha - a) <= 0.1 * a
+    """Measured net of sibling re-merges (compare.measure, tallies="net"), the mean field's
+    alpha_inf and tau_inf agree with the particles' within 2 standard errors of theirs and
+    3 %."""
+    t = decisive_table
+    measured = t.row("measured", "measured")
+    assert t.kernel_info["tallies"] == "net" and t.kernel_info["sibling_merges_removed"] > 0
+    assert measured.steady, measured
+    for value, particle in ((measured.alpha, t.alpha_particle), (measured.tau, t.tau_particle)):
+        assert abs(value - particle.value) <= 2.0 * particle.stderr + 0.03 * particle.value, (
+            value, particle)
+
+
+@pytest.mark.slow
+def test_sibling_re_merges_left_out_bring_the_mean_field_closer_to_the_particles(
+        decisive_table):
+    """The same runs measured with every contact (sibling re-merges read as K_ij n_i n_j):
+    the mean field's steady distribution lies farther from the particles' (total variation,
+    beyond both bootstrap intervals) and so does its alpha_inf."""
+    from compare import measure as ms
+
+    t = decisive_table
+    raw = ms.measured_meanfield(t.scene, t.runs, kernels=(), closures=(), hybrids=(),
+                                measured_closure_with=(), tallies="all")
+    print("\nevery contact measured:\n" + raw.table())
+    every = raw.row("measured", "measured")
+    net = t.row("measured", "measured")
+    assert every.steady and net.steady
+    assert every.tv_ci[0] > net.tv_ci[1], (every, net)
+    a = t.alpha_particle.value
+    assert abs(every.alpha - a) > abs(net.alpha - a), (every, net)
