@@ -7,6 +7,11 @@ stored by blocks of rows: for each block the strictly lower (upper) part to its 
 (right), and the inverses of the diagonal blocks' unit-lower and upper triangles, formed
 once per factorisation. A solve is then one dense matrix-vector product per block (about
 n^2 flops in all, at memory bandwidth), with static shapes, so XLA moves no data.
+
+Factors may be kept in a lower precision than the matrix (`lu_factor(a, dtype=float32)`):
+the integrator's simplified Newton iteration only needs an approximate inverse, and at
+n ~ 1000 both the factorisation and the solves are limited by the bytes they move, so
+float32 factors halve both. `lu_solve` returns the precision of its right-hand side.
 """
 
 from __future__ import annotations
@@ -37,14 +42,21 @@ class LU(NamedTuple):
     lower_inv: tuple
     upper_inv: tuple
 
+    @property
+    def dtype(self):
+        """The precision the factors are kept in."""
+        return (self.lu if self.lu is not None else self.lower_inv[0]).dtype
+
 
 def _edges(n: int):
     b = _block_size(n)
     return list(range(0, n, b)) + [n]
 
 
-def lu_factor(a) -> LU:
-    """LU factors of the square matrix a (partial pivoting)."""
+def lu_factor(a, dtype=None) -> LU:
+    """LU factors of the square matrix a (partial pivoting), in `dtype` (default a's)."""
+    if dtype is not None:
+        a = a.astype(dtype)
     n = a.shape[0]
     lu, _, perm = lax.linalg.lu(a)
     if n < BLOCKED_MIN:
@@ -63,7 +75,14 @@ def lu_factor(a) -> LU:
 
 
 def lu_solve(f: LU, rhs):
-    """Solve a x = rhs (a vector) for the factors f of a."""
+    """Solve a x = rhs (a vector) for the factors f of a; x has rhs's precision (the
+    solve itself runs in the factors')."""
+    if f.dtype != rhs.dtype:
+        return _solve(f, rhs.astype(f.dtype)).astype(rhs.dtype)
+    return _solve(f, rhs)
+
+
+def _solve(f: LU, rhs):
     x = rhs[f.perm]
     if f.lu is not None:
         y = jax.scipy.linalg.solve_triangular(f.lu, x, lower=True, unit_diagonal=True)

@@ -45,6 +45,9 @@ _GAMMA = np.hstack((0.0, np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))))
 _ALPHA = (1.0 - _KAPPA) * _GAMMA
 _ERROR_CONST = _KAPPA * _GAMMA + 1.0 / np.arange(1, MAX_ORDER + 2)
 _EPS = float(np.finfo(float).eps)
+_SAME_C = 1.0 + 1e-12   # c within this factor of the factors' c is the same c
+_FLOAT32_LIMIT = 1e30   # Newton matrices with larger entries are factorised in float64
+MIXED_MIN = 128         # mixed precision (float32 factors) by default from this size
 
 PROGRESS_CHUNK = 0.25   # seconds of integration between progress reports
 
@@ -68,10 +71,16 @@ class _State(NamedTuple):
     D: jax.Array
     n_equal: jax.Array
     J: jax.Array
-    jac_current: jax.Array
-    lu: tuple
+    rho: jax.Array           # bound on the spectral radius of J (its largest row sum)
+    jac_current: jax.Array   # J was evaluated since the last accepted step
+    jac_stale: jax.Array     # evaluate J at the next step's predictor
+    lu: tuple                # factors of I - c_LU J in float64
+    lu32: tuple | None       # the same in float32 (mixed precision), or None
+    lu_exact: jax.Array      # the current factors are the float64 ones
+    exact: jax.Array         # factorise in float64 from now on
     c_lu: jax.Array
     lu_valid: jax.Array
+    lu_fresh: jax.Array      # factors formed for the next step (its c, to the bit)
     ys: jax.Array
     i_out: jax.Array
     obs: jax.Array
@@ -83,6 +92,7 @@ class _State(NamedTuple):
     n_rhs: jax.Array
     n_jac: jax.Array
     n_lu: jax.Array
+    n_lu_f64: jax.Array
 
 
 def _rms(v):
@@ -146,12 +156,39 @@ def _solve_blocks(lu, r, blocks):
     return jax.vmap(lambda v: lu_solve(lu, v))(r.reshape(blocks, -1)).reshape(-1)
 
 
+def _jac_bound(J):
+    """J and the largest absolute row sum of J, a bound on its spectral radius."""
+    return J, jnp.max(jnp.sum(jnp.abs(J), axis=1))
+
+
+def _gain_ratio(c, c_lu, rho):
+    """g = (1 + c rho) / (1 + c_LU rho): over the eigenvalues lam of J (|lam| <= rho,
+    Re lam <= 0), (1 - c lam) / (1 - c_LU lam) runs from 1 (lam = 0) to about g; the
+    simplified Newton iteration with the factors of I - c_LU J, its corrections scaled by
+    2 / (1 + g), then contracts by about |g - 1| / (g + 1) at each iteration. Where c rho is
+    large this is c / c_LU (VODE's rule); where it is small the factors serve a wide range
+    of c (early steps of a stiff problem)."""
+    inv = 1.0 / jnp.where(jnp.isnan(rho), jnp.inf, jnp.maximum(rho, 1e-300))
+    return (inv + c) / (inv + c_lu)
+
+
+def _invariant(system, n):
+    """Weights w of a linear invariant, w . rhs(y) = 0 (`System.conserved`: the mass), or
+    None where the system declares none."""
+    conserved = getattr(system, "conserved", None)
+    if conserved is None or _blocks(system) != 1:
+        return None
+    w = conserved()
+    return w if w.shape == (n,) else None
+
+
 def _obs_fn(system, observe):
     return (lambda y: observe(system, y)) if observe is not None else (lambda y: jnp.zeros(1))
 
 
 @eqx.filter_jit
-def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, observe):
+def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, observe,
+               mixed):
     """The integrator's state at t0: initial step, Jacobian, outputs at t0."""
     rhs, jac = system.rhs, system.jac
     n = y0.shape[0]
@@ -172,8 +209,10 @@ def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, o
     h_init = jnp.where(first_step > 0, jnp.minimum(first_step, t_end - t0), h_init)
 
     D = jnp.zeros((MAX_ORDER + 3, n)).at[0].set(y0).at[1].set(f0 * h_init)
-    J0 = jac(y0)
-    lu0 = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(lu_factor, eye))
+    J0, rho0 = _jac_bound(jac(y0))
+    zeros = lambda tree: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), tree)  # noqa: E731
+    lu0 = zeros(jax.eval_shape(lu_factor, eye))
+    lu32 = zeros(jax.eval_shape(lambda a: lu_factor(a, jnp.float32), eye)) if mixed else None
     ys0 = jnp.full((t_out.shape[0], n), jnp.nan)
     ys0, i_out0 = _fill(ys0, 0, t_out, t0, lambda _: y0)
     ob0 = obs_fn(y0)
@@ -181,28 +220,76 @@ def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, o
     obs0, i_obs0 = _fill(obs0, 0, t_obs, t0, lambda _: ob0)
     i32 = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     state = _State(t=jnp.asarray(t0, float), h=h_init, order=i32(1), D=D, n_equal=i32(0),
-                   J=J0, jac_current=jnp.asarray(True), lu=lu0, c_lu=jnp.asarray(1.0),
-                   lu_valid=jnp.asarray(False), ys=ys0, i_out=i_out0, obs=obs0, i_obs=i_obs0,
+                   J=J0, rho=rho0, jac_current=jnp.asarray(True), jac_stale=jnp.asarray(False),
+                   lu=lu0, lu32=lu32, lu_exact=jnp.asarray(not mixed),
+                   exact=jnp.asarray(not mixed), c_lu=jnp.asarray(1.0),
+                   lu_valid=jnp.asarray(False),
+                   lu_fresh=jnp.asarray(False), ys=ys0,
+                   i_out=i_out0, obs=obs0, i_obs=i_obs0,
                    status=i32(0), y_last=y0, n_steps=i32(0), n_rej=i32(0), n_rhs=i32(2),
-                   n_jac=i32(1), n_lu=i32(0))
+                   n_jac=i32(1), n_lu=i32(0), n_lu_f64=i32(0))
     return state
 
 
 @eqx.filter_jit
 def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, stop_at, *,
-         observe, steady, max_steps):
+         observe, steady, max_steps, mixed):
     """Steps from `state` until the integration ends or stop_at steps (accepted and
-    rejected) are taken: the state, and the result as it stands."""
+    rejected) are taken: the state, and the result as it stands.
+
+    Two nested loops: the outer one evaluates the Jacobian (when asked) and factorises
+    I - c J; the inner one takes steps with those factors until they no longer serve (c
+    left the reuse window, or the Newton iteration failed). The factors and the Jacobian
+    are loop-invariant operands of the inner loop, so no step copies them.
+    """
     rhs, jac = system.rhs, system.jac
     n = state.y_last.shape[0]
     blocks = _blocks(system)
-    eye = jnp.eye(n // blocks)
     newton_tol = jnp.maximum(10.0 * _EPS / rtol, jnp.minimum(0.03, jnp.sqrt(rtol)))
     obs_fn = _obs_fn(system, observe)
     i32 = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
+    k_all = jnp.arange(MAX_ORDER + 1)
+    weights = _invariant(system, n) if mixed else None
 
-    def newton(y_pred, c, psi, lu, rc, scale):
-        shrink = 2.0 / (1.0 + rc)
+    def solve(factors, r, scale):
+        """(I - c_LU J)^-1 r with the factors (lu, lu32, lu_exact) of the outer loop."""
+        lu, lu32, lu_exact = factors
+        if not mixed:
+            return _solve_blocks(lu, r, blocks)
+
+        def low():
+            dy = _solve_blocks(lu32, r, blocks)
+            if weights is None:
+                return dy
+            # float32 factors keep w . dy = w . r (the invariant, c.J = 0) only to 1e-7 of
+            # |dy|: restore it, along the error scale, so the mass stays exact to round-off
+            u = scale * jnp.sign(weights)
+            return dy + u * (jnp.dot(weights, r) - jnp.dot(weights, dy)) / jnp.dot(weights, u)
+
+        return lax.cond(lu_exact, lambda: _solve_blocks(lu, r, blocks), low)
+
+    def upcoming(s):
+        """The next step from s: its size (clipped at t_end), differences, equal-step
+        count, end time, predictor and c = h / alpha_k."""
+        over = s.t + s.h > t_end
+        h = jnp.where(over, t_end - s.t, s.h)
+        D = jnp.where(over, _change_D(s.D, s.order, h / s.h), s.D)
+        n_equal = jnp.where(over, 0, s.n_equal)
+        t_new = jnp.where(over, t_end, s.t + h)
+        y_pred = jnp.where(k_all[:, None] <= s.order, D[: MAX_ORDER + 1], 0.0).sum(0)
+        c = h / jnp.asarray(_ALPHA)[s.order]
+        return h, D, n_equal, t_new, y_pred, c
+
+    def factors_serve(s, c):
+        # c is recomputed in each loop, and may differ from the factors' c in the last bit
+        g = _gain_ratio(c, s.c_lu, s.rho)
+        return s.lu_valid & (g <= lu_reuse * _SAME_C) & (g * lu_reuse * _SAME_C >= 1.0)
+
+    def running(s):
+        return (s.status == 0) & (s.n_steps + s.n_rej < stop_at)
+
+    def newton(y_pred, c, psi, factors, g, scale):
+        shrink = 2.0 / (1.0 + g)
 
         def cond(s):
             k, y, d, old, conv, stop, nf = s
@@ -212,7 +299,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
             k, y, d, old, conv, stop, nf = s
             f = rhs(y)
             finite = jnp.all(jnp.isfinite(f))
-            dy = shrink * _solve_blocks(lu, c * f - psi - d, blocks)
+            dy = shrink * solve(factors, c * f - psi - d, scale)
             dy_norm = _rms(dy / scale)
             rate = jnp.where(k > 0, dy_norm / jnp.where(old > 0, old, 1.0), 0.0)
             diverge = (k > 0) & ((rate >= 1.0) | (
@@ -229,37 +316,28 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         k, y, d, _, conv, _, nf = lax.while_loop(cond, body, init)
         return conv, k, y, d, nf
 
-    def step(s: _State) -> _State:
+    def step(s: _State, factors) -> _State:
+        """One step attempt with the factors of I - c_LU J; s.J, s.lu, s.lu32 are None."""
         order = s.order
-        # do not step past t_end
-        over = s.t + s.h > t_end
-        h = jnp.where(over, t_end - s.t, s.h)
-        D = jnp.where(over, _change_D(s.D, order, h / s.h), s.D)
-        n_equal = jnp.where(over, 0, s.n_equal)
-        t_new = jnp.where(over, t_end, s.t + h)
-        k = jnp.arange(MAX_ORDER + 1)
-        y_pred = jnp.where(k[:, None] <= order, D[: MAX_ORDER + 1], 0.0).sum(0)
+        h, D, n_equal, t_new, y_pred, c = upcoming(s)
+        k = k_all
         scale = atol + rtol * jnp.abs(y_pred)
         alpha = jnp.asarray(_ALPHA)[order]
         g = jnp.where((k >= 1) & (k <= order), jnp.asarray(_GAMMA), 0.0)
         psi = (g @ D[: MAX_ORDER + 1]) / alpha
-        c = h / alpha
-        rc = c / s.c_lu
-        need_lu = ~s.lu_valid | (rc > lu_reuse) | (rc < 1.0 / lu_reuse)
-        lu, c_lu = lax.cond(need_lu, lambda: (lu_factor(eye - c * s.J), c),
-                            lambda: (s.lu, s.c_lu))
-        n_lu = s.n_lu + need_lu.astype(jnp.int32)
-        conv, n_iter, y_new, d, nf = newton(y_pred, c, psi, lu, c / c_lu, scale)
+        g_lu = _gain_ratio(c, s.c_lu, s.rho)
+        conv, n_iter, y_new, d, nf = newton(y_pred, c, psi, factors, g_lu, scale)
         n_rhs = s.n_rhs + nf
 
-        # --- Newton failed: factors at the current c first, then a fresh Jacobian, then
-        # halve the step
-        stale_lu = c != c_lu
+        # --- Newton failed: factors at the current c first, then a fresh Jacobian (both
+        # in the outer loop, at this step's predictor), then halve the step
+        stale_lu = ~s.lu_fresh & (jnp.abs(c / s.c_lu - 1.0) > _SAME_C - 1.0)
         refactor = ~conv & stale_lu
         refresh = ~conv & ~stale_lu & ~s.jac_current
-        J = lax.cond(refresh, lambda: jac(y_pred), lambda: s.J)
-        n_jac = s.n_jac + refresh.astype(jnp.int32)
         halve = ~conv & ~stale_lu & s.jac_current
+        # with float32 factors, float64 ones (for the rest of the run) before halving
+        escalate = halve & ~s.lu_exact
+        halve = halve & s.lu_exact
 
         # --- converged: error test
         safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
@@ -330,16 +408,57 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         status = jnp.where(~finite, -3, jnp.where(
             is_steady, 2, jnp.where(accept & (new_t >= t_end), 1, jnp.where(
                 too_small, -1, jnp.where(n_steps + n_rej >= max_steps, -2, 0)))))
-        return _State(t=new_t, h=new_h, order=new_order.astype(jnp.int32), D=new_D,
-                      n_equal=new_neq.astype(jnp.int32), J=J,
-                      jac_current=jnp.where(accept, False, s.jac_current | refresh),
-                      lu=lu, c_lu=c_lu, lu_valid=~(refresh | refactor), ys=ys, i_out=i_out, obs=obs,
-                      i_obs=i_obs, status=status.astype(jnp.int32),
-                      y_last=jnp.where(accept, y_new, s.y_last), n_steps=n_steps,
-                      n_rej=n_rej, n_rhs=n_rhs, n_jac=n_jac, n_lu=n_lu)
+        return s._replace(
+            t=new_t, h=new_h, order=new_order.astype(jnp.int32), D=new_D,
+            n_equal=new_neq.astype(jnp.int32), jac_current=jnp.where(accept, False,
+                                                                     s.jac_current),
+            jac_stale=refresh, lu_valid=~(refresh | refactor | escalate),
+            exact=s.exact | escalate, lu_fresh=jnp.asarray(False),
+            ys=ys, i_out=i_out, obs=obs,
+            i_obs=i_obs, status=status.astype(jnp.int32),
+            y_last=jnp.where(accept, y_new, s.y_last), n_steps=n_steps, n_rej=n_rej,
+            n_rhs=n_rhs)
 
-    s = lax.while_loop(lambda s: (s.status == 0) & (s.n_steps + s.n_rej < stop_at), step,
-                       state)
+    def linear_algebra(s: _State) -> _State:
+        """The Jacobian at the next step's predictor (when asked), and factors of
+        I - c J at its c (unless the current ones serve)."""
+        *_, y_pred, c = upcoming(s)
+        J, rho = lax.cond(s.jac_stale, lambda: _jac_bound(jac(y_pred)), lambda: (s.J, s.rho))
+        need_lu = ~factors_serve(s, c)
+
+        def factorise():
+            M = jnp.eye(n // blocks) - c * J
+            if not mixed:
+                return lu_factor(M), s.lu32, jnp.asarray(True), c
+            # float64 where asked for, or where float32 would overflow
+            exact = s.exact | (jnp.max(jnp.abs(M)) > _FLOAT32_LIMIT)
+            return lax.cond(exact, lambda: (lu_factor(M), s.lu32, jnp.asarray(True), c),
+                            lambda: (s.lu, lu_factor(M, jnp.float32), jnp.asarray(False), c))
+
+        lu, lu32, lu_exact, c_lu = lax.cond(need_lu, factorise,
+                                            lambda: (s.lu, s.lu32, s.lu_exact, s.c_lu))
+        return s._replace(J=J, rho=rho, jac_current=s.jac_current | s.jac_stale,
+                          jac_stale=jnp.asarray(False),
+                          n_jac=s.n_jac + s.jac_stale.astype(jnp.int32),
+                          lu=lu, lu32=lu32, lu_exact=lu_exact, c_lu=c_lu,
+                          lu_valid=jnp.asarray(True),
+                          n_lu_f64=s.n_lu_f64 + (need_lu & lu_exact).astype(jnp.int32),
+                          lu_fresh=s.lu_fresh | need_lu,
+                          n_lu=s.n_lu + need_lu.astype(jnp.int32))
+
+    def outer(s: _State) -> _State:
+        s = linear_algebra(s)
+        J, lu, lu32 = s.J, s.lu, s.lu32
+        factors = (lu, lu32, s.lu_exact)
+
+        def inner_cond(si):
+            return running(si) & (si.lu_fresh | factors_serve(si, upcoming(si)[-1]))
+
+        si = lax.while_loop(inner_cond, lambda si: step(si, factors),
+                            s._replace(J=None, lu=None, lu32=None))
+        return si._replace(J=J, lu=lu, lu32=lu32)
+
+    s = lax.while_loop(running, outer, state)
     # after a steady state the solution no longer changes: fill the remaining outputs
     y_end = s.y_last
     ys = jnp.where((s.status == 2) & (jnp.arange(t_out.shape[0]) >= s.i_out)[:, None],
@@ -348,20 +467,26 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
     obs = jnp.where((s.status == 2) & (jnp.arange(t_obs.shape[0]) >= s.i_obs)[:, None],
                     ob_end[None, :], s.obs)
     stats = dict(n_steps=s.n_steps, n_rejected=s.n_rej, n_rhs=s.n_rhs, n_jac=s.n_jac,
-                 n_lu=s.n_lu)
+                 n_lu=s.n_lu, n_lu_f64=s.n_lu_f64)
     return s, NDFResult(ys=ys, obs=obs, t=s.t, y=y_end, status=s.status, stats=stats)
 
 
 def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t_obs=None,
               observe: Callable | None = None, steady_mask=None, max_steps=1_000_000,
-              first_step=None, lu_reuse=2.0, progress: Callable | None = None) -> NDFResult:
+              first_step=None, lu_reuse=2.0, mixed: bool | None = None,
+              progress: Callable | None = None) -> NDFResult:
     """Integrate dy/dt = system.rhs(y) from y0 at t0 to t_end (default: last of t_out).
 
     t_out: sorted output times for the full state; t_obs / observe(system, y): a second,
     denser grid of small observables. steady_mask: if given, stop once
     rms(mask f) (t - t0) <= atol + rtol rms(mask y), i.e. the relative rate of change is
     below rtol per elapsed time (the outputs after that hold the final state).
-    lu_reuse: keep LU factors while c / c_LU stays within [1/lu_reuse, lu_reuse].
+    lu_reuse: keep LU factors while (1 + c rho) / (1 + c_LU rho) stays within
+    [1/lu_reuse, lu_reuse] (rho: the largest row sum of J; c / c_LU where c rho >> 1).
+    mixed: float32 factors (float64 ones for the rest of the run once a step fails with a
+    fresh Jacobian and fresh float32 factors); default: where a Newton block has at least
+    MIXED_MIN rows and the system declares its invariant (`conserved`), which is then kept
+    to round-off.
     progress: if given, the loop runs in chunks of about PROGRESS_CHUNK seconds and
     progress(t, steps, y) is called between them (the same compiled code, so the same
     result to the bit).
@@ -376,14 +501,18 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     mask = jnp.asarray(steady_mask if steady else np.ones(y0.shape[0]), dtype=float)
     scalar = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731  (traced, not static)
     t0, t_end, rtol, atol = scalar(t0), scalar(t_end), scalar(rtol), scalar(atol)
+    if mixed is None:
+        mixed = (y0.shape[0] // _blocks(system) >= MIXED_MIN
+                 and _invariant(system, y0.shape[0]) is not None)
+    mixed = bool(mixed)
     state = _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol,
-                       scalar(first_step or 0.0), observe=observe)
+                       scalar(first_step or 0.0), observe=observe, mixed=mixed)
     max_steps = int(max_steps)
 
     def run(state, stop_at):
         return _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, scalar(lu_reuse),
                     mask, jnp.asarray(stop_at, jnp.int32), observe=observe, steady=steady,
-                    max_steps=max_steps)
+                    max_steps=max_steps, mixed=mixed)
 
     if progress is None:
         return run(state, max_steps)[1]

@@ -34,9 +34,11 @@ import numpy as np
 
 from .grid import Grid
 
-__all__ = ["Aggregation", "System", "build_aggregation", "build_system"]
+__all__ = ["Aggregation", "RowBlocks", "System", "build_aggregation", "build_system",
+           "row_blocks"]
 
 _FFT_MIN_K = 192  # below this the direct anti-diagonal sum is as fast and exact
+_ROW_BLOCKS_MIN_K = 256  # from here F's products by row blocks (half the matrix read)
 _PAIR_BUCKET = 512  # sectional pair lists are padded (weight 0) to a multiple of this
 
 
@@ -185,12 +187,40 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
         fft=tuple(fft_parts), pairs=pairs, part_pairs=part_pairs, sectional=sectional)
 
 
+class RowBlocks(eqx.Module):
+    """A constant matrix by blocks of rows, each kept only over the columns where it has
+    nonzeros: M v is then one product per block over those columns. The fragmentation
+    operator is upper triangular (fragments are smaller than their parent), so its product
+    reads half the matrix."""
+
+    blocks: tuple                                  # [rows, columns] of each block
+    spans: tuple = eqx.field(static=True)          # (col_lo, col_hi) of each block
+
+    def __matmul__(self, v):
+        return jnp.concatenate([b @ v[lo:hi] for b, (lo, hi) in zip(self.blocks, self.spans)])
+
+
+def row_blocks(M, block: int = 128) -> RowBlocks:
+    """`RowBlocks` of the dense square matrix M (numpy), in blocks of `block` rows: a block
+    starts at its diagonal where nothing lies to the left of it (the spans depend on that
+    pattern only, so operators of one shape share compiled code)."""
+    M = np.asarray(M, dtype=float)
+    blocks, spans = [], []
+    for r0 in range(0, M.shape[0], block):
+        rows = M[r0 : r0 + block]
+        lo = r0 if not np.any(rows[:, :r0]) else 0
+        blocks.append(jnp.asarray(rows[:, lo:]))
+        spans.append((lo, M.shape[1]))
+    return RowBlocks(blocks=tuple(blocks), spans=tuple(spans))
+
+
 class System(eqx.Module):
     """dy/dt = rhs(y) for y = [n (K), m_lost(, q)], with its Jacobian `jac(y)`."""
 
     x: jax.Array
     agg: Aggregation | None
     frag: jax.Array | None       # [K, K] constant fragmentation operator F
+    frag_rows: RowBlocks | None  # F by blocks of rows, for the products in rhs
     track_mean: bool = eqx.field(static=True)
 
     @property
@@ -216,7 +246,7 @@ class System(eqx.Module):
         if self.agg is not None:
             dn, lost = self.agg.rates(n)
         if self.frag is not None:
-            dn = dn + self.frag @ n
+            dn = dn + (self.frag @ n if self.frag_rows is None else self.frag_rows @ n)
         extra = [lost[None]]
         if self.track_mean:
             extra.append(_mean_size(self.x, n)[None])
@@ -253,8 +283,14 @@ def build_system(grid: Grid, kernel=None, *, maps=None, fragmentation=None,
     """A `System` on `grid`: kernel a `KernelParts` (or None: no aggregation), maps the
     formation maps per kernel part, fragmentation the [K, K] operator F (or None)."""
     agg = None if kernel is None else build_aggregation(grid, kernel, maps, fft=fft)
-    frag = None if fragmentation is None else jnp.asarray(fragmentation, dtype=float)
-    if frag is not None and frag.shape != (grid.K, grid.K):
-        raise ValueError(f"fragmentation operator has shape {frag.shape}: must be "
-                         f"({grid.K}, {grid.K})")
-    return System(x=jnp.asarray(grid.x), agg=agg, frag=frag, track_mean=bool(track_mean))
+    frag = frag_rows = None
+    if fragmentation is not None:
+        F = np.asarray(fragmentation, dtype=float)
+        if F.shape != (grid.K, grid.K):
+            raise ValueError(f"fragmentation operator has shape {F.shape}: must be "
+                             f"({grid.K}, {grid.K})")
+        frag = jnp.asarray(F)
+        if grid.K >= _ROW_BLOCKS_MIN_K:
+            frag_rows = row_blocks(F)
+    return System(x=jnp.asarray(grid.x), agg=agg, frag=frag, frag_rows=frag_rows,
+                  track_mean=bool(track_mean))
