@@ -6,19 +6,32 @@ estimates for orders k-1, k, k+1 after k+1 equal steps, and a dense output of th
 method's order. What makes it cheap for large systems is the reuse of linear algebra:
 
 - the Jacobian is evaluated only when the simplified Newton iteration fails to converge
-  (it is the analytic one of `operators.System.jac`, O(K^2) to form);
-- the LU factors of I - c J (c = h / alpha_k) are kept while c stays within a factor
-  `lu_reuse` of the value they were formed with; the Newton corrections are then scaled by
-  2 / (1 + c / c_LU), which restores the contraction of the iteration for stiff modes
-  (as in VODE, Brown, Byrne & Hindmarsh 1989). Each step then costs a few right-hand
-  sides and triangular solves, O(K^2), and a new factorisation is needed only when the
-  step size has drifted by the reuse factor.
+  (it is the analytic one of `operators.System.jac`, O(K^2) to form), at the predictor
+  of the step that is tried again;
+- the LU factors of I - c J (c = h / alpha_k) are kept while g = (1 + c rho) /
+  (1 + c_LU rho) stays within a factor `lu_reuse` of 1, rho the largest row sum of J (a
+  bound on its spectral radius); the Newton corrections are then scaled by 2 / (1 + g),
+  which keeps the iteration contracting by about |g - 1| / (g + 1) over the whole
+  spectrum. Where c rho >> 1 this is VODE's rule on c / c_LU (Brown, Byrne & Hindmarsh
+  1989); where c rho is small, one factorisation serves the many early steps of a stiff
+  problem whose step grows by orders of magnitude;
+- mixed precision: for large systems the factors are kept in float32 (the solves and the
+  factorisation move half the bytes; the residuals stay float64, so the converged step is
+  as accurate), and the invariant is restored after each solve; once a step fails with a
+  fresh Jacobian and fresh float32 factors, the rest of the run factorises in float64.
+
+Each step then costs a few right-hand sides and triangular solves, O(K^2), and a new
+factorisation is needed only when the step size has drifted out of the reuse window.
 
 Linear invariants c.f(y) = 0 (mass) are preserved to round-off: the predictor and the
-Newton corrections stay on the invariant hyperplane because c.J = 0 for every Jacobian.
+Newton corrections stay on the invariant hyperplane because c.J = 0 for every Jacobian
+(with float32 factors, because each correction is put back on it).
 
-The whole integration is one `lax.while_loop`, compiled once per state size; with a
-progress report it runs in chunks of the same compiled loop, the state carried between.
+The integration is two nested `lax.while_loop`s, compiled once per state size: the outer
+one forms the Jacobian and the factors, the inner one takes steps while they serve, with
+the factors as loop-invariant operands (a conditional update inside the loop of steps
+would copy them at every step). With a progress report it runs in chunks of the same
+compiled loops, the state carried between.
 """
 
 from __future__ import annotations
@@ -251,22 +264,23 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
     k_all = jnp.arange(MAX_ORDER + 1)
     weights = _invariant(system, n) if mixed else None
 
+    def on_invariant(dy, r, scale):
+        """dy with w . dy = w . r restored along the error scale: float32 factors keep it
+        (w . J = 0) only to 1e-7 of |dy|, float64 ones to round-off. The target is w . r as
+        computed, not 0, so the iteration's fixed point stays r = 0 where round-off makes
+        w . f(y) differ from 0 (kernels spanning many decades)."""
+        if weights is None:
+            return dy
+        u = scale * jnp.sign(weights)
+        return dy + u * (jnp.dot(weights, r) - jnp.dot(weights, dy)) / jnp.dot(weights, u)
+
     def solve(factors, r, scale):
         """(I - c_LU J)^-1 r with the factors (lu, lu32, lu_exact) of the outer loop."""
         lu, lu32, lu_exact = factors
         if not mixed:
             return _solve_blocks(lu, r, blocks)
-
-        def low():
-            dy = _solve_blocks(lu32, r, blocks)
-            if weights is None:
-                return dy
-            # float32 factors keep w . dy = w . r (the invariant, c.J = 0) only to 1e-7 of
-            # |dy|: restore it, along the error scale, so the mass stays exact to round-off
-            u = scale * jnp.sign(weights)
-            return dy + u * (jnp.dot(weights, r) - jnp.dot(weights, dy)) / jnp.dot(weights, u)
-
-        return lax.cond(lu_exact, lambda: _solve_blocks(lu, r, blocks), low)
+        return lax.cond(lu_exact, lambda: _solve_blocks(lu, r, blocks),
+                        lambda: on_invariant(_solve_blocks(lu32, r, blocks), r, scale))
 
     def upcoming(s):
         """The next step from s: its size (clipped at t_end), differences, equal-step
