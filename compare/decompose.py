@@ -19,7 +19,9 @@ their standard errors are the reference row. Read it as a change of one part at 
 The measured kernel and closure are those of `compare.measure` (`kernel_on_grid` with the
 scene's kernel as the shape within each size class, `breakup_on_grid`), and the four
 solves are `measure.measured_meanfield` restricted to these cells, on the discrete grid
-(the tallies are per size) with the automatic grid's first end when max_size is "auto".
+(the tallies are per size) with the automatic grid's first end when max_size is "auto", or
+twice the largest aggregate of the runs if that is less (the measured kernel is 0 beyond the
+pairs the runs saw; a theoretical cell that loses mass past the end says so in its note).
 
 `compare decompose SCENE` runs it on the particle results `compare run` wrote into the
 output folder and writes `decomposition_<hash>.md`, `.csv` and `.nc` there (<hash>: the

@@ -441,6 +441,13 @@ class MeanFieldTable:
         raise KeyError((kernel, closure))
 
 
+def _largest_seen(run: xr.Dataset) -> int:
+    """The largest aggregate size in a run's size snapshots."""
+    snaps = run[names.SIZE_SNAPSHOTS].values
+    seen = np.flatnonzero(snaps.sum(axis=0))
+    return int(seen[-1]) + 1 if seen.size else 1
+
+
 def _note(message: str) -> str:
     """A solver warning shortened for a table cell."""
     if message.startswith("scene ") and ": " in message:
@@ -470,8 +477,21 @@ def _solve_one(scene_json, kernel, closure, limit) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}"[:120]}
 
 
+def _die_with_parent() -> None:
+    """On Linux, have this process stopped when its parent dies (a table killed midway
+    leaves no solve running); elsewhere nothing."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _solve_case(scene_json, kernel, closure, limit, queue):
     """`_solve_one` in a child process, its result put on `queue`."""
+    _die_with_parent()
     queue.put(_solve_one(scene_json, kernel, closure, limit))
 
 
@@ -536,10 +556,14 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     if scene.meanfield.grid != "discrete":
         scene = scene.updated({"meanfield.grid": "discrete"})
     if scene.meanfield.max_size == "auto":
-        # the tallies are per size: every case runs on the automatic grid's first end
+        # the tallies are per size: every case runs on the automatic grid's first end, or at
+        # twice the largest aggregate the runs saw if that is less (the measured kernel is 0
+        # beyond the pairs they saw; a theoretical case that passes it says so in its note)
         from smoluchowski_model.grid import auto_max_size
 
-        scene = scene.updated({"meanfield.max_size": auto_max_size(scene)})
+        seen = max(_largest_seen(r) for r in runs)
+        scene = scene.updated({"meanfield.max_size": int(min(auto_max_size(scene),
+                                                             max(2 * seen, 64)))})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}

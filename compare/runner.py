@@ -47,6 +47,9 @@ RUNAWAY_RADIUS = 0.25
 # the largest aggregate has at least this radius / L
 RUNAWAY_RADIUS_AT_STOP = 0.125
 CHECKPOINT_EVERY = 300.0    # seconds of wall time between checkpoints of a realization
+# size snapshots per realization: the pair exposures int N_i N_j dt of compare.measure (a
+# pair never seen together in the snapshots gets no measured kernel)
+SNAPSHOTS = 400
 RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "aggregates.gamma), thin the suspension (lower particles.N0 or particles.r1) "
                   "or enlarge the box (flow.L)")
@@ -209,6 +212,12 @@ def _stale(exc) -> bool:
     return any(s in text for s in ("format version", "belongs to", "run plan"))
 
 
+def snapshot_interval(scene: Scene) -> float:
+    """About t_end / SNAPSHOTS, a whole number of output intervals."""
+    out = scene.run.output_interval
+    return out * max(1, round(scene.run.t_end / SNAPSHOTS / out))
+
+
 def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
                     progress: bool = True, stop: _StopFlag | None = None,
                     checkpoint_every: float = CHECKPOINT_EVERY):
@@ -219,7 +228,8 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
     from particle_model import checkpoint as ck
     from particle_model.output import to_dataset
 
-    sim = particle_model.Simulation(scene, seed=seed)
+    sim = particle_model.Simulation(scene, seed=seed,
+                                    snapshot_interval=snapshot_interval(scene))
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         try:
@@ -230,7 +240,8 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
                                f"{seed} from the start") from None
             warnings.warn(f"{exc}: replaced by a fresh run", RuntimeWarning, stacklevel=2)
             path.unlink(missing_ok=True)
-            sim = particle_model.Simulation(scene, seed=seed)
+            sim = particle_model.Simulation(scene, seed=seed,
+                                            snapshot_interval=snapshot_interval(scene))
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from ._jit import jit
+from .neighbours import LISTED, SEARCHED
 
 __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events",
            "retally"]
@@ -193,9 +194,9 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, ali
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
     number of events (may exceed the buffers: then the caller retries).
 
-    A dynamic slot with dyn = 1 is searched around its reference position xref within
-    (e lip + A + M) / P (the drift bound of `cells`); with dyn = 2 (all-pairs grids) it
-    meets only the other dynamic ones."""
+    A SEARCHED slot is searched around its reference position xref within
+    (e lip + A + M) / P (the drift bound of `cells`); an ALL_PAIRS one (all-pairs grids)
+    meets only the other dynamic ones (`neighbours`: any state but LISTED is dynamic)."""
     nout = 0
     for p in range(pi.shape[0]):
         i = pi[p]
@@ -270,7 +271,7 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
     its start, before any merge: arrays (s, i, j) with i < j, in no particular order.
 
     nb: the candidate list of the last build (`neighbours.NeighbourList`); dyn, dyn_list,
-    n_dyn: the dynamic slots (1: searched around xref, 2: all-pairs grid);
+    n_dyn: the dynamic slots (`neighbours.SEARCHED`, `neighbours.ALL_PAIRS`);
     drift = (e, acc_e, xref, lip, M): extents, accumulated |eps| since the build, reference
     positions, the step's lip and the largest A + e lip over the listed slots."""
     e, acc_e, xref, lip, M = drift
@@ -367,7 +368,7 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         coll_i[merges] = i
         coll_j[merges] = j
         merges += 1
-        listed = dyn[i] == 0 and i < n_build and acc_e[i] + e[i] * lip < P * R[i]
+        listed = dyn[i] == LISTED and i < n_build and acc_e[i] + e[i] * lip < P * R[i]
         if listed:
             # search the merged aggregate again for the rest of the step: its listed
             # partners (a pair not listed cannot touch while both pass their check)
@@ -375,10 +376,10 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
                 k = adj[p]
                 if alive[k] and not dyn[k]:
                     _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
-        elif dyn[i] == 0:
+        elif dyn[i] == LISTED:
             dyn_list[n_dyn] = i
             n_dyn += 1
-            dyn[i] = 1
+            dyn[i] = SEARCHED
         # a dynamic one through the columns
         if nc > 0 and not listed:
             while True:

@@ -433,7 +433,7 @@ class Simulation:
         off -= self.L * np.round(off / self.L)
         self.xref[new] = self.xref[parents]
         self.acc_e[new] = self.acc_e[parents] + np.sqrt((off ** 2).sum(1))
-        self.dyn[new] = 1 if self.nb.usable() else 2
+        self.dyn[new] = neighbours.SEARCHED if self.nb.usable() else neighbours.ALL_PAIRS
         self.dyn_list[self.n_dyn:self.n_dyn + new.shape[0]] = new
         self.n_dyn += new.shape[0]
 
@@ -445,7 +445,7 @@ class Simulation:
         self.n = _compact(self.x, self.v, self.u, self.a, old)
         self.nb = neighbours.NeighbourList.empty(self.L)
         self.n_dyn = 0
-        self.dyn[:old] = 0
+        self.dyn[:old] = neighbours.LISTED
 
     def _collide(self, dx_max: float, lip: float, Gh: float, t: float) -> None:
         n, tal = self.n, self.tallies
@@ -509,12 +509,12 @@ class Simulation:
         self.x, self.dx, self.v, self.a, self.e = new
         self._spare = old
         self.fam[:, :n] = self.fam[:, self._order[:n]]
-        self.dyn[:self.n] = 0
+        self.dyn[:self.n] = neighbours.LISTED
         self.n = n
         self.nb = nb
         self.counters["builds"] += 1
         first = 0 if nb.grid.all_pairs else nb.first_big
-        self.dyn[first:n] = 2 if nb.grid.all_pairs else 1
+        self.dyn[first:n] = neighbours.ALL_PAIRS if nb.grid.all_pairs else neighbours.SEARCHED
         self.n_dyn = n - first
         self.dyn_list[:self.n_dyn] = np.arange(first, n)
         self.acc_e[:n] = 0.0

@@ -1,10 +1,11 @@
 """The candidate list of the contact search, each slot's check of it, and when to rebuild
 (`cells` explains why a list stays valid between builds).
 
-Dynamic slots: 1 for a slot searched around its reference position with the drift bound (big
-at the build, failed its check, merged, or created since: `xref`, `acc_e`), 2 for one
-searched around its position now with the plain bound (all-pairs grids only); 0 for listed
-ones.
+Each slot's state, `dyn`: LISTED (its pairs are in the list), SEARCHED (dynamic: searched
+around its reference position with the drift bound; big at the build, failed its check,
+merged, or created since: `xref`, `acc_e`), ALL_PAIRS (dynamic, searched around its position
+now with the plain bound; all-pairs grids only), FAILING (failed its check this step, made
+SEARCHED before the contact search). Any state but LISTED is dynamic.
 
 Between builds the engine keeps, per slot, A (accumulated |eps|, `acc_e`) since the build and
 the reference position, and globally P = prod (1 - G h). A listed slot stays listed while
@@ -21,7 +22,10 @@ import numpy as np
 from . import cells
 from ._jit import jit, pjit, prange
 
-__all__ = ["NeighbourList", "build", "drift_bounds"]
+__all__ = ["NeighbourList", "build", "drift_bounds", "LISTED", "SEARCHED", "ALL_PAIRS",
+           "FAILING"]
+
+LISTED, SEARCHED, ALL_PAIRS, FAILING = 0, 1, 2, 3
 
 
 @dataclass
@@ -116,17 +120,17 @@ def _adjacency(n, pi, pj):
 
 @pjit
 def _drift_kernel(n, R, P, a, dyn, e, acc_e, lip):
-    """M over the listed slots that pass their check; those that fail get dyn = 3 (to be
+    """M over the listed slots that pass their check; those that fail become FAILING (to be
     made dynamic). Returns (M, number failed)."""
     M = 0.0
     failed = 0
     for i in prange(n):
-        if a[i] > 0 and dyn[i] == 0:
+        if a[i] > 0 and dyn[i] == LISTED:
             need = acc_e[i] + e[i] * lip
             if need < P * R[i]:
                 M = max(M, need)
             else:
-                dyn[i] = 3
+                dyn[i] = FAILING
                 failed += 1
     return M, failed
 
@@ -134,8 +138,8 @@ def _drift_kernel(n, R, P, a, dyn, e, acc_e, lip):
 @jit
 def _demote(n, dyn, dyn_list, n_dyn):
     for i in range(n):
-        if dyn[i] == 3:
-            dyn[i] = 1
+        if dyn[i] == FAILING:
+            dyn[i] = SEARCHED
             dyn_list[n_dyn] = i
             n_dyn += 1
     return n_dyn

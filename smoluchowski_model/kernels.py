@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy import special
@@ -331,5 +330,3 @@ def scene_kernel(name: str, scene, x, law=None) -> KernelParts:
         frac = np.where(sh + st > 0, sh / (sh + st), 1.0)
     return KernelParts(total, ((SHEAR, total * frac), (SETTLING, total * (1.0 - frac))))
 
-
-KernelFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
