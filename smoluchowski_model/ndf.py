@@ -17,15 +17,18 @@ method's order. What makes it cheap for large systems is the reuse of linear alg
   problem whose step grows by orders of magnitude;
 - mixed precision: for large systems the factors are kept in float32 (the solves and the
   factorisation move half the bytes; the residuals stay float64, so the converged step is
-  as accurate), and the invariant is restored after each solve; once a step fails with a
-  fresh Jacobian and fresh float32 factors, the rest of the run factorises in float64.
+  as accurate); once a step fails with a fresh Jacobian and fresh float32 factors, the
+  rest of the run factorises in float64.
 
 Each step then costs a few right-hand sides and triangular solves, O(K^2), and a new
 factorisation is needed only when the step size has drifted out of the reuse window.
 
 Linear invariants c.f(y) = 0 (mass) are preserved to round-off: the predictor and the
-Newton corrections stay on the invariant hyperplane because c.J = 0 for every Jacobian
-(with float32 factors, because each correction is put back on it).
+Newton corrections stay on the invariant hyperplane because c.J = 0 for every Jacobian.
+With float32 factors a correction leaves it by ~1e-7 of its size, but the next residual
+carries that departure (c.r = -c.d) and the next correction takes it back: what is left
+is the float32 round-off of the last, converged correction (measured: mass to 1e-14 at
+K = 1000, as with float64 factors).
 
 The integration is two nested `lax.while_loop`s, compiled once per state size: the outer
 one forms the Jacobian and the factors, the inner one takes steps while they serve, with
@@ -185,16 +188,6 @@ def _gain_ratio(c, c_lu, rho):
     return (inv + c) / (inv + c_lu)
 
 
-def _invariant(system, n):
-    """Weights w of a linear invariant, w . rhs(y) = 0 (`System.conserved`: the mass), or
-    None where the system declares none."""
-    conserved = getattr(system, "conserved", None)
-    if conserved is None or _blocks(system) != 1:
-        return None
-    w = conserved()
-    return w if w.shape == (n,) else None
-
-
 def _obs_fn(system, observe):
     return (lambda y: observe(system, y)) if observe is not None else (lambda y: jnp.zeros(1))
 
@@ -262,25 +255,13 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
     obs_fn = _obs_fn(system, observe)
     i32 = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     k_all = jnp.arange(MAX_ORDER + 1)
-    weights = _invariant(system, n) if mixed else None
-
-    def on_invariant(dy, r, scale):
-        """dy with w . dy = w . r restored along the error scale: float32 factors keep it
-        (w . J = 0) only to 1e-7 of |dy|, float64 ones to round-off. The target is w . r as
-        computed, not 0, so the iteration's fixed point stays r = 0 where round-off makes
-        w . f(y) differ from 0 (kernels spanning many decades)."""
-        if weights is None:
-            return dy
-        u = scale * jnp.sign(weights)
-        return dy + u * (jnp.dot(weights, r) - jnp.dot(weights, dy)) / jnp.dot(weights, u)
-
-    def solve(factors, r, scale):
+    def solve(factors, r):
         """(I - c_LU J)^-1 r with the factors (lu, lu32, lu_exact) of the outer loop."""
         lu, lu32, lu_exact = factors
         if not mixed:
             return _solve_blocks(lu, r, blocks)
         return lax.cond(lu_exact, lambda: _solve_blocks(lu, r, blocks),
-                        lambda: on_invariant(_solve_blocks(lu32, r, blocks), r, scale))
+                        lambda: _solve_blocks(lu32, r, blocks))
 
     def upcoming(s):
         """The next step from s: its size (clipped at t_end), differences, equal-step
@@ -313,7 +294,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
             k, y, d, old, conv, stop, nf = s
             f = rhs(y)
             finite = jnp.all(jnp.isfinite(f))
-            dy = shrink * solve(factors, c * f - psi - d, scale)
+            dy = shrink * solve(factors, c * f - psi - d)
             dy_norm = _rms(dy / scale)
             rate = jnp.where(k > 0, dy_norm / jnp.where(old > 0, old, 1.0), 0.0)
             diverge = (k > 0) & ((rate >= 1.0) | (
@@ -499,8 +480,7 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     [1/lu_reuse, lu_reuse] (rho: the largest row sum of J; c / c_LU where c rho >> 1).
     mixed: float32 factors (float64 ones for the rest of the run once a step fails with a
     fresh Jacobian and fresh float32 factors); default: where a Newton block has at least
-    MIXED_MIN rows and the system declares its invariant (`conserved`), which is then kept
-    to round-off.
+    MIXED_MIN rows.
     progress: if given, the loop runs in chunks of about PROGRESS_CHUNK seconds and
     progress(t, steps, y) is called between them (the same compiled code, so the same
     result to the bit).
@@ -516,8 +496,7 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     scalar = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731  (traced, not static)
     t0, t_end, rtol, atol = scalar(t0), scalar(t_end), scalar(rtol), scalar(atol)
     if mixed is None:
-        mixed = (y0.shape[0] // _blocks(system) >= MIXED_MIN
-                 and _invariant(system, y0.shape[0]) is not None)
+        mixed = y0.shape[0] // _blocks(system) >= MIXED_MIN
     mixed = bool(mixed)
     state = _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol,
                        scalar(first_step or 0.0), observe=observe, mixed=mixed)
