@@ -468,7 +468,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
 
 def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t_obs=None,
               observe: Callable | None = None, steady_mask=None, max_steps=1_000_000,
-              first_step=None, lu_reuse=2.0, mixed: bool | None = None,
+              first_step=None, lu_reuse=1.5, mixed: bool | None = None,
               progress: Callable | None = None) -> NDFResult:
     """Integrate dy/dt = system.rhs(y) from y0 at t0 to t_end (default: last of t_out).
 
@@ -478,6 +478,11 @@ def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t
     below rtol per elapsed time (the outputs after that hold the final state).
     lu_reuse: keep LU factors while (1 + c rho) / (1 + c_LU rho) stays within
     [1/lu_reuse, lu_reuse] (rho: the largest row sum of J; c / c_LU where c rho >> 1).
+    The default 1.5 is measured (reports/benchmarks/README.md): from 128 equations it is
+    2x faster than 1 (new factors whenever c changes) and as fast as 2 or 3; below, 1 is
+    up to 1.3x faster, but its Newton iterations then rarely fail, so the Jacobian is
+    rarely refreshed, and on a stiff kernel spanning 1e14 that leaves 0.7 % of the mass in
+    negative concentrations where 1.5 and 2 leave 1e-6.
     mixed: float32 factors (float64 ones for the rest of the run once a step fails with a
     fresh Jacobian and fresh float32 factors); default: where a Newton block has at least
     MIXED_MIN rows.

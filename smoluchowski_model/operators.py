@@ -16,7 +16,9 @@ not dropped). sum_k x_k dn_k/dt + dm_lost/dt = 0 holds to round-off for any kern
 Formation rates:
 - discrete grid: g_k = 1/2 sum_{i+j=k} K_ij n_i n_j, as anti-diagonal sums of K * n n^T
   (O(K^2)), or, for separable parts K_ij = sum_r a_r(i) b_r(j), as 1/2 sum_r
-  conv(a_r n, b_r n) by FFT (O(K log K));
+  conv(a_r n, b_r n): a direct convolution below 192 sizes (O(R K^2), exact to round-off
+  in every entry, ten times faster than the anti-diagonal sums at K = 160), by FFT from
+  there (O(R K log K));
 - sectional grid: each pair i <= j forms x_i + x_j, carried by the two neighbouring pivots
   with the fixed-pivot weights of `grid.Grid.locate`.
 
@@ -37,7 +39,7 @@ from .grid import Grid
 __all__ = ["Aggregation", "RowBlocks", "System", "build_aggregation", "build_system",
            "row_blocks"]
 
-_FFT_MIN_K = 192  # below this the direct anti-diagonal sum is as fast and exact
+_FFT_MIN_K = 192  # below this the separable gain is a direct convolution: as fast, exact
 _ROW_BLOCKS_MIN_K = 256  # from here F's products by row blocks (half the matrix read)
 _PAIR_BUCKET = 512  # sectional pair lists are padded (weight 0) to a multiple of this
 
@@ -65,6 +67,7 @@ class Aggregation(eqx.Module):
     pairs: tuple | None          # sectional: (i, j, t, w_lo, w_hi, half) [P]
     part_pairs: tuple | None     # sectional: kernel values of each part on the pairs [P]
     sectional: bool = eqx.field(static=True)
+    use_fft: bool = eqx.field(static=True, default=True)   # separable gain by FFT
 
     @property
     def K(self):
@@ -78,12 +81,15 @@ class Aggregation(eqx.Module):
             rate = half * self.part_pairs[c] * n[i] * n[j]
             g = jnp.zeros(K).at[t].add(w_lo * rate)
             return g.at[jnp.minimum(t + 1, K - 1)].add(w_hi * rate)
-        if self.fft[c] is not None:
+        if self.fft[c] is not None and self.use_fft:
             a, b = self.fft[c]
             nfft = _next_pow2(2 * K)
             fa = jnp.fft.rfft(a * n[None, :], nfft)
             fb = jnp.fft.rfft(b * n[None, :], nfft)
             conv = jnp.fft.irfft((fa * fb).sum(0), nfft)[: K - 1]
+        elif self.fft[c] is not None:
+            a, b = self.fft[c]
+            conv = sum(jnp.convolve(a[r] * n, b[r] * n)[: K - 1] for r in range(a.shape[0]))
         else:
             conv = _antidiagonal_sums(self.parts[c] * jnp.outer(n, n))[: K - 1]
         # conv[m] collects i + j = m (0-based), i.e. size m + 2
@@ -143,8 +149,9 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
     """Aggregation operator for `kernel` (a `kernels.KernelParts`) on `grid`.
 
     maps: per kernel part, a formation map [K, K] (column n: what a newly formed
-    aggregate at pivot n becomes) or None. fft: use FFT convolutions for separable parts
-    on the discrete grid (default: when K >= 192).
+    aggregate at pivot n becomes) or None. fft: for separable parts on the discrete grid,
+    True: FFT convolutions; False: anti-diagonal sums of the kernel matrix; None (default):
+    convolutions, by FFT from K = 192, direct below.
     """
     x = grid.x
     K = grid.K
@@ -160,7 +167,8 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
     sectional = not grid.is_discrete
     use_fft = (K >= _FFT_MIN_K) if fft is None else bool(fft)
     fft_parts = [None] * len(parts)
-    if not sectional and use_fft and kernel.factors is not None and len(parts) == 1:
+    if (not sectional and fft is not False and kernel.factors is not None
+            and len(parts) == 1):
         a = np.stack([f[0] for f in kernel.factors])
         b = np.stack([f[1] for f in kernel.factors])
         fft_parts[0] = (jnp.asarray(a), jnp.asarray(b))
@@ -184,7 +192,8 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
         x=jnp.asarray(x), kmat=jnp.asarray(kmat), kout=jnp.asarray(kout),
         parts=tuple(jnp.asarray(m) for m in parts),
         maps=tuple(None if m is None else jnp.asarray(m) for m in maps),
-        fft=tuple(fft_parts), pairs=pairs, part_pairs=part_pairs, sectional=sectional)
+        fft=tuple(fft_parts), pairs=pairs, part_pairs=part_pairs, sectional=sectional,
+        use_fft=use_fft)
 
 
 class RowBlocks(eqx.Module):

@@ -103,3 +103,8 @@ def test_discrete_gain_paths_agree():
     direct = build_system(grid, parts, fft=False).rhs(y)
     fft = build_system(grid, parts, fft=True).rhs(y)
     np.testing.assert_allclose(fft, direct, rtol=1e-10, atol=1e-15 * float(jnp.abs(direct).max()))
+    # the default below 192 sizes: the direct convolution of the separable factors, which
+    # is exact in every entry (no absolute FFT round-off on the small ones)
+    auto = build_system(grid, parts)
+    assert auto.agg.fft[0] is not None and not auto.agg.use_fft
+    np.testing.assert_allclose(auto.rhs(y), direct, rtol=1e-13, atol=0.0)
