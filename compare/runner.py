@@ -49,7 +49,7 @@ RUNAWAY_RADIUS_AT_STOP = 0.125
 CHECKPOINT_EVERY = 300.0    # seconds of wall time between checkpoints of a realization
 # size snapshots per realization: the pair exposures int N_i N_j dt of compare.measure (a
 # pair never seen together in the snapshots gets no measured kernel)
-SNAPSHOTS = 400
+SNAPSHOTS = 500
 RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "aggregates.gamma), thin the suspension (lower particles.N0 or particles.r1) "
                   "or enlarge the box (flow.L)")

@@ -1,0 +1,78 @@
+"""The measured mean field at the paper's base point: the 2 x 2 decomposition of each rule.
+
+For each variant of the base point (scene `paper`: large-scale, uniform, and erosion with the
+zeta-free threshold; erosion with zeta in Eq. 17 grows aggregates of ~10^4 primaries, whose
+per-size measured tallies need a discrete grid too large to solve here) the particle
+realizations are run (or read) through `compare.runner.run_particle` into
+reports/out/measured_paper/<variant>/, and `compare.decompose.decompose` solves the mean
+field with kernel {theory, measured} x closure {theory, measured}, the measured ones net of
+sibling re-merges (`compare.measure`, tallies="net"). The page reports/paper/measured.md
+holds the three tables; the decompositions' own files are in the variants' folders.
+
+    python -m reports.measured_paper [--realizations 2] [--only VARIANT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from compare import runner
+from compare.decompose import decompose, decomposition_paths
+from compare.scene import load_scene
+from reports._page import provenance
+
+VARIANTS = {
+    "large_scale": {},
+    "uniform": {"aggregates.rule": "uniform"},
+    "erosion_zeta0": {"aggregates.rule": "erosion", "aggregates.zeta_threshold": 0.0},
+}
+OUT = Path("reports/out/measured_paper")
+PAGE = Path("reports/paper/measured.md")
+
+
+def variant_table(name: str, realizations: int, out: Path = OUT) -> str:
+    """The decomposition of one variant (Markdown): read from its folder when it was
+    computed before, else computed and written there."""
+    scene = load_scene("paper").updated(VARIANTS[name])
+    folder = out / name
+    md = decomposition_paths(folder, scene)["md"]
+    if md.exists():
+        print(f"kept {md} (computed before)")
+    else:
+        runs = runner.run_particle(scene, realizations=realizations, out_dir=folder,
+                                   progress=False)
+        start = time.perf_counter()
+        result = decompose(scene, runs, case_timeout=3600.0)
+        print(f"{name}: four solves in {time.perf_counter() - start:.0f} s", flush=True)
+        result.write(folder, command=f"python -m reports.measured_paper --only {name} "
+                                     f"--realizations {realizations}")
+    lines = md.read_text().split("\n")[1:]      # without its title and its own command
+    return "\n".join(line for line in lines if not line.startswith("Regenerate:")).strip()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--realizations", type=int, default=2)
+    p.add_argument("--only", action="append", choices=sorted(VARIANTS))
+    args = p.parse_args(argv)
+    names = args.only or list(VARIANTS)
+    parts = ["# The measured mean field at the paper's base point", "",
+             "Scene `paper` (gamma 8, N0 100000, df 2, dt 0.01, W1 0.1, t_end 500), "
+             f"{args.realizations} particle realizations per variant (seeds 0 ..), mean field "
+             "on the discrete grid, kernel `ghost` and closure `formation_crossing` as theory, "
+             "the measured ones from the runs' tallies net of sibling re-merges. "
+             "Regenerate: `python -m reports.measured_paper`.", ""]
+    for name in names:
+        parts += [f"## {name}", "", variant_table(name, args.realizations), ""]
+    parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",
+                        seeds=list(range(args.realizations)))
+    if set(names) == set(VARIANTS):
+        PAGE.write_text("\n".join(parts) + "\n")
+        print(f"wrote {PAGE}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
