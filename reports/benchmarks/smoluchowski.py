@@ -1,42 +1,70 @@
 """Benchmark of the Smoluchowski solver against scipy's BDF with an analytic Jacobian.
 
-    python -m reports.benchmarks.smoluchowski [--quick]
+    python -m reports.benchmarks.smoluchowski [--quick] [--out DIR]
 
-Part 1, `integrate()` (discrete grid) on constant aggregation plus uniform binary
-fragmentation to t = 20, at K = 300, 1000 and 3000:
-  K_ij = 1, n_k(0) = delta_k1 (M = 1), break-up of size k at rate lam (k - 1), lam = 1e-3,
-  fragments uniform on 1..k-1 (daughters 2 / (k - 1)); rtol = 1e-8, atol = 1e-12.
-  At t = 20 the mean size is 10.3, half way from 1 to the detailed-balance steady state
-  (n_k = A z^k, mean 22.9), so both processes matter; sizes beyond 300 hold 2e-12 of the
-  mass, so the larger grids cost more without changing the answer (as in practice, where a
-  grid is sized for the worst case). The error is the largest relative error over sizes
-  with n > 1e-10 against a reference at rtol = 1e-12 (our integrator, checked against
-  scipy Radau at rtol = 1e-12 for K = 300).
+Part 1, `integrate()` on dense discrete grids against scipy `solve_ivp(method="BDF")` with
+the analytic Jacobian and a vectorised NumPy right-hand side (np.convolve gain, dense
+fragmentation product), on two cases of constant aggregation K_ij = 1 from n_k(0) =
+delta_k1 (M = 1) with uniform binary break-up (fragments uniform on 1..k-1, daughters
+2 / (k - 1)) at rate lam (k - 1), to t = 20 at rtol = 1e-8:
+  (a) slow break-up, lam = 1e-3, atol = 1e-12: at t = 20 the mean size is 10.3, half way
+      to the detailed-balance steady state (22.9); sizes beyond 300 hold 2e-12 of the mass,
+      so the larger grids cost more without changing the answer (as in practice, where a
+      grid is sized for the worst case);
+  (b) fast break-up, lam = 0.25, atol = 1e-14: break-up rates up to 0.25 (K - 1), the
+      stiff case (the Newton matrices are dominated by the dense fragmentation operator).
+  The error is the largest relative error over sizes with n > 1e-10 against a reference at
+  rtol = 1e-12 (our integrator; checked against scipy Radau at rtol = 1e-12 for K = 300).
+Part 1b, factor reuse: the integrator (`ndf.ndf_solve`) with lu_reuse 1, 1.5, 2 and 3
+  and with float64 factors (lu_reuse 1.5), on both cases at K = 1000, on the `paper`
+  scene's sectional grid (to its steady time) and on the stiffest stress case (shear kernel
+  spanning 1e14; both below 128 equations, so float64 factors throughout), against scipy
+  in the same run where there is a scipy version, with the mass in negative concentrations.
 Part 2, the `paper` scene (kernel shear, closure formation): time to alpha_inf and tau_inf
   within 1 % of a converged reference (sectional grid, ratio 1.02, rtol 1e-10), for the
   sectional grid, the discrete grid, the direct steady state, and scipy BDF on the same
   discrete equations (K = 2000: sizes beyond 2000 hold 1e-8 of the steady mass; K = 1000
   loses mass steadily and reaches no steady state).
 
-Times are medians of repeats after a first (compiling) call; ratios are taken within the
-same run. The machine's load is printed: on a shared 2-core machine the absolute numbers
-move by factors of 2 to 4 with the neighbours' load.
+Both sides run on one thread: the module pins XLA, OpenBLAS, OpenMP and Numba to one
+thread before numpy and jax are loaded (run from a process that loaded them already, it
+runs itself again in a fresh one), and says so in its first line. Times are CPU seconds
+(process time), medians of repeats after a first (compiling) call, our runs and scipy's
+interleaved; ratios are taken within the same run. The machine's load average is printed
+before and after: on a shared 2-core machine the absolute numbers move by factors of 2 to
+4 with the neighbours' load, the ratios much less.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
-# One thread each for XLA and OpenBLAS, so the comparison is like for like and stable on a
-# shared machine; effective only when this module is the first to load jax and numpy.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false "
-                                   "intra_op_parallelism_threads=1")
+# One thread each for XLA, OpenBLAS, OpenMP and Numba, so the comparison is like for like
+# and stable on a shared machine. Effective only before numpy and jax are loaded: `main`
+# runs the module again in a fresh process where that is not so.
+THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "NUMBA_NUM_THREADS": "1"}
+XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+def _pinned_env(env) -> dict:
+    env = {**env, **THREADS}
+    flags = env.get("XLA_FLAGS", "")
+    if XLA_ONE_THREAD not in flags:
+        env["XLA_FLAGS"] = (flags + " " + XLA_ONE_THREAD).strip()
+    return env
+
+
+_LOADED_BEFORE = [m for m in ("numpy", "jax", "scipy") if m in sys.modules]
+_UNPINNED = [k for k, v in _pinned_env(os.environ).items() if os.environ.get(k) != v]
+PINNED = not (_LOADED_BEFORE and _UNPINNED)   # one thread each, for sure
+os.environ.update(_pinned_env(os.environ))
 
 import argparse  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
+import subprocess  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -50,24 +78,69 @@ from compare.physics import fragments  # noqa: E402
 from compare.scene import load_scene  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
 
-LAM = 1e-3
 T_END = 20.0
-RTOL, ATOL = 1e-8, 1e-12
+RTOL = 1e-8
+CASES = {
+    "a": dict(lam=1e-3, atol=1e-12, label="slow break-up, rate 1e-3 (k - 1), atol 1e-12"),
+    "b": dict(lam=0.25, atol=1e-14, label="fast break-up, rate 0.25 (k - 1), atol 1e-14"),
+}
+REUSE = (1.0, 1.5, 2.0, 3.0)
+
+
+def thread_line() -> str:
+    state = ("set before numpy and jax were loaded: one thread each" if PINNED else
+             f"NOT effective: {', '.join(_LOADED_BEFORE)} loaded before "
+             f"{', '.join(_UNPINNED)} were set")
+    return (f"threads: XLA_FLAGS={os.environ['XLA_FLAGS']!r}, "
+            + ", ".join(f"{k}={os.environ[k]}" for k in THREADS) + f" ({state})")
+
+
+def _cpu_timed(fn):
+    t0 = time.process_time()
+    out = fn()
+    return time.process_time() - t0, out
+
+
+def interleaved(fns: dict, repeats: int) -> dict:
+    """{name: (median CPU seconds, last result)} of the callables, run in turn `repeats`
+    times (after one call each that is not timed: compilation, caches)."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    out = {}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t, out[k] = _cpu_timed(fn)
+            times[k].append(t)
+    return {k: (statistics.median(times[k]), out[k]) for k in fns}
+
+
+def _timed(fn, repeats):
+    """(median CPU seconds, last result) of `repeats` calls."""
+    times, out = [], None
+    for _ in range(repeats):
+        t, out = _cpu_timed(fn)
+        times.append(t)
+    return statistics.median(times), out
+
+
+def _max_rel_error(n, ref):
+    big = ref > 1e-10
+    return float(np.max(np.abs(n[big] - ref[big]) / ref[big]))
 
 
 # ------------------------------------------------------------------ part 1: integrate()
-def fragmentation_problem(K):
-    """(n0, rate, daughters) of the constant-kernel benchmark."""
+def fragmentation_problem(K, lam):
+    """(n0, rate, daughters) of a benchmark case on K sizes."""
     x = np.arange(1, K + 1, dtype=float)
     n0 = np.zeros(K)
     n0[0] = 1.0
-    rate = LAM * (x - 1.0)
-    return n0, rate, fragments.daughter_matrix(K, "uniform")
+    return n0, lam * (x - 1.0), fragments.daughter_matrix(K, "uniform")
 
 
-def scipy_constant_problem(K):
+def scipy_constant_problem(K, lam):
     """rhs and analytic Jacobian in NumPy (np.convolve gain, dense fragmentation)."""
-    _, rate, B = fragmentation_problem(K)
+    _, rate, B = fragmentation_problem(K, lam)
     F = B * rate[None, :] - np.diag(rate)
     idx = np.arange(K)
     diff = idx[:, None] - idx[None, :] - 1
@@ -81,69 +154,150 @@ def scipy_constant_problem(K):
 
     def jac(t, n):
         G = np.where(below, n[gather], 0.0)
-        J = G - n.sum() * np.eye(K) - n[:, None] + F
-        return J
+        return G - n.sum() * np.eye(K) - n[:, None] + F
 
     return rhs, jac
 
 
-def _timed(fn, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+def _repeats(K):
+    return 5 if K <= 300 else 3 if K <= 1000 else 1
 
 
-def _max_rel_error(n, ref):
-    big = ref > 1e-10
-    return float(np.max(np.abs(n[big] - ref[big]) / ref[big]))
-
-
-def bench_integrate(Ks=(300, 1000, 3000), repeats=None):
+def bench_integrate(case, Ks, repeats=None):
+    lam, atol = CASES[case]["lam"], CASES[case]["atol"]
     rows = []
     for K in Ks:
-        reps = repeats or (5 if K <= 300 else 3 if K <= 1000 else 1)
-        n0, rate, B = fragmentation_problem(K)
+        n0, rate, B = fragmentation_problem(K, lam)
         kernel = sm.ConstantKernel(1.0)
 
-        def ours(rtol=RTOL, atol=ATOL, n0=n0, kernel=kernel, rate=rate, B=B):
+        def ours(rtol=RTOL, atol=atol, n0=n0, kernel=kernel, rate=rate, B=B):
             return sm.integrate(n0, kernel, rate=rate, daughters=B, t_eval=[T_END],
                                 rtol=rtol, atol=atol)
 
-        t0 = time.perf_counter()
-        ours()
-        first = time.perf_counter() - t0
-        run, ds = _timed(ours, reps)
-        ref = ours(1e-12, 1e-20).concentration.values[0]
-        rhs, jac = scipy_constant_problem(K)
-        def scipy_bdf(rhs=rhs, jac=jac, n0=n0):
-            return solve_ivp(rhs, (0.0, T_END), n0, method="BDF", jac=jac, rtol=RTOL,
-                             atol=ATOL, t_eval=[T_END])
+        rhs, jac = scipy_constant_problem(K, lam)
 
-        sp_time, sol = _timed(scipy_bdf, max(1, reps - 2) if K > 1000 else reps)
+        def scipy_bdf(rhs=rhs, jac=jac, n0=n0, atol=atol):
+            return solve_ivp(rhs, (0.0, T_END), n0, method="BDF", jac=jac, rtol=RTOL,
+                             atol=atol, t_eval=[T_END])
+
+        t0 = time.process_time()
+        ours()
+        first = time.process_time() - t0
+        timed = interleaved({"ours": ours, "scipy": scipy_bdf}, repeats or _repeats(K))
+        (run, ds), (sp_time, sol) = timed["ours"], timed["scipy"]
+        with warnings.catch_warnings():
+            # at atol = 1e-20 the 2e-12 of the mass that passes K = 300 in case (a) is flagged
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = ours(1e-12, 1e-20).concentration.values[0]
         check = None
         if K <= 300:
             radau = solve_ivp(rhs, (0.0, T_END), n0, method="Radau", jac=jac, rtol=1e-12,
                               atol=1e-20, t_eval=[T_END]).y[:, -1]
             check = _max_rel_error(ref, radau)
         rows.append(dict(
-            K=K, compile_s=first - run, run_s=run, scipy_s=sp_time, speedup=sp_time / run,
-            error=_max_rel_error(ds.concentration.values[0], ref),
+            case=case, K=K, compile_s=max(first - run, 0.0), run_s=run, scipy_s=sp_time,
+            speedup=sp_time / run, error=_max_rel_error(ds.concentration.values[0], ref),
             scipy_error=_max_rel_error(sol.y[:, -1], ref), steps=ds.attrs["n_steps"],
-            lu=ds.attrs["n_lu"], jac=ds.attrs["n_jac"], scipy_nlu=int(sol.nlu),
-            scipy_njev=int(sol.njev), reference_vs_radau=check,
-            mass_error=ds.attrs["mass_error"]))
+            rhs=ds.attrs["n_rhs"], lu=ds.attrs["n_lu"], lu_f64=ds.attrs.get("n_lu_f64", -1),
+            jac=ds.attrs["n_jac"],
+            scipy_nfev=int(sol.nfev), scipy_nlu=int(sol.nlu), scipy_njev=int(sol.njev),
+            reference_vs_radau=check, mass_error=ds.attrs["mass_error"],
+            load=os.getloadavg()[0]))
         print(_row_text(rows[-1]), flush=True)
     return rows
 
 
 def _row_text(r):
-    return (f"K={r['K']:5d}  compile {r['compile_s']:6.2f} s  run {r['run_s']:7.3f} s  "
-            f"scipy BDF {r['scipy_s']:7.3f} s  speed-up {r['speedup']:5.1f}x  "
-            f"error {r['error']:.1e} (scipy {r['scipy_error']:.1e})  LU {r['lu']} "
-            f"(scipy {r['scipy_nlu']})")
+    return (f"({r['case']}) K={r['K']:5d}  compile {r['compile_s']:6.2f} s  run "
+            f"{r['run_s']:7.3f} s  scipy BDF {r['scipy_s']:7.3f} s  speed-up "
+            f"{r['speedup']:5.2f}x  error {r['error']:.1e} (scipy {r['scipy_error']:.1e})  "
+            f"LU {r['lu']} (scipy {r['scipy_nlu']})  rhs {r['rhs']} (scipy {r['scipy_nfev']})"
+            f"  mass error {r['mass_error']:.1e}  load {r['load']:.1f}")
+
+
+# ------------------------------------------------------------------ part 1b: factor reuse
+def reuse_problems():
+    """name -> (system, y0, output times, rtol, atol, scipy's (rhs, jac, n0) or None, x):
+    both cases at K = 1000, the paper scene's sectional grid to its steady time, and the
+    stiffest stress case (shear kernel spanning 1e14 on a sectional grid,
+    tests/stress/test_smoluchowski_stress.py), where the Jacobian must be refreshed."""
+    from smoluchowski_model.closures import daughters_on_grid, fragmentation_operator
+    from smoluchowski_model.grid import discrete_grid, sectional_grid
+    from smoluchowski_model.kernels import kernel_parts
+    from smoluchowski_model.operators import build_system
+
+    out = {}
+    K = 1000
+    for case, c in CASES.items():
+        n0, rate, B = fragmentation_problem(K, c["lam"])
+        grid = discrete_grid(K)
+        system = build_system(grid, kernel_parts(sm.ConstantKernel(1.0), grid.x),
+                              fragmentation=fragmentation_operator(rate, B))
+        rhs, jac = scipy_constant_problem(K, c["lam"])
+        out[f"({case}) K = {K}"] = (system, np.concatenate([n0, [0.0]]), [T_END], RTOL,
+                                    c["atol"], (rhs, jac, n0), grid.x)
+    sc = paper_scenes()["sectional"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        T = float(sm.solve(sc, snapshots=2).attrs["steady_time"])
+    model = build_model(sc, track_mean=False)
+    mf = sc.meanfield
+    out[f"paper, sectional ({model.grid.K} pivots)"] = (
+        model.system, np.concatenate([model.n0, [0.0]]), [T], mf.rtol, mf.atol, None,
+        model.grid.x)
+    g = sectional_grid(max_size=10**7, ratio=1.2, discrete_below=16)
+    r = g.x ** (1.0 / 1.5)
+    kmat = (r[:, None] + r[None, :]) ** 3
+    F = fragmentation_operator(1e-9 * (g.x - 1.0) ** 3,
+                               daughters_on_grid(g, {"rule": "large_scale"}))
+    n0 = np.zeros(g.K)
+    n0[0] = 1.0
+    out[f"stress, kernel span 1e14 ({g.K} pivots)"] = (
+        build_system(g, kernel_parts(kmat, g.x), fragmentation=F),
+        np.concatenate([n0, [0.0]]), [0.01, 0.03, 0.05, 0.1, 0.3, 1.0], 1e-8, 1e-14, None,
+        g.x)
+    return out
+
+
+def bench_reuse(repeats=3):
+    from smoluchowski_model.ndf import ndf_solve
+
+    rows = []
+    for name, (system, y0, t_out, rtol, atol, sp, x) in reuse_problems().items():
+        settings = {f"lu_reuse {r:g}": dict(lu_reuse=r) for r in REUSE}
+        settings["lu_reuse 1.5, float64 factors"] = dict(lu_reuse=1.5, mixed=False)
+
+        def runner(kw, system=system, y0=y0, t_out=t_out, rtol=rtol, atol=atol):
+            def once():
+                r = ndf_solve(system, y0, t_out, rtol=rtol, atol=atol, **kw)
+                jax.block_until_ready(r.ys)
+                return r
+            return once
+
+        fns = {k: runner(kw) for k, kw in settings.items()}
+        if sp is not None:
+            rhs, jac, n0 = sp
+            T = t_out[-1]
+            fns["scipy"] = lambda rhs=rhs, jac=jac, n0=n0, T=T, rtol=rtol, atol=atol: (
+                solve_ivp(rhs, (0.0, T), n0, method="BDF", jac=jac, rtol=rtol, atol=atol,
+                          t_eval=[T]))
+        timed = interleaved(fns, repeats)
+        sp_time = timed["scipy"][0] if sp is not None else None
+        base = timed["lu_reuse 1"][0]
+        for k in settings:
+            t, r = timed[k]
+            st = {q: int(v) for q, v in r.stats.items()}
+            # mass in negative concentrations over the outputs (integrate() flags > 1e-4)
+            ys = np.asarray(r.ys)[:, : x.size]
+            negative = float(np.max(-(np.minimum(ys, 0.0) @ x)) / (x @ y0[: x.size]))
+            rows.append(dict(problem=name, setting=k, run_s=t, vs_reuse_1=base / t,
+                             vs_scipy=None if sp_time is None else sp_time / t,
+                             scipy_s=sp_time, negative_mass=negative, **st))
+            vs = "" if sp_time is None else f"  {sp_time / t:5.2f}x scipy"
+            print(f"{name:34s} {k:30s} {t:7.3f} s  {base / t:5.2f}x lu_reuse 1{vs}  LU "
+                  f"{st['n_lu']}  rhs {st['n_rhs']}  jac {st['n_jac']}  steps "
+                  f"{st['n_steps']}  negative mass {negative:.1e}", flush=True)
+    return rows
 
 
 # ------------------------------------------------------------------ part 2: paper scene
@@ -212,9 +366,9 @@ def bench_paper(repeats=3, with_discrete=True):
     rows = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         ref = sm.solve(scenes["reference"], snapshots=2)
-        ref_time = time.perf_counter() - t0
+        ref_time = time.process_time() - t0
         alpha_ref, tau_ref = ref.attrs["alpha_inf"], ref.attrs["tau_inf"]
         print(f"reference: alpha_inf {alpha_ref:.6f}  tau_inf {tau_ref:.4f}  "
               f"(sectional ratio 1.02, K = {ref.attrs['n_pivots']}, {ref_time:.1f} s)",
@@ -230,16 +384,16 @@ def bench_paper(repeats=3, with_discrete=True):
                   f"{tau_txt}", flush=True)
 
         sc = scenes["sectional"]
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sm.solve(sc, snapshots=2)
-        first = time.perf_counter() - t0
+        first = time.process_time() - t0
         run, ds = _timed(lambda: sm.solve(sc, snapshots=2), repeats)
         record(f"solve, sectional (K={ds.attrs['n_pivots']})", run, first, ds.attrs["alpha_inf"],
                ds.attrs["tau_inf"], dict(mass_error=ds.attrs["mass_error"]))
 
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sm.steady_state(sc)
-        first = time.perf_counter() - t0
+        first = time.process_time() - t0
         run, ss = _timed(lambda: sm.steady_state(sc), repeats)
         model_time, _ = _timed(lambda: build_model(sc, track_mean=False), repeats)
         record("steady_state, sectional", run, first, ss.attrs["alpha_inf"], None,
@@ -251,18 +405,18 @@ def bench_paper(repeats=3, with_discrete=True):
             # reference's steady time and take <a> and Eq. 24 there
             T = float(ref.attrs["steady_time"])
             sd = scenes["discrete"].updated({"run.t_end": T, "run.output_interval": T / 100})
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             dd = sm.solve(sd, snapshots=2, steady_limit=T)
-            record("solve, discrete (K=2000)", time.perf_counter() - t0, None,
+            record("solve, discrete (K=2000)", time.process_time() - t0, None,
                    dd.attrs["final_mean_size"], dd.attrs["final_tau"],
                    dict(mass_error=dd.attrs["mass_error"], note="includes compilation"))
             model = build_model(sd)
             rhs, jac = scipy_model_problem(model)
             y0 = np.concatenate([model.n0, [0.0, 0.0]])
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             sol = solve_ivp(rhs, (0.0, T), y0, method="BDF", jac=jac, rtol=sd.meanfield.rtol,
                             atol=sd.meanfield.atol, t_eval=[T])
-            sp = time.perf_counter() - t0
+            sp = time.process_time() - t0
             y = sol.y[:, -1]
             K = model.grid.K
             alpha = float(np.dot(model.grid.x, y[:K]) / y[:K].sum())
@@ -272,13 +426,24 @@ def bench_paper(repeats=3, with_discrete=True):
     return dict(alpha_ref=alpha_ref, tau_ref=tau_ref, rows=rows)
 
 
-def markdown(integ, paper) -> str:
-    lines = ["| K | compile (s) | run (s) | scipy BDF (s) | speed-up | max rel. error | "
-             "scipy error | LU (ours / scipy) |", "|---|---|---|---|---|---|---|---|"]
+def markdown(integ, reuse, paper) -> str:
+    lines = ["| case | K | compile (s) | run (s) | scipy BDF (s) | speed-up | max rel. error | "
+             "scipy error | LU (ours / scipy) | rhs (ours / scipy) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in integ:
-        lines.append(f"| {r['K']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
-                     f"{r['scipy_s']:.3f} | {r['speedup']:.1f}x | {r['error']:.1e} | "
-                     f"{r['scipy_error']:.1e} | {r['lu']} / {r['scipy_nlu']} |")
+        lines.append(f"| ({r['case']}) | {r['K']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
+                     f"{r['scipy_s']:.3f} | {r['speedup']:.2f}x | {r['error']:.1e} | "
+                     f"{r['scipy_error']:.1e} | {r['lu']} / {r['scipy_nlu']} | "
+                     f"{r['rhs']} / {r['scipy_nfev']} |")
+    if reuse:
+        lines += ["", "| problem | setting | run (s) | vs lu_reuse 1 | vs scipy | LU | rhs | "
+                      "Jacobians | steps | negative mass |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in reuse:
+            vs = "-" if r["vs_scipy"] is None else f"{r['vs_scipy']:.2f}x"
+            lines.append(f"| {r['problem']} | {r['setting']} | {r['run_s']:.3f} | "
+                         f"{r['vs_reuse_1']:.2f}x | {vs} | {r['n_lu']} | {r['n_rhs']} | "
+                         f"{r['n_jac']} | {r['n_steps']} | {r['negative_mass']:.1e} |")
     if paper:
         lines += ["", f"paper scene, reference alpha_inf = {paper['alpha_ref']:.5f}, "
                       f"tau_inf = {paper['tau_ref']:.3f}", "",
@@ -291,28 +456,49 @@ def markdown(integ, paper) -> str:
     return "\n".join(lines)
 
 
+def _rerun_pinned(out_dir, quick):
+    """Run the benchmark in a fresh process with one thread each (this one loaded numpy or
+    jax before the settings could take effect)."""
+    cmd = [sys.executable, "-m", "reports.benchmarks.smoluchowski"]
+    cmd += ["--quick"] if quick else []
+    cmd += [] if out_dir is None else ["--out", str(out_dir)]
+    print(f"{thread_line()}\nrunning again in a fresh process: {' '.join(cmd[1:])}",
+          flush=True)
+    subprocess.run(cmd, check=True, env=_pinned_env(os.environ))
+
+
 def main(out_dir=None, *, quick=False):
     """Run the benchmark; print (and write to out_dir, if given) a Markdown table."""
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    if not PINNED:
+        return _rerun_pinned(out_dir, quick)
+    load = os.getloadavg()
     print(f"jax {jax.__version__}, backend {jax.default_backend()}, {os.cpu_count()} cores, "
-          f"load average {load:.2f}, XLA_FLAGS={os.environ.get('XLA_FLAGS')!r}, "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}", flush=True)
-    integ = bench_integrate((300,) if quick else (300, 1000, 3000))
+          f"load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)",
+          flush=True)
+    print(thread_line(), flush=True)
+    Ks = (300,) if quick else (300, 1000, 3000)
+    integ = bench_integrate("a", Ks) + bench_integrate("b", Ks)
+    reuse = [] if quick else bench_reuse()
     paper = bench_paper(repeats=1 if quick else 3, with_discrete=not quick)
-    text = markdown(integ, paper)
+    end_load = os.getloadavg()
+    print(f"load average at the end {end_load[0]:.2f} / {end_load[1]:.2f} / "
+          f"{end_load[2]:.2f}", flush=True)
+    text = markdown(integ, reuse, paper)
     print(text)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "smoluchowski.md").write_text(text + "\n")
         (out / "smoluchowski.json").write_text(json.dumps(
-            dict(integrate=integ, paper=paper, load=load), indent=1, default=float))
-    return dict(integrate=integ, paper=paper)
+            dict(integrate=integ, reuse=reuse, paper=paper, load=load, end_load=end_load,
+                 threads=thread_line()), indent=1, default=float))
+    return dict(integrate=integ, reuse=reuse, paper=paper)
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="K = 300 and the sectional runs only")
+    p.add_argument("--quick", action="store_true",
+                   help="K = 300 and the sectional runs only (no factor-reuse study)")
     p.add_argument("--out", default=None, help="directory for smoluchowski.md / .json")
     a = p.parse_args()
     main(a.out, quick=a.quick)
