@@ -32,11 +32,11 @@ OUT = Path("reports/out/measured_paper")
 PAGE = Path("reports/paper/measured.md")
 
 
-def variant_table(name: str, realizations: int, out: Path = OUT) -> str:
-    """The decomposition of one variant (Markdown): read from its folder when it was
-    computed before, else computed and written there."""
+def variant_table(name: str, realizations: int, out: Path | None = None) -> str:
+    """The decomposition of one variant (Markdown): read from its folder under `out`
+    (default OUT) when it was computed before, else computed and written there."""
     scene = load_scene("paper").updated(VARIANTS[name])
-    folder = out / name
+    folder = Path(OUT if out is None else out) / name
     md = decomposition_paths(folder, scene)["md"]
     if md.exists():
         print(f"kept {md} (computed before)")

@@ -111,3 +111,27 @@ def test_kernel_figure_at_tiny_scale(cache, tmp_path):
 
     path = kernels.main(tmp_path, root=cache, **TINY)
     assert path.name == "kernels.png" and path.stat().st_size > 10_000
+
+
+@covers("measured_paper")
+def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monkeypatch):
+    """The page holds each variant's decomposition as written (without its title and its
+    own command) and the command that regenerates it; nothing is run when every
+    decomposition is there."""
+    from compare.decompose import decomposition_paths
+    from compare.scene import load_scene
+    from reports import measured_paper as mp
+
+    monkeypatch.setattr(mp, "OUT", tmp_path / "out")
+    monkeypatch.setattr(mp, "PAGE", tmp_path / "measured.md")
+    for name, changes in mp.VARIANTS.items():
+        md = decomposition_paths(tmp_path / "out" / name,
+                                 load_scene("paper").updated(changes))["md"]
+        md.parent.mkdir(parents=True)
+        md.write_text(f"# title {name}\n\n| table of {name} |\n\nRegenerate: `elsewhere`\n")
+    assert mp.main([]) == 0
+    page = (tmp_path / "measured.md").read_text()
+    for name in mp.VARIANTS:
+        assert f"## {name}" in page and f"| table of {name} |" in page
+        assert f"# title {name}" not in page
+    assert "elsewhere" not in page and "python -m reports.measured_paper" in page
