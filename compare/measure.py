@@ -163,7 +163,7 @@ def pair_exposure(run: xr.Dataset, S: int, tallies: str = "all") -> tuple[np.nda
         T = span[1] - span[0]
     else:
         T = float(t[-1] - t[0]) if t.size > 1 else float(t[-1])
-    E = _exposure(run, S, tallies)
+    E = _exposure(run, S, "steady" if steady else "all")
     X = np.outer(E, E) / T
     X[np.diag_indices(S)] = np.maximum(E * E / T - E, 0.0) / 2   # N (N - 1) / 2 at constant N
     return X, "product of exposures"
@@ -198,9 +198,10 @@ def measured_kernel(runs: list[xr.Dataset], scene: Scene, *, max_size: int,
     methods = set()
     _check_cap(runs, S, names.COLLISIONS)
     for run in runs:
-        c = _dense_pairs(run, _VARIABLES[_uses(run, tallies)][0], S)
+        use = _uses(run, tallies)        # resolved once: a fallback warns once per run
+        c = _dense_pairs(run, _VARIABLES[use][0], S)
         C += np.triu(c) + np.triu(c, 1).T   # tallies hold i <= j
-        x, method = pair_exposure(run, S, tallies)
+        x, method = pair_exposure(run, S, use)
         X += x
         methods.add(method)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -219,10 +220,11 @@ def measured_breakup(runs: list[xr.Dataset], *, max_size: int,
     F = np.zeros((S, S))       # F[parent-1, fragment-1]
     _check_cap(runs, S, names.BREAKUP_FRAGMENTS)
     for run in runs:
-        _, bvar, fvar = _VARIABLES[_uses(run, tallies)]
+        use = _uses(run, tallies)
+        _, bvar, fvar = _VARIABLES[use]
         b = run[bvar].values[:S]
         B[: b.size] += b
-        E += _exposure(run, S, tallies)
+        E += _exposure(run, S, use)
         F += _dense_pairs(run, fvar, S)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.where(E > 0, B / E, 0.0)
