@@ -191,3 +191,23 @@ def test_stress_run_reports_every_case(tmp_path, monkeypatch):
     assert got["returncode"] == 0 and "1 passed" in got["summary"]
     assert [(c["module"], c["name"], c["result"]) for c in got["cases"]] == \
         [("test_scene", case, "passed")]
+
+
+def test_importing_a_benchmark_leaves_the_thread_settings_alone():
+    """The benchmarks pin one thread each when run as programs; imported (as this suite does
+    at collection), they must not change XLA_FLAGS or the BLAS threads of the importing
+    process, whose numerical results (the order of XLA's sums) depend on them."""
+    import os
+    import subprocess
+    import sys
+
+    keys = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+            "NUMBA_NUM_THREADS")
+    code = ("import os, json; before = {k: os.environ.get(k) for k in %r}; "
+            "import reports.benchmarks.smoluchowski, reports.benchmarks.smoluchowski_accuracy; "
+            "print(json.dumps([before, {k: os.environ.get(k) for k in %r}]))" % (keys, keys))
+    env = {k: v for k, v in os.environ.items() if k not in keys}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    before, after = json.loads(out.strip().splitlines()[-1])
+    assert before == after == {k: None for k in keys}

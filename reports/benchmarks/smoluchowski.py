@@ -56,10 +56,15 @@ def _pinned_env(env) -> dict:
     return env
 
 
+# Pinned only where this module is the program: imported (by the tests, by another
+# benchmark), it must not change the thread settings of the process that imported it.
 _LOADED_BEFORE = [m for m in ("numpy", "jax", "scipy") if m in sys.modules]
 _UNPINNED = [k for k, v in _pinned_env(os.environ).items() if os.environ.get(k) != v]
-PINNED = not (_LOADED_BEFORE and _UNPINNED)   # one thread each, for sure
-os.environ.update(_pinned_env(os.environ))
+if __name__ == "__main__":
+    PINNED = not (_LOADED_BEFORE and _UNPINNED)   # one thread each, for sure
+    os.environ.update(_pinned_env(os.environ))
+else:
+    PINNED = not _UNPINNED
 
 import argparse  # noqa: E402
 import json  # noqa: E402

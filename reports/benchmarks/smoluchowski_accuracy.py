@@ -25,17 +25,21 @@ distance of the steady distributions summed into the shared radius bins
 (`compare.observables.distribution_by_radius`, sectional pivots carrying their sections).
 Cost: the median wall time of a full `smoluchowski_model.solve(scene)` call (model build
 included) over repeats after a first call, which also compiles; the first call's time is
-recorded too. One thread each for XLA and OpenBLAS.
+recorded too. Run as a program: one thread each for XLA and OpenBLAS (the page states the
+settings it ran under).
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false "
-                                   "intra_op_parallelism_threads=1")
+# One thread each, where this module is the program (set before numpy and jax load);
+# imported, it leaves the importing process's thread settings alone.
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false "
+                                       "intra_op_parallelism_threads=1")
 
 import argparse  # noqa: E402
 import csv  # noqa: E402
@@ -398,7 +402,7 @@ def page(result: dict, png: Path | None) -> str:
         f" (smoluchowski_model {meta['version']}; {meta['elapsed'] / 60:.1f} min; load "
         f"average {meta['load0']:.1f} at the start, {meta['load1']:.1f} at the end). Run time "
         f"= median wall time of a whole `solve(scene)` call (model build included) after a "
-        f"first, compiling call; one thread.", "",
+        f"first, compiling call; threads: {meta.get('threads', 'not recorded')}.", "",
     ]
     if png is not None:
         lines += [f"![Pareto]({png.name})", ""]
@@ -457,6 +461,13 @@ def base_scene(name) -> Scene:
     return load_scene(name)
 
 
+def _threads() -> str:
+    """The thread settings this process runs under (the environment as numpy and jax read
+    it at their import)."""
+    keys = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+    return ", ".join(f"{k}={os.environ.get(k, '(unset)')!r}" for k in keys)
+
+
 def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bool = False,
          repeats: int = 3, progress: bool = True) -> dict:
     """Run the study (resuming from the rows saved by an interrupted call of the same plan)
@@ -507,7 +518,7 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
         from smoluchowski_model.solve import version
 
         meta = dict(elapsed=time.perf_counter() - start, load0=load0, load1=os.getloadavg()[0],
-                    fast=fast, scene_arg=label, version=version())
+                    fast=fast, scene_arg=label, version=version(), threads=_threads())
     result = dict(key=key, all=list(done.values()), complete=True, skips=skips, meta=meta,
                   scene=base.to_json(), scene_name=base.name, reference=ref, checks=checks,
                   rows=rows)

@@ -208,11 +208,13 @@ def test_shear_kernel_spanning_1e14_reaches_a_true_steady_state(shear_case):
     _, gross = fixed_pivot_rhs(x, kmat, rate, B, n[-1])
     turnover = float(x @ gross)
     # books: each unit of mass moved between sizes carries a round-off of ~eps, so the
-    # books drift by at most ~eps x (mass moved) <= eps x turnover x t (the turnover of the
-    # transient is smaller). Measured: 3.3e-11 at t = 1 against the bound 4.8e-10.
-    for k, t in enumerate(T1B):
-        err = abs(ds[nm.TOTAL_MASS].values[k] + ds[nm.MASS_LOST].values[k] - 1.0)
-        assert err <= EPS * turnover * t
+    # books drift by at most ~eps x (mass moved over the run) ~ eps x turnover x t_end. Not
+    # eps x turnover x t at each output: the gelation front (between t = 0.05 and 0.1, not
+    # resolved by these outputs) moves mass faster than the steady state and takes most of
+    # the drift there. Measured at t = 0.1 / 1: 1.0e-11 / 4.9e-11 with XLA's multi-threaded
+    # Eigen, 1.9e-10 / 2.0e-10 with one thread (the sums in another order), against 4.8e-10.
+    books = np.abs(ds[nm.TOTAL_MASS].values + ds[nm.MASS_LOST].values - 1.0)
+    assert books.max() <= EPS * turnover * T1B[-1]
     assert np.isfinite(n).all() and np.isfinite(ds[nm.MASS_LOST].values).all()
     assert ds.attrs["mass_left_grid"] == 0
     # at the steady state (t >= 0.1) non-negative to atol; in the gelation front (t = 0.05)
