@@ -23,7 +23,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from compare.scene import SceneError, load_scene, scene_names
+from compare.errors import UsageError
+from compare.scene import load_scene, scene_names
 
 OUT_ROOT = Path("reports") / "out"
 MODELS = ("particle", "smoluchowski", "both")
@@ -125,7 +126,7 @@ def _parse_overrides(pairs: list[str]) -> dict:
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or not key:
-            raise SceneError(f"--set {pair!r} is not of the form section.field=value")
+            raise UsageError(f"--set {pair!r} is not of the form section.field=value")
         try:
             value = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:
@@ -279,7 +280,7 @@ def _cmd_report(args) -> int:
         args.name, args.scene = "scene", "quick"    # the same page as `compare quick`
     if args.name == "scene":
         if not args.scene:
-            raise SceneError("compare report scene needs a scene: compare report scene "
+            raise UsageError("compare report scene needs a scene: compare report scene "
                              "my.toml (a path or a named scene)")
         from compare import runner
 
@@ -291,7 +292,7 @@ def _cmd_report(args) -> int:
         print(f"wrote {page}")
         return 0
     if args.scene or args.set:
-        raise SceneError(f"compare report {args.name} takes no scene: only `compare report "
+        raise UsageError(f"compare report {args.name} takes no scene: only `compare report "
                          f"scene SCENE` does")
     from reports import registry
 
@@ -404,6 +405,8 @@ names:
   paper       the paper's figures and findings (--scale reduced: about an hour; full: the
               study kept as data in reports/paper/, see `python -m reports.study`)
   fig2..fig9  one of the paper's figures at --scale
+  kernels     measured collision kernels and break-up rates of the three rules against
+              the mean field's (particle runs at --scale)
   benchmarks  run time against error for both models (reuses reports/out/benchmarks/)
   study       the paper's study at its own scale (same as paper --scale full)
 
@@ -528,7 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                    help="for `report scene` only: " + SET_HELP)
     p.add_argument("--scale", choices=SCALES, default="reduced",
-                   help="full, reduced or tiny, for paper and fig2..fig9 (default: reduced)")
+                   help="full, reduced or tiny, for paper, fig2..fig9 and kernels (default: "
+                        "reduced)")
     p.add_argument("--out", metavar="FOLDER",
                    help="output folder (default: reports/out/<name>_<scale>, reports/out/"
                         "<name>, or reports/out/<scene name> for `report scene`)")
@@ -610,7 +614,7 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
-    except (SceneError, FileNotFoundError, ValueError) as exc:
+    except (UsageError, FileNotFoundError, ValueError) as exc:
         print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except RunError as exc:

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from compare.errors import UsageError
+
 __all__ = [
     "SceneError",
     "Particles",
@@ -50,7 +52,7 @@ GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "kvaerno5", "kencarp4", "bdf")
 
 
-class SceneError(ValueError):
+class SceneError(UsageError):
     """A scene value, key or file is not allowed; the message names the field."""
 
 

@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from compare.errors import UsageError
 from compare.io import read_dataset, write_dataset
-from compare.scene import RULES, Scene, SceneError, load_scene
+from compare.scene import RULES, Scene, load_scene
 
 DEFAULT_ROOT = Path("reports") / "out" / "cache"   # one cache of points for sweeps and reports
 
@@ -90,7 +91,7 @@ SWEEP_PARAMETERS = {"gamma": "aggregates.gamma", "N0": "particles.N0", "df": "ag
 
 def get_scale(name: str) -> Scale:
     if name not in SCALES:
-        raise SceneError(f"scale {name!r} is unknown: must be one of " + ", ".join(SCALES))
+        raise UsageError(f"scale {name!r} is unknown: must be one of " + ", ".join(SCALES))
     return SCALES[name]
 
 
@@ -98,7 +99,7 @@ def get_sweep(name: str, scale: str | Scale = "full") -> SweepSpec:
     """The gamma, N0 or df sweep (paper Figs. 4-9) at a scale."""
     scale = get_scale(scale) if isinstance(scale, str) else scale
     if name not in SWEEP_PARAMETERS:
-        raise SceneError(f"sweep {name!r} is unknown: must be one of "
+        raise UsageError(f"sweep {name!r} is unknown: must be one of "
                          + ", ".join(SWEEP_PARAMETERS))
     base = scale.base_scene()
     if name == "gamma":

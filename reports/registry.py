@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 
-from compare.scene import SceneError
+from compare.errors import UsageError
 
 REPORTS = {
     "paper": "reports.paper",
@@ -19,16 +19,17 @@ REPORTS = {
     "fig7": "reports.fig7_distributions_N0",
     "fig8": "reports.fig8_df",
     "fig9": "reports.fig9_distributions_df",
+    "kernels": "reports.kernels",
     "benchmarks": "reports.benchmarks.report",
     "study": "reports.study",
 }
-SCALED = {"paper", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9"}
+SCALED = {"paper", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "kernels"}
 
 
 def run_report(name: str, *, out_dir: Path | None = None, scheduler: str | None = None,
                scale: str = "reduced") -> Path:
     if name not in REPORTS:
-        raise SceneError(f"report {name!r} is unknown: must be one of " + ", ".join(REPORTS))
+        raise UsageError(f"report {name!r} is unknown: must be one of " + ", ".join(REPORTS))
     if name == "study" or (name == "paper" and scale == "full"):
         # the paper's report at its own scale is the study, kept as data in reports/paper/:
         # fill what is missing, then render

@@ -72,3 +72,23 @@ def test_unknown_sweep_and_scale_are_clear_errors():
         sweep.get_sweep("viscosity")
     with pytest.raises(ValueError, match="full, reduced, tiny"):
         sweep.get_scale("huge")
+
+
+def test_unknown_names_are_usage_errors_that_name_the_choices():
+    """An unknown sweep, scale or report is the user's error, not a scene's: UsageError
+    (of which SceneError is the scene's kind), with the allowed names in the message."""
+    from compare.errors import UsageError
+    from compare.scene import SceneError
+    from reports.registry import run_report
+
+    with pytest.raises(UsageError, match="sweep 'size' is unknown: must be one of gamma, N0, df"):
+        sweep.get_sweep("size")
+    with pytest.raises(UsageError, match="scale 'huge' is unknown: must be one of"):
+        sweep.get_scale("huge")
+    with pytest.raises(UsageError, match="report 'fig1' is unknown: must be one of paper"):
+        run_report("fig1")
+    assert issubclass(SceneError, UsageError)
+    for call in (lambda: sweep.get_sweep("size"), lambda: run_report("fig1")):
+        with pytest.raises(UsageError) as info:
+            call()
+        assert not isinstance(info.value, SceneError)

@@ -43,18 +43,28 @@ def test_solve_reaches_a_steady_state_with_alpha_and_tau(solved, scene):
         assert {"units", "long_name"} <= set(solved[var].attrs)
 
 
-def test_tau_inf_matches_eq24_on_the_output_series(solved):
+def test_tau_inf_matches_eq24_on_the_output_series(scene):
     """The exact quadrature of Eq. 24 and the trapezoid rule on the output grid agree
-    where the run is already steady at t_end (the integrand is ~0 beyond)."""
+    where the run is already steady at t_end (the integrand is ~0 beyond): this scene is
+    steady by t ~ 950 (tau_inf ~ 100), so outputs to t = 1500 hold the whole relaxation."""
+    long = sm.solve(scene.updated({"run.t_end": 1500.0}), snapshots=2)
+    a = long.attrs
+    t = long[names.TIME].values
+    y = long[names.MEAN_SIZE].values
+    assert a["steady"] == 1 and a["steady_time"] <= t[-1]
+    tau = np.trapezoid(1.0 - y / a["alpha_inf"], t)
+    assert tau == pytest.approx(a["tau_inf"], rel=1e-4)
+
+
+def test_tau_inf_integrates_past_the_outputs(solved):
+    """Outputs end at t_end = 50, long before the steady state (t ~ 950): tau_inf comes from
+    the integration run on to it, and the outputs hold only part of Eq. 24's integral."""
     a = solved.attrs
     t = solved[names.TIME].values
     y = solved[names.MEAN_SIZE].values
-    if a["steady_time"] <= t[-1]:
-        tau = np.trapezoid(1.0 - y / a["alpha_inf"], t)
-        assert tau == pytest.approx(a["tau_inf"], rel=1e-4)
-    else:
-        partial = np.trapezoid(1.0 - y / a["alpha_inf"], t)
-        assert 0.0 < partial < a["tau_inf"] + 1e-9
+    assert a["steady"] == 1 and a["steady_time"] > 10 * t[-1]
+    partial = np.trapezoid(1.0 - y / a["alpha_inf"], t)
+    assert 0.0 < partial < a["tau_inf"]
 
 
 def test_direct_steady_state_equals_long_time_integration(solved, scene):

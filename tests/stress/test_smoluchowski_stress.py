@@ -427,12 +427,21 @@ def test_scene_without_breakup_runs_away_with_the_books_closed():
 
 # ================================================================================ case 4
 
-SWEEP = ([("aggregates.df", v) for v in (1.2, 1.5, 2.0, 2.5, 2.9)]
-         + [("aggregates.gamma", v) for v in (0.1, 1.0, 10.0)]
-         + [pytest.param("aggregates.gamma", v, marks=pytest.mark.slow) for v in (100.0, 1000.0)])
-# steady points reach their steady state by t = 708 (d_f = 1.5); a runaway has lost most of
-# its mass long before 10 t_end
-STEADY_LIMIT = 2000.0
+# The quick scene keeps its own grid end, max_size = 1000. Whether a point has a steady state
+# on it follows from Eq. 17 and the law of S: the largest size stable at the 5 % quantile
+# of S (half of `auto_max_size`) is 32 at d_f 1.2 and 1.5 and gamma 0.1 and 1, 596 at
+# d_f 2 (the scene's own), 9318 at gamma 10 and beyond the grid's end by far at d_f 2.5,
+# 2.9 and gamma 100, 1000. Steady on the grid below its end, a reported runaway beyond.
+STEADY, RUNAWAY = "steady", "runaway"
+SWEEP = ([("aggregates.df", v, STEADY) for v in (1.2, 1.5, 2.0)]
+         + [("aggregates.df", v, RUNAWAY) for v in (2.5, 2.9)]
+         + [("aggregates.gamma", v, STEADY) for v in (0.1, 1.0)]
+         + [("aggregates.gamma", 10.0, RUNAWAY)]
+         + [pytest.param("aggregates.gamma", v, RUNAWAY, marks=pytest.mark.slow)
+            for v in (100.0, 1000.0)])
+# steady points reach their steady state by t = 2084 (d_f = 1.5: its slowest sizes hold
+# ~1e-9 of the mass); a runaway has lost most of its mass long before 10 t_end
+STEADY_LIMIT = 5000.0
 
 
 @pytest.fixture(scope="module")
@@ -451,14 +460,19 @@ def sweep():
     return run
 
 
-@pytest.mark.parametrize("key, value", SWEEP)
-def test_sweep_point_is_steady_or_a_reported_runaway(sweep, key, value):
+@pytest.mark.parametrize("key, value, expected", SWEEP)
+def test_sweep_point_is_steady_or_a_reported_runaway(sweep, key, value, expected):
     scene, ds, warned = sweep(key, value)
+    from smoluchowski_model.grid import auto_max_size
+
+    # the expectation above, from the physics (not from this solve)
+    assert (auto_max_size(scene) // 2 < scene.meanfield.max_size) == (expected == STEADY)
     _check_scene(ds, scene)                  # measured <= 7e-14
     a = ds.attrs
     assert a["min_concentration"] > -1e-12
     x = ds[nm.SIZE].values.astype(float)
-    if a["steady"] == 1:
+    if expected == STEADY:
+        assert a["steady"] == 1
         alpha = a["alpha_inf"]
         assert np.isfinite(alpha) and alpha >= 1.0 and np.isfinite(a["tau_inf"])
         assert a["mass_left_grid"] == 0 and not warned
@@ -467,6 +481,7 @@ def test_sweep_point_is_steady_or_a_reported_runaway(sweep, key, value):
         assert float(sd.sum()) == pytest.approx(scene.particles.N0 / alpha, rel=1e-10)
         assert a["final_mean_size"] == alpha
     else:
+        assert a["steady"] == 0
         assert math.isnan(a["alpha_inf"]) and math.isnan(a["tau_inf"])
         assert a["mass_left_grid"] == 1
         assert any("left the grid" in m for m in warned)
