@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from ._jit import jit
+from compare.jit import jit
+
 from .neighbours import LISTED, SEARCHED
 
 __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events",

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from compare.jit import jit, pjit, prange
+
 from . import collide, flow, fragment, motion, neighbours
-from ._jit import jit, pjit, prange
 from .tallies import Tallies
 
 __all__ = ["Plan", "Simulation", "Skips", "DYNAMIC_FRACTION", "INITIAL_STATES", "SIBLING_WINDOW"]

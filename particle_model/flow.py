@@ -18,9 +18,8 @@ import math
 
 import numpy as np
 
+from compare.jit import jit, pjit, prange
 from compare.physics.shear import FlowModes, flow_modes, ou_coefficients, project
-
-from ._jit import jit, pjit, prange
 
 __all__ = [
     "modes_from_scene",

@@ -2,8 +2,9 @@
 
 An aggregate of size a >= 2 breaks when the shear S at its centre exceeds S_crit(a); it then
 breaks in a cascade at that S until every piece is at most m*(S) (`max_stable_size`). The law
-of each split and the cascade are those of `compare.physics.fragments` (`sample_cascade`),
-so the particle engine and the mean-field model share one fragment law. Placement: fragment 0
+of each split and the cascade are drawn by `sampling.sample_cascade` from the law of
+`compare.physics.fragments`, so the particle engine and the mean-field model share one
+fragment law. Placement: fragment 0
 keeps the aggregate's position, fragment i >= 1 sits at distance r(a1) + r(a2) of its split
 from the fragment it split off, in a uniformly random direction; all keep the velocity.
 
@@ -17,11 +18,12 @@ import math
 
 import numpy as np
 
+from compare.jit import jit
 from compare.physics import fragments as law
 from compare.physics.aggregates import max_stable_size
 
-from ._jit import jit
 from .collide import retally
+from .sampling import sample_cascade
 
 __all__ = ["break_up", "scene_law"]
 
@@ -57,7 +59,7 @@ def _break_kernel(rows, ms, x, v, a, n, code, c, sigma, r, L, seed, t, count, ex
     for q in range(rows.shape[0]):
         i = rows[q]
         A = a[i]
-        nf = law.sample_cascade(A, ms[q], code, c, sigma, sizes, parent, s1, s2)
+        nf = sample_cascade(A, ms[q], code, c, sigma, sizes, parent, s1, s2)
         for d in range(3):
             pos[0, d] = x[i, d]
         for f in range(1, nf):

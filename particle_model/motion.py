@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from compare.jit import pjit, prange
 from compare.physics import aggregates as laws
-
-from ._jit import pjit, prange
 
 __all__ = ["SizeTables", "move", "ORDER", "INERTIALESS_RATIO", "GRAVITY_AXIS"]
 

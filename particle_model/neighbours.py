@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from compare.jit import jit, pjit, prange
+
 from . import cells
-from ._jit import jit, pjit, prange
 
 __all__ = ["NeighbourList", "build", "drift_bounds", "LISTED", "SEARCHED", "ALL_PAIRS",
            "FAILING"]

@@ -11,20 +11,16 @@ fragment `a1` and a second `a2 = a - a1`:
 - Uniform rule: `a1` uniform on 1..a-1.
 
 The Smoluchowski solver uses the exact laws (`fragment_pmf`, `fragment_cdf`,
-`daughter_matrix`, `cascade_table`, `fragments_per_event_pmf`); the particle engine uses the
-Numba samplers (`sample_first_fragment`, `sample_cascade`), which draw from the same law and
-take the same `(code, c, sigma)` triple returned by `law_parameters`.
-
-Numba keeps its own random state, apart from NumPy's: seed it from compiled code, for example
-with `seed_numba(seed)`, before calling the samplers.
+`daughter_matrix`, `cascade_table`, `fragments_per_event_pmf`); the particle engine draws
+from the same law with its samplers (`particle_model.sampling`), which take the same
+`(code, c, sigma)` triple returned by `law_parameters`.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import NamedTuple
 
-import numba
 import numpy as np
 from scipy import special
 
@@ -49,12 +45,7 @@ __all__ = [
     "fragments_per_event_pmf",
     "fragments_per_event_table",
     "fragments_per_event_mixture",
-    "seed_numba",
-    "sample_first_fragment",
-    "sample_cascade",
-    "draw_first_fragments",
-    "draw_cascades",
-    "CascadeDraws",
+    "check_size",
 ]
 
 GAUSSIAN = 0  # Eq. 19: rounded normal fraction with redraw (large_scale, erosion)
@@ -66,10 +57,9 @@ _RULE_CODE = {"large_scale": GAUSSIAN, "erosion": GAUSSIAN, "uniform": UNIFORM}
 _DEFAULT_ZETA = {"large_scale": 0.0, "erosion": 0.6, "uniform": 0.0}
 
 # Below this acceptance probability of the Eq. 19 redraw loop, the sampler draws the truncated
-# normal directly (same law, bounded cost); see `sample_first_fragment`.
+# normal directly (same law, bounded cost); see `particle_model.sampling`.
 MIN_ACCEPTANCE = 0.1
 
-_NJIT = dict(cache=True, nogil=True)
 _SQRT2 = math.sqrt(2.0)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
@@ -130,7 +120,8 @@ def law_parameters_from_scene(scene):
     return law_parameters(kw.pop("rule"), **kw)
 
 
-def _check_size(a, name="a", lo=1):
+def check_size(a, name="a", lo=1):
+    """a as an int, or ValueError naming it unless it is an integer >= lo."""
     if isinstance(a, (bool, np.bool_)) or not isinstance(a, (int, np.integer)) or a < lo:
         raise ValueError(f"{name} = {a!r} is not allowed: must be an integer >= {lo}")
     return int(a)
@@ -224,7 +215,7 @@ def fragment_pmf(a, rule, *, zeta=None, sigma=0.2, prefactor="volume"):
     Gaussian rules: Eq. 19 rounded and redrawn (module docstring); uniform: 1/(a - 1). Tail
     probabilities keep full relative precision. Empty for a = 1 (nothing to split).
     """
-    a = _check_size(a)
+    a = check_size(a)
     code, c, sigma = _law(rule, zeta, sigma, prefactor)
     return _pmf_values(a, np.arange(1, a), code, c, sigma)
 
@@ -284,7 +275,7 @@ def daughter_matrix(K, rule, *, zeta=None, sigma=0.2, prefactor="volume", block=
     The mean-field gain of size k from the break-up of size n at rate F_n is D[k-1, n-1] F_n
     n_n; every column n >= 2 carries mass n (sum_k k D[k-1, n-1] = n).
     """
-    K = _check_size(K, "K")
+    K = check_size(K, "K")
     code, c, sigma = _law(rule, zeta, sigma, prefactor)
     D = np.zeros((K, K))
     for n0 in range(2, K + 1, block):
@@ -333,7 +324,7 @@ def cascade_table(amax, m, rule, *, zeta=None, sigma=0.2, prefactor="volume", co
     The uniform rule has E_m(a, k) = 2a / (m (m + 1)) for every k <= m < a (so a mean of
     2a / (m + 1) fragments), a check the tests use.
     """
-    amax, m = _check_size(amax, "amax"), _check_size(m, "m")
+    amax, m = check_size(amax, "amax"), check_size(m, "m")
     code, c, sigma = _law(rule, zeta, sigma, prefactor)
     M = min(m, amax)
     T = _solve_cascade(amax, m, np.eye(M), code, c, sigma, identity_head=True)
@@ -346,7 +337,7 @@ def cascade_table(amax, m, rule, *, zeta=None, sigma=0.2, prefactor="volume", co
 
 def cascade_counts(a, m, rule, *, zeta=None, sigma=0.2, prefactor="volume"):
     """E_m(a, k) for k = 1..a, indexed k - 1: expected fragments of size k from the cascade."""
-    a = _check_size(a)
+    a = check_size(a)
     T = cascade_table(a, m, rule, zeta=zeta, sigma=sigma, prefactor=prefactor, compact=True)
     out = np.zeros(a)
     out[: T.shape[1]] = T[a - 1]
@@ -359,9 +350,9 @@ def mean_fragments_per_event(a, m, rule, *, zeta=None, sigma=0.2, prefactor="vol
     a may be an integer or an array of integers (one table up to max(a) serves them all);
     cost O(max(a)^2).
     """
-    m = _check_size(m, "m")
+    m = check_size(m, "m")
     arr = np.asarray(a)
-    amax = _check_size(int(arr.max()), "a")
+    amax = check_size(int(arr.max()), "a")
     _check_sizes(arr, lo=1)
     code, c, sigma = _law(rule, zeta, sigma, prefactor)
     mean = _solve_cascade(amax, m, np.ones((min(m, amax), 1)), code, c, sigma)[:, 0]
@@ -369,7 +360,6 @@ def mean_fragments_per_event(a, m, rule, *, zeta=None, sigma=0.2, prefactor="vol
     return out if out.ndim else float(out)
 
 
-@numba.njit(**_NJIT)
 def _fragments_row(Q, lo, hi, a, p, nmax, tol):
     """Row a of Q[j-1, n-1] = P(N = n | j): N(a) = N(j) + N(a - j), j ~ P(. | a) = p.
 
@@ -401,6 +391,14 @@ def _fragments_row(Q, lo, hi, a, p, nmax, tol):
     hi[a - 1] = last
 
 
+@functools.cache
+def _fragments_row_compiled():
+    """`_fragments_row` compiled on first use (so importing the laws does not load Numba)."""
+    from compare.jit import jit
+
+    return jit(_fragments_row)
+
+
 def fragments_per_event_table(amax, m, rule, *, nmax=None, tol=1e-16, zeta=None, sigma=0.2,
                               prefactor="volume"):
     """Q[a-1, n-1] = P(N = n | a): fragments of one event, n = 1..nmax, for all a <= amax.
@@ -413,8 +411,8 @@ def fragments_per_event_table(amax, m, rule, *, nmax=None, tol=1e-16, zeta=None,
     every representable probability, at up to 50 times the cost for a ~ 1000). The mass not
     listed (N > nmax, or dropped) is 1 - Q[a-1].sum().
     """
-    amax, m = _check_size(amax, "amax"), _check_size(m, "m")
-    nmax = amax if nmax is None else _check_size(nmax, "nmax")
+    amax, m = check_size(amax, "amax"), check_size(m, "m")
+    nmax = amax if nmax is None else check_size(nmax, "nmax")
     tol = float(tol)
     if not 0.0 <= tol < 1.0:
         raise ValueError(f"tol = {tol!r} is out of range: must be in [0, 1)")
@@ -427,7 +425,7 @@ def fragments_per_event_table(amax, m, rule, *, nmax=None, tol=1e-16, zeta=None,
     # is listed, and those rows (zero) feed no row listed either
     for a in range(m + 1, min(amax, nmax * m) + 1):
         p = _pmf_values(a, np.arange(1, a), code, c, sigma)
-        _fragments_row(Q, lo, hi, a, p, nmax, tol)
+        _fragments_row_compiled()(Q, lo, hi, a, p, nmax, tol)
     return Q
 
 
@@ -438,8 +436,8 @@ def fragments_per_event_pmf(a, m, rule, *, nmax=None, tol=1e-16, zeta=None, sigm
     Exact for every n listed (to tol times the largest entry); the mass not listed is
     1 - sum, zero (to round-off) when nmax >= a. See `fragments_per_event_table` for tol.
     """
-    a = _check_size(a)
-    nmax = a if nmax is None else min(a, _check_size(nmax, "nmax"))
+    a = check_size(a)
+    nmax = a if nmax is None else min(a, check_size(nmax, "nmax"))
     return fragments_per_event_table(a, m, rule, nmax=nmax, tol=tol, zeta=zeta, sigma=sigma,
                                      prefactor=prefactor)[a - 1]
 
@@ -451,191 +449,15 @@ def fragments_per_event_mixture(a, ms, weights, rule, *, nmax=None, tol=1e-16, z
     At a shear law, ms are m*(S) on a quadrature of S and weights the probability of each S
     among break-up events (S > S_crit(a), i.e. m < a); thresholds m >= a give N = 1.
     """
-    a = _check_size(a)
+    a = check_size(a)
     ms = np.atleast_1d(np.asarray(ms))
     w = np.atleast_1d(np.asarray(weights, dtype=float))
     if ms.shape != w.shape or np.any(w < 0) or not w.sum() > 0:
         raise ValueError("weights must be non-negative, not all zero, one per threshold in ms")
     w = w / w.sum()
-    nmax = a if nmax is None else min(a, _check_size(nmax, "nmax"))
+    nmax = a if nmax is None else min(a, check_size(nmax, "nmax"))
     out = np.zeros(nmax)
     for m in np.unique(ms):
         out += w[ms == m].sum() * fragments_per_event_pmf(
             a, int(m), rule, nmax=nmax, tol=tol, zeta=zeta, sigma=sigma, prefactor=prefactor)
     return out
-
-
-# ---------------------------------------------------------------------------------------
-# samplers (Numba) -- the particle engine's side of the same law
-# ---------------------------------------------------------------------------------------
-@numba.njit(**_NJIT)
-def seed_numba(seed):
-    """Seed Numba's random state (separate from NumPy's) for all compiled samplers."""
-    np.random.seed(seed)
-
-
-@numba.njit(**_NJIT)
-def _normal_cdf(x):
-    return 0.5 * math.erfc(-x / _SQRT2)
-
-
-@numba.njit(**_NJIT)
-def _truncated_normal_right(lo, hi):
-    """Exact draw of Z ~ N(0, 1) given lo <= Z < hi, for 0 <= lo < hi (hi may be inf).
-
-    Robert (1995): where the density varies by less than e across the interval, a uniform
-    proposal; otherwise an exponential proposal of rate (lo + sqrt(lo^2 + 4))/2 shifted to lo,
-    rejecting z >= hi. Both accept with probability above ~0.3 everywhere.
-    """
-    if (hi - lo) * (hi + lo) <= 2.0:
-        while True:
-            z = lo + (hi - lo) * np.random.random()
-            if np.random.random() < math.exp(0.5 * (lo - z) * (lo + z)):
-                return z
-    alpha = 0.5 * (lo + math.sqrt(lo * lo + 4.0))
-    while True:
-        z = lo + np.random.exponential() / alpha
-        if z < hi and np.random.random() < math.exp(-0.5 * (z - alpha) * (z - alpha)):
-            return z
-
-
-@numba.njit(**_NJIT)
-def _truncated_normal(lo, hi):
-    """Exact draw of Z ~ N(0, 1) given lo <= Z < hi (lo < hi)."""
-    if hi <= 0.0:
-        return -_truncated_normal_right(-hi, -lo)
-    if lo >= 0.0:
-        return _truncated_normal_right(lo, hi)
-    if hi - lo >= 2.0:  # straddles 0 and holds mass >= 0.47: plain rejection
-        while True:
-            z = np.random.standard_normal()
-            if lo <= z < hi:
-                return z
-    while True:  # straddles 0, narrow: uniform proposal, density ratio >= e^-2
-        z = lo + (hi - lo) * np.random.random()
-        if np.random.random() < math.exp(-0.5 * z * z):
-            return z
-
-
-@numba.njit(**_NJIT)
-def sample_first_fragment(a, code, c, sigma):
-    """Draw a1 for an aggregate of size a >= 2 from the law (code, c, sigma) of `law_parameters`.
-
-    UNIFORM: a1 uniform on 1..a-1. GAUSSIAN: Eq. 19 literally: draw xi ~ N(0, sigma^2), take
-    a1 = floor((c + xi) a + 1/2), accept if 1 <= a1 <= a - 1, else redraw. The loop accepts
-    with probability Z (the accepted normal mass); where Z < MIN_ACCEPTANCE (small sigma
-    with c near an end, e.g. a = 3 with c = 0.104 and sigma = 0.05, or very large sigma) the
-    accepted xi is drawn directly from the normal law truncated to the accepted interval and
-    rounded the same way: the same law at bounded cost. For a = 2 the answer is 1.
-    """
-    if a < 2:
-        raise ValueError("sample_first_fragment needs a >= 2")
-    if code == UNIFORM:
-        return np.random.randint(1, a)
-    if a == 2:
-        return 1
-    lo = (0.5 / a - c) / sigma
-    hi = ((a - 0.5) / a - c) / sigma
-    if _normal_cdf(hi) - _normal_cdf(lo) >= MIN_ACCEPTANCE:
-        while True:
-            x = (c + sigma * np.random.standard_normal()) * a + 0.5
-            if 1.0 <= x < a:
-                return np.int64(math.floor(x))
-    x = (c + sigma * _truncated_normal(lo, hi)) * a + 0.5
-    return min(max(np.int64(math.floor(x)), 1), a - 1)
-
-
-@numba.njit(**_NJIT)
-def sample_cascade(a, m, code, c, sigma, sizes, parent, split_a1, split_a2):
-    """Break an aggregate of size a at threshold m until every piece is <= m; returns n.
-
-    Fills int64 buffers of length >= a: sizes[i] the final fragment sizes (i < n); for i >= 1,
-    parent[i] the fragment that i was split from and split_a1[i], split_a2[i] the two piece
-    sizes at that split (the first piece keeps index parent[i] and its position; piece i is
-    placed at distance r(split_a1[i]) + r(split_a2[i]) from it). parent[i] < i, so placing
-    fragments in index order works. Index 0 has parent -1 and zero split sizes. a <= m (or
-    a = 1) gives n = 1; size 1 never breaks.
-    """
-    if sizes.shape[0] < a or parent.shape[0] < a or split_a1.shape[0] < a \
-            or split_a2.shape[0] < a:
-        raise ValueError("sample_cascade needs buffers of length >= a")
-    sizes[0] = a
-    parent[0] = -1
-    split_a1[0] = 0
-    split_a2[0] = 0
-    n = 1
-    i = 0
-    while i < n:
-        s = sizes[i]
-        while s > m and s >= 2:
-            a1 = sample_first_fragment(s, code, c, sigma)
-            sizes[i] = a1
-            sizes[n] = s - a1
-            parent[n] = i
-            split_a1[n] = a1
-            split_a2[n] = s - a1
-            n += 1
-            s = a1
-        i += 1
-    return n
-
-
-@numba.njit(**_NJIT)
-def _draw_first_fragments(a, code, c, sigma, size, seed):
-    np.random.seed(seed)
-    out = np.empty(size, dtype=np.int64)
-    for i in range(size):
-        out[i] = sample_first_fragment(a, code, c, sigma)
-    return out
-
-
-@numba.njit(**_NJIT)
-def _draw_cascades(a, m, code, c, sigma, size, seed):
-    np.random.seed(seed)
-    sizes = np.empty(a, dtype=np.int64)
-    parent = np.empty(a, dtype=np.int64)
-    s1 = np.empty(a, dtype=np.int64)
-    s2 = np.empty(a, dtype=np.int64)
-    counts = np.empty(size, dtype=np.int64)
-    flat = np.empty(max(16, 4 * size), dtype=np.int64)
-    used = 0
-    for d in range(size):
-        n = sample_cascade(a, m, code, c, sigma, sizes, parent, s1, s2)
-        if used + n > flat.shape[0]:
-            grown = np.empty(2 * flat.shape[0] + n, dtype=np.int64)
-            grown[:used] = flat[:used]
-            flat = grown
-        flat[used : used + n] = sizes[:n]
-        used += n
-        counts[d] = n
-    return counts, flat[:used].copy()
-
-
-class CascadeDraws(NamedTuple):
-    """Independent cascades of one size a: n_fragments[d] of draw d, its sizes concatenated."""
-
-    a: int
-    n_fragments: np.ndarray
-    sizes: np.ndarray
-
-    def size_counts(self) -> np.ndarray:
-        """(draws, a) array: number of fragments of size k (column k - 1) in each draw."""
-        draws = self.n_fragments.shape[0]
-        which = np.repeat(np.arange(draws), self.n_fragments)
-        return np.bincount(which * self.a + self.sizes - 1,
-                           minlength=draws * self.a).reshape(draws, self.a)
-
-
-def draw_first_fragments(a, rule, *, size, seed, zeta=None, sigma=0.2, prefactor="volume"):
-    """`size` draws of a1 from `sample_first_fragment`, Numba's state seeded with `seed`."""
-    a = _check_size(a, lo=2)
-    code, c, sigma = _law(rule, zeta, sigma, prefactor)
-    return _draw_first_fragments(a, code, c, sigma, _check_size(size, "size"), seed)
-
-
-def draw_cascades(a, m, rule, *, size, seed, zeta=None, sigma=0.2, prefactor="volume"):
-    """`size` cascades from `sample_cascade`, Numba's state seeded with `seed`."""
-    a, m = _check_size(a), _check_size(m, "m")
-    code, c, sigma = _law(rule, zeta, sigma, prefactor)
-    counts, flat = _draw_cascades(a, m, code, c, sigma, _check_size(size, "size"), seed)
-    return CascadeDraws(a, counts, flat)

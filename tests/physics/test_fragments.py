@@ -12,6 +12,7 @@ from scipy import integrate, stats
 
 from compare.physics import fragments as fr
 from compare.scene import load_scene
+from particle_model import sampling
 
 RULES = ("large_scale", "erosion", "uniform")
 LAWS = [(rule, pre) for rule in RULES for pre in ("volume", "printed")]
@@ -286,7 +287,7 @@ def test_cascade_table_3000_mass():
                                       (400, 40, "erosion"), (120, 7, "uniform")])
 def test_cascade_counts_against_monte_carlo(a, m, rule):
     n = 6000
-    draws = fr.draw_cascades(a, m, rule, size=n, seed=2024)
+    draws = sampling.draw_cascades(a, m, rule, size=n, seed=2024)
     counts = draws.size_counts()
     assert np.all(counts.sum(axis=1) == draws.n_fragments)
     assert np.all(counts @ np.arange(1, a + 1) == a)
@@ -305,9 +306,9 @@ def test_sample_cascade_buffers_replay_to_the_parent():
     code, c, sigma = fr.law_parameters("erosion")
     a, m = 500, 12
     bufs = [np.full(a, -7, dtype=np.int64) for _ in range(4)]
-    fr.seed_numba(5)
+    sampling.seed_numba(5)
     for _ in range(20):
-        n = fr.sample_cascade(a, m, code, c, sigma, *bufs)
+        n = sampling.sample_cascade(a, m, code, c, sigma, *bufs)
         sizes, parent, s1, s2 = (b[:n].copy() for b in bufs)
         assert parent[0] == -1 and np.all(sizes <= m) and sizes.sum() == a
         assert np.all(parent[1:] < np.arange(1, n)) and np.all(parent[1:] >= 0)
@@ -316,9 +317,9 @@ def test_sample_cascade_buffers_replay_to_the_parent():
             sizes[parent[i]] += sizes[i]
             sizes[i] = 0
         assert sizes[0] == a
-    assert fr.sample_cascade(5, 5, code, c, sigma, *bufs) == 1 and bufs[0][0] == 5
+    assert sampling.sample_cascade(5, 5, code, c, sigma, *bufs) == 1 and bufs[0][0] == 5
     with pytest.raises(ValueError):
-        fr.sample_cascade(a + 1, m, code, c, sigma, *bufs)
+        sampling.sample_cascade(a + 1, m, code, c, sigma, *bufs)
 
 
 # -- fragments per event ---------------------------------------------------------------
@@ -359,7 +360,7 @@ def test_fragments_table_beyond_nmax_times_m_is_exactly_empty(rule):
 @pytest.mark.parametrize("a,m,rule", [(60, 5, "large_scale"), (400, 30, "erosion"),
                                       (200, 11, "uniform")])
 def test_fragments_per_event_against_monte_carlo(a, m, rule):
-    draws = fr.draw_cascades(a, m, rule, size=20_000, seed=77)
+    draws = sampling.draw_cascades(a, m, rule, size=20_000, seed=77)
     observed = np.bincount(draws.n_fragments, minlength=a + 1)[1:]
     assert pooled_chisquare(observed, fr.fragments_per_event_pmf(a, m, rule)) > P_MIN
 
@@ -376,15 +377,15 @@ def test_fragments_per_event_mixture():
 @pytest.mark.parametrize("rule,prefactor", LAWS)
 @pytest.mark.parametrize("a", [3, 5, 50, 400])
 def test_sampler_against_exact_pmf(rule, prefactor, a):
-    draws = fr.draw_first_fragments(a, rule, size=20_000, seed=1000 + a, prefactor=prefactor)
+    draws = sampling.draw_first_fragments(a, rule, size=20_000, seed=1000 + a, prefactor=prefactor)
     assert draws.min() >= 1 and draws.max() <= a - 1
     observed = np.bincount(draws, minlength=a)[1:]
     assert pooled_chisquare(observed, fr.fragment_pmf(a, rule, prefactor=prefactor)) > P_MIN
 
 
 def test_sampler_a2_and_uniform_range():
-    assert np.all(fr.draw_first_fragments(2, "erosion", size=200, seed=1) == 1)
-    assert np.all(fr.draw_first_fragments(2, "uniform", size=200, seed=1) == 1)
+    assert np.all(sampling.draw_first_fragments(2, "erosion", size=200, seed=1) == 1)
+    assert np.all(sampling.draw_first_fragments(2, "uniform", size=200, seed=1) == 1)
 
 
 @pytest.mark.parametrize("a,zeta,sigma", [(50, 0.0, 5.0), (7, 0.0, 40.0), (4, 0.6, 0.015),
@@ -394,7 +395,7 @@ def test_sampler_fallback_draws_the_same_law(a, zeta, sigma):
     code, c, sigma = fr.law_parameters("erosion", zeta=zeta, sigma=sigma)
     lo, hi = (0.5 / a - c) / sigma, ((a - 0.5) / a - c) / sigma
     assert stats.norm.cdf(hi) - stats.norm.cdf(lo) < fr.MIN_ACCEPTANCE
-    draws = fr.draw_first_fragments(a, "erosion", zeta=zeta, sigma=sigma, size=20_000, seed=3)
+    draws = sampling.draw_first_fragments(a, "erosion", zeta=zeta, sigma=sigma, size=20_000, seed=3)
     p = fr.fragment_pmf(a, "erosion", zeta=zeta, sigma=sigma)
     assert draws.min() >= 1 and draws.max() <= a - 1
     assert pooled_chisquare(np.bincount(draws, minlength=a)[1:], p) > P_MIN
@@ -403,17 +404,17 @@ def test_sampler_fallback_draws_the_same_law(a, zeta, sigma):
 @pytest.mark.parametrize("lo,hi", [(-0.3, 0.4), (-1.0, 5.0), (0.5, 3.0), (2.0, 2.1), (3.0, 50.0),
                                    (6.0, 6.5), (-8.0, -5.0), (-30.0, -29.0)])
 def test_truncated_normal_is_exact(lo, hi):
-    fr.seed_numba(9)
-    z = np.array([fr._truncated_normal(lo, hi) for _ in range(20_000)])
+    sampling.seed_numba(9)
+    z = np.array([sampling.truncated_normal(lo, hi) for _ in range(20_000)])
     assert np.all((z >= lo) & (z < hi))
     assert stats.kstest(z, stats.truncnorm(lo, hi).cdf).pvalue > P_MIN
 
 
 def test_samplers_are_deterministic_for_a_seed():
-    one = fr.draw_cascades(300, 10, "erosion", size=50, seed=4)
-    two = fr.draw_cascades(300, 10, "erosion", size=50, seed=4)
+    one = sampling.draw_cascades(300, 10, "erosion", size=50, seed=4)
+    two = sampling.draw_cascades(300, 10, "erosion", size=50, seed=4)
     assert np.array_equal(one.sizes, two.sizes)
-    other = fr.draw_cascades(300, 10, "erosion", size=50, seed=5)
+    other = sampling.draw_cascades(300, 10, "erosion", size=50, seed=5)
     assert not np.array_equal(one.sizes, other.sizes)
 
 

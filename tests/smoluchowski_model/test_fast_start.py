@@ -119,9 +119,11 @@ def test_crossing_table_matches_the_exact_probability():
 
 
 # ------------------------------------------------------------------------ imports
-def test_importing_the_package_leaves_diffrax_and_xarray_alone():
+def test_importing_the_package_leaves_diffrax_xarray_and_numba_alone():
+    """Numba belongs to the particle engine (and one compiled loop of the fragment laws,
+    compiled on first use): the mean field does not load it."""
     code = ("import sys, smoluchowski_model; "
-            "print(sorted(m for m in ('diffrax', 'xarray') if m in sys.modules))")
+            "print(sorted(m for m in ('diffrax', 'xarray', 'numba') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -1,10 +1,12 @@
-"""The one place where the engine's Numba compilation flags live.
+"""The one place where the project's Numba compilation flags live (the particle engine's
+kernels and samplers, and the few compiled loops of the shared fragment laws).
 
 `jit` compiles a serial kernel, `pjit` a kernel whose `prange` loops run in parallel; both
 take extra Numba options when called with keywords (`@jit(inline="always")`). Kernels cache
 to disk, so a second process does not recompile. Parallel kernels only split work whose
 result does not depend on how it is split (per-aggregate updates, per-chunk buffers that are
-ordered afterwards), so the engine gives the same bits for any number of threads.
+ordered afterwards), so the engine gives the same bits for any number of threads. Import
+this module only where something is compiled: it loads Numba.
 fastmath stays off: results must be reproducible and IEEE special values must survive.
 """
 
