@@ -183,14 +183,13 @@ def _command(name: str, args, out_dir: Path) -> str:
 
 
 def _cmd_quick(args) -> int:
-    from compare import runner
+    from reports.quick import scene_report
 
     scene = _scene_with_overrides(args)
     _note_defaults(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
-    page = runner.scene_report(scene, out_dir, progress=not args.quiet,
-                               realizations=args.realizations,
-                               command=_command("quick", args, out_dir))
+    page = scene_report(scene, out_dir, progress=not args.quiet,
+                        realizations=args.realizations, command=_command("quick", args, out_dir))
     print(f"wrote {page}")
     return 0
 
@@ -282,13 +281,13 @@ def _cmd_report(args) -> int:
         if not args.scene:
             raise UsageError("compare report scene needs a scene: compare report scene "
                              "my.toml (a path or a named scene)")
-        from compare import runner
+        from reports.quick import scene_report
 
         scene = _scene_with_overrides(args)
         _note_defaults(args)
         out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
-        page = runner.scene_report(scene, out_dir, progress=not args.quiet,
-                                   command=_command("report scene", args, out_dir))
+        page = scene_report(scene, out_dir, progress=not args.quiet,
+                            command=_command("report scene", args, out_dir))
         print(f"wrote {page}")
         return 0
     if args.scene or args.set:

@@ -138,7 +138,7 @@ def prepare_folder(out_dir: Path) -> Path:
     return out_dir
 
 
-def _read_result(path: Path):
+def read_result(path: Path):
     """A result written before; a damaged one is a one-line error saying what to do."""
     try:
         return read_dataset(path)
@@ -147,7 +147,8 @@ def _read_result(path: Path):
                        f"delete it (rm '{path}') to compute it again") from None
 
 
-def _write(ds, path: Path) -> Path:
+def write_result(ds, path: Path) -> Path:
+    """Write a result atomically; an OS error is a one-line RunError naming the path."""
     try:
         return write_dataset(ds, path)
     except OSError as exc:
@@ -332,7 +333,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                         / f"particle_{run_scene.content_hash()}_seed{seed}.ckpt")
             path = None if out_dir is None else particle_path(out_dir, scene, seed)
             if path is not None and path.exists():
-                ds = _read_result(path)
+                ds = read_result(path)
                 computed = False
             else:
                 try:
@@ -343,7 +344,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                         ckpt.unlink(missing_ok=True)
                     raise
                 if path is not None:
-                    _write(ds, path)
+                    write_result(ds, path)
                 computed = True
             if ckpt is not None and path is not None:
                 ckpt.unlink(missing_ok=True)   # its result is on disk
@@ -372,7 +373,7 @@ def _alpha(ds, scene: Scene) -> float:
 
 
 # -- the mean field ---------------------------------------------------------------------
-def _terminal() -> bool:
+def stderr_is_terminal() -> bool:
     """Whether stderr is a terminal (where progress lines go)."""
     import sys
 
@@ -429,104 +430,7 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
         path = smoluchowski_path(out_dir, scene)
         computed = not path.exists()
         if computed:
-            _write(run_smoluchowski(scene, progress=progress and _terminal()), path)
+            write_result(run_smoluchowski(scene, progress=progress and stderr_is_terminal()),
+                         path)
         note(path, computed)
     return paths
-
-
-def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
-                 realizations: int | None = None, command: str | None = None) -> Path:
-    """The agreement page of any scene (`compare report scene`, `compare quick SCENE`): both
-    models, reusing the results `compare run` wrote into out_dir and computing (and writing
-    there) only the missing ones, then the agreement table, the figures and the page
-    out_dir/report.md with the scene's physics page beside it."""
-    from compare.comparison import compare_scene
-    from reports import physics
-    from reports import quick as quick_report
-    from reports._page import provenance, write_page
-
-    check_runnable(scene)
-    out_dir = prepare_folder(out_dir)
-    start = time.perf_counter()
-    found: list[bool] = []
-    runs = run_particle(scene, realizations=realizations, progress=progress, out_dir=out_dir,
-                        report=lambda path, computed: found.append(not computed))
-    try:
-        (out_dir / "checkpoints").rmdir()
-    except OSError:
-        pass
-    path = smoluchowski_path(out_dir, scene)
-    if path.exists():
-        meanfield = _read_result(path)
-        found.append(True)
-    else:
-        meanfield = run_smoluchowski(scene, progress=progress and _terminal())
-        _write(meanfield, path)
-        found.append(False)
-    elapsed = time.perf_counter() - start
-    comp = compare_scene(scene, runs, meanfield)
-    try:
-        physics_page = physics.main(out_dir, scene)
-        figs = quick_report.figures(comp, out_dir)
-    except OSError as exc:
-        raise RunError(os_message(exc, f"writing the figures into {out_dir}")) from None
-    seeds = [int(r.attrs["seed"]) for r in runs]
-    decomposition = _decomposition_section(scene, out_dir)
-    reused = sum(found)
-    if reused == len(found):
-        origin = f"all {reused} results read from {out_dir} (computed before)"
-    elif reused:
-        origin = (f"{reused} of {len(found)} results read from {out_dir}, the others "
-                  f"computed in {elapsed:.0f} s")
-    else:
-        origin = f"computed in {elapsed:.0f} s"
-    body = [
-        f"Scene `{scene.name}`: {scene.particles.N0} primaries, df = {scene.aggregates.df}, "
-        f"gamma = {scene.aggregates.gamma}, rule {scene.aggregates.rule}; mean field with "
-        f"kernel `{scene.meanfield.kernel}` and closure `{scene.meanfield.closure}`. "
-        f"{len(runs)} particle realizations and the mean field: {origin}.",
-        "",
-        "## Agreement",
-        "",
-        comp.table(),
-        "",
-        f"Particle statistics: {len(runs)} realizations, "
-        f"{comp.n_aggregates:.0f} aggregates per box in the steady window, "
-        f"{comp.n_effective:.0f} effective independent aggregates; steady windows "
-        + ", ".join(f"[{w.start:.0f}, {w.end:.0f}]" for w in comp.windows) + ".",
-        "",
-        *decomposition,
-        *(f"![{p.stem}]({p.name})\n" for p in figs),
-        f"The shared physics of this scene: [physics.md]({physics_page.name}).",
-    ]
-    command = command or f"compare report scene SCENE.toml --out {out_dir}"
-    try:
-        return write_page(out_dir / "report.md",
-                          f"Particles against mean field: scene '{scene.name}'", body,
-                          provenance(scene, command=command, seeds=seeds), scene=scene)
-    except OSError as exc:
-        raise RunError(os_message(exc, f"writing {out_dir / 'report.md'}")) from None
-
-
-def _decomposition_section(scene: Scene, out_dir: Path) -> list[str]:
-    """The page's section on which part of the mean field carries the error: the table
-    `compare decompose` wrote into out_dir for this scene, or how to make it."""
-    from compare.decompose import Decomposition, decomposition_paths
-
-    title = ["## Which part of the mean field carries the error", ""]
-    paths = decomposition_paths(out_dir, scene)
-    if not paths["nc"].exists():
-        return [*title, f"Not made yet: `compare decompose` on this scene with `--out "
-                        f"{out_dir}` solves the mean field with the measured kernel and "
-                        f"closure crossed with the scene's and puts the table here.", ""]
-    dec = Decomposition.from_dataset(_read_result(paths["nc"]))
-    return [*title, f"Aggregation kernel x break-up closure, each theory (the scene's) or "
-                    f"measured in {len(dec.seeds)} particle realizations (`compare "
-                    f"decompose`; numbers in {paths['csv'].name}, {paths['nc'].name}).", "",
-            dec.table(), ""]
-
-
-def quick(scene: Scene, out_dir: Path, *, progress: bool = True) -> Path:
-    """The main job: both models on the scene, the agreement table and the figures
-    (`scene_report`)."""
-    return scene_report(scene, out_dir, progress=progress)

@@ -3,8 +3,9 @@
 u(x, t) = sum_k 2 Re(u_k(t) exp(i 2 pi k.x / L)) over one of each +/-k pair, with
 u_k = (I - k k^T / |k|^2) v_k and every complex component of v_k an Ornstein-Uhlenbeck
 process of stationary variance E(|k|) (E/2 for the real and for the imaginary part). The mode
-set, E(|k|) with its normalisation and sigma(k) come from `compare.physics.shear` (its
-`FlowModes`), so this flow and the mean-field closures share one law of S.
+set, E(|k|) and sigma(k) come from `compare.physics.modes` (its `FlowModes`) with the
+normalisation of `compare.physics.shear.flow_modes`, so this flow and the mean-field closures
+share one law of S.
 
 The series is summed with per-axis phase factors exp(i 2 pi x_d / L) raised to integer
 powers: three sincos per point, then a few multiplies per mode.
@@ -19,7 +20,8 @@ import math
 import numpy as np
 
 from compare.jit import jit, pjit, prange
-from compare.physics.shear import FlowModes, flow_modes, ou_coefficients, project
+from compare.physics.modes import FlowModes, ou_coefficients, project
+from compare.physics.shear import flow_modes
 
 __all__ = [
     "modes_from_scene",

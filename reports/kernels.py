@@ -16,6 +16,7 @@ import numpy as np
 
 from compare import measure
 from compare.physics import aggregates as agg_laws
+from compare.physics import crossings as crossing_laws
 from compare.physics import names
 from compare.physics import shear as shear_laws
 from reports import _figures
@@ -40,7 +41,7 @@ def closure_rates(scene, sizes) -> dict:
     s_crit = np.where(x >= 2, laws.critical_shear(np.maximum(x, 2.0)), np.inf)
     tau = scene.meanfield.renewal_time
     if tau is None:
-        tau = shear_laws.shear_correlation_time(law, scene.flow.tau_f)
+        tau = crossing_laws.shear_correlation_time(law, scene.flow.tau_f)
     sf = np.where(np.isfinite(s_crit), law.sf(np.where(np.isfinite(s_crit), s_crit, 1.0)), 0.0)
     dt = scene.run.dt
     rho = math.exp(-dt / scene.flow.tau_f)

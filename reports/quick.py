@@ -1,6 +1,10 @@
 """The main job: one scene through both models, the agreement table and the figures.
 
-    python -m reports.quick [SCENE] [OUT_DIR]        (make quick: the `quick` scene)
+    compare quick [SCENE]                            (make quick: the `quick` scene)
+    python -m reports.quick [SCENE] [OUT_DIR]
+
+`scene_report` writes the page of any scene; the results it needs are read from the folder
+where `compare run` wrote them, and only the missing ones are computed (and written there).
 """
 
 from __future__ import annotations
@@ -14,9 +18,12 @@ import matplotlib
 matplotlib.use("agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from compare.scene import Scene, load_scene  # noqa: E402
+from compare import runner  # noqa: E402
+from compare.comparison import compare_scene  # noqa: E402
+from compare.decompose import Decomposition, decomposition_paths  # noqa: E402
+from compare.runner import RunError, os_message  # noqa: E402
+from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
 from reports import _plots, physics  # noqa: E402
-from reports._data import comparisons  # noqa: E402
 from reports._figures import save  # noqa: E402
 from reports._page import provenance, write_page  # noqa: E402
 
@@ -49,39 +56,98 @@ def figures(comp, out: Path) -> list[Path]:
     return [save(fig, out / name) for name, fig in draw_figures(comp).items()]
 
 
-def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = True,
-         local: bool = True, realizations: int | None = None) -> Path:
-    scene = scene or load_scene("quick")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    physics_page = physics.main(out, scene)
+def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
+                 realizations: int | None = None, command: str | None = None) -> Path:
+    """The agreement page of any scene (`compare report scene`, `compare quick SCENE`): both
+    models, reusing the results `compare run` wrote into out_dir and computing (and writing
+    there) only the missing ones, then the agreement table, the figures and the page
+    out_dir/report.md with the scene's physics page beside it."""
+    check_runnable(scene)
+    out_dir = runner.prepare_folder(out_dir)
     start = time.perf_counter()
-    (comp,) = comparisons([scene], root=out / "cache", local=local, progress=progress,
-                          realizations=realizations, desc=f"scene {scene.name}")
+    found: list[bool] = []
+    runs = runner.run_particle(scene, realizations=realizations, progress=progress, out_dir=out_dir,
+                        report=lambda path, computed: found.append(not computed))
+    try:
+        (out_dir / "checkpoints").rmdir()
+    except OSError:
+        pass
+    path = runner.smoluchowski_path(out_dir, scene)
+    if path.exists():
+        meanfield = runner.read_result(path)
+        found.append(True)
+    else:
+        bar = progress and runner.stderr_is_terminal()
+        meanfield = runner.run_smoluchowski(scene, progress=bar)
+        runner.write_result(meanfield, path)
+        found.append(False)
     elapsed = time.perf_counter() - start
-    figs = figures(comp, out)
-    seeds = [int(r.attrs["seed"]) for r in comp.particle]
+    comp = compare_scene(scene, runs, meanfield)
+    try:
+        physics_page = physics.main(out_dir, scene)
+        figs = figures(comp, out_dir)
+    except OSError as exc:
+        raise RunError(os_message(exc, f"writing the figures into {out_dir}")) from None
+    seeds = [int(r.attrs["seed"]) for r in runs]
+    decomposition = _decomposition_section(scene, out_dir)
+    reused = sum(found)
+    if reused == len(found):
+        origin = f"all {reused} results read from {out_dir} (computed before)"
+    elif reused:
+        origin = (f"{reused} of {len(found)} results read from {out_dir}, the others "
+                  f"computed in {elapsed:.0f} s")
+    else:
+        origin = f"computed in {elapsed:.0f} s"
     body = [
         f"Scene `{scene.name}`: {scene.particles.N0} primaries, df = {scene.aggregates.df}, "
         f"gamma = {scene.aggregates.gamma}, rule {scene.aggregates.rule}; mean field with "
         f"kernel `{scene.meanfield.kernel}` and closure `{scene.meanfield.closure}`. "
-        f"Both models ran (or were read from the cache) in {elapsed:.0f} s.",
+        f"{len(runs)} particle realizations and the mean field: {origin}.",
         "",
         "## Agreement",
         "",
         comp.table(),
         "",
-        f"Particle statistics: {len(comp.particle)} realizations, "
+        f"Particle statistics: {len(runs)} realizations, "
         f"{comp.n_aggregates:.0f} aggregates per box in the steady window, "
         f"{comp.n_effective:.0f} effective independent aggregates; steady windows "
         + ", ".join(f"[{w.start:.0f}, {w.end:.0f}]" for w in comp.windows) + ".",
         "",
+        *decomposition,
         *(f"![{p.stem}]({p.name})\n" for p in figs),
         f"The shared physics of this scene: [physics.md]({physics_page.name}).",
     ]
-    return write_page(out / "report.md", f"Particles against mean field: scene '{scene.name}'",
-                      body, provenance(scene, command=f"python -m reports.quick {scene.name} "
-                                       f"{out}", seeds=seeds), scene=scene)
+    command = command or f"compare report scene SCENE.toml --out {out_dir}"
+    try:
+        return write_page(out_dir / "report.md",
+                          f"Particles against mean field: scene '{scene.name}'", body,
+                          provenance(scene, command=command, seeds=seeds), scene=scene)
+    except OSError as exc:
+        raise RunError(os_message(exc, f"writing {out_dir / 'report.md'}")) from None
+
+
+def _decomposition_section(scene: Scene, out_dir: Path) -> list[str]:
+    """The page's section on which part of the mean field carries the error: the table
+    `compare decompose` wrote into out_dir for this scene, or how to make it."""
+    title = ["## Which part of the mean field carries the error", ""]
+    paths = decomposition_paths(out_dir, scene)
+    if not paths["nc"].exists():
+        return [*title, f"Not made yet: `compare decompose` on this scene with `--out "
+                        f"{out_dir}` solves the mean field with the measured kernel and "
+                        f"closure crossed with the scene's and puts the table here.", ""]
+    dec = Decomposition.from_dataset(runner.read_result(paths["nc"]))
+    return [*title, f"Aggregation kernel x break-up closure, each theory (the scene's) or "
+                    f"measured in {len(dec.seeds)} particle realizations (`compare "
+                    f"decompose`; numbers in {paths['csv'].name}, {paths['nc'].name}).", "",
+            dec.table(), ""]
+
+
+def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = True,
+         realizations: int | None = None) -> Path:
+    """`compare report quick`: the page of the `quick` scene (or the one given)."""
+    scene = scene or load_scene("quick")
+    return scene_report(scene, Path(out_dir), progress=progress, realizations=realizations,
+                        command=f"python -m reports.quick {scene.name} {out_dir}")
 
 
 if __name__ == "__main__":

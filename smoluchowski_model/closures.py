@@ -3,9 +3,9 @@
 The particle model breaks an aggregate of size a whenever the local shear S exceeds
 S_crit(a) (Eq. 17) at a check, and every piece is re-checked at the same S (the cascade).
 A mean-field closure must say how often that happens and what comes out. All closures are
-built from `compare.physics.shear` (the law of S, its collision-weighted version, the
-crossing probability, the correlation time of S) and `compare.physics.fragments` (the
-exact split laws), on the grid's pivots:
+built from `compare.physics.shear` (the law of S, its collision-weighted version),
+`compare.physics.crossings` (the crossing probability, the correlation time of S) and
+`compare.physics.fragments` (the exact split laws), on the grid's pivots:
 
 - `formation` (F1): an aggregate formed at shear S with S > S_crit breaks at once and
   cascades at that S. The S at a shear-driven collision has the collision-weighted law
@@ -47,6 +47,7 @@ import scipy.linalg
 from scipy.interpolate import CubicSpline
 
 from compare.physics import aggregates as agg_laws
+from compare.physics import crossings as crossing_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws
 
@@ -254,7 +255,7 @@ def _crossing_spline(kmax2, L, beta, mean_shear, rho):
     reuses the table (kept on disk by `cache.table`)."""
     from .cache import source_hash, table
 
-    law = shear_laws._scene_law(kmax2, L, beta, mean_shear)
+    law = shear_laws.shear_law_from_parameters(kmax2, L, beta, mean_shear)
     lo, hi = float(law.quantile(_CROSSING_TAIL)), float(law.isf(_CROSSING_TAIL))
     logs = np.linspace(math.log(lo), math.log(hi), _CROSSING_NODES)
 
@@ -264,12 +265,13 @@ def _crossing_spline(kmax2, L, beta, mean_shear, rho):
 
     def compute():
         s = np.exp(logs)
-        P = shear_laws.crossing_probability(law, s, rho)
+        P = crossing_laws.crossing_probability(law, s, rho)
         return {"g": np.log(np.maximum(P, 1e-300)) - log_cs(s)}
 
     key = {"flow": [int(kmax2), float(L), float(beta), float(mean_shear)], "rho": float(rho),
            "range": [lo, hi], "nodes": _CROSSING_NODES,
-           "source": source_hash("compare.physics.shear")}
+           "source": source_hash("compare.physics.crossings", "compare.physics.chi",
+                                 "compare.physics.shear", "compare.physics.modes")}
     spline = CubicSpline(logs, table("crossing", key, compute)["g"])
 
     def P(s):
@@ -321,7 +323,7 @@ def crossing_rates(s_crit, dt, rho, *, law=None, scene=None, exact=None):
     else:
         if law is None:
             law = shear_laws.shear_law(scene)
-        P[finite] = shear_laws.crossing_probability(law, vals, rho)
+        P[finite] = crossing_laws.crossing_probability(law, vals, rho)
     return P / dt
 
 
@@ -376,7 +378,7 @@ def build_closure(scene, grid: Grid, drivers, name=None, *, law=None) -> Closure
         mf = scene.meanfield
         tau = mf.renewal_time
         if tau is None:
-            tau = shear_laws.shear_correlation_time(law, scene.flow.tau_f)
+            tau = crossing_laws.shear_correlation_time(law, scene.flow.tau_f)
         operator, rate = renewal_closure(B, law, s_crit, tau)
         info["renewal_time"] = float(tau)
     if name.endswith("crossing"):

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_law_module
 from compare.scene import Scene
 from particle_model import flow
@@ -22,7 +23,7 @@ def test_velocity_and_gradient_match_reference_and_divergence_vanishes(kmax2):
     rng = np.random.default_rng(1)
     u_hat = flow.projected(modes, flow.stationary_amplitudes(modes, rng))
     x = rng.uniform(0.0, scene.flow.L, (1000, 3))
-    u_ref, g_ref = shear_law_module.strain_from_modes(modes.k, u_hat, modes.L, x)
+    u_ref, g_ref = mode_laws.strain_from_modes(modes.k, u_hat, modes.L, x)
     u = flow.velocity(modes, u_hat, x)
     S, G = flow.velocity_gradient(modes, u_hat, x)
     scale_u = np.abs(u_ref).max()

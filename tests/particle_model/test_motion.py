@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from compare.physics import aggregates as laws
-from compare.physics import shear as shear_law_module
+from compare.physics import modes as mode_laws
 from compare.scene import Scene
 from particle_model import flow, motion
 
@@ -71,7 +71,7 @@ def _fine_reference(modes, u_hat, x0, v0, W, St, T, dt):
     n = np.array([0.0, 1.0, 0.0])
 
     def rhs(y):
-        u, _ = shear_law_module.strain_from_modes(modes.k, u_hat, modes.L, y[None, :3])
+        u, _ = mode_laws.strain_from_modes(modes.k, u_hat, modes.L, y[None, :3])
         return np.concatenate([y[3:], (u[0] - y[3:] - W * n) / St])
 
     y = np.concatenate([x0, v0])

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from compare.physics import modes as mode_laws
 from compare.physics import shear
 from compare.scene import Scene
 from particle_model import flow
@@ -83,7 +84,7 @@ def measure_early_rate(seeds, *, N0=20000, r1=0.025, dt=0.02, T=0.5, points=256)
 
 
 def test_ghost_factor_of_isotropic_strain_is_the_saffman_turner_constant():
-    law = shear.shear_law_from_covariance(shear.isotropic_strain_covariance(1.0))
+    law = shear.shear_law_from_covariance(mode_laws.isotropic_strain_covariance(1.0))
     rng = np.random.default_rng(0)
     s = law.sample_strain(20000, rng)
     g = _ghost_factor(s, _sphere(400))

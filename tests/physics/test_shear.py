@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
+from compare.physics import crossings as cr
+from compare.physics import modes as md
 from compare.physics import shear as sh
 from compare.scene import load_scene
 
@@ -32,12 +34,12 @@ def law():
 
 @pytest.fixture(scope="module")
 def iso():
-    return sh.shear_law_from_covariance(sh.isotropic_strain_covariance(1.5))
+    return sh.shear_law_from_covariance(md.isotropic_strain_covariance(1.5))
 
 
 # ----------------------------------------------------------------------------- mode set
 def test_mode_set_one_of_each_pair_sorted():
-    k = sh.mode_set(12)
+    k = md.mode_set(12)
     assert k.dtype == np.int64 and k.shape[1] == 3
     full = {tuple(v) for v in np.ndindex(9, 9, 9)}
     full = {tuple(c - 4 for c in v) for v in full}
@@ -49,25 +51,25 @@ def test_mode_set_one_of_each_pair_sorted():
     assert np.all(first > 0)
     key = [(int((v * v).sum()), tuple(v)) for v in k]
     assert key == sorted(key)
-    np.testing.assert_array_equal(sh.mode_set(1), [[0, 0, 1], [0, 1, 0], [1, 0, 0]])
-    assert len(sh.mode_set(3)) == 13
+    np.testing.assert_array_equal(md.mode_set(1), [[0, 0, 1], [0, 1, 0], [1, 0, 0]])
+    assert len(md.mode_set(3)) == 13
 
 
 def test_spectrum_is_eq22():
     L, beta = 4.0, 5.2
     k = np.array([1.0, math.sqrt(2.0), math.sqrt(3.0)])
     x = 2 * math.pi * k / L
-    np.testing.assert_allclose(sh.spectrum(k, L, beta, 2.5), 2.5 * x**3 * np.exp(-beta * x),
+    np.testing.assert_allclose(md.spectrum(k, L, beta, 2.5), 2.5 * x**3 * np.exp(-beta * x),
                                rtol=1e-15)
 
 
 def test_flow_modes_and_ou_coefficients_are_stationary():
     m = sh.flow_modes(PAPER)
     assert m.k.shape == (13, 3) and m.E.shape == (13,)
-    np.testing.assert_allclose(m.E, sh.spectrum(np.sqrt((m.k**2).sum(1)), 4.0, 5.2,
+    np.testing.assert_allclose(m.E, md.spectrum(np.sqrt((m.k**2).sum(1)), 4.0, 5.2,
                                                 sh.spectrum_constant(PAPER)), rtol=1e-14)
     np.testing.assert_allclose(m.sigma, np.sqrt(m.E / m.tau_f), rtol=1e-15)
-    decay, noise = sh.ou_coefficients(m, 0.01)
+    decay, noise = md.ou_coefficients(m, 0.01)
     # v <- decay v + noise (xi_r + i xi_i) keeps E|v|^2 = E: decay^2 E + 2 noise^2 = E
     np.testing.assert_allclose(decay**2 * m.E + 2 * noise**2, m.E, rtol=1e-13)
     assert decay == pytest.approx(math.exp(-0.01), rel=1e-15)
@@ -86,7 +88,7 @@ def test_mean_shear_is_the_target(kmax2):
     assert law.mean_square == pytest.approx(law.moment(2.0), rel=1e-12)
     # the normalised modes reproduce the same covariance
     m = sh.flow_modes(scene)
-    np.testing.assert_allclose(sh.strain_covariance(m.k, m.E, m.L), law.strain_covariance,
+    np.testing.assert_allclose(md.strain_covariance(m.k, m.E, m.L), law.strain_covariance,
                                rtol=1e-12, atol=1e-15)
 
 
@@ -200,7 +202,7 @@ def random_field_strain(scene, n, seed):
     kk = m.k / np.linalg.norm(m.k, axis=1)[:, None]
     u_hat = v - kk[None] * np.einsum("nmc,mc->nm", v, kk)[..., None]
     x = rng.uniform(0.0, m.L, (n, 3))
-    _, grad = sh.strain_from_modes(m.k, u_hat, m.L, x)
+    _, grad = md.strain_from_modes(m.k, u_hat, m.L, x)
     return 0.5 * (grad + grad.transpose(0, 2, 1)), grad
 
 
@@ -231,7 +233,7 @@ def test_law_against_random_flow_fields(kmax2):
 
 def test_random_amplitudes_follow_the_conventions():
     m = sh.flow_modes(PAPER)
-    u = sh.random_amplitudes(m, np.random.default_rng(3), 20_000)
+    u = md.random_amplitudes(m, np.random.default_rng(3), 20_000)
     assert u.shape == (20_000, m.M, 3)
     np.testing.assert_allclose(np.einsum("nmc,mc->nm", u, m.k.astype(float)), 0, atol=1e-12)
     # E|u_k|^2 = E tr P = 2 E, and circular: E[u u^T] = 0
@@ -239,33 +241,33 @@ def test_random_amplitudes_follow_the_conventions():
     np.testing.assert_allclose(e2 / (2 * m.E), 1.0, atol=4 * math.sqrt(0.5 / 20_000))
     assert np.abs((u * u).sum(-1).mean(0)).max() < 0.05 * m.E.max()
     x = np.random.default_rng(4).uniform(0, m.L, (20_000, 3))
-    vel, _ = sh.strain_from_modes(m.k, u, m.L, x)
+    vel, _ = md.strain_from_modes(m.k, u, m.L, x)
     emp = vel.T @ vel / vel.shape[0]
-    np.testing.assert_allclose(emp, sh.velocity_covariance(m.k, m.E), atol=0.05 * emp[0, 0])
+    np.testing.assert_allclose(emp, md.velocity_covariance(m.k, m.E), atol=0.05 * emp[0, 0])
 
 
 def test_strain_from_modes_gradient_and_divergence():
     m = sh.flow_modes(scene_with(6))
     rng = np.random.default_rng(5)
-    u_hat = sh.random_amplitudes(m, rng)
+    u_hat = md.random_amplitudes(m, rng)
     x = rng.uniform(0, m.L, (7, 3))
-    u, grad = sh.strain_from_modes(m.k, u_hat, m.L, x)
+    u, grad = md.strain_from_modes(m.k, u_hat, m.L, x)
     h = 1e-6
     for j in range(3):
         dx = np.zeros(3)
         dx[j] = h
-        up, _ = sh.strain_from_modes(m.k, u_hat, m.L, x + dx)
-        dn, _ = sh.strain_from_modes(m.k, u_hat, m.L, x - dx)
+        up, _ = md.strain_from_modes(m.k, u_hat, m.L, x + dx)
+        dn, _ = md.strain_from_modes(m.k, u_hat, m.L, x - dx)
         np.testing.assert_allclose((up - dn) / (2 * h), grad[:, :, j], atol=1e-8)
     np.testing.assert_allclose(np.trace(grad, axis1=1, axis2=2), 0, atol=1e-13)
     # periodic in L
-    u2, _ = sh.strain_from_modes(m.k, u_hat, m.L, x + m.L * np.array([1, -2, 3]))
+    u2, _ = md.strain_from_modes(m.k, u_hat, m.L, x + m.L * np.array([1, -2, 3]))
     np.testing.assert_allclose(u2, u, atol=1e-12)
     # a single mode by hand
     k = np.array([[1, 2, 0]])
     a = np.array([[2.0 - 1.0j, -1.0 + 0.5j, 0.3j]])
     xx = np.array([[0.3, 0.1, 0.7]])
-    uu, gg = sh.strain_from_modes(k, a, 4.0, xx)
+    uu, gg = md.strain_from_modes(k, a, 4.0, xx)
     ph = np.exp(1j * 2 * np.pi * (xx @ k.T) / 4.0)[0, 0]
     np.testing.assert_allclose(uu[0], 2 * (a[0] * ph).real)
     kap = 2 * np.pi * k[0] / 4.0
@@ -327,14 +329,14 @@ def kibble_two_groups(law, s_c, rho, nmax=60, nr=500):
 def test_crossing_limits(law, iso):
     s = np.array([0.2, 0.7, 1.5, 3.0, 5.0])
     for L in (law, iso):
-        np.testing.assert_allclose(sh.crossing_probability(L, s, 0.0), L.cdf(s) * L.sf(s),
+        np.testing.assert_allclose(cr.crossing_probability(L, s, 0.0), L.cdf(s) * L.sf(s),
                                    rtol=1e-8)
-        np.testing.assert_array_equal(sh.crossing_probability(L, s, 1.0), 0.0)
-        near = sh.crossing_probability(L, s, 1 - 1e-14)
+        np.testing.assert_array_equal(cr.crossing_probability(L, s, 1.0), 0.0)
+        near = cr.crossing_probability(L, s, 1 - 1e-14)
         assert np.all(near < 1e-5 * L.cdf(s) * L.sf(s))
-    assert sh.crossing_probability(law, 0.0, 0.5) == 0.0
+    assert cr.crossing_probability(law, 0.0, 0.5) == 0.0
     with pytest.raises(ValueError):
-        sh.crossing_probability(law, 1.0, 1.5)
+        cr.crossing_probability(law, 1.0, 1.5)
 
 
 def test_crossing_two_group_code_against_exact_isotropic_series():
@@ -344,15 +346,15 @@ def test_crossing_two_group_code_against_exact_isotropic_series():
     for rho in (0.2, 0.9, math.exp(-0.01), math.exp(-1e-4)):
         s2 = (1 - rho) * (1 + rho)
         for s_c in (0.1, 0.8, 2.0, 4.0, 6.0):
-            exact = sh._crossing_one_group(s_c**2, rho, s2, mu, 5)
-            quad = sh._crossing_two_groups(s_c**2, rho, s2, [(mu, 2), (mu, 3)])
+            exact = cr._crossing_one_group(s_c**2, rho, s2, mu, 5)
+            quad = cr._crossing_two_groups(s_c**2, rho, s2, [(mu, 2), (mu, 3)])
             assert quad == pytest.approx(exact, rel=1e-6)
 
 
 @pytest.mark.parametrize("s_c", [0.4, 1.2, 3.5])
 def test_crossing_against_two_group_kibble_series(law, s_c):
     ref = kibble_two_groups(law, s_c, 0.5)
-    assert sh.crossing_probability(law, s_c, 0.5) == pytest.approx(ref, rel=1e-7)
+    assert cr.crossing_probability(law, s_c, 0.5) == pytest.approx(ref, rel=1e-7)
 
 
 def test_crossing_against_monte_carlo_of_the_pair(law):
@@ -366,18 +368,18 @@ def test_crossing_against_monte_carlo_of_the_pair(law):
         S1 = np.sqrt(2 * (X**2).sum((1, 2)))
         S2 = np.sqrt(2 * (Z**2).sum((1, 2)))
         emp = np.array([np.mean((S1 <= c) & (S2 > c)) for c in s_c])
-        P = sh.crossing_probability(law, s_c, rho)
+        P = cr.crossing_probability(law, s_c, rho)
         assert np.all(np.abs(emp - P) < 4 * np.sqrt(P * (1 - P) / n))
 
 
 def test_crossing_rate_grows_like_h_to_minus_half(law, iso):
     s_c = np.array([0.5, 1.0, 2.0, 4.0])
     for L in (law, iso):
-        A = sh.crossing_coefficient(L, s_c)
+        A = cr.crossing_coefficient(L, s_c)
         dev = []
         for h in (1e-2, 1e-3, 1e-4, 1e-5):
             rho = math.exp(-h)
-            P = sh.crossing_probability(L, s_c, rho)
+            P = cr.crossing_probability(L, s_c, rho)
             dev.append(P / (A * math.sqrt(1 - rho * rho)) - 1)
         dev = np.abs(np.array(dev))
         # leading-order coefficient A, relative correction O(1 - rho^2) = O(h)
@@ -385,12 +387,12 @@ def test_crossing_rate_grows_like_h_to_minus_half(law, iso):
         ratio = dev[:-1] / dev[1:]
         assert np.all((ratio > 8.0) & (ratio < 12.0))      # a factor 10 per decade of h
         # hence rate = P / h ~ h^(-1/2): local log-log slope of P against h is 1/2
-        P3 = sh.crossing_probability(L, s_c, math.exp(-1e-4))
-        P4 = sh.crossing_probability(L, s_c, math.exp(-1e-5))
+        P3 = cr.crossing_probability(L, s_c, math.exp(-1e-4))
+        P4 = cr.crossing_probability(L, s_c, math.exp(-1e-5))
         np.testing.assert_allclose(np.log10(P3 / P4), 0.5, atol=0.01)
     # one group: A = f_S(s_c) sqrt(mu / 2 pi)
     mu = iso.groups[0][0]
-    np.testing.assert_allclose(sh.crossing_coefficient(iso, s_c),
+    np.testing.assert_allclose(cr.crossing_coefficient(iso, s_c),
                                iso.pdf(s_c) * math.sqrt(mu / (2 * math.pi)), rtol=1e-14)
 
 
@@ -409,28 +411,28 @@ def iso_corr_exact(iso, rho):
 
 def test_shear_autocorrelation_and_time(iso, law):
     for rho in (0.05, 0.4, 0.8, 0.97):
-        assert sh.shear_autocorrelation(iso, rho) == pytest.approx(iso_corr_exact(iso, rho),
+        assert cr.shear_autocorrelation(iso, rho) == pytest.approx(iso_corr_exact(iso, rho),
                                                                    rel=1e-9)
-    assert sh.shear_autocorrelation(law, 1.0) == pytest.approx(1.0, rel=1e-9)
-    assert abs(sh.shear_autocorrelation(law, 0.0)) < 1e-12
+    assert cr.shear_autocorrelation(law, 1.0) == pytest.approx(1.0, rel=1e-9)
+    assert abs(cr.shear_autocorrelation(law, 0.0)) < 1e-12
     tau_ref = integrate.quad(lambda t: iso_corr_exact(iso, math.exp(-t)), 1e-12, 60,
                              epsabs=1e-12, limit=200)[0]
-    assert sh.shear_correlation_time(iso, tau_f=2.0) == pytest.approx(2 * tau_ref, rel=1e-6)
+    assert cr.shear_correlation_time(iso, tau_f=2.0) == pytest.approx(2 * tau_ref, rel=1e-6)
     # S is even in the Gaussian strain: only even Wiener chaoses, Corr <= rho^2, tau_S <= 1/2
-    tau = sh.shear_correlation_time(law)
+    tau = cr.shear_correlation_time(law)
     assert 0.45 < tau < 0.5
 
 
 def test_exceedance_correlation_time(iso):
     s_c = np.array([0.7, 2.0])
-    got = sh.exceedance_correlation_time(iso, s_c)
+    got = cr.exceedance_correlation_time(iso, s_c)
     norm = iso.sf(s_c) * iso.cdf(s_c)
     for g, c, nrm in zip(got, s_c, norm):
         def f(t, c=c, nrm=nrm):
-            return 1 - sh.crossing_probability(iso, c, math.exp(-t)) / nrm
+            return 1 - cr.crossing_probability(iso, c, math.exp(-t)) / nrm
 
         t0 = 1e-6     # below t0: 1 - A sqrt(2 t) / nrm to leading order
-        A = sh.crossing_coefficient(iso, c)
+        A = cr.crossing_coefficient(iso, c)
         head = t0 - A / nrm * math.sqrt(2.0) * (2.0 / 3.0) * t0**1.5
         ref = head + integrate.quad(f, t0, 40, epsabs=1e-10, limit=200,
                                     points=[1e-4, 1e-2, 1.0])[0]

@@ -8,6 +8,7 @@ import pytest
 
 import smoluchowski_model  # noqa: F401
 from compare.physics import fragments
+from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_laws
 from compare.scene import load_scene
 from smoluchowski_model import closures
@@ -72,7 +73,7 @@ def test_renewal_three_sizes_by_hand():
 
 def test_crossing_rates_independent_checks_by_hand():
     """rho = 0 (checks far apart): P(S_n <= s < S_n+1) = cdf(s) sf(s) exactly."""
-    law = shear_laws.shear_law_from_covariance(shear_laws.isotropic_strain_covariance(1.2))
+    law = shear_laws.shear_law_from_covariance(mode_laws.isotropic_strain_covariance(1.2))
     s = np.array([np.inf, 2.0, 1.0])
     dt = 0.25
     rate = closures.crossing_rates(s, dt, 0.0, law=law)
@@ -81,7 +82,7 @@ def test_crossing_rates_independent_checks_by_hand():
 
 
 def test_crossing_rate_grows_like_inverse_sqrt_dt():
-    law = shear_laws.shear_law_from_covariance(shear_laws.isotropic_strain_covariance(1.0))
+    law = shear_laws.shear_law_from_covariance(mode_laws.isotropic_strain_covariance(1.0))
     s = np.array([1.3])
     r = [closures.crossing_rates(s, dt, math.exp(-dt), law=law)[0] for dt in (1e-3, 4e-3)]
     assert r[0] / r[1] == pytest.approx(2.0, rel=0.02)

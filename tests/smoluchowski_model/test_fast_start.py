@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from compare.physics import crossings as crossing_laws
 from compare.physics import shear as shear_laws
 from compare.scene import load_scene
 from smoluchowski_model import cache, closures, kernels
@@ -110,12 +111,12 @@ def test_crossing_table_matches_the_exact_probability():
     assert law.cdf(lo) == pytest.approx(1e-40, rel=1e-6)
     assert law.sf(hi) == pytest.approx(1e-40, rel=1e-6)
     s = np.array([1e-6, 1e-3, 0.05, 0.3, 0.77, 1.0, 1.41, 2.2, 3.3, 5.0, 7.0])
-    exact = shear_laws.crossing_probability(law, s, rho)
+    exact = crossing_laws.crossing_probability(law, s, rho)
     np.testing.assert_allclose(P(s), exact, rtol=2e-5)
     # outside the table the probability is below 1e-40: zero
     out = np.array([0.5 * lo, 1.2 * hi, 20.0])
     assert np.all(P(out) == 0.0)
-    assert np.all(shear_laws.crossing_probability(law, out, rho) < 1e-40)
+    assert np.all(crossing_laws.crossing_probability(law, out, rho) < 1e-40)
 
 
 # ------------------------------------------------------------------------ imports

@@ -7,6 +7,7 @@ import pytest
 from scipy import special
 
 import smoluchowski_model  # noqa: F401
+from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_laws
 from compare.scene import load_scene
 from smoluchowski_model import kernels
@@ -50,7 +51,7 @@ def _isotropic_ghost(R, dW, mean_square):
 @pytest.mark.parametrize("dW", [1e-4, 0.02, 0.3, 5.0])
 def test_ghost_flux_equals_the_isotropic_closed_form(dW):
     ms = 1.3
-    F = kernels.ghost_flux_factor(shear_laws.isotropic_strain_covariance(ms))
+    F = kernels.ghost_flux_factor(mode_laws.isotropic_strain_covariance(ms))
     R = 0.05
     assert R**3 * F(dW / R) == pytest.approx(_isotropic_ghost(R, dW, ms), rel=1e-6)
 
@@ -59,7 +60,7 @@ def test_ghost_flux_limits_are_shear_and_settling():
     law = shear_laws.shear_law(load_scene("paper"))
     F = kernels.ghost_flux_factor(law.strain_covariance)
     # no settling difference: isotropic case gives Saffman-Turner with S_rms
-    Fi = kernels.ghost_flux_factor(shear_laws.isotropic_strain_covariance(law.mean_square))
+    Fi = kernels.ghost_flux_factor(mode_laws.isotropic_strain_covariance(law.mean_square))
     assert Fi(0.0) == pytest.approx(math.sqrt(8 * math.pi / 15) * law.rms, rel=1e-6)
     assert F(1e8) == pytest.approx(math.pi * 1e8, rel=1e-6)    # pure settling
     w = np.logspace(-3, 3, 50)

@@ -1,0 +1,104 @@
+"""The layers of the tree: every import points down (or within its own layer).
+
+    floor        compare.scene, .errors, .io, .jit, .fields, compare.physics.*
+    models       particle_model.*, smoluchowski_model.* (neither imports the other)
+    comparison   compare.observables, .agreement, .comparison, .measure, .decompose,
+                 .calibrate, .sweep, .runner
+    reports      reports.*
+    command line compare.cli (the only module that knows every layer)
+
+Imports inside functions count as much as those at the top. The check parses the source, so
+it sees what a module could import on any path, not only what one run happened to load.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("compare", "particle_model", "smoluchowski_model", "reports")
+FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compare.fields",
+         "compare.physics", "compare"}
+COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
+              "compare.measure", "compare.decompose", "compare.calibrate", "compare.sweep",
+              "compare.runner"}
+RANK = {"floor": 0, "particle_model": 1, "smoluchowski_model": 1, "comparison": 2,
+        "reports": 3, "cli": 4}
+
+
+def layer(module: str) -> str:
+    """The layer of a dotted module name of this project."""
+    top = module.split(".")[0]
+    if top in ("particle_model", "smoluchowski_model", "reports"):
+        return top
+    if module == "compare.cli":
+        return "cli"
+    two = ".".join(module.split(".")[:2])
+    if two in COMPARISON:
+        return "comparison"
+    if two in FLOOR or module in FLOOR:
+        return "floor"
+    raise AssertionError(f"module {module} has no layer: add it to tests/test_layers.py")
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            out[name] = path
+    return out
+
+
+MODULES = modules()
+
+
+def imported(name: str, path: Path) -> set[str]:
+    """Project modules the source of `name` imports, anywhere in the file."""
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")
+                up = up[: len(up) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            found.add(base)
+            # `from compare import runner` imports the module compare.runner
+            found.update(f"{base}.{a.name}" for a in node.names
+                         if f"{base}.{a.name}" in MODULES)
+    return {m for m in found if m.split(".")[0] in PACKAGES}
+
+
+def test_every_module_has_a_layer():
+    for name in MODULES:
+        layer(name)
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_imports_point_down(name):
+    own = layer(name)
+    wrong = []
+    for target in sorted(imported(name, MODULES[name])):
+        other = layer(target)
+        if {own, other} == {"particle_model", "smoluchowski_model"}:
+            wrong.append(f"{target} (the other model)")
+        elif RANK[other] > RANK[own]:
+            wrong.append(f"{target} ({other}, above {own})")
+    assert not wrong, f"{name} ({own}) imports " + ", ".join(wrong)
+
+
+def test_the_check_sees_an_upward_import(tmp_path):
+    """The parser finds an import hidden in a function, relative or absolute."""
+    src = tmp_path / "probe.py"
+    src.write_text("def f():\n    from compare import runner\n    from . import cli\n")
+    found = imported("compare.probe", src)
+    assert {"compare.runner", "compare.cli"} <= found
+    assert layer("compare.runner") == "comparison" and RANK["comparison"] > RANK["floor"]
