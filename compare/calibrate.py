@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.io import atomic_open, write_text
 from compare.scene import Scene
 
 __all__ = ["PARAMETERS", "TARGETS", "Observation", "Calibration", "read_points",
@@ -340,10 +341,10 @@ class Calibration:
         out_dir.mkdir(parents=True, exist_ok=True)
         png = self.figure(out_dir / "calibration.png")
         md = out_dir / "calibration.md"
-        md.write_text(self.markdown(figure=png.name, command=command))
+        write_text(md, self.markdown(figure=png.name, command=command))
         rows = out_dir / "calibration.csv"
         obs, err = self.observed(), self.errors()
-        with rows.open("w", newline="") as fh:
+        with atomic_open(rows, newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["point", "held_out", "realizations"]
                        + [f"{t}{s}" for t in self.targets

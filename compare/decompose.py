@@ -255,13 +255,12 @@ class Decomposition:
 
     def write(self, out_dir: Path, *, command: str | None = None) -> dict:
         """decomposition_<hash>.md, .csv and .nc in out_dir; returns {suffix: path}."""
-        from compare.io import write_dataset
+        from compare.io import atomic_open, write_dataset, write_text
 
         paths = decomposition_paths(out_dir, self.source)
         write_dataset(self.to_dataset(), paths["nc"])
         a, t = self.alpha_particle, self.tau_particle
-        tmp = paths["csv"].with_name(f".{paths['csv'].name}.tmp")
-        with open(tmp, "w", newline="") as fh:
+        with atomic_open(paths["csv"], newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["kernel", "closure", *NUMBERS, "note"])
             w.writerow(["particles", "", a.value, t.value, 0.0, "", "", "", 0.0,
@@ -272,16 +271,13 @@ class Decomposition:
                 w.writerow([f"{kp} ({self.kernel})" if kp == "theory" else kp,
                             f"{cp} ({self.closure})" if cp == "theory" else cp,
                             *(repr(float(getattr(c, n))) for n in NUMBERS), c.note])
-        tmp.replace(paths["csv"])
         body = [f"# Which part of the mean field carries its error: scene "
                 f"'{self.source.name}'", "", self.table(), ""]
         if command:
             body += [f"Regenerate: `{command}`", ""]
         body += [f"Scene hash `{self.source.content_hash()}`; the numbers are in "
                  f"{paths['csv'].name} and {paths['nc'].name} (with the scene).", ""]
-        tmp = paths["md"].with_name(f".{paths['md'].name}.tmp")
-        tmp.write_text("\n".join(body))
-        tmp.replace(paths["md"])
+        write_text(paths["md"], "\n".join(body))
         return paths
 
 

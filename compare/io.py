@@ -1,12 +1,21 @@
-"""Results on disk: netCDF written atomically, so a half-written file never looks complete."""
+"""Results on disk, written atomically, so a half-written file never looks complete.
+
+`atomic_open` is the one way this project writes a file: every result, page, table,
+checkpoint and cache entry goes through a temporary file in the same folder, flushed to
+disk, and an atomic rename; `write_dataset` does the same for netCDF.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
+from typing import IO, TYPE_CHECKING
 
-import xarray as xr
+if TYPE_CHECKING:                                  # xarray loads only when a Dataset is written
+    import xarray as xr
 
 ENGINE = "h5netcdf"
 # variables of at least this many elements are stored gzip-compressed (with the byte shuffle):
@@ -29,6 +38,39 @@ def encoding(ds: xr.Dataset) -> dict:
     return out
 
 
+def _temporary(path: Path) -> Path:
+    """A temporary name beside `path`, unique to this process and call."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
+    """Open `path` for writing through a temporary file: on a clean exit of the block the
+    file is flushed to disk and renamed onto `path`; on any exception (a full disk,
+    Ctrl-C) `path` is left as it was and the temporary file is removed. `mode` is "w" or
+    "wb"; `kwargs` go to `open` (for text, `newline=""` for csv)."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_open: mode must be 'w' or 'wb', not {mode!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary(path)
+    try:
+        with open(tmp, mode, **kwargs) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write `text` to `path` atomically (`atomic_open`); returns the path."""
+    with atomic_open(path) as fh:
+        fh.write(text)
+    return Path(path)
+
+
 def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
     """Write `ds` to `path` via a temporary file in the same folder (flushed to disk) and an
     atomic rename: `path` is either absent, the old file or the complete new one, and no
@@ -36,7 +78,7 @@ def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
     variables are compressed (`encoding`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    tmp = _temporary(path)
     try:
         ds.to_netcdf(tmp, engine=ENGINE, encoding=encoding(ds))
         with open(tmp, "rb+") as fh:
@@ -49,5 +91,6 @@ def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
 
 def read_dataset(path: str | Path) -> xr.Dataset:
     """Load a result fully into memory (the file is closed on return)."""
+    import xarray as xr
     with xr.open_dataset(path, engine=ENGINE) as ds:
         return ds.load()

@@ -376,11 +376,8 @@ class Scene:
 
     def save(self, path: str | Path) -> Path:
         """Write the scene as TOML, atomically."""
-        path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(self.to_toml())
-        tmp.replace(path)
-        return path
+        from compare.io import write_text
+        return write_text(path, self.to_toml())
 
     # -- derived -----------------------------------------------------------------------
     def updated(self, changes: Mapping[str, Any]) -> "Scene":

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from compare.io import atomic_open
 
 from . import cells, neighbours
 from .tallies import PairTally, Tallies
@@ -111,16 +111,8 @@ def save(sim, path) -> Path:
                         steps=sim.nb.steps, pair_cap=sim.nb.pair_cap),
                 has_exposure_from=tal.exposure_from is not None, digest=_digest(arrays))
     arrays["meta"] = np.array(json.dumps(meta))
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as fh:
+        np.savez(fh, **arrays)
     return path
 
 

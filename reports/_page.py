@@ -8,6 +8,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from compare.io import write_text
+
 PACKAGES = ("numpy", "numba", "scipy", "jax", "diffrax", "xarray", "dask")
 
 
@@ -57,9 +59,4 @@ def write_page(path: Path, title: str, body: list[str], footer: list[str],
     lines = [f"# {title}", "", *body, "", *footer]
     if scene is not None:
         lines += ["", "## Scene", "", "```toml", scene.to_toml().rstrip(), "```"]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
-    return path
+    return write_text(path, "\n".join(lines) + "\n")

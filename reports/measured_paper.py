@@ -20,6 +20,7 @@ from pathlib import Path
 
 from compare import runner
 from compare.decompose import decompose, decomposition_paths
+from compare.io import write_text
 from compare.scene import load_scene
 from reports._page import provenance
 
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
     parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",
                         seeds=list(range(args.realizations)))
     if set(names) == set(VARIANTS):
-        PAGE.write_text("\n".join(parts) + "\n")
+        write_text(PAGE, "\n".join(parts) + "\n")
         print(f"wrote {PAGE}")
     return 0
 

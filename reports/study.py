@@ -59,7 +59,6 @@ import datetime as _dt
 import functools
 import json
 import math
-import os
 import sys
 import time
 import warnings
@@ -70,6 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from compare import observables as ob
+from compare.io import atomic_open
 from compare.physics import names
 from compare.scene import Scene, load_scene
 
@@ -429,18 +429,11 @@ def write_csv(rows: dict[str, dict], path: Path) -> Path:
     """Write the rows (sorted, so two machines' files differ only where their rows do)
     through a temporary file and an atomic rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with tmp.open("w", newline="") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(COLUMNS)
-            for row in sorted(rows.values(), key=_sort_key):
-                w.writerow([_format(c, row.get(c)) for c in COLUMNS])
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_open(path, newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(COLUMNS)
+        for row in sorted(rows.values(), key=_sort_key):
+            w.writerow([_format(c, row.get(c)) for c in COLUMNS])
     return path
 
 

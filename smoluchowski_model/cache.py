@@ -18,12 +18,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from compare.io import atomic_open
 
 __all__ = ["ENV", "cache_root", "enable_compilation_cache", "table", "source_hash"]
 
@@ -99,14 +100,8 @@ def table(name: str, key: dict, compute: Callable[[], dict]) -> dict:
             pass                                   # unreadable: compute and overwrite
     out = compute()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        with os.fdopen(fd, "wb") as f:
+        with atomic_open(path, "wb") as f:
             np.savez(f, **{k: np.asarray(v) for k, v in out.items()})
-        os.replace(tmp, path)
     except OSError:
-        try:
-            os.unlink(tmp)
-        except (OSError, NameError):
-            pass
+        pass                                       # a cache that cannot be written: go on
     return out

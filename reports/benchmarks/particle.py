@@ -24,6 +24,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from compare.io import write_text
 from compare.scene import load_scene
 from particle_model import flow
 from particle_model.engine import Simulation
@@ -135,8 +136,8 @@ def main(out_dir=None, *, sizes=SIZES, steps=None, repeats=5):
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "particle_benchmark.md").write_text(text + "\n")
-        (out / "particle_benchmark.json").write_text(json.dumps(rows, indent=1))
+        write_text(out / "particle_benchmark.md", text + "\n")
+        write_text(out / "particle_benchmark.json", json.dumps(rows, indent=1))
     return rows
 
 

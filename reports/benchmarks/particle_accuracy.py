@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from compare import observables as ob
+from compare.io import atomic_open, write_text
 from compare.physics import names as nm
 from compare.scene import Scene, load_scene
 
@@ -629,7 +630,7 @@ def _figures(A, base, out):
 
 def _write_csv(A, results, window, out):
     ref = A["ref"]
-    with open(out / "particle_accuracy.csv", "w", newline="") as fh:
+    with atomic_open(out / "particle_accuracy.csv", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(["setting", "knob", "R", "cost_cpu_s", "wall_s", "alpha", "alpha_se",
                      "err_alpha", "sigma_err_alpha", "tau", "tau_se", "err_tau",
@@ -643,7 +644,7 @@ def _write_csv(A, results, window, out):
                          f"{p.alpha:.5g}", f"{p.alpha_se:.3g}", f"{p.e_alpha:.4f}",
                          f"{p.s_alpha:.4f}", f"{p.tau:.5g}", f"{p.tau_se:.3g}",
                          f"{p.e_tau:.4f}", f"{p.s_tau:.4f}", f"{p.tv:.4f}", p.steady])
-    with open(out / "particle_accuracy_runs.csv", "w", newline="") as fh:
+    with atomic_open(out / "particle_accuracy_runs.csv", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(["setting", "seed", "cpu_s", "wall_s", "load", "alpha", "tau", "steady",
                      "breakups_per_aggregate_per_tau", "merges_per_aggregate_per_tau",
@@ -828,7 +829,7 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
         meta = dict(elapsed=time.perf_counter() - start, load0=load0,
                     load1=os.getloadavg()[0], workers=workers,
                     cpu=sum(r["cpu"] for runs in results.values() for r in runs))
-        with open(saved, "wb") as fh:
+        with atomic_open(saved, "wb") as fh:
             pickle.dump(dict(plan=plan, scene=base.to_json(), results=results, meta=meta), fh)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ob.NotSteadyWarning)
@@ -836,7 +837,7 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     pngs = _figures(A, base, out)
     _write_csv(A, results, base.run.window, out)
     text = _page(A, plan, base, results, meta, pngs)
-    (out / "particle_accuracy.md").write_text(text)
+    write_text(out / "particle_accuracy.md", text)
     print(text, flush=True)
     A.update(page=out / "particle_accuracy.md", meta=meta)
     return A

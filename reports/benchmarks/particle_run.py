@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from compare.io import write_text
 from compare.scene import load_scene
 
 TARGETS = dict(paper_cpu=40.0, quick_ratio=2.5, fixed_us=15.0)
@@ -158,7 +159,7 @@ def _main(out_dir, *, t_end, paper):
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "particle_run.md").write_text(text + "\n")
+        write_text(out / "particle_run.md", text + "\n")
     return text
 
 

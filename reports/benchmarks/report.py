@@ -23,6 +23,8 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from compare.io import write_text
+
 OUT = Path("reports/out/benchmarks")
 ROOT = Path(__file__).resolve().parents[2]      # the repository: the stress tests' paths
 STRESS = ("tests/stress", "tests/test_scene.py", "tests/test_cli.py")
@@ -297,10 +299,7 @@ def main(out_dir=None, *, fast: bool = False, rerun: bool = False, slow: bool = 
         "seed order:", "", *realization_savings(out), "",
         "### Smoluchowski solver", "", _section(s_secs, "What the skips save"), "",
         "## Stress tests", "", *stress_table(stress), ""])
-    page = out / "report.md"
-    tmp = page.with_suffix(".md.part")
-    tmp.write_text(text)
-    os.replace(tmp, page)
+    page = write_text(out / "report.md", text)
     if stress["returncode"] != 0:
         print(f"stress tests failed: {stress['summary']}", file=sys.stderr)
     return page

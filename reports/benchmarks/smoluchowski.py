@@ -79,6 +79,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
+from compare.io import write_text  # noqa: E402
 from compare.physics import fragments  # noqa: E402
 from compare.scene import load_scene  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
@@ -493,8 +494,8 @@ def main(out_dir=None, *, quick=False):
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "smoluchowski.md").write_text(text + "\n")
-        (out / "smoluchowski.json").write_text(json.dumps(
+        write_text(out / "smoluchowski.md", text + "\n")
+        write_text(out / "smoluchowski.json", json.dumps(
             dict(integrate=integ, reuse=reuse, paper=paper, load=load, end_load=end_load,
                  threads=thread_line()), indent=1, default=float))
     return dict(integrate=integ, reuse=reuse, paper=paper)

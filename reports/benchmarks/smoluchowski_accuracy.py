@@ -55,6 +55,7 @@ import numpy as np  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
 from compare import observables as ob  # noqa: E402
+from compare.io import atomic_open, write_text  # noqa: E402
 from compare.physics import names as nm  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
@@ -428,7 +429,7 @@ def page(result: dict, png: Path | None) -> str:
 def _write_csv(rows, path: Path):
     keys = ["name", "knob", "method", "K", "first_s", "run_s", "build_s", "repeats", "n_steps",
             "n_lu", "alpha", "tau", "e_alpha", "e_tau", "tv", "steady", "mass_error", "load"]
-    with open(path, "w", newline="") as fh:
+    with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(keys)
         for r in rows:
@@ -436,9 +437,7 @@ def _write_csv(rows, path: Path):
 
 
 def _atomic_json(obj, path: Path):
-    tmp = path.with_suffix(path.suffix + ".part")
-    tmp.write_text(json.dumps(obj, default=float))
-    os.replace(tmp, path)
+    write_text(path, json.dumps(obj, default=float))
 
 
 # ------------------------------------------------------------------------------------ main
@@ -528,7 +527,7 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
         png = png.rename(out / f"{stem}.png")
     _write_csv([ref, *checks, *rows], out / f"{stem}.csv")
     text = page(result, png)
-    (out / f"{stem}.md").write_text(text)
+    write_text(out / f"{stem}.md", text)
     if progress:
         print(text, flush=True)
     result.update(page=out / f"{stem}.md", png=png)
