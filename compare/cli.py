@@ -142,7 +142,7 @@ def _scene_with_overrides(args):
     return scene
 
 
-def _note_defaults(args) -> None:
+def note_defaults(args) -> None:
     """Say which cost-setting fields a user's scene file leaves at their defaults."""
     from compare import fields
 
@@ -166,7 +166,7 @@ def _cmd_run(args) -> int:
 
     scene = _scene_with_overrides(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
-    _note_defaults(args)
+    note_defaults(args)
 
     def report(path: Path, computed: bool):
         print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
@@ -186,7 +186,7 @@ def _cmd_quick(args) -> int:
     from reports.quick import scene_report
 
     scene = _scene_with_overrides(args)
-    _note_defaults(args)
+    note_defaults(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
     page = scene_report(scene, out_dir, progress=not args.quiet,
                         realizations=args.realizations, command=_command("quick", args, out_dir))
@@ -200,7 +200,7 @@ def _cmd_decompose(args) -> int:
     from compare.scene import check_runnable
 
     scene = _scene_with_overrides(args)
-    _note_defaults(args)
+    note_defaults(args)
     check_runnable(scene)
     out_dir = runner.prepare_folder(Path(args.out) if args.out else OUT_ROOT / scene.name)
 
@@ -284,7 +284,7 @@ def _cmd_report(args) -> int:
         from reports.quick import scene_report
 
         scene = _scene_with_overrides(args)
-        _note_defaults(args)
+        note_defaults(args)
         out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
         page = scene_report(scene, out_dir, progress=not args.quiet,
                             command=_command("report scene", args, out_dir))
@@ -587,7 +587,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None):
+def show_warning(message, category, filename, lineno, file=None, line=None):
     """Warnings as one line each: no source line, no path of the installed package."""
     text = " ".join(str(message).split())
     print(f"compare: warning: {text}", file=sys.stderr if file is None else file, flush=True)
@@ -603,7 +603,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     shown = warnings.showwarning
-    warnings.showwarning = _show_warning
+    warnings.showwarning = show_warning
     try:
         code = args.func(args)
         sys.stdout.flush()

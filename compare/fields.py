@@ -174,7 +174,7 @@ def describe(scene: sc.Scene, *, given: set[str] | None = None,
     the fields set on the command line."""
     head = f"scene {scene.name!r} (hash {scene.content_hash()})"
     lines = [head + (f" from {source}" if source else ""), PREAMBLE, ""]
-    for key, cls in sc._SECTIONS.items():
+    for key, cls in sc.SECTIONS.items():
         section = getattr(scene, key)
         doc = re.sub(r"\s*\(MODEL\.md[^)]*\)", "", (cls.__doc__ or "").strip())
         lines.append(f"[{key}]  {doc}")

@@ -497,7 +497,7 @@ def _solve_case(scene_json, kernel, closure, limit, queue):
     queue.put(_solve_one(scene_json, kernel, closure, limit))
 
 
-def _solve_with_timeout(scene, kernel, closure, limit, timeout):
+def solve_with_timeout(scene, kernel, closure, limit, timeout):
     """`_solve_case` in a spawned process (JAX does not survive a fork), stopped after
     `timeout` seconds of wall time: some stiff cases take the implicit solver ever smaller
     steps, and the table should still come back. timeout None: in this process, no
@@ -604,7 +604,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     for kname, cname, kernel, closure in cases:
         if progress is not None:
             progress(kname, cname, rows[-1] if rows else None)
-        out = _solve_with_timeout(scene, kernel, closure, limit, case_timeout)
+        out = solve_with_timeout(scene, kernel, closure, limit, case_timeout)
         if "error" in out:
             rows.append(MeanFieldRow(kname, cname, float("nan"), float("nan"),
                                      float("nan"), float("nan"), nan2, float("nan"),

@@ -299,7 +299,7 @@ class MeanField(_Section):
 # cached before they existed keep their hash
 NEUTRAL_MEANFIELD = {"collision_efficiency": 1.0, "breakup_rate_factor": 1.0}
 
-_SECTIONS = {"particles": Particles, "aggregates": Aggregates, "flow": Flow, "run": Run,
+SECTIONS = {"particles": Particles, "aggregates": Aggregates, "flow": Flow, "run": Run,
              "meanfield": MeanField}
 
 
@@ -318,7 +318,7 @@ class Scene:
         if not isinstance(self.name, str) or not self.name:
             raise SceneError(f"name = {self.name!r} has the wrong type: must be a non-empty "
                              f"string")
-        for key, cls in _SECTIONS.items():
+        for key, cls in SECTIONS.items():
             if not isinstance(getattr(self, key), cls):
                 raise SceneError(f"[{key}] must be a {cls.__name__}, not "
                                  f"{type(getattr(self, key)).__name__}")
@@ -329,17 +329,17 @@ class Scene:
     def from_dict(cls, data: Mapping[str, Any]) -> "Scene":
         if not isinstance(data, Mapping):
             raise SceneError(f"a scene must be a table of sections, not {type(data).__name__}")
-        allowed = ["name", *_SECTIONS]
+        allowed = ["name", *SECTIONS]
         unknown = sorted(set(data) - set(allowed))
         if unknown:
             raise SceneError(f"{unknown[0]} is an unknown key: a scene allows "
                              + ", ".join(allowed))
-        kwargs = {key: sec.from_dict(data.get(key, {})) for key, sec in _SECTIONS.items()}
+        kwargs = {key: sec.from_dict(data.get(key, {})) for key, sec in SECTIONS.items()}
         return cls(name=data.get("name", "custom"), **kwargs)
 
     def to_dict(self) -> dict:
         out: dict[str, Any] = {"name": self.name}
-        for key in _SECTIONS:
+        for key in SECTIONS:
             out[key] = getattr(self, key).to_dict()
         return out
 
@@ -355,12 +355,12 @@ class Scene:
         return cls.from_dict(data)
 
     def to_toml(self) -> str:
-        lines = [f"name = {_toml_value(self.name)}", ""]
-        for key in _SECTIONS:
+        lines = [f"name = {toml_value(self.name)}", ""]
+        for key in SECTIONS:
             lines.append(f"[{key}]")
             for name, value in getattr(self, key).to_dict().items():
                 if value is not None:  # TOML has no null: an unset optional is omitted
-                    lines.append(f"{name} = {_toml_value(value)}")
+                    lines.append(f"{name} = {toml_value(value)}")
             lines.append("")
         return "\n".join(lines)
 
@@ -388,9 +388,9 @@ class Scene:
                 data["name"] = value
                 continue
             section, _, key = dotted.partition(".")
-            if section not in _SECTIONS or not key:
+            if section not in SECTIONS or not key:
                 raise SceneError(f"{dotted} is an unknown key: write section.field with a "
-                                 f"section among " + ", ".join(_SECTIONS))
+                                 f"section among " + ", ".join(SECTIONS))
             if key not in data[section]:
                 names = ", ".join(data[section])
                 raise SceneError(f"{dotted} is an unknown key: [{section}] allows {names}")
@@ -421,7 +421,7 @@ class Scene:
     def describe(self) -> str:
         """A readable multi-line summary of every field."""
         lines = [f"scene {self.name!r} (hash {self.content_hash()})"]
-        for key in _SECTIONS:
+        for key in SECTIONS:
             section = getattr(self, key)
             lines.append(f"  [{key}]")
             for f in dataclasses.fields(section):
@@ -524,7 +524,7 @@ def _physical_memory() -> float | None:
         return None
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):

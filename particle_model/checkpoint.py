@@ -45,7 +45,7 @@ def _plan_dict(plan) -> dict:
                 snapshot_stride=plan.snapshot_stride, average_from=plan.average_from)
 
 
-def _digest(arrays: dict) -> str:
+def content_digest(arrays: dict) -> str:
     sha = hashlib.sha256()
     for key in sorted(arrays):
         arr = np.ascontiguousarray(arrays[key])
@@ -109,7 +109,7 @@ def save(sim, path) -> Path:
                 nb=dict(nc=sim.nb.grid.nc, R_cut=sim.nb.grid.R_cut, life=sim.nb.grid.life,
                         n_build=sim.nb.n_build, first_big=sim.nb.first_big, P=sim.nb.P,
                         steps=sim.nb.steps, pair_cap=sim.nb.pair_cap),
-                has_exposure_from=tal.exposure_from is not None, digest=_digest(arrays))
+                has_exposure_from=tal.exposure_from is not None, digest=content_digest(arrays))
     arrays["meta"] = np.array(json.dumps(meta))
     with atomic_open(path, "wb") as fh:
         np.savez(fh, **arrays)
@@ -139,7 +139,7 @@ def load(path, sim) -> None:
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks the arrays {', '.join(missing)}: it "
                               f"was not written by this engine")
-    if meta.get("digest") != _digest(arrays):
+    if meta.get("digest") != content_digest(arrays):
         raise CheckpointError(f"checkpoint {path} is corrupt: its arrays do not match "
                               f"their digest")
     if meta["scene_hash"] != sim.scene.content_hash():

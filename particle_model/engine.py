@@ -257,6 +257,7 @@ class Simulation:
         self.counters = dict.fromkeys(COUNTERS, 0)
         self._dyn_steps = 0
         self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
+        self._audit = None                           # advance(on_break_up=...)
         self._warned_big = False
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
         rng = _generator(self.seed, _INIT)
@@ -316,21 +317,30 @@ class Simulation:
     def time(self) -> float:
         return self.step * self.plan.h
 
-    def advance(self, to_step=None, *, progress=None, on_step=None) -> None:
+    def advance(self, to_step=None, *, progress=None, on_step=None,
+                on_break_up=None) -> None:
         """Run up to step `to_step` (default: the end, with its final break-up and output).
 
         progress: a tqdm-like object updated once per step; on_step: called after every step
-        with the simulation (checkpointing)."""
+        with the simulation (checkpointing); on_break_up: an audit of the break-up passes,
+        called as on_break_up(sim, u_hat, bound, run) in place of each pass, where u_hat
+        is the flow's projected modes, bound the box-wide bound of S the pass uses (inf
+        with the shear-bound skip off) and run() performs the pass (the audit must call it
+        once; what it checks around the call is its own)."""
         end = self.plan.n_steps if to_step is None else min(int(to_step), self.plan.n_steps)
-        while self.step < end:
-            self._step()
-            if progress is not None:
-                progress.update(1)
-            if on_step is not None:
-                on_step(self)
-        if to_step is None and not self.done:
-            self._step(final=True)
-            self.done = True
+        self._audit = on_break_up
+        try:
+            while self.step < end:
+                self._step()
+                if progress is not None:
+                    progress.update(1)
+                if on_step is not None:
+                    on_step(self)
+            if to_step is None and not self.done:
+                self._step(final=True)
+                self.done = True
+        finally:
+            self._audit = None
 
     def _step(self, final: bool = False) -> None:
         clock = time.perf_counter
@@ -345,7 +355,11 @@ class Simulation:
         # bound of |grad u| over the box: of S (break-up) and of relative motion (contacts)
         grad_bound = flow.shear_bound(self.modes, u_hat)
         if self.fragmentation and self.step > 0:
-            self._break_up(u_hat, grad_bound if self.skips.shear_bound else math.inf, t)
+            bound = grad_bound if self.skips.shear_bound else math.inf
+            if self._audit is None:
+                self._break_up(u_hat, bound, t)
+            else:
+                self._audit(self, u_hat, bound, lambda: self._break_up(u_hat, bound, t))
             n = self.n
         t2 = clock()
         T["fragmentation"] += t2 - t1

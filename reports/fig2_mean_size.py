@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports import _figures
+from reports import figures
 
 
 def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
-    comps = _figures.rule_comparisons(scale, **run_kwargs)
-    return _figures.mean_size_by_rule(comps, Path(out_dir) / "fig2_mean_size.png")
+    comps = figures.rule_comparisons(scale, **run_kwargs)
+    return figures.mean_size_by_rule(comps, Path(out_dir) / "fig2_mean_size.png")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports import _figures
+from reports import figures
 
 
 def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
-    comps = _figures.rule_comparisons(scale, **run_kwargs)
-    return _figures.fragments_by_rule(comps, Path(out_dir) / "fig3_fragments.png")
+    comps = figures.rule_comparisons(scale, **run_kwargs)
+    return figures.fragments_by_rule(comps, Path(out_dir) / "fig3_fragments.png")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports import _figures
+from reports import figures
 
 
 def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
-    by_rule, _ = _figures.sweep_comparisons("gamma", scale, **run_kwargs)
+    by_rule, _ = figures.sweep_comparisons("gamma", scale, **run_kwargs)
     path = Path(out_dir) / "fig5_distributions_gamma.png"
-    return _figures.distributions_sweep(by_rule, "gamma", path)
+    return figures.distributions_sweep(by_rule, "gamma", path)

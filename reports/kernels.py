@@ -19,8 +19,8 @@ from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import names
 from compare.physics import shear as shear_laws
-from reports import _figures
-from reports._figures import plt
+from reports import figures
+from reports.figures import plt
 
 THEORY_STYLE = {"shear": dict(color="k", ls="--"), "ghost": dict(color="k", ls="-")}
 
@@ -102,9 +102,9 @@ def figure(comps: dict, path: Path) -> Path:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.legend(fontsize=6)
-    return _figures.save(fig, path)
+    return figures.save(fig, path)
 
 
 def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
-    comps = _figures.rule_comparisons(scale, **run_kwargs)
+    comps = figures.rule_comparisons(scale, **run_kwargs)
     return figure(comps, Path(out_dir) / "kernels.png")

@@ -26,7 +26,7 @@ import numpy as np
 from compare.agreement import md_cell
 from compare.physics import names
 from compare.sweep import get_scale
-from reports import _figures
+from reports import figures
 from reports._page import provenance, write_page
 
 
@@ -168,22 +168,22 @@ def main(out_dir, *, scale: str = "reduced", **run_kwargs) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    rules = _figures.rule_comparisons(scale, **run_kwargs)
+    rules = figures.rule_comparisons(scale, **run_kwargs)
     sweeps = {}
     specs = {}
     for which in ("gamma", "N0", "df"):
-        sweeps[which], specs[which] = _figures.sweep_comparisons(which, scale, **run_kwargs)
+        sweeps[which], specs[which] = figures.sweep_comparisons(which, scale, **run_kwargs)
     elapsed = time.perf_counter() - start
     figs = [
-        _figures.mean_size_by_rule(rules, out / "fig2_mean_size.png"),
-        _figures.fragments_by_rule(rules, out / "fig3_fragments.png"),
-        _figures.alpha_tau_sweep(sweeps["gamma"], "gamma", out / "fig4_gamma.png"),
-        _figures.distributions_sweep(sweeps["gamma"], "gamma",
+        figures.mean_size_by_rule(rules, out / "fig2_mean_size.png"),
+        figures.fragments_by_rule(rules, out / "fig3_fragments.png"),
+        figures.alpha_tau_sweep(sweeps["gamma"], "gamma", out / "fig4_gamma.png"),
+        figures.distributions_sweep(sweeps["gamma"], "gamma",
                                      out / "fig5_distributions_gamma.png"),
-        _figures.alpha_tau_sweep(sweeps["N0"], "N0", out / "fig6_N0.png"),
-        _figures.distributions_sweep(sweeps["N0"], "N0", out / "fig7_distributions_N0.png"),
-        _figures.alpha_tau_sweep(sweeps["df"], "df", out / "fig8_df.png"),
-        _figures.distributions_sweep(sweeps["df"], "df", out / "fig9_distributions_df.png"),
+        figures.alpha_tau_sweep(sweeps["N0"], "N0", out / "fig6_N0.png"),
+        figures.distributions_sweep(sweeps["N0"], "N0", out / "fig7_distributions_N0.png"),
+        figures.alpha_tau_sweep(sweeps["df"], "df", out / "fig8_df.png"),
+        figures.distributions_sweep(sweeps["df"], "df", out / "fig9_distributions_df.png"),
     ]
     sc = get_scale(scale)
     base = sc.base_scene()

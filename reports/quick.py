@@ -23,9 +23,9 @@ from compare.comparison import compare_scene  # noqa: E402
 from compare.decompose import Decomposition, decomposition_paths  # noqa: E402
 from compare.runner import RunError, os_message  # noqa: E402
 from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
-from reports import _plots, physics  # noqa: E402
-from reports._figures import save  # noqa: E402
+from reports import physics, plots  # noqa: E402
 from reports._page import provenance, write_page  # noqa: E402
+from reports.figures import save  # noqa: E402
 
 
 def draw_figures(comp) -> dict:
@@ -33,12 +33,12 @@ def draw_figures(comp) -> dict:
     both models overlaid."""
     scene = comp.scene
     panels = [
-        ("mean_size.png", lambda ax: _plots.mean_size(ax, comp),
+        ("mean_size.png", lambda ax: plots.mean_size(ax, comp),
          f"mean size, scene {scene.name} (shaded: each realization's steady window)"),
-        ("distribution.png", lambda ax: _plots.distribution(ax, comp),
+        ("distribution.png", lambda ax: plots.distribution(ax, comp),
          "steady size distribution, both models"),
-        ("fragments.png", lambda ax: _plots.fragments(
-            ax, comp.particle, meanfield=_plots.meanfield_fragments(comp)),
+        ("fragments.png", lambda ax: plots.fragments(
+            ax, comp.particle, meanfield=plots.meanfield_fragments(comp)),
          "fragments per break-up event (paper Fig. 3; particles: whole run,\n"
          "mean field: expected at its steady state from its closure and the cascade law)"),
     ]
@@ -47,7 +47,7 @@ def draw_figures(comp) -> dict:
         fig, ax = plt.subplots(figsize=(6.4, 4.4))
         draw(ax)
         ax.set_title(title, fontsize=8)
-        _plots.legend(ax)
+        plots.legend(ax)
         figs[name] = fig
     return figs
 

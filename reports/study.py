@@ -807,8 +807,8 @@ def _figures(data: Data, out: Path) -> list[Path]:
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
-    from reports import _plots
-    from reports._figures import SWEEP_LABELS, save
+    from reports import plots
+    from reports.figures import SWEEP_LABELS, save
 
     study = data.study
     variants = [v for v in study.variants]
@@ -845,7 +845,7 @@ def _figures(data: Data, out: Path) -> list[Path]:
         p = data.point(var.name)
         runs = [_fragments_dataset(s) for _, s in (data.particle_rows(p) if p else [])]
         if runs and any(r.sizes[names.FRAGMENTS] for r in runs):
-            _plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
+            plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
     ax.set_yscale("log")
     ax.set_xlim(1.5, 20.5)
     _legend(ax, fontsize=8)
@@ -899,18 +899,18 @@ def _figures(data: Data, out: Path) -> list[Path]:
                 colour = cmap(k / max(1, len(values) - 1))
                 # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
                 if v.dist_particle is not None:
-                    ax.stairs(_plots.per_log_radius(v.dist_particle, v.edges), v.edges,
+                    ax.stairs(plots.per_log_radius(v.dist_particle, v.edges), v.edges,
                               color=colour, label=f"particles, {group} = {x:g}")
                 if v.dist_meanfield is not None:
-                    ax.stairs(_plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
+                    ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
                               color=colour, ls="--", lw=0.9,
                               label=f"mean field, {group} = {x:g}")
-            _plots.log_radius_axis(ax)
+            plots.log_radius_axis(ax)
             ax.set_yscale("log")
             ax.set_ylim(bottom=1e-2)
             ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
                          fontsize=8)
-        np.atleast_1d(axes)[0].set_ylabel(_plots.DENSITY_LABEL)
+        np.atleast_1d(axes)[0].set_ylabel(plots.DENSITY_LABEL)
         _legend(np.atleast_1d(axes)[0], fontsize=7)
         paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
     return paths

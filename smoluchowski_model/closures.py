@@ -242,6 +242,12 @@ def renewal_closure(B, law, s_crit, tau):
     return H / tau - np.diag(rate), rate
 
 
+def clear_caches() -> None:
+    """Forget the flow tables this process computed (the crossing-rate spline), so that the
+    next closure costs what a new flow's costs; compiled code is kept."""
+    _crossing_spline.cache_clear()
+
+
 @functools.lru_cache(maxsize=32)
 def _crossing_spline(kmax2, L, beta, mean_shear, rho):
     """P(S_n <= s < S_{n+1}) at lag parameter rho as a vectorised function of s, tabulated
@@ -364,7 +370,7 @@ def build_closure(scene, grid: Grid, drivers, name=None, *, law=None) -> Closure
         law = shear_laws.shear_law(scene)
     laws = agg_laws.AggregateLaws.from_scene(scene)
     x = grid.x
-    s_crit = np.where(x >= 2, laws.critical_shear(np.maximum(x, 2.0)), np.inf)
+    s_crit = laws.critical_shear_on(x)
     B = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
     info = {"closure": name}
     maps = {}
@@ -383,7 +389,7 @@ def build_closure(scene, grid: Grid, drivers, name=None, *, law=None) -> Closure
         info["renewal_time"] = float(tau)
     if name.endswith("crossing"):
         dt = scene.run.dt
-        rho = math.exp(-dt / scene.flow.tau_f)
+        rho = crossing_laws.check_correlation(dt, scene.flow.tau_f)
         rate = crossing_rates(s_crit, dt, rho, law=law, scene=scene)
         operator = fragmentation_operator(rate, B)
         info["check_interval"] = float(dt)

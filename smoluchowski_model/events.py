@@ -100,7 +100,7 @@ def fragments_per_event(scene, ds, *, nmax: int = 40, model=None, law=None,
     conc = np.asarray(ds[names.STEADY_DISTRIBUTION].values, dtype=float) / model.box_volume
     conc = np.clip(conc, 0.0, None)
     laws = agg_laws.AggregateLaws.from_scene(scene)
-    s_crit = np.where(x >= 2, laws.critical_shear(np.maximum(x, 2.0)), np.inf)
+    s_crit = laws.critical_shear_on(x)
 
     # cascades: {law key: (law, weight per pivot: events per unit volume and time)}
     cascades: dict[str, tuple] = {}

@@ -43,6 +43,7 @@ from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import names
 from compare.physics import shear as shear_laws
+from compare.physics.crossings import check_correlation
 
 from .closures import (
     cascade_at_shear,
@@ -200,8 +201,7 @@ def _closure_tangent(scene, model, law, d: _Direction):
     x = model.grid.x
     zeta = g.zeta_break
     big = x >= 2
-    s = np.where(big, agg_laws.critical_shear(np.maximum(x, 2.0), g.gamma, g.df, zeta),
-                 np.inf)
+    s = agg_laws.AggregateLaws.from_scene(scene).critical_shear_on(x)
     dlog_s = (d.gamma / g.gamma
               + d.df * (math.log1p(-zeta * zeta) / 3.0 + 2.0 * np.log(x) / g.df**2))
     # d s / d field at fixed <S>, minus the shift of the law: dP(S <= s) = pdf(s) * ds_eff
@@ -225,7 +225,7 @@ def _closure_tangent(scene, model, law, d: _Direction):
         dop = dop + factor * (cascade_at_shear(B, dbetween) + np.diag(u)) / tau
     elif name.endswith("crossing") and dop is not None:
         dt = scene.run.dt
-        rho = math.exp(-dt / scene.flow.tau_f)
+        rho = check_correlation(dt, scene.flow.tau_f)
         drate = crossing_rate_slope(s, dt, rho, scene=scene) * ds_eff
         dop = dop + factor * fragmentation_operator(drate, B)
     return dmaps, dop

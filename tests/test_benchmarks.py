@@ -50,10 +50,11 @@ def tiny():
 
 
 def _tiny_plan(base, *, fast=False):
-    ref = sa.Setting("reference", "reference", {"meanfield.grid": "discrete", **sa._tol(1e-10)})
+    ref = sa.Setting("reference", "reference",
+                     {"meanfield.grid": "discrete", **sa.tolerances(1e-10)})
     checks = [sa.Setting("check: same as reference", "check",
-                         {"meanfield.grid": "discrete", **sa._tol(1e-10)})]
-    settings = [sa.Setting("rtol=1e-3", "rtol", sa._tol(1e-3)),
+                         {"meanfield.grid": "discrete", **sa.tolerances(1e-10)})]
+    settings = [sa.Setting("rtol=1e-3", "rtol", sa.tolerances(1e-3)),
                 sa.Setting("ratio=1.2", "grid_ratio", {"meanfield.grid_ratio": 1.2}),
                 sa.Setting("steady_state", "steady_state", {}, "steady_state")]
     return ref, checks, settings
@@ -148,8 +149,8 @@ def test_sections_of_a_page():
     md = "# T\n\nintro\n\n## A one\n\nx\ny\n\n## B\nz\n"
     secs = report.sections(md)
     assert secs == {"A one": "x\ny", "B": "z"}
-    assert report._section(secs, "A") == "x\ny"
-    assert "no section" in report._section(secs, "C")
+    assert report.page_section(secs, "A") == "x\ny"
+    assert "no section" in report.page_section(secs, "C")
 
 
 def test_recommended_settings_and_model_error_lines():

@@ -14,7 +14,7 @@ from compare import scene as sc
 
 
 def _all_fields():
-    for key, cls in sc._SECTIONS.items():
+    for key, cls in sc.SECTIONS.items():
         for f in dataclasses.fields(cls):
             yield f"{key}.{f.name}", f
 
@@ -63,7 +63,7 @@ def test_run_says_which_costly_fields_a_partial_file_leaves_out(tmp_path, capsys
     (tmp_path / "mine.toml").write_text("[particles]\nN0 = 500\n")
     monkeypatch.chdir(tmp_path)
     args = cli.build_parser().parse_args(["run", "mine.toml", "--set", "run.dt=0.05"])
-    cli._note_defaults(args)
+    cli.note_defaults(args)
     out = capsys.readouterr().out
     assert "run.t_end = 200.0" in out and "run.realizations = 5" in out
     assert "particles.N0" not in out and "run.dt" not in out

@@ -293,7 +293,7 @@ def test_warnings_are_one_line_without_source(capsys):
     import warnings
 
     shown = warnings.showwarning
-    cli_warning = cli._show_warning
+    cli_warning = cli.show_warning
     cli_warning("a mass loss\n of 1e-11", RuntimeWarning, "/x/site-packages/m.py", 3)
     err = capsys.readouterr().err
     assert err == "compare: warning: a mass loss of 1e-11\n"

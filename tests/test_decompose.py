@@ -141,8 +141,8 @@ def test_files_round_trip_and_hold_the_scene(result, tmp_path):
 def test_compare_decompose_reuses_the_runs_and_the_report_shows_it(folder, monkeypatch,
                                                                    capsys, tmp_path):
     out, _ = folder
-    solve = measure._solve_with_timeout
-    monkeypatch.setattr(measure, "_solve_with_timeout",      # in this process: fast
+    solve = measure.solve_with_timeout
+    monkeypatch.setattr(measure, "solve_with_timeout",      # in this process: fast
                         lambda scene, k, c, limit, timeout: solve(scene, k, c, limit, None))
     path = tmp_path / "tiny.toml"
     path.write_text(TINY.to_toml())

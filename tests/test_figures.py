@@ -8,7 +8,7 @@ from matplotlib.patches import StepPatch
 
 from compare.scene import RULES
 from compare.sweep import get_scale
-from reports import _figures, _plots, quick
+from reports import figures, plots, quick
 from reports._data import comparisons
 
 TINY = dict(local=True, progress=False)
@@ -22,12 +22,12 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def rules(cache):
-    return _figures.rule_comparisons("tiny", root=cache, **TINY)
+    return figures.rule_comparisons("tiny", root=cache, **TINY)
 
 
 @pytest.fixture(scope="module")
 def sweeps(cache):
-    return {w: _figures.sweep_comparisons(w, "tiny", root=cache, **TINY)[0] for w in SWEEPS}
+    return {w: figures.sweep_comparisons(w, "tiny", root=cache, **TINY)[0] for w in SWEEPS}
 
 
 @pytest.fixture(scope="module")
@@ -60,14 +60,14 @@ def check_log_axis(ax, which):
 
 
 def rendered(fig, tmp_path, name):
-    path = _figures.save(fig, tmp_path / f"{name}.png")
+    path = figures.save(fig, tmp_path / f"{name}.png")
     assert path.stat().st_size > 10_000
     return fig
 
 
 def test_mean_size_figure(rules, steady, tmp_path):
     comps = {**rules, "large_scale": steady}
-    fig = _figures.draw_mean_size_by_rule(comps)
+    fig = figures.draw_mean_size_by_rule(comps)
     axes = fig.axes
     assert len(axes) == len(comps)
     for ax, (rule, comp) in zip(axes, comps.items()):
@@ -94,7 +94,7 @@ def test_mean_size_figure(rules, steady, tmp_path):
 
 def test_fragments_figure_overlays_both_models(rules, steady, tmp_path):
     comps = {**rules, "large_scale": steady}
-    fig = _figures.draw_fragments_by_rule(comps)
+    fig = figures.draw_fragments_by_rule(comps)
     (ax,) = fig.axes
     assert ax.get_yscale() == "log" and ax.get_ylabel() == "% of break-up events"
     assert ax.get_xlabel() == "fragments per break-up event"
@@ -112,11 +112,11 @@ def test_fragments_figure_overlays_both_models(rules, steady, tmp_path):
 
 @pytest.mark.parametrize("which", SWEEPS)
 def test_alpha_tau_sweep_figures(sweeps, which, tmp_path):
-    fig = _figures.draw_alpha_tau_sweep(sweeps[which], which)
+    fig = figures.draw_alpha_tau_sweep(sweeps[which], which)
     alpha, tau = fig.axes
     assert "alpha_\\infty" in alpha.get_ylabel() and "tau_\\infty" in tau.get_ylabel()
     for ax in (alpha, tau):
-        assert ax.get_xlabel() == _figures.SWEEP_LABELS[which]
+        assert ax.get_xlabel() == figures.SWEEP_LABELS[which]
         if which == "N0":
             check_log_axis(ax, "x")
     check_log_axis(alpha, "y")
@@ -131,13 +131,13 @@ def test_alpha_tau_sweep_figures(sweeps, which, tmp_path):
 
 @pytest.mark.parametrize("which", SWEEPS)
 def test_distribution_sweep_figures(sweeps, which, tmp_path):
-    fig = _figures.draw_distributions_sweep(sweeps[which], which)
+    fig = figures.draw_distributions_sweep(sweeps[which], which)
     assert len(fig.axes) == len(RULES)
     for ax, rule in zip(fig.axes, RULES):
         pts = sweeps[which].get(rule, [])
         if not pts:
             continue
-        assert ax.get_xlabel() == _plots.RADIUS_LABEL and ax.get_ylabel() == _plots.DENSITY_LABEL
+        assert ax.get_xlabel() == plots.RADIUS_LABEL and ax.get_ylabel() == plots.DENSITY_LABEL
         check_log_axis(ax, "x")
         check_log_axis(ax, "y")
         texts = legend_texts(ax)
@@ -184,6 +184,6 @@ def test_readable_log_ticks_over_narrow_and_wide_ranges():
 
     fig, axes = plt.subplots(1, 3)
     for ax, (lo, hi) in zip(axes, [(0.9, 1.2), (0.03, 0.7), (1e-6, 1e3)]):
-        _plots.log_axis(ax, "y", lo, hi)
+        plots.log_axis(ax, "y", lo, hi)
         check_log_axis(ax, "y")
     plt.close(fig)

@@ -102,3 +102,64 @@ def test_the_check_sees_an_upward_import(tmp_path):
     found = imported("compare.probe", src)
     assert {"compare.runner", "compare.cli"} <= found
     assert layer("compare.runner") == "comparison" and RANK["comparison"] > RANK["floor"]
+
+
+# -- private names stay in their package ------------------------------------------------
+# white-box tests of one module's own caches and branches, named here one by one
+WHITE_BOX = {
+    "tests/physics/test_shear.py": {"_crossing_one_group", "_crossing_two_groups"},
+    "tests/smoluchowski_model/test_fast_start.py": {"_ghost_flux_factor", "_crossing_spline",
+                                                    "_PAIR_BUCKET"},
+}
+
+
+def private_uses(path: Path, own: str) -> set[str]:
+    """`name._private` or `from module import _private` in `path` where the module belongs
+    to a project package other than `own`."""
+    tree = ast.parse(path.read_text())
+    modules_of = {}                                # local name -> project module
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            for a in node.names:
+                target = f"{node.module}.{a.name}"
+                modules_of[a.asname or a.name] = target
+                if (a.name.startswith("_") and not a.name.startswith("__")
+                        and node.module.split(".")[0] in PACKAGES
+                        and node.module.split(".")[0] != own):
+                    found.add(a.name)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                modules_of[a.asname or a.name.split(".")[0]] = (
+                    a.name if a.asname else a.name.split(".")[0])
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                and not node.attr.startswith("__")):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in modules_of:
+                top = modules_of[base.id].split(".")[0]
+                if top in PACKAGES and top != own:
+                    found.add(node.attr)
+    return found
+
+
+TEST_FILES = sorted((ROOT / "tests").rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", [*MODULES.values(), *TEST_FILES],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_package_uses_another_packages_private_names(path):
+    rel = str(path.relative_to(ROOT))
+    found = private_uses(path, rel.split("/")[0]) - WHITE_BOX.get(rel, set())
+    assert not found, f"{rel} uses private names of another package: {sorted(found)}"
+
+
+def test_the_private_name_check_sees_a_use(tmp_path):
+    src = tmp_path / "probe.py"
+    src.write_text("from compare import runner\nfrom compare.scene import _hidden\n"
+                   "from particle_model.engine import Simulation\n"
+                   "x = runner._alpha(1)\nSimulation._break_up\n")
+    assert private_uses(src, "tests") == {"_alpha", "_hidden", "_break_up"}
+    assert private_uses(src, "compare") == {"_break_up"}

@@ -70,7 +70,7 @@ def test_check_runnable_refuses_per_model(changes, refused, needles):
 def _toml(tmp_path, changes):
     """The tiny scene with `changes` as a TOML file (written field by field, so that a scene
     the schema refuses can be written too)."""
-    from compare.scene import _toml_value
+    from compare.scene import toml_value
 
     data = _tiny().to_dict()
     for dotted, value in changes.items():
@@ -79,7 +79,7 @@ def _toml(tmp_path, changes):
     lines = []
     for section in ("particles", "aggregates", "flow", "run", "meanfield"):
         lines.append(f"[{section}]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in data[section].items() if v is not None]
+        lines += [f"{k} = {toml_value(v)}" for k, v in data[section].items() if v is not None]
     (tmp_path / "s.toml").write_text("\n".join(lines) + "\n")
     return "s.toml"
 

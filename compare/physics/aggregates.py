@@ -114,5 +114,11 @@ class AggregateLaws:
     def critical_shear(self, a):
         return critical_shear(a, self.gamma, self.df, self.zeta)
 
+    def critical_shear_on(self, x):
+        """Eq. 17 on a size grid `x`: the threshold of each size, inf below size 2 (a
+        primary particle never breaks)."""
+        x = np.asarray(x, dtype=float)
+        return np.where(x >= 2, self.critical_shear(np.maximum(x, 2.0)), np.inf)
+
     def max_stable_size(self, S, **kwargs):
         return max_stable_size(S, self.gamma, self.df, self.zeta, **kwargs)

@@ -28,6 +28,12 @@ __all__ = [
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
 
 
+def check_correlation(dt: float, tau_f: float) -> float:
+    """rho = exp(-dt / tau_f): the correlation of the strain between two break-up checks
+    dt apart (the particle engine checks every step)."""
+    return math.exp(-dt / tau_f)
+
+
 def _lag_parameter(rho):
     rho = float(rho)
     if not 0.0 <= rho <= 1.0:

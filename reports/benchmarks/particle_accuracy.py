@@ -155,7 +155,7 @@ def _run_one(scene_json: str, seed: int) -> dict:
 
 
 # ------------------------------------------------------------------ skips, in a worker
-def _skip_run(variant: str, scene_json: str, seed: int) -> dict:
+def skip_run(variant: str, scene_json: str, seed: int) -> dict:
     """One run of the skip study with the skip `variant` turned off (or "base")."""
     from particle_model.engine import Simulation, Skips
 
@@ -374,7 +374,7 @@ def _execute(plan, base, workers):
     skip_scene = base.updated({"run.t_end": plan.skip_t_end})
     for v in SKIP_VARIANTS:
         for _ in range(plan.skip_repeats):
-            tasks.append((1e9 * plan.skip_t_end, "skip:" + v, _skip_run,
+            tasks.append((1e9 * plan.skip_t_end, "skip:" + v, skip_run,
                           (v, skip_scene.to_json(), plan.skip_seed)))
     tasks.sort(key=lambda t: -t[0])
     results = {}
@@ -398,7 +398,7 @@ def _best(runs):
     return best
 
 
-def _skip_lines(skips) -> list[str]:
+def skip_lines(skips) -> list[str]:
     by = {r[0]["variant"]: _best(r) for r in skips.values()}
     base = by["base"]
     T = base["timers"]
@@ -774,7 +774,7 @@ def _page(A, plan, base, results, meta, pngs):
         f"## What the skips save (accuracy scene to t = {plan.skip_t_end:g}, dt = "
         f"{base.run.dt:g}, seed {plan.skip_seed}, one thread; stage times are the least of "
         f"{plan.skip_repeats} repeats)", "",
-        *_skip_lines({k: v for k, v in results.items() if k.startswith("skip:")}), "",
+        *skip_lines({k: v for k, v in results.items() if k.startswith("skip:")}), "",
         "## Every setting", "",
         "| setting | R | run time [s] | wall [s] | alpha_inf | err alpha [%] | tau_inf | "
         "err tau [%] | TV |", "|---|---|---|---|---|---|---|---|---|",

@@ -46,7 +46,8 @@ def sections(md: str) -> dict[str, str]:
     return out
 
 
-def _section(secs: dict, prefix: str) -> str:
+def page_section(secs: dict, prefix: str) -> str:
+    """The first section of a study page whose title starts with `prefix`."""
     for k, v in secs.items():
         if k.startswith(prefix):
             return v
@@ -287,17 +288,17 @@ def main(out_dir=None, *, fast: bool = False, rerun: bool = False, slow: bool = 
         "## Numerical error against model error", "", *model_error(A, S), "",
         "## Particle engine: error against run time", "",
         "\n".join(line for line in p_head.splitlines()[1:] if line.strip()), "",
-        "### Cheapest settings", "", _section(p_secs, "Cheapest"), "",
-        "### dt dependence", "", _section(p_secs, "dt dependence"), "",
+        "### Cheapest settings", "", page_section(p_secs, "Cheapest"), "",
+        "### dt dependence", "", page_section(p_secs, "dt dependence"), "",
         "## Smoluchowski solver: error against run time", "",
         "\n".join(line for line in s_head.splitlines()[1:] if line.strip()), "",
-        "### Cheapest settings", "", _section(s_secs, "Cheapest"), "",
+        "### Cheapest settings", "", page_section(s_secs, "Cheapest"), "",
         "## What the skips save", "",
-        "### Particle engine", "", _section(p_secs, "What the skips save"), "",
+        "### Particle engine", "", page_section(p_secs, "What the skips save"), "",
         "run.target_error (stop adding realizations once alpha_inf's standard error over "
         "them is within the target, at least 3), replayed on the particle study's runs in "
         "seed order:", "", *realization_savings(out), "",
-        "### Smoluchowski solver", "", _section(s_secs, "What the skips save"), "",
+        "### Smoluchowski solver", "", page_section(s_secs, "What the skips save"), "",
         "## Stress tests", "", *stress_table(stress), ""])
     page = write_text(out / "report.md", text)
     if stress["returncode"] != 0:

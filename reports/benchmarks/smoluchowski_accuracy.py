@@ -57,6 +57,7 @@ import smoluchowski_model as sm  # noqa: E402
 from compare import observables as ob  # noqa: E402
 from compare.io import atomic_open, write_text  # noqa: E402
 from compare.physics import names as nm  # noqa: E402
+from compare.physics.crossings import check_correlation  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
 
@@ -74,21 +75,22 @@ class Setting:
     method: str = "solve"          # or "steady_state"
 
 
-def _tol(rtol):
+def tolerances(rtol: float) -> dict:
+    """Scene changes for the solver tolerance rtol (atol = 1e-6 rtol)."""
     return {"meanfield.rtol": rtol, "meanfield.atol": 1e-6 * rtol}
 
 
 def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], list[Setting]]:
     """(reference, checks of the reference, settings) for the base scene."""
     M = base.meanfield.max_size
-    ref = Setting("reference", "reference", {"meanfield.grid": "discrete", **_tol(1e-11)})
+    ref = Setting("reference", "reference", {"meanfield.grid": "discrete", **tolerances(1e-11)})
     fine = {"meanfield.grid": "sectional", "meanfield.grid_ratio": 1.01,
             "meanfield.discrete_below": 64}
     checks = [Setting("check: kvaerno5, ratio 1.01", "check",
-                      {**fine, "meanfield.solver": "kvaerno5", **_tol(1e-10)}),
-              Setting("check: ndf, ratio 1.01", "check", {**fine, **_tol(1e-11)}),
+                      {**fine, "meanfield.solver": "kvaerno5", **tolerances(1e-10)}),
+              Setting("check: ndf, ratio 1.01", "check", {**fine, **tolerances(1e-11)}),
               Setting("check: steady_state, discrete", "check",
-                      {"meanfield.grid": "discrete", **_tol(1e-10)}, "steady_state")]
+                      {"meanfield.grid": "discrete", **tolerances(1e-10)}, "steady_state")]
     rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
     ratios = (1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0)
     belows = (1, 2, 4, 8, 16, 32, 64)
@@ -99,7 +101,7 @@ def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], li
         rtols, ratios, belows = (1e-4, 1e-6, 1e-8), (1.05, 1.1, 1.5), (8, 32)
         sizes, Ks = tuple(s for s in (200, M) if s <= M), (min(300, M),)
         corner = [(1.5, 1e-5, 8)]
-    out = [Setting(f"rtol={t:g}", "rtol", _tol(t)) for t in rtols]
+    out = [Setting(f"rtol={t:g}", "rtol", tolerances(t)) for t in rtols]
     out += [Setting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
             for a in ((1e-6, 1e-9, 1e-12) if not fast else (1e-9,))]
     out += [Setting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
@@ -114,7 +116,7 @@ def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], li
             Setting("steady_state, ratio=1.5", "steady_state",
                     {"meanfield.grid_ratio": 1.5}, "steady_state")]
     out += [Setting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
-                    {"meanfield.grid_ratio": r, "meanfield.discrete_below": d, **_tol(t)})
+                    {"meanfield.grid_ratio": r, "meanfield.discrete_below": d, **tolerances(t)})
             for r, t, d in corner]
     return ref, checks, out
 
@@ -125,7 +127,7 @@ def _fresh():
     that a timed call costs what a new scene of a sweep costs; compiled code is kept."""
     from smoluchowski_model import closures
 
-    closures._crossing_spline.cache_clear()
+    closures.clear_caches()
 
 
 def _call(scene: Scene, method: str):
@@ -287,12 +289,12 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
         law = shear_laws.shear_law(base)
         laws = agg_laws.AggregateLaws.from_scene(base)
         x = model.grid.x
-        s_crit = np.where(x >= 2, laws.critical_shear(np.maximum(x, 2.0)), np.inf)
+        s_crit = laws.critical_shear_on(x)
         dt = base.run.dt
-        rho = math.exp(-dt / base.flow.tau_f)
+        rho = check_correlation(dt, base.flow.tau_f)
 
         def spline():
-            cl._crossing_spline.cache_clear()
+            cl.clear_caches()
             return cl.crossing_rates(s_crit, dt, rho, law=law, scene=base)
 
         t_spline, P_s = timed(spline)

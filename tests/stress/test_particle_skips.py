@@ -17,6 +17,7 @@ by `reports.benchmarks.particle_accuracy`.
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -230,8 +231,8 @@ def test_benchmark_measures_every_skip():
     from reports.benchmarks import particle_accuracy as pa
 
     scene = pa.accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
-    runs = {f"skip:{v}": [pa._skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
-    text = "\n".join(pa._skip_lines(runs))
+    runs = {f"skip:{v}": [pa.skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
+    text = "\n".join(pa.skip_lines(runs))
     for skip in ("inertialess", "S_crit(a) <", "list reused", "aggregation is off",
                  "fragmentation is off", "tallies closed"):
         assert skip in text
@@ -250,12 +251,15 @@ def test_target_error_stops_at_the_first_sufficient_realization(monkeypatch):
     """With run.target_error the runs stop at the first R >= 3 whose standard error of
     alpha_inf is within the target (checked by brute force on the full set); the runs made
     are the first R of the full set, bit for bit; a target no R meets runs them all."""
+    from compare import observables as ob
     from compare import runner
 
     scene = _scene(particles__N0=1500, run__t_end=3.0, run__dt=0.05, run__realizations=6)
     full = runner.run_particle(scene, progress=False)
     assert len(full) == 6
-    alphas = [runner._alpha(ds, scene) for ds in full]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ob.NotSteadyWarning)
+        alphas = [ob.alpha_inf(ds, window=scene.run.window).value for ds in full]
     rel = [np.std(alphas[:R], ddof=1) / np.sqrt(R) / np.mean(alphas[:R]) for R in range(2, 7)]
     # the least error over R = 3..5 as the target: the scan stops at its first R
     target = min(rel[1:4])

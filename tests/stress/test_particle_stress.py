@@ -74,12 +74,13 @@ def _check_dataset(ds, N0, t_end):
     assert ds.attrs["completed"] == 1
 
 
-def _run_checked(scene, seed=0, *, every_step=True):
-    """Run to the end, checking the state after every step; returns (sim, Dataset)."""
+def _run_checked(scene, seed=0, *, every_step=True, audit=None):
+    """Run to the end, checking the state after every step (and each break-up pass with
+    `audit`); returns (sim, Dataset)."""
     from particle_model.output import to_dataset
 
     sim = Simulation(scene, seed=seed)
-    sim.advance(on_step=_check_state if every_step else None)
+    sim.advance(on_step=_check_state if every_step else None, on_break_up=audit)
     _check_state(sim)
     ds = to_dataset(sim)
     _check_dataset(ds, scene.particles.N0, sim.plan.t_end)
@@ -90,9 +91,9 @@ def _run_checked(scene, seed=0, *, every_step=True):
 def checked_breakups(monkeypatch):
     """Check every break-up pass against brute force: S at every live aggregate is below
     the box-wide bound; exactly the aggregates with S > S_crit(a) break (Eq. 17); each
-    event's fragments sum to the parent and none exceeds m*(S). Returns counters."""
-    seen = dict(passes=0, events=0, checked=0)
-    original_pass = Simulation._break_up
+    event's fragments sum to the parent and none exceeds m*(S). Returns the audit to pass
+    to `_run_checked`, a dict of counters."""
+    seen = _Audit(passes=0, events=0, checked=0)
     original_split = fragment.break_up
 
     def split(law, rows, S, x, v, a, *rest):
@@ -111,23 +112,25 @@ def checked_breakups(monkeypatch):
         seen["events"] += len(rows)
         return out
 
-    def checked_pass(self, u_hat, bound, t):
-        n = self.n
-        live = np.flatnonzero(self.a[:n] > 0)
-        S = flow.shear(self.modes, u_hat, self.x, live)
-        assert S.max(initial=0.0) <= bound
-        sizes = self.a[live]
-        expected = np.sort(sizes[S > self.tables.s_crit[sizes]])
-        before = self.tallies.breakups.copy()
-        original_pass(self, u_hat, bound, t)
-        new = self.tallies.breakups - before
-        assert np.array_equal(np.repeat(np.arange(new.size), new), expected)
-        seen["passes"] += 1
-        seen["checked"] += live.size
-
-    monkeypatch.setattr(Simulation, "_break_up", checked_pass)
     monkeypatch.setattr(fragment, "break_up", split)
     return seen
+
+
+class _Audit(dict):
+    """Simulation.advance(on_break_up=...): brute force around each break-up pass."""
+
+    def __call__(self, sim, u_hat, bound, run):
+        live = np.flatnonzero(sim.a[:sim.n] > 0)
+        S = flow.shear(sim.modes, u_hat, sim.x, live)
+        assert S.max(initial=0.0) <= bound
+        sizes = sim.a[live]
+        expected = np.sort(sizes[S > sim.tables.s_crit[sizes]])
+        before = sim.tallies.breakups.copy()
+        run()
+        new = sim.tallies.breakups - before
+        assert np.array_equal(np.repeat(np.arange(new.size), new), expected)
+        self["passes"] += 1
+        self["checked"] += live.size
 
 
 # -- stiffness: St1 from 1e-8 to 10, dt from 1e-4 to 0.1 --------------------------------
@@ -272,7 +275,7 @@ def test_fractal_dimension_range(df, checked_breakups):
     scene = _scene(aggregates__df=df, aggregates__gamma=1.5, run__t_end=4.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
-        sim, ds = _run_checked(scene, seed=5)
+        sim, ds = _run_checked(scene, seed=5, audit=checked_breakups)
     for w in caught:  # a huge open aggregate (df = 1.2) is announced, not silent
         assert "exceeds L/4" in str(w.message)
     assert int(ds[nm.COLLISIONS].sum()) + ds[nm.COLLISIONS].attrs["not_listed"] > 100
@@ -283,7 +286,7 @@ def test_fractal_dimension_range(df, checked_breakups):
 @pytest.mark.parametrize("gamma", [0.1, 1.0, 10.0, 100.0, 1000.0])
 def test_strength_range(gamma, checked_breakups):
     scene = _scene(aggregates__gamma=gamma, run__t_end=4.0)
-    sim, ds = _run_checked(scene, seed=6)
+    sim, ds = _run_checked(scene, seed=6, audit=checked_breakups)
     events = int(ds[nm.BREAKUPS].sum())
     assert events == checked_breakups["events"]
     if gamma <= 1.0:
@@ -353,7 +356,7 @@ def test_pure_fragmentation(checked_breakups):
     Eq. 17 says; the number of aggregates never falls; sizes never grow."""
     scene = _scene(particles__N0=5000, particles__a0=50, run__aggregation=False,
                    run__t_end=4.0)
-    sim, ds = _run_checked(scene, seed=10)
+    sim, ds = _run_checked(scene, seed=10, audit=checked_breakups)
     n = ds[nm.N_AGGREGATES].values
     assert n[0] == 100 and (np.diff(n) >= 0).all() and n[-1] > 100
     assert int(ds[nm.COLLISIONS].sum()) == 0
@@ -504,7 +507,7 @@ def test_a_checkpoint_of_an_earlier_layout_is_refused(tmp_path):
     with np.load(good) as f:
         meta = json.loads(str(f["meta"]))
     meta["version"] = 1  # the number that layout was written with
-    meta["digest"] = ckpt._digest(arrays)
+    meta["digest"] = ckpt.content_digest(arrays)
     old = tmp_path / "old.ckpt"
     with open(old, "wb") as fh:
         np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)

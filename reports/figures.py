@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 
 from compare.scene import RULES  # noqa: E402
 from compare.sweep import get_scale, get_sweep, rule_scenes  # noqa: E402
-from reports import _plots  # noqa: E402
+from reports import plots  # noqa: E402
 from reports._data import comparisons  # noqa: E402
 
 SWEEP_LABELS = {"gamma": r"aggregate strength $\gamma$", "N0": r"primaries $N_0$",
@@ -57,9 +57,9 @@ def draw_mean_size_by_rule(comps: dict):
     fig, axes = plt.subplots(1, len(comps), figsize=(4.6 * len(comps), 4.2), sharey=False,
                              squeeze=False)
     for ax, (rule, comp) in zip(axes[0], comps.items()):
-        _plots.mean_size(ax, comp)
+        plots.mean_size(ax, comp)
         ax.set_title(f"{rule}, gamma = {comp.scene.aggregates.gamma:g}", fontsize=9)
-        _plots.legend(ax, fontsize=6)
+        plots.legend(ax, fontsize=6)
     return fig
 
 
@@ -76,10 +76,10 @@ def draw_fragments_by_rule(comps: dict):
     for i, (rule, comp) in enumerate(comps.items()):
         offset = (i - (len(comps) - 1) / 2) * width
         colour = colours.get(rule, f"C{i}")
-        _plots.fragments(ax, comp.particle, label=rule, offset=offset, width=width,
-                         colour=colour, meanfield=_plots.meanfield_fragments(comp),
+        plots.fragments(ax, comp.particle, label=rule, offset=offset, width=width,
+                         colour=colour, meanfield=plots.meanfield_fragments(comp),
                          meanfield_colour=colour)
-    _plots.legend(ax, fontsize=7, ncol=2)
+    plots.legend(ax, fontsize=7, ncol=2)
     ax.set_title("fragments per break-up event (bars: particles, whole run; "
                  "circles: mean field, steady state)", fontsize=9)
     return fig
@@ -117,14 +117,14 @@ def draw_alpha_tau_sweep(by_rule: dict, which: str):
     for ax, q in zip(axes, ("alpha", "tau")):
         ax.set_xlabel(SWEEP_LABELS[which])
         if which == "N0" and xs:
-            _plots.log_axis(ax, "x", min(xs) / 1.2, max(xs) * 1.2)
+            plots.log_axis(ax, "x", min(xs) / 1.2, max(xs) * 1.2)
         if q == "alpha" and ys[q]:
             v = np.array([y for y in ys[q] if np.isfinite(y) and y > 0])
             if v.size:
-                _plots.log_axis(ax, "y", v.min() / 1.5, v.max() * 1.5)
+                plots.log_axis(ax, "y", v.min() / 1.5, v.max() * 1.5)
         else:
-            _plots.log_if_decades(ax, "y", ys[q])
-    _plots.legend(axes[0], fontsize=6)
+            plots.log_if_decades(ax, "y", ys[q])
+    plots.legend(axes[0], fontsize=6)
     return fig
 
 
@@ -144,21 +144,21 @@ def draw_distributions_sweep(by_rule: dict, which: str):
             continue
         drawn = []                            # (edges, density) of every drawn line
         for k, (value, comp) in enumerate(pts):
-            _plots.distribution(ax, comp, label=f"{which} = {value:g}", colour=f"C{k}")
-            drawn.append((comp.edges, _plots.per_log_radius(comp.dist_particle, comp.edges)))
+            plots.distribution(ax, comp, label=f"{which} = {value:g}", colour=f"C{k}")
+            drawn.append((comp.edges, plots.per_log_radius(comp.dist_particle, comp.edges)))
             if comp.dist_meanfield is not None:
                 drawn.append((comp.edges,
-                              _plots.per_log_radius(comp.dist_meanfield, comp.edges)))
+                              plots.per_log_radius(comp.dist_meanfield, comp.edges)))
         # one radius range (the occupied bins) and one density range over the whole panel
-        floor = _plots._positive_floor(*(v for _, v in drawn))
+        floor = plots._positive_floor(*(v for _, v in drawn))
         spans = [(e[idx[0]], e[idx[-1] + 1], v[idx]) for e, v in drawn
                  for idx in [np.flatnonzero(np.nan_to_num(v) > floor)] if idx.size]
         if spans:
-            _plots.log_axis(ax, "x", min(a for a, _, _ in spans), max(b for _, b, _ in spans))
+            plots.log_axis(ax, "x", min(a for a, _, _ in spans), max(b for _, b, _ in spans))
             top = max(float(v.max()) for _, _, v in spans)
-            _plots.log_axis(ax, "y", floor, top * 2)
+            plots.log_axis(ax, "y", floor, top * 2)
         ax.set_title(f"{rule} (solid: particles ± 1 s.e., dashed: mean field)", fontsize=8)
-        _plots.legend(ax, fontsize=5.5)
+        plots.legend(ax, fontsize=5.5)
     return fig
 
 
