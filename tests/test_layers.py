@@ -142,6 +142,16 @@ def private_uses(path: Path, own: str) -> set[str]:
                 top = modules_of[base.id].split(".")[0]
                 if top in PACKAGES and top != own:
                     found.add(node.attr)
+        # monkeypatch.setattr(module, "_private", ...) reaches in as much
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "setattr" and len(node.args) >= 2
+                and isinstance(node.args[0], ast.Name) and node.args[0].id in modules_of
+                and isinstance(node.args[1], ast.Constant)
+                and isinstance(node.args[1].value, str)
+                and node.args[1].value.startswith("_")):
+            top = modules_of[node.args[0].id].split(".")[0]
+            if top in PACKAGES and top != own:
+                found.add(node.args[1].value)
     return found
 
 
@@ -160,6 +170,7 @@ def test_the_private_name_check_sees_a_use(tmp_path):
     src = tmp_path / "probe.py"
     src.write_text("from compare import runner\nfrom compare.scene import _hidden\n"
                    "from particle_model.engine import Simulation\n"
-                   "x = runner._alpha(1)\nSimulation._break_up\n")
-    assert private_uses(src, "tests") == {"_alpha", "_hidden", "_break_up"}
+                   "x = runner._alpha(1)\nSimulation._break_up\n"
+                   "monkeypatch.setattr(runner, '_terminal', None)\n")
+    assert private_uses(src, "tests") == {"_alpha", "_hidden", "_break_up", "_terminal"}
     assert private_uses(src, "compare") == {"_break_up"}

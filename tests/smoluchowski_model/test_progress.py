@@ -97,7 +97,7 @@ def test_compare_run_shows_it_on_a_terminal_unless_quiet(monkeypatch, tmp_path, 
     monkeypatch.setattr(sm, "solve", fake_solve)
     for tty, quiet, expected in ((True, False, True), (True, True, False),
                                  (False, False, False)):
-        monkeypatch.setattr(runner, "_terminal", lambda tty=tty: tty)
+        monkeypatch.setattr(runner, "stderr_is_terminal", lambda tty=tty: tty)
         args = ["run", "quick", "--model", "smoluchowski", "--out",
                 str(tmp_path / f"{tty}{quiet}")] + (["--quiet"] if quiet else [])
         assert cli.main(args) == 0
