@@ -1,0 +1,7 @@
+"""python -m reports.study"""
+
+import sys
+
+from reports.study.cli import cli
+
+sys.exit(cli())

@@ -1,0 +1,82 @@
+"""The study's command line: python -m reports.study fill | render | status | merge."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from reports.study.definition import (
+    GROUPS,
+    get_study,
+)
+from reports.study.fill import fill, status
+from reports.study.page import render
+from reports.study.store import (
+    Store,
+)
+
+
+# ------------------------------------------------------------------ command line
+def main(out_dir: str | Path | None = None, *, study: str = "full", fill_first: bool = True,
+         scheduler: str | None = None, workers: int | None = None, local: bool = False,
+         progress: bool = True) -> Path:
+    """Fill the missing rows (unless fill_first is false), then render the page."""
+    s = get_study(study)
+    folder = Path(out_dir) if out_dir else s.folder
+    if fill_first:
+        fill(s, folder=folder, scheduler=scheduler, workers=workers, local=local,
+             progress=progress)
+    return render(s, folder)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m reports.study",
+                                description="the paper's study at full scale, as data")
+    sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--study", default="full", help="full or tiny")
+    common.add_argument("--out", help="data folder (default reports/paper)")
+    f = sub.add_parser("fill", parents=[common], help="compute the missing rows")
+    f.add_argument("--workers", type=int, help="local dask workers (default: cores)")
+    f.add_argument("--scheduler", help="address of an existing dask scheduler")
+    f.add_argument("--limit", type=int, help="compute at most this many rows")
+    f.add_argument("--only", action="append", default=[], metavar="GROUP",
+                   help="only this group's rows: " + ", ".join(GROUPS) + " (repeatable)")
+    f.add_argument("--model", choices=["particle", "meanfield", "both"], default="both")
+    f.add_argument("--local", action="store_true", help="in this process, no dask")
+    f.add_argument("--quiet", action="store_true")
+    sub.add_parser("render", parents=[common], help="write report.md and the figures")
+    sub.add_parser("status", parents=[common], help="rows present, per group")
+    m = sub.add_parser("merge", parents=[common], help="add another folder's rows")
+    m.add_argument("other", help="folder with the other points.csv and summaries.nc")
+    return p
+
+
+def cli(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        study = get_study(args.study)
+        folder = Path(args.out) if args.out else study.folder
+        if args.command == "fill":
+            models = ("meanfield", "particle") if args.model == "both" else (args.model,)
+            only = tuple(g for text in args.only for g in text.split(",") if g)
+            res = fill(study, folder=folder, workers=args.workers, scheduler=args.scheduler,
+                       limit=args.limit, only=only, models=models, local=args.local,
+                       progress=not args.quiet)
+            return 1 if res["failed"] else 0
+        if args.command == "render":
+            print(f"wrote {render(study, folder)}")
+        elif args.command == "status":
+            print("\n".join(status(study, folder)))
+        else:
+            print(f"added {Store(folder).merge(Path(args.other))} rows from {args.other}")
+        return 0
+    except ValueError as exc:
+        print(f"reports.study: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("reports.study: interrupted (the rows finished so far are kept)",
+              file=sys.stderr)
+        return 130
+

@@ -1,0 +1,85 @@
+"""Filling the study: the rows not done yet, one dask task each, each stored when it ends."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import time
+from pathlib import Path
+
+from reports.study.definition import (
+    GROUPS,
+    Study,
+)
+from reports.study.rows import compute_row
+from reports.study.store import (
+    Store,
+)
+
+
+# ------------------------------------------------------------------------------- fill
+def fill(study: Study, *, folder: Path | None = None, workers: int | None = None,
+         scheduler: str | None = None, limit: int | None = None, only: tuple = (),
+         models: tuple = ("meanfield", "particle"), local: bool = False,
+         progress: bool = True) -> dict:
+    """Compute the study's missing rows (at most `limit`, of the groups `only`) and add
+    each to the data as it finishes. Returns {"planned", "present", "computed", "failed"}."""
+    from compare.sweep import compute
+
+    store = Store(folder or study.folder)
+    bad = sorted(set(only) - set(GROUPS))
+    if bad:
+        raise ValueError(f"group {bad[0]!r} is unknown: must be one of " + ", ".join(GROUPS))
+    planned = study.rows(only=tuple(only), models=tuple(models))
+    done = store.done()
+    todo = [r for r in planned if r.key not in done]
+    if limit is not None:
+        todo = todo[: max(0, int(limit))]
+    say = print if progress else (lambda *a, **k: None)
+    present = sum(r.key in done for r in planned)
+    say(f"study {study.name}: {len(planned)} rows planned"
+        f"{' in ' + ', '.join(only) if only else ''}, {present} present, computing "
+        f"{len(todo)} -> {store.folder}", flush=True)
+    calls = [(json.dumps({"model": r.model, "scene": r.scene.to_json(), "seed": r.seed,
+                          "checkpoint": r.checkpoint}),) for r in todo]
+    start = time.perf_counter()
+    computed, failed = 0, []
+    for i, result, exc in compute(compute_row, calls, keys=[r.key for r in todo],
+                                  scheduler=scheduler, workers=workers, local=local):
+        r = todo[i]
+        if exc is not None:
+            failed.append((r.key, f"{type(exc).__name__}: {exc}"))
+            say(f"  FAILED {r.label()} ({r.key}): {type(exc).__name__}: {exc}", flush=True)
+            continue
+        measured, summary = result
+        row = {**r.static(), **measured,
+               "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+        store.add([(row, summary)])
+        if r.checkpoint:
+            Path(r.checkpoint).unlink(missing_ok=True)
+        computed += 1
+        say(f"  [{computed + len(failed)}/{len(todo)}] {r.label()}: alpha_inf "
+            f"{row['alpha_inf']:.4g}, tau_inf {row['tau_inf']:.4g}"
+            f"{'' if row['steady'] else ' (not steady)'}, {row['wall_s']:.0f} s; "
+            f"{time.perf_counter() - start:.0f} s so far", flush=True)
+    if failed:
+        say(f"study {study.name}: {len(failed)} rows failed (left missing, retried by the "
+            f"next fill)", flush=True)
+    return {"planned": len(planned), "present": present, "computed": computed,
+            "failed": failed}
+
+
+def status(study: Study, folder: Path | None = None) -> list[str]:
+    """Rows present against planned, per group and model."""
+    done = Store(folder or study.folder).done()
+    lines = []
+    for group, _, _ in study.groups:
+        for model in ("meanfield", "particle"):
+            keys = [r.key for r in study.rows(only=(group,), models=(model,))]
+            lines.append(f"{group:<6} {model:<10} {sum(k in done for k in keys):>4} of "
+                         f"{len(keys)}")
+    everything = [r.key for r in study.rows()]
+    lines.append(f"all    rows       {sum(k in done for k in everything):>4} of "
+                 f"{len(everything)}")
+    return lines
+

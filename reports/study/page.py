@@ -1,0 +1,527 @@
+"""The study's page, report.md and its figures, rendered from the data alone."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from compare import observables as ob
+from compare.physics import names
+from compare.scene import Scene
+from reports.study.definition import (
+    CLOSURES,
+    CSV_NAME,
+    NC_NAME,
+    PAGE_NAME,
+    READINGS,
+    VARIANTS,
+    Point,
+    Study,
+    Variant,
+)
+from reports.study.rows import study_edges
+from reports.study.store import (
+    Store,
+)
+
+
+# ----------------------------------------------------------------------------- render
+@dataclass
+class PointView:
+    """What `reports.paper.findings` and the figures read of a point, from the data."""
+
+    scene: Scene
+    alpha_particle: ob.Estimate | None
+    tau_particle: ob.Estimate | None
+    alpha_meanfield: ob.Estimate | None
+    tau_meanfield: ob.Estimate | None
+    edges: np.ndarray
+    dist_particle: np.ndarray | None
+    dist_meanfield: np.ndarray | None
+    particle: list                    # per realization: fragments-per-event Dataset
+
+
+def _fragments_dataset(s: dict):
+    import xarray as xr
+
+    return xr.Dataset({names.FRAGMENTS_PER_EVENT: (names.FRAGMENTS, s["fragment_events"])},
+                      coords={names.FRAGMENTS: np.asarray(s["fragments"], np.int64)})
+
+
+class Data:
+    """The study's data, indexed by point: particle rows per seed, mean-field rows per
+    closure (only the planned rows; others are counted as stale)."""
+
+    def __init__(self, study: Study, folder: Path | None = None):
+        self.study = study
+        store = Store(folder or study.folder)
+        rows, sums = store.rows(), store.summaries()
+        self.points = study.points()
+        self.by_key = {p.key: p for p in self.points}
+        planned = study.rows()
+        self.planned = planned
+        keys = {r.key for r in planned}
+        self.rows = {k: rows[k] for k in keys if k in rows and k in sums}
+        self.sums = {k: sums[k] for k in self.rows}
+        self.stale = sorted(set(rows) - keys)
+        self.missing = [r for r in planned if r.key not in self.rows]
+
+    def point(self, variant: str, **coords) -> Point | None:
+        """The point of a variant at the base with `coords` changed (group names)."""
+        changes = {self.study.parameter(g): v for g, v in coords.items()}
+        scene = self.study.base.updated({
+            **changes, "aggregates.rule": _variant(variant).rule,
+            "aggregates.zeta_threshold": _variant(variant).zeta_threshold})
+        return self.by_key.get(scene.content_hash(without=("meanfield",)))
+
+    def particle_rows(self, p: Point) -> list[tuple[dict, dict]]:
+        out = []
+        for s in self.study.seeds:
+            k = f"particle_{p.key}_seed{s}"
+            if k in self.rows:
+                out.append((self.rows[k], self.sums[k]))
+        return out
+
+    def meanfield_row(self, p: Point, closure: str) -> tuple[dict, dict] | None:
+        k = self.study.meanfield_row(p, closure).key
+        return (self.rows[k], self.sums[k]) if k in self.rows else None
+
+    def view(self, p: Point | None, closure: str) -> PointView | None:
+        if p is None:
+            return None
+        prs = self.particle_rows(p)
+        edges = study_edges(p.scene)
+        ap = tp = dp = None
+        if prs:
+            a = np.array([r["alpha_inf"] for r, _ in prs])
+            t = np.array([r["tau_inf"] for r, _ in prs])
+            steady = all(r["steady"] for r, _ in prs)
+            R = len(prs)
+            a_se = a.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["alpha_inf_se"]
+            t_se = t.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["tau_inf_se"]
+            ap = ob.Estimate(float(a.mean()), float(a_se), R, steady)
+            tp = ob.Estimate(float(t.mean()), float(t_se), R, steady)
+            dp = np.mean([s["distribution"] for _, s in prs], axis=0)
+        am = tm = dm = None
+        m = self.meanfield_row(p, closure)
+        if m is not None:
+            r, s = m
+            am = ob.Estimate(r["alpha_inf"], 0.0, 1, r["steady"])
+            tm = ob.Estimate(r["tau_inf"], 0.0, 1, r["steady"])
+            dm = s["distribution"] if r["steady"] else None
+        return PointView(p.scene, ap, tp, am, tm, edges, dp, dm,
+                         [_fragments_dataset(s) for _, s in prs])
+
+
+def _variant(name: str) -> Variant:
+    return next(v for v in VARIANTS if v.name == name)
+
+
+def _fmt(e: ob.Estimate | None, spec=".4g") -> str:
+    if e is None:
+        return "-"
+    if not math.isfinite(e.value):
+        return "no steady state"
+    if e.n > 1 or e.stderr > 0:
+        return f"{e.value:{spec}} ± {e.stderr:.2g}" + (f" ({e.n})" if e.n > 1 else "")
+    return f"{e.value:{spec}}"
+
+
+def _rel(a: ob.Estimate | None, b: ob.Estimate | None) -> str:
+    if a is None or b is None or not (math.isfinite(a.value) and math.isfinite(b.value)):
+        return "-"
+    return f"{b.value / a.value - 1:+.1%}"
+
+
+def _primary(study: Study) -> str:
+    c = study.base.meanfield.closure
+    return c if c in study.closures else study.closures[-1]
+
+
+MIN_SWEEP_POINTS = 3   # a sweep's finding needs at least this many points of a rule
+
+
+def _sweep_views(data: Data, variants: dict, group: str, closure: str, model: str) -> dict:
+    """{rule: [(value, PointView)]} over a group: the points with `model`'s data (rules
+    with fewer than MIN_SWEEP_POINTS of them left out)."""
+    out = {}
+    values = next(v for g, _, v in data.study.groups if g == group)
+    for rule, var in variants.items():
+        pts = []
+        for value in values:
+            v = data.view(data.point(var, **{group: value}), closure)
+            if v is not None and getattr(v, f"alpha_{model}") is not None:
+                pts.append((value, v))
+        if len(pts) >= MIN_SWEEP_POINTS:
+            out[rule] = pts
+    return out
+
+
+def findings_table(data: Data) -> list[str]:
+    """The checklist of reports/paper.py at the study's scale: the particles' findings,
+    and the mean field's with each closure, under each reading of Eq. 17. Each model's
+    findings use the points where that model has data."""
+    from reports.paper import findings
+
+    lines = ["| reading | model | finding | numbers | verdict |", "|---|---|---|---|---|"]
+    for label, erosion in READINGS.values():
+        variants = {"large_scale": "large_scale", "uniform": "uniform", "erosion": erosion}
+        runs = [("particle", "particles", data.study.closures[0])]
+        runs += [("meanfield", f"mean field, {c}", c) for c in data.study.closures]
+        for model, who, closure in runs:
+            rules = {r: data.view(data.point(v), closure) for r, v in variants.items()}
+            rules = {r: v for r, v in rules.items()
+                     if v is not None and getattr(v, f"alpha_{model}") is not None}
+            sweeps = {g: _sweep_views(data, variants, g, closure, model)
+                      for g in ("gamma", "N0", "df")}
+            sweeps = {g: s for g, s in sweeps.items() if s}
+            tag = "(particles" if model == "particle" else "(mean field"
+            for text, numbers, verdict in findings(rules, sweeps):
+                if tag in text or text.endswith(tag.strip("(") + ")"):
+                    lines.append(f"| {label} | {who} | {text} | {numbers} | **{verdict}** |")
+    if len(lines) == 2:
+        lines.append("| - | - | no finding has its points yet | - | - |")
+    return lines
+
+
+def _legend(ax, **kwargs) -> None:
+    if ax.get_legend_handles_labels()[0]:   # nothing to label before any row is in
+        ax.legend(**kwargs)
+
+
+def _figures(data: Data, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    from reports import plots
+    from reports.figures import SWEEP_LABELS, save
+
+    study = data.study
+    variants = [v for v in study.variants]
+    styles = dict(zip(CLOSURES, (":", "-.", "--")))
+    primary = _primary(study)
+    paths = []
+
+    # Fig. 2: <a>(t) at the base point
+    fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
+    for ax, var in zip(np.atleast_1d(axes), variants):
+        p = data.point(var.name)
+        for i, (_, s) in enumerate(data.particle_rows(p) if p else []):
+            ax.plot(s["time"], s["mean_size"], lw=0.7, alpha=0.6, color="tab:blue",
+                    label="particles (each seed)" if i == 0 else None)
+        v = data.view(p, primary)
+        if v is not None and v.alpha_particle is not None:
+            ax.axhline(v.alpha_particle.value, color="tab:blue", lw=1.2,
+                       label=r"particles $\alpha_\infty$")
+        for c in study.closures:
+            m = data.meanfield_row(p, c) if p else None
+            if m is not None and len(m[1]["time"]):
+                ax.plot(m[1]["time"], m[1]["mean_size"], color="tab:red", ls=styles.get(c, "--"),
+                        label=f"mean field, {c}")
+        ax.set_title(var.label, fontsize=9)
+        ax.set_xlabel(r"$t / \tau_f$")
+    np.atleast_1d(axes)[0].set_ylabel(r"$\langle a \rangle$ (block means)")
+    _legend(np.atleast_1d(axes)[0], fontsize=7)
+    paths.append(save(fig, out / "fig2_mean_size.png"))
+
+    # Fig. 3: fragments per break-up event (particles)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    width = 0.8 / len(variants)
+    for i, var in enumerate(variants):
+        p = data.point(var.name)
+        runs = [_fragments_dataset(s) for _, s in (data.particle_rows(p) if p else [])]
+        if runs and any(r.sizes[names.FRAGMENTS] for r in runs):
+            plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
+    ax.set_yscale("log")
+    ax.set_xlim(1.5, 20.5)
+    _legend(ax, fontsize=8)
+    ax.set_title("fragments per break-up event, base point (particles)")
+    ax.set_xlabel("fragments per break-up event")
+    ax.set_ylabel("% of events")
+    paths.append(save(fig, out / "fig3_fragments.png"))
+
+    # Figs. 4, 6, 8 (alpha and tau against a parameter) and 5, 7, 9 (distributions)
+    for group, num in (("gamma", 4), ("N0", 6), ("df", 8)):
+        values = next(v for g, _, v in study.groups if g == group)
+        fig, axes = plt.subplots(2, len(variants), figsize=(4.0 * len(variants), 6.4),
+                                 sharex=True)
+        for j, var in enumerate(variants):
+            pts = [(x, data.point(var.name, **{group: x})) for x in values]
+            for row, q in enumerate(("alpha", "tau")):
+                ax = axes[row, j]
+                views = [(x, data.view(p, primary)) for x, p in pts]
+                xp = [(x, getattr(v, f"{q}_particle")) for x, v in views
+                      if v is not None and getattr(v, f"{q}_particle") is not None]
+                if xp:
+                    ax.errorbar([x for x, _ in xp], [e.value for _, e in xp],
+                                yerr=[e.stderr for _, e in xp], fmt="o-", color="tab:blue",
+                                capsize=3, label="particles (mean ± se)")
+                for c in study.closures:
+                    xm = [(x, data.meanfield_row(p, c)) for x, p in pts if p is not None]
+                    xm = [(x, m[0][f"{q}_inf"]) for x, m in xm if m is not None]
+                    if xm:
+                        ax.plot([x for x, _ in xm], [y for _, y in xm], "s",
+                                ls=styles.get(c, "--"), color="tab:red", mfc="none",
+                                label=f"mean field, {c}")
+                if group == "N0":
+                    ax.set_xscale("log")
+                if q == "alpha":
+                    ax.set_yscale("log")
+                    ax.set_title(var.label, fontsize=9)
+                else:
+                    ax.set_xlabel(SWEEP_LABELS[group])
+        axes[0, 0].set_ylabel(r"$\alpha_\infty$ (Eq. 25)")
+        axes[1, 0].set_ylabel(r"$\tau_\infty / \tau_f$ (Eq. 24)")
+        _legend(axes[0, 0], fontsize=6)
+        paths.append(save(fig, out / f"fig{num}_{group}.png"))
+
+        fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
+        cmap = plt.get_cmap("viridis")
+        for ax, var in zip(np.atleast_1d(axes), variants):
+            for k, x in enumerate(values):
+                v = data.view(data.point(var.name, **{group: x}), primary)
+                if v is None:
+                    continue
+                colour = cmap(k / max(1, len(values) - 1))
+                # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
+                if v.dist_particle is not None:
+                    ax.stairs(plots.per_log_radius(v.dist_particle, v.edges), v.edges,
+                              color=colour, label=f"particles, {group} = {x:g}")
+                if v.dist_meanfield is not None:
+                    ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
+                              color=colour, ls="--", lw=0.9,
+                              label=f"mean field, {group} = {x:g}")
+            plots.log_radius_axis(ax)
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=1e-2)
+            ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
+                         fontsize=8)
+        np.atleast_1d(axes)[0].set_ylabel(plots.DENSITY_LABEL)
+        _legend(np.atleast_1d(axes)[0], fontsize=7)
+        paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
+    return paths
+
+
+def _estimate_rows(data: Data, points: list[tuple[str, Point | None]]) -> list[str]:
+    """Table rows: particles and each closure's mean field, with the relative difference."""
+    study = data.study
+    lines = []
+    for label, p in points:
+        v = data.view(p, study.closures[0]) if p else None
+        cells = [label, _fmt(v.alpha_particle) if v else "-"]
+        mfs = [data.view(p, c) if p else None for c in study.closures]
+        cells += [f"{_fmt(m.alpha_meanfield)} ({_rel(v.alpha_particle, m.alpha_meanfield)})"
+                  if m else "-" for m in mfs]
+        cells.append(_fmt(v.tau_particle) if v else "-")
+        cells += [f"{_fmt(m.tau_meanfield)} ({_rel(v.tau_particle, m.tau_meanfield)})"
+                  if m else "-" for m in mfs]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _estimate_header(study: Study, first: str) -> list[str]:
+    cols = [first, "alpha_inf particles"] + [f"alpha_inf {c}" for c in study.closures] + \
+        ["tau_inf particles"] + [f"tau_inf {c}" for c in study.closures]
+    return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+
+
+def _convergence_table(data: Data, group: str) -> list[str]:
+    """alpha and tau per variant at each value of the dt or W1 group, with the change
+    against the group's first value (the base)."""
+    study = data.study
+    values = next(v for g, _, v in study.groups if g == group)
+    primary = _primary(study)
+    lines = [f"| variant | {group} | alpha_inf particles | change | alpha_inf {primary} | "
+             f"change | tau_inf particles | change | tau_inf {primary} | change |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for var in study.variants:
+        ref = data.view(data.point(var.name, **{group: values[0]}), primary)
+        for x in values:
+            v = data.view(data.point(var.name, **{group: x}), primary)
+            if v is None:
+                continue
+            cells = [var.label, f"{x:g}"]
+            for q in ("alpha", "tau"):
+                for m in ("particle", "meanfield"):
+                    e = getattr(v, f"{q}_{m}")
+                    cells += [_fmt(e), _rel(getattr(ref, f"{q}_{m}") if ref else None, e)
+                              if x != values[0] else ""]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _reading(data: Data) -> list[str]:
+    """A short reading of the numbers, each sentence computed from the data."""
+    from compare.physics import aggregates as agg_laws
+
+    study = data.study
+    base = study.base.aggregates
+    primary = _primary(study)
+    lines = []
+    G = agg_laws.strength_prefactor
+    factor = G(base.gamma, base.df, 0.6) / G(base.gamma, base.df, 0.0)
+    q = agg_laws.shear_exponent(base.df)
+    lines.append(f"- Eq. 17 with erosion's zeta = 0.6 raises the critical shear by "
+                 f"{factor:.4g} at df = {base.df:g}, so the largest stable size m*(S) by "
+                 f"{factor ** (1 / q):.3g}: this alone separates the two readings.")
+    for label, erosion in READINGS.values():
+        ls = data.view(data.point("large_scale"), primary)
+        un = data.view(data.point("uniform"), primary)
+        er = data.view(data.point(erosion), primary)
+        for m, who in (("particle", "particles"), ("meanfield", f"mean field ({primary})")):
+            es = [getattr(v, f"alpha_{m}") if v else None for v in (ls, un, er)]
+            if any(e is None or not math.isfinite(e.value) for e in es):
+                continue
+            order = sorted(zip(("large-scale", "uniform", "erosion"), es),
+                           key=lambda t: -t[1].value)
+            lines.append(f"- {label}, {who}: alpha_inf ordered "
+                         + " > ".join(f"{n} ({e.value:.4g})" for n, e in order)
+                         + f"; erosion / large-scale = {es[2].value / es[0].value:.3g}.")
+    for c in study.closures:
+        da, dt_ = [], []
+        for p in data.points:
+            v = data.view(p, c)
+            if v.alpha_particle is None or v.alpha_meanfield is None:
+                continue
+            if math.isfinite(v.alpha_meanfield.value):
+                da.append(v.alpha_meanfield.value / v.alpha_particle.value - 1)
+                dt_.append(v.tau_meanfield.value / v.tau_particle.value - 1)
+        if da:
+            lines.append(f"- mean field {c} against the particles over {len(da)} points: "
+                         f"alpha_inf {min(da):+.0%} to {max(da):+.0%} (median "
+                         f"{np.median(da):+.0%}), tau_inf {min(dt_):+.0%} to {max(dt_):+.0%} "
+                         f"(median {np.median(dt_):+.0%}).")
+    for group, what in (("dt", "dt"), ("W1", "W1")):
+        values = next(v for g, _, v in study.groups if g == group)
+        parts = []
+        for var in study.variants:
+            a = data.view(data.point(var.name, **{group: values[0]}), primary)
+            b = data.view(data.point(var.name, **{group: values[-1]}), primary)
+            if a and b and a.alpha_particle and b.alpha_particle:
+                parts.append(f"{var.label} {_rel(a.alpha_particle, b.alpha_particle)}")
+        if parts:
+            lines.append(f"- particles' alpha_inf from {what} = {values[0]:g} to "
+                         f"{values[-1]:g}: " + ", ".join(parts) + ".")
+    if not lines[1:]:
+        lines.append("- no point has both models yet: see the missing rows below.")
+    return lines
+
+
+def _missing_table(data: Data) -> list[str]:
+    missing = {}
+    for r in data.missing:
+        e = missing.setdefault(r.point.key, {"point": r.point, "seeds": [], "closures": []})
+        (e["seeds"].append(str(r.seed)) if r.model == "particle"
+         else e["closures"].append(r.closure))
+    if not missing:
+        return ["Every planned row is present."]
+    lines = [f"{len(data.missing)} of {len(data.planned)} planned rows are not computed yet "
+             f"(`python -m reports.study fill` computes them):", "",
+             "| groups | variant | gamma | N0 | df | dt | W1 | particle seeds missing | "
+             "mean-field closures missing |", "|---|---|---|---|---|---|---|---|---|"]
+    for e in missing.values():
+        p, s = e["point"], e["point"].scene
+        groups = ", ".join(g for g, _ in p.groups)
+        lines.append(f"| {groups} | {p.variant.label} | {s.aggregates.gamma:g} | "
+                     f"{s.particles.N0} | {s.aggregates.df:g} | {s.run.dt:g} | "
+                     f"{s.particles.W1:g} | {', '.join(e['seeds']) or '-'} | "
+                     f"{', '.join(e['closures']) or '-'} |")
+    return lines
+
+
+def render(study: Study, folder: Path | None = None) -> Path:
+    """report.md and its figures from points.csv and summaries.nc alone."""
+    from reports._page import provenance, write_page
+
+    out = Path(folder or study.folder)
+    start = time.perf_counter()
+    data = Data(study, out)
+    figs = _figures(data, out)
+    primary = _primary(study)
+    n_part = sum(r.model == "particle" for r in data.planned)
+    have_part = sum(1 for r in data.planned if r.model == "particle" and r.key in data.rows)
+    n_mf = len(data.planned) - n_part
+    have_mf = len(data.rows) - have_part
+    b = study.base
+    body = [
+        f"Study `{study.name}`: base scene `{b.name}` (gamma {b.aggregates.gamma:g}, N0 "
+        f"{b.particles.N0}, df {b.aggregates.df:g}, dt {b.run.dt:g}, W1 {b.particles.W1:g}, "
+        f"t_end {b.run.t_end:g}, kernel `{b.meanfield.kernel}`), seeds "
+        f"{', '.join(map(str, study.seeds))} per point, mean field with "
+        f"{', '.join(f'`{c}`' for c in study.closures)}. Rows present: {have_part} of "
+        f"{n_part} particle realizations, {have_mf} of {n_mf} mean-field solves"
+        + (f" ({len(data.stale)} rows in the data belong to no planned point and are "
+           f"ignored)" if data.stale else "") + ".",
+        "",
+        "Variants: " + "; ".join(f"**{v.name}** = {v.label} (rule `{v.rule}`, "
+                                 f"aggregates.zeta_threshold = {v.zeta_threshold!r})"
+                                 for v in study.variants)
+        + ". The reading *zeta in Eq. 17* uses `erosion`, the *zeta-free threshold* "
+          "uses `erosion_zeta0`; large-scale and uniform have zeta = 0 and are the same "
+          "under both.",
+        "", "## Reading", "", *_reading(data),
+        "", "## Base point", "", *_estimate_header(study, "variant"),
+        *_estimate_rows(data, [(v.label, data.point(v.name)) for v in study.variants]),
+        "", "Particles: mean ± standard error over the realizations (their number); "
+        "mean field: the relative difference to the particles in brackets.",
+        "", "## Findings of the paper at this scale", "",
+        "The checklist of `reports/paper.py` on the points computed so far, for each "
+        "reading of Eq. 17, the particles and the mean field with each closure. Each "
+        "model's findings use the points where it has rows; a sweep's finding needs at "
+        f"least {MIN_SWEEP_POINTS} points of a rule, and a finding without its points is "
+        "left out (see Missing rows).", "",
+        *findings_table(data),
+        "", "## dt convergence (base point)", "", *_convergence_table(data, "dt"),
+        "", "## Settling velocity W1 (base point)", "",
+        "The paper states W1 = 0.1; its Eq. 3 with its parameters gives about 0.052.", "",
+        *_convergence_table(data, "W1"),
+        "", "## Sweeps", ""]
+    for group in ("gamma", "N0", "df"):
+        values = next(v for g, _, v in study.groups if g == group)
+        body += [f"### {group}", "", *_estimate_header(study, f"variant, {group}")]
+        for var in study.variants:
+            body += _estimate_rows(data, [(f"{var.label}, {x:g}",
+                                           data.point(var.name, **{group: x}))
+                                          for x in values])
+        body.append("")
+    body += ["## Figures", "",
+             "Figs. 2-9 of the paper with both models: particles solid or with error bars "
+             "(mean ± standard error over the realizations), mean field dashed or dotted "
+             f"(distributions: `{primary}`). The mean field has no break-up events to count, "
+             "so Fig. 3 is the particles' alone.", ""]
+    body += [f"![{p.stem}]({p.name})\n" for p in figs]
+    body += ["## Missing rows", "", *_missing_table(data), ""]
+    versions = Counter(r["version"] for r in data.rows.values())
+    walls = [r["wall_s"] for r in data.rows.values() if r["model"] == "particle"]
+    body += ["## Where the numbers come from", "",
+             f"- data: `{CSV_NAME}` (one row per particle realization or mean-field solve; "
+             f"`point` = the scene hash without [meanfield]) and `{NC_NAME}` (per-row "
+             f"summaries), in this folder; this page is rendered from them alone in "
+             f"{time.perf_counter() - start:.0f} s",
+             "- computed by: " + (", ".join(f"{v} ({n} rows)" for v, n in
+                                            sorted(versions.items())) or "nothing yet"),
+             "- particle wall time per realization: " + (
+                 f"median {np.median(walls):.0f} s, total {sum(walls) / 3600:.1f} h"
+                 if walls else "no rows yet"),
+             f"- fill the missing rows: `python -m reports.study fill{_study_flag(study)}` "
+             f"(`--workers N`, `--scheduler ADDRESS`, `--only GROUP`, `--limit K`), or "
+             f"`make report`",
+             f"- the definition of the study: `reports/study/definition.py` (`{study.name}_study`)"]
+    page = write_page(out / PAGE_NAME, f"The paper's study at scale `{study.name}`: both "
+                      "models, both readings of Eq. 17", body,
+                      provenance(b, command=f"python -m reports.study render"
+                                            f"{_study_flag(study)}", seeds=study.seeds),
+                      scene=b)
+    return page
+
+
+def _study_flag(study: Study) -> str:
+    return "" if study.name == "full" else f" --study {study.name}"
+
