@@ -10,8 +10,9 @@ The tree in layers; a module imports only from its own layer or those below it
                  the other
     comparison   `observables` (alpha_inf, tau_inf, distributions of either model),
                  `agreement` (statistical tests), `comparison` (one scene through both),
-                 `measure` (kernels measured from particle tallies), `decompose` (kernel x
-                 closure), `calibrate`, `sweep`, `runner` (results on disk, resumable)
+                 `measure` (kernels measured from particle tallies), `measured_meanfield`
+                 (the mean field fed them), `decompose` (kernel x closure), `calibrate`,
+                 `sweep`, `runner` (results on disk, resumable)
     reports      `reports` (pages and figures; `reports.benchmarks`)
     command line `compare.cli`, the only module that knows every layer
 """

@@ -18,7 +18,7 @@ their standard errors are the reference row. Read it as a change of one part at 
 
 The measured kernel and closure are those of `compare.measure` (`kernel_on_grid` with the
 scene's kernel as the shape within each size class, `breakup_on_grid`), and the four
-solves are `measure.measured_meanfield` restricted to these cells, on the discrete grid
+solves are `compare.measured_meanfield` restricted to these cells, on the discrete grid
 (the tallies are per size) with the automatic grid's first end when max_size is "auto", or
 twice the largest aggregate of the runs if that is less (the measured kernel is 0 beyond the
 pairs the runs saw; a theoretical cell that loses mass past the end says so in its note).
@@ -337,9 +337,9 @@ def decompose(scene: Scene, runs: list, *, steady_limit: float | None = None,
               progress=None) -> Decomposition:
     """The 2 x 2 table of `scene` from its particle runs `runs` (module docstring).
 
-    steady_limit, case_timeout, n_boot and progress as in `measure.measured_meanfield`
+    steady_limit, case_timeout, n_boot and progress as in `compare.measured_meanfield`
     (case_timeout None solves in this process)."""
-    from compare.measure import measured_meanfield
+    from compare.measured_meanfield import measured_meanfield
 
     kernel, closure = scene.meanfield.kernel, scene.meanfield.closure
     table = measured_meanfield(scene, runs, kernels=(kernel,), closures=(closure,),

@@ -493,7 +493,7 @@ def check_runnable(scene: "Scene", models=MODELS) -> None:
             if getattr(mf, name) == "measured":
                 raise SceneError(
                     f"meanfield.{name} = 'measured' is measured from particle runs "
-                    f"(compare.measure.measured_meanfield), not given by a scene: choose "
+                    f"(compare.measured_meanfield), not given by a scene: choose "
                     f"another meanfield.{name} to run the mean field")
         if mf.max_size != "auto" and scene.particles.a0 > mf.max_size:
             raise SceneError(f"particles.a0 = {scene.particles.a0} exceeds meanfield.max_size "

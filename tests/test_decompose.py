@@ -9,7 +9,8 @@ import warnings
 import numpy as np
 import pytest
 
-from compare import cli, decompose, measure, runner
+from compare import cli, decompose, runner
+from compare import measured_meanfield as mmf
 from compare.comparison import compare_scene
 from compare.scene import Scene
 from reports import quick
@@ -141,8 +142,8 @@ def test_files_round_trip_and_hold_the_scene(result, tmp_path):
 def test_compare_decompose_reuses_the_runs_and_the_report_shows_it(folder, monkeypatch,
                                                                    capsys, tmp_path):
     out, _ = folder
-    solve = measure.solve_with_timeout
-    monkeypatch.setattr(measure, "solve_with_timeout",      # in this process: fast
+    solve = mmf.solve_with_timeout
+    monkeypatch.setattr(mmf, "solve_with_timeout",      # in this process: fast
                         lambda scene, k, c, limit, timeout: solve(scene, k, c, limit, None))
     path = tmp_path / "tiny.toml"
     path.write_text(TINY.to_toml())

@@ -2,7 +2,8 @@
 
     floor        compare.scene, .errors, .io, .jit, .fields, compare.physics.*
     models       particle_model.*, smoluchowski_model.* (neither imports the other)
-    comparison   compare.observables, .agreement, .comparison, .measure, .decompose,
+    comparison   compare.observables, .agreement, .comparison, .measure, .measured_meanfield,
+                 .decompose,
                  .calibrate, .sweep, .runner
     reports      reports.*
     command line compare.cli (the only module that knows every layer)
@@ -23,8 +24,8 @@ PACKAGES = ("compare", "particle_model", "smoluchowski_model", "reports")
 FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compare.fields",
          "compare.physics", "compare"}
 COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
-              "compare.measure", "compare.decompose", "compare.calibrate", "compare.sweep",
-              "compare.runner"}
+              "compare.measure", "compare.measured_meanfield", "compare.decompose",
+              "compare.calibrate", "compare.sweep", "compare.runner"}
 RANK = {"floor": 0, "particle_model": 1, "smoluchowski_model": 1, "comparison": 2,
         "reports": 3, "cli": 4}
 

@@ -24,6 +24,7 @@ from scipy import stats
 
 from compare import agreement as agr
 from compare import measure
+from compare import measured_meanfield as mmf
 from compare.observables import Estimate
 from compare.physics import aggregates, fragments, shear
 from compare.scene import Scene, load_scene
@@ -272,7 +273,7 @@ def decisive_table():
 
     scene = load_scene("quick")
     runs = [particle_model.run(scene, seed=s, snapshot_interval=0.5) for s in range(2)]
-    table = measure.measured_meanfield(scene, runs)
+    table = mmf.measured_meanfield(scene, runs)
     print("\n" + table.table())
     print(f"kernel: {table.kernel_info}\nbreak-up: {table.breakup_info}")
     table.runs = runs
@@ -287,7 +288,7 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
     row either has a result or says why not, and the measured kernel with the particle
     model's own mechanism (F1 at formation, F3 at the checks) reproduces alpha_inf."""
     table = decisive_table
-    assert len(table.rows) == 1 + 1 + 1 + 2 * len(measure.THEORETICAL_CLOSURES)
+    assert len(table.rows) == 1 + 1 + 1 + 2 * len(mmf.THEORETICAL_CLOSURES)
     assert table.alpha_particle.n == 2 and table.alpha_particle.stderr > 0
     for row in table.rows:
         assert math.isfinite(row.mean_size_end) or row.note, row
@@ -319,11 +320,10 @@ def test_sibling_re_merges_left_out_bring_the_mean_field_closer_to_the_particles
     """The same runs measured with every contact (sibling re-merges read as K_ij n_i n_j):
     the mean field's steady distribution lies farther from the particles' (total variation,
     beyond both bootstrap intervals) and so does its alpha_inf."""
-    from compare import measure as ms
 
     t = decisive_table
-    raw = ms.measured_meanfield(t.scene, t.runs, kernels=(), closures=(), hybrids=(),
-                                measured_closure_with=(), tallies="all")
+    raw = mmf.measured_meanfield(t.scene, t.runs, kernels=(), closures=(), hybrids=(),
+                                 measured_closure_with=(), tallies="all")
     print("\nevery contact measured:\n" + raw.table())
     every = raw.row("measured", "measured")
     net = t.row("measured", "measured")
