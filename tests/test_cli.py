@@ -1,18 +1,9 @@
 """The command line: bad input is one line naming the field, exit status 2, nothing written."""
 
-import subprocess
-import sys
 
 import pytest
 
 from compare import cli
-
-
-def _run(args, tmp_path):
-    """Run `compare` in a fresh process so nothing leaks between cases."""
-    proc = subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
-    return proc.returncode, proc.stdout, proc.stderr
 
 
 def test_scenes_lists_the_named_scenes(capsys):
@@ -44,15 +35,13 @@ NEEDLES = {"empty.toml": "empty", "corrupt.toml": "not valid TOML",
 
 @pytest.mark.parametrize("name", sorted(BAD_TOML))
 @pytest.mark.parametrize("command", ["show", "run"])
-def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tmp_path):
+def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tmp_path,
+                                                               compare_cli, one_line_error):
     (tmp_path / name).write_text(BAD_TOML[name])
     before = sorted(p.name for p in tmp_path.rglob("*"))
-    code, out, err = _run([command, name], tmp_path)
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert NEEDLES[name] in lines[0]
-    assert "Traceback" not in err
+    proc = compare_cli([command, name], tmp_path)
+    assert proc.returncode == 2
+    one_line_error(proc, NEEDLES[name])
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
 
 
@@ -65,9 +54,9 @@ def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tm
     (["run", "paper", "--set", "run.dt=0"], "run.dt"),
     (["sweep", "no_such_sweep"], "no_such_sweep"),
 ])
-def test_bad_arguments_are_one_line_errors(args, needle, tmp_path):
-    code, out, err = _run(args, tmp_path)
-    assert code == 2
-    assert len(err.strip().splitlines()) == 1, err
-    assert needle in err
+def test_bad_arguments_are_one_line_errors(args, needle, tmp_path, compare_cli,
+                                           one_line_error):
+    proc = compare_cli(args, tmp_path)
+    assert proc.returncode == 2
+    one_line_error(proc, needle)
     assert list(tmp_path.iterdir()) == []

@@ -4,8 +4,6 @@ to run on a dask cluster."""
 
 import argparse
 import dataclasses
-import subprocess
-import sys
 
 import pytest
 
@@ -118,10 +116,8 @@ def test_sweep_help_explains_a_dask_cluster_step_by_step():
     (["report", "benchmarks", "quick"], "takes no scene"),
     (["frobnicate"], "frobnicate"),
 ])
-def test_bad_options_are_one_line_errors(args, needle, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+def test_bad_options_are_one_line_errors(args, needle, tmp_path, compare_cli, one_line_error):
+    proc = compare_cli(args, tmp_path)
     assert proc.returncode == 2
-    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    one_line_error(proc, needle)
     assert list(tmp_path.iterdir()) == []

@@ -53,11 +53,6 @@ window = 1.0
 ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-def _compare(args, cwd, **kw):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=300, **kw)
-
-
 def _tiny(tmp_path, name="tiny.toml", t_end=2.0, realizations=2, extra=""):
     path = tmp_path / name
     path.write_text(TINY.format(t_end=t_end, realizations=realizations) + extra)
@@ -68,24 +63,13 @@ def _files(folder):
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
 
 
-def _one_line_error(proc, *needles):
-    lines = [line for line in proc.stderr.strip().splitlines()
-             if not line.startswith("compare: warning:")]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("compare: error: ") or lines[0].startswith("compare: inter")
-    assert "Traceback" not in proc.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
-
 def _no_temporaries(folder):
     assert not [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
 
 
-def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path):
+def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, compare_cli):
     _tiny(tmp_path)
-    proc = _compare(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
+    proc = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
                      "deep/new/folder"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "deep" / "new" / "folder"
@@ -93,15 +77,15 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path):
     expected = [runner.particle_path(out, scene, seed).name for seed in (0, 1)]
     assert _files(out) == sorted(expected)        # no checkpoint left once all are done
     assert [line.split()[0] for line in proc.stdout.splitlines()] == ["wrote", "wrote"]
-    again = _compare(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
+    again = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
                       "deep/new/folder"], tmp_path)
     assert again.returncode == 0, again.stderr
     assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
 
 
-def test_the_default_folder_is_made_under_the_current_one(tmp_path):
+def test_the_default_folder_is_made_under_the_current_one(tmp_path, compare_cli):
     _tiny(tmp_path, realizations=1)
-    proc = _compare(["run", "tiny.toml", "--model", "particle", "--quiet"], tmp_path)
+    proc = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert len(list((tmp_path / "reports" / "out" / "tiny").glob("particle_*_seed0.nc"))) == 1
 
@@ -133,13 +117,13 @@ def _checkpoint_of(scene, seed, path, steps=10):
     return path
 
 
-def test_an_edited_scene_never_meets_another_scenes_checkpoint(tmp_path):
+def test_an_edited_scene_never_meets_another_scenes_checkpoint(tmp_path, compare_cli):
     scene = load_scene(_tiny(tmp_path, realizations=1))
     out = tmp_path / "out"
     old = _checkpoint_of(scene, 0, runner.checkpoint_path(out, scene, 0))
     (tmp_path / "tiny.toml").write_text(
         (tmp_path / "tiny.toml").read_text().replace("gamma = 4.0", "gamma = 5.0"))
-    proc = _compare(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
+    proc = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
                     tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "another scene" not in proc.stderr
@@ -161,7 +145,7 @@ def test_a_resumed_realization_equals_an_uninterrupted_one(tmp_path):
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
-def test_a_corrupt_checkpoint_is_one_line_naming_it(tmp_path, damage):
+def test_a_corrupt_checkpoint_is_one_line_naming_it(tmp_path, damage, compare_cli, one_line_error):
     scene = load_scene(_tiny(tmp_path, realizations=1))
     ckpt = runner.checkpoint_path(tmp_path / "out", scene, 0)
     if damage == "truncated":
@@ -171,10 +155,10 @@ def test_a_corrupt_checkpoint_is_one_line_naming_it(tmp_path, damage):
     else:
         ckpt.parent.mkdir(parents=True)
         ckpt.write_bytes(b"not a checkpoint at all")
-    proc = _compare(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
+    proc = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
                     tmp_path)
     assert proc.returncode == 1
-    _one_line_error(proc, "corrupt", str(ckpt.name), "rm ")
+    one_line_error(proc, "corrupt", str(ckpt.name), "rm ")
     assert _files(tmp_path / "out") == [f"checkpoints/{ckpt.name}"]   # nothing else written
 
 
@@ -190,15 +174,15 @@ def test_a_stale_checkpoint_of_another_plan_is_replaced(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("W1", ["0.1", "1.0"])
-def test_runaway_growth_is_said_so_in_one_line(tmp_path, W1):
+def test_runaway_growth_is_said_so_in_one_line(tmp_path, W1, compare_cli, one_line_error):
     """W1 = 0.1: most of the mass gathers into aggregates of radius L/4 (stopped there);
     W1 = 1.0: the big aggregates settle faster than L/8 per step and the engine stops: that
     too is runaway growth, not a too long run.dt."""
     (tmp_path / "runaway.toml").write_text(RUNAWAY.format(W1=W1))
-    proc = _compare(["run", "runaway.toml", "--model", "particle", "--quiet", "--out", "out"],
+    proc = compare_cli(["run", "runaway.toml", "--model", "particle", "--quiet", "--out", "out"],
                     tmp_path)
     assert proc.returncode == 1
-    line = _one_line_error(proc, "runaway growth", "aggregates.gamma", "flow.L")
+    line = one_line_error(proc, "runaway growth", "aggregates.gamma", "flow.L")
     assert "reduce run.dt" not in line
     assert not (tmp_path / "out").exists() or _files(tmp_path / "out") == []
     # its warnings are one line each, with no source line and no path of the package
@@ -207,13 +191,13 @@ def test_runaway_growth_is_said_so_in_one_line(tmp_path, W1):
         assert ".py:" not in text and "site-packages" not in text
 
 
-def test_an_unwritable_folder_fails_before_anything_runs(tmp_path):
+def test_an_unwritable_folder_fails_before_anything_runs(tmp_path, compare_cli, one_line_error):
     _tiny(tmp_path)
     (tmp_path / "afile").write_text("in the way")
     start = time.perf_counter()
-    proc = _compare(["run", "tiny.toml", "--quiet", "--out", "afile/results"], tmp_path)
+    proc = compare_cli(["run", "tiny.toml", "--quiet", "--out", "afile/results"], tmp_path)
     assert proc.returncode == 1
-    _one_line_error(proc, "afile", "--out")
+    one_line_error(proc, "afile", "--out")
     assert time.perf_counter() - start < 60
     assert _files(tmp_path) == ["afile", "tiny.toml"]
 
@@ -240,7 +224,7 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(tmp_path, monke
     assert _files(tmp_path / "out") == []
 
 
-def test_ctrl_c_keeps_finished_realizations_and_resumes(tmp_path):
+def test_ctrl_c_keeps_finished_realizations_and_resumes(tmp_path, compare_cli, one_line_error):
     _tiny(tmp_path, t_end=300.0, realizations=2)
     args = [sys.executable, "-m", "compare.cli", "run", "tiny.toml", "--model", "particle",
             "--quiet", "--out", "out"]
@@ -256,12 +240,12 @@ def test_ctrl_c_keeps_finished_realizations_and_resumes(tmp_path):
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
     done = subprocess.CompletedProcess(args, proc.returncode, stdout, stderr)
-    _one_line_error(done, "interrupted", "again")
+    one_line_error(done, "interrupted", "again")
     assert stdout.startswith("wrote ")               # the first realization was kept
     _no_temporaries(out)
     seed0 = list(out.glob("particle_*_seed0.nc"))
     assert len(seed0) == 1
-    again = _compare(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
+    again = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
                      tmp_path)
     assert again.returncode == 0, again.stderr
     assert again.stdout.split()[0] == "kept" and "wrote" in again.stdout
@@ -300,14 +284,14 @@ def test_warnings_are_one_line_without_source(capsys):
     assert warnings.showwarning is shown
 
 
-def test_report_scene_reuses_what_compare_run_wrote(tmp_path):
+def test_report_scene_reuses_what_compare_run_wrote(tmp_path, compare_cli):
     _tiny(tmp_path, realizations=2)
-    run = _compare(["run", "tiny.toml", "--quiet", "--out", "o"], tmp_path)
+    run = compare_cli(["run", "tiny.toml", "--quiet", "--out", "o"], tmp_path)
     assert run.returncode == 0, run.stderr
     results = {p: p.stat().st_mtime_ns for p in (tmp_path / "o").glob("*.nc")}
     assert len(results) == 3
     for command in (["report", "scene", "tiny.toml"], ["quick", "tiny.toml"]):
-        proc = _compare([*command, "--quiet", "--out", "o"], tmp_path)
+        proc = compare_cli([*command, "--quiet", "--out", "o"], tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert "Traceback" not in proc.stderr
         page = (tmp_path / "o" / "report.md").read_text()
@@ -317,36 +301,37 @@ def test_report_scene_reuses_what_compare_run_wrote(tmp_path):
         assert {p: p.stat().st_mtime_ns for p in (tmp_path / "o").glob("*.nc")} == results
 
 
-def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_path):
+def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_path, compare_cli):
     _tiny(tmp_path, realizations=1)
-    proc = _compare(["report", "scene", "tiny.toml", "--quiet", "--out", "o",
+    proc = compare_cli(["report", "scene", "tiny.toml", "--quiet", "--out", "o",
                      "--set", "aggregates.gamma=5"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "o" / "report.md").exists()
-    again = _compare(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
+    again = compare_cli(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
                       "aggregates.gamma=5"], tmp_path)
     assert again.returncode == 0, again.stderr
     assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
 
 
-def test_an_unreachable_scheduler_is_one_line_saying_what_to_start(tmp_path):
+def test_an_unreachable_scheduler_is_one_line_saying_what_to_start(tmp_path, one_line_error):
     env = {**ENV, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"}
     proc = subprocess.run([sys.executable, "-m", "compare.cli", "sweep", "gamma", "--scale",
                            "tiny", "--scheduler", "tcp://127.0.0.1:9", "--out", "sw",
                            "--quiet"], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 1
-    _one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9",
+    one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9",
                     "dask scheduler", "dask worker")
 
 
 @pytest.mark.parametrize("command", [["run"], ["report", "scene"]])
-def test_a_damaged_result_file_is_one_line_naming_it(tmp_path, command):
+def test_a_damaged_result_file_is_one_line_naming_it(tmp_path, command, compare_cli,
+                                                      one_line_error):
     scene = load_scene(_tiny(tmp_path, realizations=1))
     out = tmp_path / "o"
     out.mkdir()
     damaged = runner.particle_path(out, scene, 0)
     damaged.write_bytes(b"\x89HDF\r\n\x1a\n truncated")
-    proc = _compare([*command, "tiny.toml", "--quiet", "--out", "o"], tmp_path)
+    proc = compare_cli([*command, "tiny.toml", "--quiet", "--out", "o"], tmp_path)
     assert proc.returncode == 1
-    _one_line_error(proc, damaged.name, "damaged", "rm ")
+    one_line_error(proc, damaged.name, "damaged", "rm ")

@@ -2,8 +2,6 @@
 them: by the schema where no model could run the scene, by `check_runnable` (and so by
 `compare run`, `compare quick`, `compare report scene`) where the models asked for cannot."""
 
-import subprocess
-import sys
 
 import pytest
 
@@ -102,7 +100,8 @@ def _refusing_cases():
 
 
 @pytest.mark.parametrize("command,case", list(_refusing_cases()))
-def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case):
+def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case, compare_cli,
+                                                       one_line_error):
     if case < len(RUNNABLE):
         changes, refused, needles = RUNNABLE[case]
         sets = [x for k, v in changes.items() for x in ("--set", f"{k}={v}")]
@@ -112,13 +111,9 @@ def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case):
         sets, name = [], _toml(tmp_path, changes)
     args = [a.format(scene=name) for a in COMMANDS[command]] + sets + ["--out", "o",
                                                                          "--quiet"]
-    proc = subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+    proc = compare_cli(args, tmp_path)
     assert proc.returncode == 2, (args, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for needle in needles:
-        assert needle in lines[0]
+    one_line_error(proc, *needles)
     assert not (tmp_path / "o").exists()
 
 

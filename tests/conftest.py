@@ -1,0 +1,41 @@
+"""Fixtures shared by the test files: the command line in a fresh process and the check of
+its one-line errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+# a command line run in a child process: one Numba and one OpenMP thread, as in CI
+SINGLE_THREAD = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+
+@pytest.fixture
+def compare_cli():
+    """compare_cli(args, cwd, timeout=300, **kw): `compare args` run in a fresh process in
+    folder `cwd` with one thread, its output captured as text; the CompletedProcess."""
+    def run(args, cwd, *, timeout: float = 300, env=None, **kw):
+        return subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=cwd,
+                              env=SINGLE_THREAD if env is None else env,
+                              capture_output=True, text=True, timeout=timeout, **kw)
+    return run
+
+
+@pytest.fixture
+def one_line_error():
+    """one_line_error(proc, *needles): the command's stderr (warnings aside) is one line, an
+    error or an interruption, with each needle in it and no traceback; returns the line."""
+    def check(proc, *needles):
+        lines = [line for line in proc.stderr.strip().splitlines()
+                 if not line.startswith("compare: warning:")]
+        assert len(lines) == 1, proc.stderr
+        assert lines[0].startswith(("compare: error: ", "compare: inter")), lines[0]
+        assert "Traceback" not in proc.stderr
+        for needle in needles:
+            assert needle in lines[0], lines[0]
+        return lines[0]
+    return check
+
