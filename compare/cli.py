@@ -24,9 +24,9 @@ import warnings
 from pathlib import Path
 
 from compare.errors import UsageError
+from compare.io import OUT_ROOT, PAPER_DATA
 from compare.scene import load_scene, scene_names
 
-OUT_ROOT = Path("reports") / "out"
 MODELS = ("particle", "smoluchowski", "both")
 CALIBRATE_PARAMETERS = ("meanfield.collision_efficiency", "meanfield.breakup_rate_factor")
 CALIBRATE_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
@@ -550,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "least squares with exact gradients, and compare the "
                                    "calibrated mean field with the particles on held-out "
                                    "points.", epilog=CALIBRATE_EPILOG, formatter_class=fmt)
-    p.add_argument("points", nargs="?", default=str(Path("reports") / "paper" / "points.csv"),
+    p.add_argument("points", nargs="?", default=str(PAPER_DATA / "points.csv"),
                    help="points table with particle rows (default: reports/paper/points.csv, "
                         "the paper study's; read only)")
     p.add_argument("--scene", default="paper",

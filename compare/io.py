@@ -17,6 +17,11 @@ from typing import IO, TYPE_CHECKING
 if TYPE_CHECKING:                                  # xarray loads only when a Dataset is written
     import xarray as xr
 
+# where the project writes, relative to the folder it runs in: results, caches, checkpoints
+# and pages under OUT_ROOT (not committed); the paper study's committed data in PAPER_DATA
+OUT_ROOT = Path("reports") / "out"
+PAPER_DATA = Path("reports") / "paper"
+
 ENGINE = "h5netcdf"
 # variables of at least this many elements are stored gzip-compressed (with the byte shuffle):
 # the particle model's pair tallies (size_i, size_j) are mostly zeros, 16.8 of a 20 MB file

@@ -19,10 +19,11 @@ import numpy as np
 import xarray as xr
 
 from compare.errors import UsageError
-from compare.io import read_dataset, write_dataset
+from compare.io import OUT_ROOT, read_dataset, write_dataset
 from compare.scene import RULES, Scene, load_scene
+from compare.threads import ONE_THREAD
 
-DEFAULT_ROOT = Path("reports") / "out" / "cache"   # one cache of points for sweeps and reports
+DEFAULT_ROOT = OUT_ROOT / "cache"   # one cache of points for sweeps and reports
 
 
 @dataclass(frozen=True)
@@ -184,10 +185,8 @@ def _client(scheduler: str | None, workers: int | None):
         return Client(scheduler), None
     n = workers or len(os.sched_getaffinity(0))
     # one thread per worker and per numba/jax: the points themselves are the parallelism
-    env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-           "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, env=env)
+                           dashboard_address=None, env=dict(ONE_THREAD))
     return Client(cluster), cluster
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from compare import runner
 from compare.decompose import decompose, decomposition_paths
-from compare.io import write_text
+from compare.io import OUT_ROOT, PAPER_DATA, write_text
 from compare.scene import load_scene
 from reports._page import provenance
 
@@ -29,8 +29,8 @@ VARIANTS = {
     "uniform": {"aggregates.rule": "uniform"},
     "erosion_zeta0": {"aggregates.rule": "erosion", "aggregates.zeta_threshold": 0.0},
 }
-OUT = Path("reports/out/measured_paper")
-PAGE = Path("reports/paper/measured.md")
+OUT = OUT_ROOT / "measured_paper"
+PAGE = PAPER_DATA / "measured.md"
 
 
 def variant_table(name: str, realizations: int, out: Path | None = None) -> str:

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from compare.io import OUT_ROOT  # noqa: E402
 from compare.physics import aggregates as ag  # noqa: E402
 from compare.physics import fragments as fr  # noqa: E402
 from compare.physics import shear  # noqa: E402
@@ -128,5 +129,5 @@ def main(out_dir: str | Path, scene: Scene | None = None) -> Path:
 
 if __name__ == "__main__":
     scene_arg = sys.argv[1] if len(sys.argv) > 1 else "quick"
-    out_arg = sys.argv[2] if len(sys.argv) > 2 else f"reports/out/{scene_arg}"
+    out_arg = sys.argv[2] if len(sys.argv) > 2 else OUT_ROOT / scene_arg
     print(main(out_arg, load_scene(scene_arg)))

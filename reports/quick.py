@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from compare import runner  # noqa: E402
 from compare.comparison import compare_scene  # noqa: E402
 from compare.decompose import Decomposition, decomposition_paths  # noqa: E402
+from compare.io import OUT_ROOT  # noqa: E402
 from compare.runner import RunError, os_message  # noqa: E402
 from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
 from reports import physics, plots  # noqa: E402
@@ -152,5 +153,5 @@ def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = Tr
 
 if __name__ == "__main__":
     scene_arg = sys.argv[1] if len(sys.argv) > 1 else "quick"
-    out_arg = sys.argv[2] if len(sys.argv) > 2 else f"reports/out/{scene_arg}"
+    out_arg = sys.argv[2] if len(sys.argv) > 2 else OUT_ROOT / scene_arg
     print(main(out_arg, load_scene(scene_arg)))

@@ -6,6 +6,7 @@ import importlib
 from pathlib import Path
 
 from compare.errors import UsageError
+from compare.io import OUT_ROOT
 
 REPORTS = {
     "paper": "reports.paper",
@@ -38,7 +39,7 @@ def run_report(name: str, *, out_dir: Path | None = None, scheduler: str | None 
         return study.main(out_dir, scheduler=scheduler,
                           study="tiny" if scale == "tiny" else "full")
     module = importlib.import_module(REPORTS[name])
-    out = Path(out_dir) if out_dir else Path("reports") / "out" / (
+    out = Path(out_dir) if out_dir else OUT_ROOT / (
         f"{name}_{scale}" if name in SCALED else name)
     if name in SCALED:
         return module.main(out, scale=scale, scheduler=scheduler)

@@ -3,14 +3,12 @@ its one-line errors."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
 import pytest
 
-# a command line run in a child process: one Numba and one OpenMP thread, as in CI
-SINGLE_THREAD = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+from compare.threads import one_thread_env
 
 
 @pytest.fixture
@@ -19,7 +17,7 @@ def compare_cli():
     folder `cwd` with one thread, its output captured as text; the CompletedProcess."""
     def run(args, cwd, *, timeout: float = 300, env=None, **kw):
         return subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=cwd,
-                              env=SINGLE_THREAD if env is None else env,
+                              env=one_thread_env() if env is None else env,
                               capture_output=True, text=True, timeout=timeout, **kw)
     return run
 

@@ -4,7 +4,6 @@ unwritable folder, a full disk, Ctrl-C) one line naming the cause and what to do
 exit status and nothing half-written. Tiny scenes (a few hundred primaries)."""
 
 import errno
-import os
 import signal
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import pytest
 
 from compare import cli, runner
 from compare.scene import load_scene
+from compare.threads import one_thread_env
 
 TINY = """name = "tiny"
 [particles]
@@ -50,7 +50,7 @@ realizations = 1
 window = 1.0
 """
 
-ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+ENV = one_thread_env()
 
 
 def _tiny(tmp_path, name="tiny.toml", t_end=2.0, realizations=2, extra=""):

@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from compare.io import OUT_ROOT, PAPER_DATA
 from compare.scene import Scene, load_scene
 
-FOLDER = Path("reports") / "paper"
-CHECKPOINTS = Path("reports") / "out" / "study"
+FOLDER = PAPER_DATA
+CHECKPOINTS = OUT_ROOT / "study"
 CSV_NAME, NC_NAME, LOCK_NAME, PAGE_NAME = "points.csv", "summaries.nc", ".points.lock", \
     "report.md"
 GROUPS = ("base", "gamma", "df", "N0", "dt", "W1")
@@ -184,7 +185,7 @@ def tiny_study() -> Study:
               ("dt", "run.dt", (base.run.dt, base.run.dt / 2)),
               ("W1", "particles.W1", (base.particles.W1, 0.052)))
     return Study("tiny", base, groups, seeds=(0, 1), closures=("formation",),
-                 folder=Path("reports") / "out" / "study_tiny")
+                 folder=OUT_ROOT / "study_tiny")
 
 
 STUDIES = {"full": full_study, "tiny": tiny_study}
