@@ -37,12 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from compare.io import atomic_open, write_text
-from compare.scene import Scene
+from compare.scene import CALIBRATED, Scene
 
 __all__ = ["PARAMETERS", "TARGETS", "Observation", "Calibration", "read_points",
            "point_scene", "calibrate", "holdout_mask", "SE_FLOOR"]
 
-PARAMETERS = ("meanfield.collision_efficiency", "meanfield.breakup_rate_factor")
+PARAMETERS = CALIBRATED
 TARGETS = ("alpha_inf", "tau_inf")
 SE_FLOOR = 1e-3            # relative: the smallest standard error a residual is divided by
 LOG_BOUND = 5.0            # the fit keeps each factor within exp(+-5) of its start

@@ -25,12 +25,10 @@ from pathlib import Path
 
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, PAPER_DATA
-from compare.scene import load_scene, scene_names
+from compare.scene import CALIBRATED, THEORETICAL_CLOSURES, load_scene, scene_names
+from compare.scene import MODELS as SCENE_MODELS
 
-MODELS = ("particle", "smoluchowski", "both")
-CALIBRATE_PARAMETERS = ("meanfield.collision_efficiency", "meanfield.breakup_rate_factor")
-CALIBRATE_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
-                      "formation_crossing")
+MODELS = (*SCENE_MODELS, "both")
 SCALES = ("full", "reduced", "tiny")
 # the fields that set a run's cost: a scene file that leaves them out is told so
 COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
@@ -556,12 +554,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default="paper",
                    help="base scene the points' fields are set on (default: paper)")
     p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
-    p.add_argument("--closure", default=None, choices=[c for c in CALIBRATE_CLOSURES],
+    p.add_argument("--closure", default=None, choices=[c for c in THEORETICAL_CLOSURES],
                    help="mean-field closure (default: the scene's meanfield.closure)")
-    p.add_argument("--parameters", default=",".join(CALIBRATE_PARAMETERS),
+    p.add_argument("--parameters", default=",".join(CALIBRATED),
                    metavar="FIELD,FIELD",
                    help="comma-separated fields to fit (default: "
-                        + ",".join(CALIBRATE_PARAMETERS) + ")")
+                        + ",".join(CALIBRATED) + ")")
     p.add_argument("--targets", default="alpha_inf,tau_inf", metavar="NAME,NAME",
                    help="particle results to fit, alpha_inf and/or tau_inf (default: "
                         "alpha_inf,tau_inf)")

@@ -23,13 +23,11 @@ from compare.measure import (
     tallies_used,
 )
 from compare.physics import names
-from compare.scene import Scene
+from compare.scene import THEORETICAL_CLOSURES, Scene
 
 __all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "solve_with_timeout",
            "THEORETICAL_CLOSURES"]
 
-THEORETICAL_CLOSURES = ("formation", "renewal", "crossing", "formation_renewal",
-                        "formation_crossing")
 
 
 # ------------------------------------------------------------------------ the decisive test

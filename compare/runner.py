@@ -33,11 +33,10 @@ from typing import Callable
 import numpy as np
 
 from compare.io import read_dataset, write_dataset
-from compare.scene import MeanField, Scene, check_runnable
+from compare.scene import MODELS, MeanField, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
-MODEL_SETS = {"particle": ("particle",), "smoluchowski": ("smoluchowski",),
-              "both": ("particle", "smoluchowski")}
+MODEL_SETS = {**{m: (m,) for m in MODELS}, "both": MODELS}
 
 # runaway growth: this fraction of the primaries in aggregates of radius >= this fraction of
 # the box period L (the engine takes contacts at the nearest image, which needs r < L/4)

@@ -43,11 +43,14 @@ __all__ = [
 
 SCENES_DIR = Path(__file__).parent / "scenes"
 
+# the choice lists of the schema, owned here and imported by the models and the command line
 RULES = ("large_scale", "erosion", "uniform")
+DEFAULT_ZETA = {"large_scale": 0.0, "erosion": 0.6, "uniform": 0.0}  # aggregates.zeta unset
 PREFACTORS = ("volume", "printed")
 KERNELS = ("shear", "settling", "additive", "quadrature", "ghost", "measured")
 CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "formation_crossing",
             "measured")
+THEORETICAL_CLOSURES = tuple(c for c in CLOSURES if c not in ("none", "measured"))
 GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "kvaerno5", "kencarp4", "bdf")
 
@@ -210,7 +213,7 @@ class Aggregates(_Section):
         """zeta with its rule default filled in (docs/physics.md#units-and-parameters)."""
         if self.zeta is not None:
             return self.zeta
-        return 0.6 if self.rule == "erosion" else 0.0
+        return DEFAULT_ZETA[self.rule]
 
     @property
     def zeta_break(self) -> float:
@@ -298,6 +301,8 @@ class MeanField(_Section):
 # values the model is the uncorrected one, and the scene hash leaves them out, so results
 # cached before they existed keep their hash
 NEUTRAL_MEANFIELD = {"collision_efficiency": 1.0, "breakup_rate_factor": 1.0}
+# the mean-field factors a calibration fits (neutral: 1)
+CALIBRATED = tuple(f"meanfield.{k}" for k in NEUTRAL_MEANFIELD)
 
 SECTIONS = {"particles": Particles, "aggregates": Aggregates, "flow": Flow, "run": Run,
              "meanfield": MeanField}

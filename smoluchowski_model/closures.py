@@ -50,6 +50,7 @@ from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws
+from compare.scene import CLOSURES
 
 from .grid import Grid
 from .kernels import SHEAR
@@ -70,8 +71,6 @@ __all__ = [
     "build_closure",
 ]
 
-CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal",
-            "formation_crossing", "measured")
 _CROSSING_NODES = 192    # nodes of the crossing probability's table, equispaced in log S
 _CROSSING_TAIL = 1e-40   # the table spans the thresholds where cdf and sf exceed this
 _SUBCELLS = 16           # sub-intervals per sectional cell for the fragment mean

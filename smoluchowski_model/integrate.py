@@ -9,6 +9,7 @@ import jax
 import numpy as np
 
 from compare.physics import names
+from compare.scene import SOLVERS
 
 from .closures import check_fragments, fragmentation_operator
 from .grid import Grid, discrete_grid
@@ -23,7 +24,6 @@ __all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVE
            "DIFFRAX_SOLVERS", "mass_left_threshold"]
 
 DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")   # `reference` (diffrax imported there only)
-SOLVERS = ("auto", "bdf") + DIFFRAX_SOLVERS
 
 
 class GridOverflowError(RuntimeError):

@@ -24,6 +24,8 @@ import math
 import numpy as np
 from scipy import special
 
+from compare.scene import DEFAULT_ZETA, PREFACTORS, RULES
+
 __all__ = [
     "GAUSSIAN",
     "UNIFORM",
@@ -51,10 +53,7 @@ __all__ = [
 GAUSSIAN = 0  # Eq. 19: rounded normal fraction with redraw (large_scale, erosion)
 UNIFORM = 1   # a1 uniform on 1..a-1
 
-RULES = ("large_scale", "erosion", "uniform")
-PREFACTORS = ("volume", "printed")
 _RULE_CODE = {"large_scale": GAUSSIAN, "erosion": GAUSSIAN, "uniform": UNIFORM}
-_DEFAULT_ZETA = {"large_scale": 0.0, "erosion": 0.6, "uniform": 0.0}
 
 # Below this acceptance probability of the Eq. 19 redraw loop, the sampler draws the truncated
 # normal directly (same law, bounded cost); see `particle_model.sampling`.
@@ -95,7 +94,7 @@ def law_parameters(rule, *, zeta=None, sigma=0.2, prefactor="volume"):
         raise ValueError(f"rule = {rule!r} is unknown: must be one of "
                          + ", ".join(repr(r) for r in RULES))
     if zeta is None:
-        zeta = _DEFAULT_ZETA[rule]
+        zeta = DEFAULT_ZETA[rule]
     zeta = float(zeta)
     if not 0.0 <= zeta < 1.0:
         raise ValueError(f"zeta = {zeta!r} is out of range: must be in [0, 1)")
