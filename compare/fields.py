@@ -127,8 +127,9 @@ CHOICES: dict[str, dict[str, str]] = {
         "sectional": "every size below discrete_below, then geometric pivots (grid_ratio)",
     },
     "meanfield.solver": {
-        "auto": "the NDF integrator (as bdf)",
-        "bdf": "NDF (BDF family) with the analytic Jacobian and LU reuse",
+        "auto": "the NDF integrator (as ndf)",
+        "ndf": "NDF (the BDF family, numerical differentiation formulas) with the analytic "
+               "Jacobian and LU reuse",
         "kvaerno5": "diffrax Kvaerno5 (a reference; slower)",
         "kencarp4": "diffrax KenCarp4 (a reference; slower)",
     },

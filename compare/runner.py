@@ -392,7 +392,7 @@ def run_smoluchowski(scene: Scene, *, progress: bool = False):
     except RuntimeError as exc:
         advice = ("raise meanfield.max_size or set it to \"auto\""
                   if "max_size" in str(exc) or "grid" in str(exc)
-                  else "try meanfield.solver = \"bdf\" or a looser meanfield.rtol")
+                  else "try meanfield.solver = \"kvaerno5\" or a looser meanfield.rtol")
         raise RunError(f"the mean-field solve of scene {scene.name!r} failed: "
                        f"{' '.join(str(exc).split())}; {advice}") from None
 

@@ -52,7 +52,7 @@ CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "fo
             "measured")
 THEORETICAL_CLOSURES = tuple(c for c in CLOSURES if c not in ("none", "measured"))
 GRIDS = ("discrete", "sectional")
-SOLVERS = ("auto", "kvaerno5", "kencarp4", "bdf")
+SOLVERS = ("auto", "ndf", "kvaerno5", "kencarp4")
 
 
 class SceneError(UsageError):

@@ -68,7 +68,7 @@ def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=
 
 
 def _stats_attrs(result, solver):
-    out = {"solver": "ndf" if solver in (None, "auto", "bdf") else solver,
+    out = {"solver": "ndf" if solver in (None, "auto") else solver,
            "status": STATUS.get(int(result.status), str(int(result.status)))}
     for k, v in result.stats.items():
         out[k] = int(v)
@@ -129,7 +129,7 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
     array, a function k(i, j) of size arrays, an analytic kernel of `kernels`, or None (no
     aggregation). rate[k-1]: break-up rate of size k; daughters[k-1, n-1]: expected
     fragments of size k from one break-up of size n. t_eval: output times (from t = 0).
-    atol: absolute tolerance (default 1e-12 max(n0)). solver: "auto"/"bdf" (the NDF
+    atol: absolute tolerance (default 1e-12 max(n0)). solver: "auto"/"ndf" (the NDF
     integrator with analytic Jacobian and LU reuse), "kvaerno5" or "kencarp4" (diffrax).
     strict: raise `GridOverflowError` when mass leaves the grid (aggregates beyond the
     largest size) beyond atol level; otherwise the Dataset says so and a warning is given.

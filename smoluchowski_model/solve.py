@@ -250,7 +250,7 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
                   "steady_time": t_final if steady else float("nan"),
                   "final_time": t_final, "final_mean_size": a_final, "final_tau": tau_final,
-                  "solver": "ndf" if solver in (None, "auto", "bdf") else solver,
+                  "solver": "ndf" if solver in (None, "auto") else solver,
                   **{k: int(v) for k, v in res.stats.items()}, **checks})
     ds.attrs = attrs
     return ds
