@@ -4,8 +4,8 @@ The tree in layers; a module imports only from its own layer or those below it
 (tests/test_layers.py checks every import):
 
     floor        `scene` (the one parameter schema), `errors`, `io` (atomic result files),
-                 `jit` (Numba flags), `threads` (one thread per process), `fields` (what
-                 each scene field means), and
+                 `jit` (Numba flags), `threads` (one thread per process), `options` (the
+                 shared command-line options), `fields` (what each scene field means), and
                  `compare.physics` (the laws both models share, and the Dataset vocabulary)
     models       `particle_model`, `smoluchowski_model`: each imports the floor only, never
                  the other

@@ -25,6 +25,17 @@ from pathlib import Path
 
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, PAPER_DATA
+from compare.options import (
+    SET_HELP,
+    Parser,
+    add_cluster,
+    add_out,
+    add_quiet,
+    add_realizations,
+    add_set,
+    positive_float,
+    positive_int,
+)
 from compare.scene import CALIBRATED, THEORETICAL_CLOSURES, load_scene, scene_names
 from compare.scene import MODELS as SCENE_MODELS
 
@@ -33,51 +44,9 @@ SCALES = ("full", "reduced", "tiny")
 # the fields that set a run's cost: a scene file that leaves them out is told so
 COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
 
-SET_HELP = ("change one field of the scene, e.g. --set aggregates.gamma=9 or --set "
-            "aggregates.rule=erosion; repeat for more; values are TOML (numbers, true/false, "
-            "quoted or bare words); `compare show SCENE` lists every field (default: none)")
 SCENE_HELP = ("a named scene (`compare scenes`: paper, quick) or the path of a .toml file "
               "with any of the sections [particles] [aggregates] [flow] [run] [meanfield]; "
               "fields it leaves out take the defaults `compare show` marks")
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (and exit status 2) like every other input error."""
-
-    def error(self, message):
-        self.exit(2, f"compare: error: {self.prog}: {' '.join(message.split())} (see "
-                     f"{self.prog} --help)\n")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
-    return value
-
-
-def _scheduler_address(text: str) -> str:
-    """A dask scheduler address: PROTOCOL://HOST:PORT (e.g. tcp://10.0.0.5:8786) or
-    HOST:PORT."""
-    import re
-
-    if not re.fullmatch(r"([a-z][a-z0-9+]*://)?[^\s:/]+:\d+/?", text):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a dask scheduler address: must be "
-                                         f"like tcp://HOST:8786 (what `dask scheduler` prints)")
-    return text
 
 
 def _cluster_errors(args, run):
@@ -415,10 +384,10 @@ examples:
 
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = _Parser(prog="compare", description=__doc__.split("\n\n")[0] + "\n\n"
+    parser = Parser(prog="compare", description=__doc__.split("\n\n")[0] + "\n\n"
                      + __doc__.split("\n\n")[1], formatter_class=fmt)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                                parser_class=_Parser)
+                                parser_class=Parser)
 
     p = sub.add_parser("scenes", help="list the named scenes",
                        description="List the named scenes (compare/scenes/*.toml) with their "
@@ -433,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  compare show paper\n  compare show my.toml --set "
                "aggregates.gamma=9", formatter_class=fmt)
     p.add_argument("scene", help=SCENE_HELP)
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    add_set(p)
     p.set_defaults(func=_cmd_show)
 
     p = sub.add_parser("run", help="run a model on a scene and write netCDF",
@@ -444,18 +413,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", choices=MODELS, default="both",
                    help="particle (the simulation), smoluchowski (the mean field) or both "
                         "(default: both)")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
-    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
-                   help="particle realizations, seeds run.seed .. run.seed + R - 1 "
+    add_set(p)
+    add_realizations(p, "particle realizations, seeds run.seed .. run.seed + R - 1 "
                         "(default: run.realizations of the scene; with run.target_error "
                         "fewer may run)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="output folder, created if missing (default: reports/out/<scene "
-                        "name> under the current folder)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress bars, and no progress line (time reached, steps, mass "
-                        "on the grid) while a mean-field solve runs longer than a second "
-                        "(default: shown; the line on a terminal only)")
+    add_out(p, "output folder, created if missing (default: reports/out/<scene "
+               "name> under the current folder)")
+    add_quiet(p, "no progress bars, and no progress line (time reached, steps, mass "
+                 "on the grid) while a mean-field solve runs longer than a second "
+                 "(default: shown; the line on a terminal only)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("quick", help="both models and the agreement page for a scene "
@@ -465,13 +431,11 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog=QUICK_EPILOG, formatter_class=fmt)
     p.add_argument("scene", nargs="?", default="quick",
                    help="a named scene or a .toml file (default: quick)")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
-    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
-                   help="particle realizations (default: run.realizations of the scene)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="output folder (default: reports/out/quick, or reports/out/<scene "
-                        "name> for another scene)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars (default: shown)")
+    add_set(p)
+    add_realizations(p, "particle realizations (default: run.realizations of the scene)")
+    add_out(p, "output folder (default: reports/out/quick, or reports/out/<scene "
+               "name> for another scene)")
+    add_quiet(p, "no progress bars (default: shown)")
     p.set_defaults(func=_cmd_quick)
 
     p = sub.add_parser("decompose", help="which part of the mean field carries its error "
@@ -481,17 +445,15 @@ def build_parser() -> argparse.ArgumentParser:
                                    "its particle runs.",
                        epilog=DECOMPOSE_EPILOG, formatter_class=fmt)
     p.add_argument("scene", help=SCENE_HELP)
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
-    p.add_argument("--realizations", type=_positive_int, default=None, metavar="R",
-                   help="particle realizations, seeds run.seed .. run.seed + R - 1 "
+    add_set(p)
+    add_realizations(p, "particle realizations, seeds run.seed .. run.seed + R - 1 "
                         "(default: run.realizations of the scene)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="output folder, where `compare run` wrote the particle results "
-                        "(default: reports/out/<scene name>)")
-    p.add_argument("--case-timeout", type=_positive_float, default=300.0, metavar="S",
+    add_out(p, "output folder, where `compare run` wrote the particle results "
+               "(default: reports/out/<scene name>)")
+    p.add_argument("--case-timeout", type=positive_float, default=300.0, metavar="S",
                    help="stop a mean-field solve after S seconds of wall time; its cell then "
                         "says so (default: 300)")
-    p.add_argument("--quiet", action="store_true", help="no progress (default: shown)")
+    add_quiet(p, "no progress (default: shown)")
     p.set_defaults(func=_cmd_decompose)
 
     p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)",
@@ -503,16 +465,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale", choices=SCALES, default="full",
                    help="full, reduced or tiny (default: full, the paper's own parameters: "
                         "hours; try --scale tiny first)")
-    p.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
-                   help="address of a running dask scheduler, e.g. tcp://HOST:8786 (default: "
-                        "a local cluster on this machine; see the steps below)")
-    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
-                   help="workers of the local cluster (default: one per core; ignored with "
-                        "--scheduler)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="result folder: points in FOLDER/points/, the summary in FOLDER "
-                        "(default: reports/out/cache)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (default: shown)")
+    add_cluster(p, scheduler_help="address of a running dask scheduler, e.g. tcp://HOST:8786 "
+                                  "(default: a local cluster on this machine; see the steps "
+                                  "below)",
+                workers_help="workers of the local cluster (default: one per core; ignored "
+                             "with --scheduler)")
+    add_out(p, "result folder: points in FOLDER/points/, the summary in FOLDER "
+               "(default: reports/out/cache)")
+    add_quiet(p, "no progress bar (default: shown)")
     p.set_defaults(func=_cmd_sweep)
 
     from reports.registry import REPORTS
@@ -525,19 +485,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", nargs="?", default=None,
                    help="for `report scene` only, and needed there (no default): a named scene "
                         "or a .toml file")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
-                   help="for `report scene` only: " + SET_HELP)
+    add_set(p, "for `report scene` only: " + SET_HELP)
     p.add_argument("--scale", choices=SCALES, default="reduced",
                    help="full, reduced or tiny, for paper, fig2..fig9 and kernels (default: "
                         "reduced)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="output folder (default: reports/out/<name>_<scale>, reports/out/"
-                        "<name>, or reports/out/<scene name> for `report scene`)")
-    p.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler_address,
-                   help="a running dask scheduler for the points of paper and fig2..fig9 "
-                        "(default: a local cluster; see `compare sweep --help`)")
-    p.add_argument("--quiet", action="store_true",
-                   help="for `report scene` only: no progress bars (default: shown)")
+    add_out(p, "output folder (default: reports/out/<name>_<scale>, reports/out/"
+               "<name>, or reports/out/<scene name> for `report scene`)")
+    add_cluster(p, scheduler_help="a running dask scheduler for the points of paper and "
+                                  "fig2..fig9 (default: a local cluster; see `compare sweep "
+                                  "--help`)")
+    add_quiet(p, "for `report scene` only: no progress bars (default: shown)")
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("calibrate", help="fit the mean field's correction factors to "
@@ -553,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the paper study's; read only)")
     p.add_argument("--scene", default="paper",
                    help="base scene the points' fields are set on (default: paper)")
-    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help=SET_HELP)
+    add_set(p)
     p.add_argument("--closure", default=None, choices=[c for c in THEORETICAL_CLOSURES],
                    help="mean-field closure (default: the scene's meanfield.closure)")
     p.add_argument("--parameters", default=",".join(CALIBRATED),
@@ -564,17 +521,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="particle results to fit, alpha_inf and/or tau_inf (default: "
                         "alpha_inf,tau_inf)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--holdout-every", type=_positive_int, default=None, metavar="K",
+    group.add_argument("--holdout-every", type=positive_int, default=None, metavar="K",
                        help="hold out every K-th point (K >= 2) (default: 3 when neither "
                             "option is given)")
     group.add_argument("--holdout", default=None, metavar="COLUMN=VALUE",
                        help="hold out the points with this column value, e.g. "
                             "variant=uniform or gamma=4 (default: every 3rd point)")
-    p.add_argument("--out", metavar="FOLDER",
-                   help="output folder for calibration.md, .png and .csv (default: "
-                        "reports/out/calibration)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no line per mean-field solve (default: shown)")
+    add_out(p, "output folder for calibration.md, .png and .csv (default: "
+               "reports/out/calibration)")
+    add_quiet(p, "no line per mean-field solve (default: shown)")
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("bench", help="run the speed benchmarks",

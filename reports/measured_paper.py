@@ -14,13 +14,13 @@ holds the three tables; the decompositions' own files are in the variants' folde
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
 from compare import runner
 from compare.decompose import decompose, decomposition_paths
 from compare.io import OUT_ROOT, PAPER_DATA, write_text
+from compare.options import Parser, positive_int
 from compare.scene import load_scene
 from reports._page import provenance
 
@@ -54,8 +54,10 @@ def variant_table(name: str, realizations: int, out: Path | None = None) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--realizations", type=int, default=2)
+    p = Parser(prog="python -m reports.measured_paper",
+               description=__doc__.splitlines()[0])
+    p.add_argument("--realizations", type=positive_int, default=2,
+                   help="particle realizations per variant (default: 2)")
     p.add_argument("--only", action="append", choices=sorted(VARIANTS))
     args = p.parse_args(argv)
     names = args.only or list(VARIANTS)

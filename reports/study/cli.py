@@ -6,10 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from reports.study.definition import (
-    GROUPS,
-    get_study,
-)
+from compare.options import Parser, add_cluster, add_out, add_quiet, positive_int
+from reports.study.definition import FOLDER, GROUPS, get_study
 from reports.study.fill import fill, status
 from reports.study.page import render
 from reports.study.store import (
@@ -31,21 +29,23 @@ def main(out_dir: str | Path | None = None, *, study: str = "full", fill_first: 
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m reports.study",
-                                description="the paper's study at full scale, as data")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = Parser(prog="python -m reports.study",
+               description="the paper's study at full scale, as data")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--study", default="full", help="full or tiny")
-    common.add_argument("--out", help="data folder (default reports/paper)")
+    common.add_argument("--study", default="full",
+                        help="full or tiny (default: full)")
+    add_out(common, f"data folder (default: {FOLDER})")
     f = sub.add_parser("fill", parents=[common], help="compute the missing rows")
-    f.add_argument("--workers", type=int, help="local dask workers (default: cores)")
-    f.add_argument("--scheduler", help="address of an existing dask scheduler")
-    f.add_argument("--limit", type=int, help="compute at most this many rows")
+    add_cluster(f, scheduler_help="address of a running dask scheduler (default: a local "
+                                  "cluster)",
+                workers_help="local dask workers (default: one per core)")
+    f.add_argument("--limit", type=positive_int, help="compute at most this many rows")
     f.add_argument("--only", action="append", default=[], metavar="GROUP",
                    help="only this group's rows: " + ", ".join(GROUPS) + " (repeatable)")
     f.add_argument("--model", choices=["particle", "meanfield", "both"], default="both")
     f.add_argument("--local", action="store_true", help="in this process, no dask")
-    f.add_argument("--quiet", action="store_true")
+    add_quiet(f, "no progress bar (default: shown)")
     sub.add_parser("render", parents=[common], help="write report.md and the figures")
     sub.add_parser("status", parents=[common], help="rows present, per group")
     m = sub.add_parser("merge", parents=[common], help="add another folder's rows")
