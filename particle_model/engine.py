@@ -226,7 +226,7 @@ class Simulation:
         self.skips = skips
         self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0,
                                               inertialess=skips.inertialess)
-        self.law = fragment.scene_law(scene)
+        self.fragment_law = fragment.scene_law(scene)
         self.aggregation = scene.run.aggregation
         self.fragmentation = scene.run.fragmentation
         cap = self.N0
@@ -421,7 +421,7 @@ class Simulation:
             n = self.n
             rows = new_index[rows]
         n_new, parents, n_frag, sizes = fragment.break_up(
-            self.law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
+            self.fragment_law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
             self.L, _numba_seed(self.seed, self.step), t, tal.count, tal.exposure, tal.last)
         tal.add_breakups(parents, n_frag, sizes)
         ids = self.fam_next + np.arange(rows.shape[0])

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from compare.jit import jit
-from compare.physics import fragments as law
+from compare.physics import fragments as fragment_laws
 from compare.physics.aggregates import max_stable_size
 
 from .collide import retally
@@ -108,6 +108,6 @@ def break_up(scene_law, rows, S, x, v, a, n, tables, L, seed, t, count, exposure
 
 def scene_law(scene):
     """(code, c, sigma, gamma, df, zeta_break): what `break_up` needs of the scene."""
-    code, c, sigma = law.law_parameters_from_scene(scene)
+    code, c, sigma = fragment_laws.law_parameters_from_scene(scene)
     g = scene.aggregates
     return (int(code), float(c), float(sigma), g.gamma, g.df, g.zeta_break)
