@@ -7,7 +7,7 @@ import textwrap
 
 import pytest
 
-from reports.benchmarks import report
+from reports.benchmarks import accuracy, report
 from reports.benchmarks import smoluchowski_accuracy as sa
 
 
@@ -40,6 +40,69 @@ def test_cheapest_needs_all_three_and_a_steady_state():
     assert sa.cheapest(rows, "alpha", 0.01)["name"] == "steady_only"
     assert sa.cheapest(rows, "tau", 0.01)["name"] == "good"
     assert sa.cheapest(rows, "all", 1e-4) is None
+
+
+def test_shared_pareto_front_of_hand_made_points():
+    # (name, cost, error): b is dominated by a (dearer, worse), e by c, f has no error
+    pts = [("a", 1.0, 0.3), ("b", 2.0, 0.4), ("c", 3.0, 0.1), ("d", 0.5, 0.9),
+           ("e", 3.0, 0.2), ("f", 0.1, math.nan), ("g", 5.0, 0.01), ("h", 0.5, 1.0)]
+    front = accuracy.pareto(pts, lambda p: p[2], cost=lambda p: p[1])
+    assert [p[0] for p in front] == ["d", "a", "c", "g"]
+    assert accuracy.pareto([], lambda p: p[2], cost=lambda p: p[1]) == []
+
+
+def test_shared_cheapest_within_a_target():
+    pts = [("a", 1.0, 0.3), ("b", 2.0, 0.04), ("c", 3.0, 0.01), ("d", 0.5, math.nan),
+           ("e", 0.7, 0.05)]
+    error, cost = (lambda p: p[2]), (lambda p: p[1])
+    assert accuracy.cheapest(pts, error, 0.05, cost)[0] == "e"      # at the target counts
+    assert accuracy.cheapest(pts, error, 0.045, cost)[0] == "b"
+    assert accuracy.cheapest(pts, error, 0.01, cost)[0] == "c"
+    assert accuracy.cheapest(pts, error, 0.001, cost) is None      # NaN is never within
+
+
+def test_saved_study_round_trips_through_json(tmp_path):
+    import numpy as np
+
+    from reports.benchmarks import particle_accuracy as pa
+
+    base = pa.accuracy_scene()
+    run = dict(seed=np.int64(3), cpu=1.25, t=np.linspace(0, 1, 5), mean_size=np.arange(5.0),
+               steady=np.array([3, 1, 0]), timers=dict(motion=0.5), n_live_mean=math.nan)
+    path = tmp_path / pa.SAVED
+    accuracy.save(path, base, pa.FAST, complete=True, results={"reference": [run]},
+                  meta=dict(workers=2))
+    assert [p.name for p in tmp_path.iterdir()] == [pa.SAVED]       # no temporary left
+    raw = json.loads(path.read_text())
+    assert raw["plan"]["reference"]["first_seed"] == 1000
+    assert raw["results"]["reference"][0]["seed"] == 3
+    stored = pa.load_runs(path)
+    got = stored["results"]["reference"][0]
+    for k in ("t", "mean_size", "steady"):
+        assert isinstance(got[k], np.ndarray) and np.array_equal(got[k], run[k])
+    assert got["cpu"] == 1.25 and got["timers"] == {"motion": 0.5}
+    assert math.isnan(got["n_live_mean"])
+    assert accuracy.same_study(stored, base, pa.FAST)
+    assert not accuracy.same_study(stored, base, pa.FULL)
+    assert not accuracy.same_study(stored, base.updated({"run.t_end": 50.0}), pa.FAST)
+    assert not accuracy.same_study({}, base, pa.FAST)
+    assert accuracy.reused(path, base, pa.FAST)["meta"] == {"workers": 2}
+    accuracy.save(path, base, pa.FAST, complete=False, results={})
+    with pytest.raises(ValueError, match="no complete study"):
+        accuracy.reused(path, base, pa.FAST)
+    assert accuracy.load(tmp_path / "absent.json") == {}
+
+
+def test_shared_command_line(capsys):
+    p = accuracy.options("reports.benchmarks.x", "Title.\n\nMore.", fast="f", reuse="r")
+    assert p.description == "Title." and p.prog == "python -m reports.benchmarks.x"
+    args = p.parse_args(["--fast", "--out", "x", "--reuse"])
+    assert args.fast and args.reuse and args.out == "x"
+    args = p.parse_args([])
+    assert not args.fast and not args.reuse and args.out is None
+    with pytest.raises(SystemExit) as exc:
+        p.parse_args(["--workers", "2"])            # each study adds its own
+    assert exc.value.code == 2 and "reports.benchmarks.x: error:" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

@@ -28,11 +28,9 @@ wall times (also recorded) move with the neighbours' load, which is printed.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import os
-import pickle
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -43,11 +41,17 @@ from pathlib import Path
 import numpy as np
 
 from compare import observables as ob
+from compare.agreement import total_variation
 from compare.io import atomic_open, write_text
+from compare.options import positive_int
 from compare.physics import names as nm
 from compare.scene import Scene, load_scene
+from compare.threads import thread_settings
+from reports.benchmarks import accuracy
 
-OUT = Path("reports/out/benchmarks")
+OUT = accuracy.OUT
+SAVED = "particle_accuracy_runs.json"      # the runs of the last study, in its out folder
+SERIES = ("t", "mean_size", "steady")      # the arrays of a run
 BASE_DT = 0.01
 
 
@@ -63,15 +67,10 @@ def _volume_fraction_r1(N0: int) -> float:
 
 
 @dataclass(frozen=True)
-class Setting:
-    name: str
-    knob: str
-    changes: dict
+class Setting(accuracy.Setting):
+    """A setting and the realizations it is run for: seeds first_seed, first_seed + 1, ..."""
     runs: int
     first_seed: int = 0
-
-    def scene(self, base: Scene) -> Scene:
-        return base.updated(self.changes)
 
 
 @dataclass(frozen=True)
@@ -213,13 +212,7 @@ def _padded(runs):
 
 
 def _distribution(runs, scene, edges):
-    counts = _padded(runs).mean(axis=0)
-    _, d = ob.distribution_by_radius(counts, scene.particles.r1, scene.aggregates.df, edges)
-    return d / d.sum()
-
-
-def _tv(p, q):
-    return 0.5 * float(np.abs(p - q).sum())
+    return accuracy.by_radius(_padded(runs).mean(axis=0), scene, edges)
 
 
 @dataclass
@@ -269,31 +262,24 @@ def _score(est, ref, ref_split_tv):
     est.s_alpha = math.hypot(est.alpha_se, ref.alpha_se) / ref.alpha
     est.e_tau = abs(est.tau - ref.tau) / abs(ref.tau)
     est.s_tau = math.hypot(np.nan_to_num(est.tau_se), ref.tau_se) / abs(ref.tau)
-    est.tv = _tv(est.dist, ref.dist)
+    est.tv = total_variation(est.dist, ref.dist)
 
 
-def _within(est, X, what, strict=True):
-    """Error (plus twice its standard error when strict) at most X; the distance is taken
-    as it is (noise only inflates it)."""
+def _error(est, what, strict=True):
+    """The error of `what` (plus twice its standard error when strict; the distance is taken
+    as it is: noise only inflates it); for "all", the largest of the three."""
     k = 2.0 if strict else 0.0
     if what == "alpha":
-        return est.e_alpha + k * est.s_alpha <= X
+        return est.e_alpha + k * est.s_alpha
     if what == "tau":
-        return est.e_tau + k * est.s_tau <= X
+        return est.e_tau + k * est.s_tau
     if what == "distribution":
-        return est.tv <= X
-    return all(_within(est, X, w, strict) for w in ("alpha", "tau", "distribution"))
+        return est.tv
+    return float(np.max([_error(est, w, strict) for w in ("alpha", "tau", "distribution")]))
 
 
-def _pareto(points, key, cost=lambda p: p.cost):
-    """Indices of the points not dominated in (cost, key)."""
-    order = sorted(range(len(points)), key=lambda i: (cost(points[i]), key(points[i])))
-    front, best = [], math.inf
-    for i in order:
-        if key(points[i]) < best:
-            front.append(i)
-            best = key(points[i])
-    return front
+def _cost(est):
+    return est.cost
 
 
 # --------------------------------------------------------------------------------- dt study
@@ -459,13 +445,13 @@ def skip_lines(skips) -> list[str]:
 def _analyse(plan, base, results):
     window = base.run.window
     K = max(r["steady"].size for runs in results.values() for r in runs if "steady" in r)
-    edges = ob.radius_bins(base.particles.r1, base.aggregates.df, K)
+    edges = accuracy.radius_bins(base, K)
     ref_runs = results[plan.reference.name]
     ref_scene = plan.reference.scene(base)
     (ref,) = _estimates(plan.reference, ref_scene, ref_runs, edges, window, subsets=False)
     half = len(ref_runs) // 2
-    split_tv = _tv(_distribution(ref_runs[:half], ref_scene, edges),
-                   _distribution(ref_runs[half:], ref_scene, edges))
+    split_tv = total_variation(_distribution(ref_runs[:half], ref_scene, edges),
+                               _distribution(ref_runs[half:], ref_scene, edges))
     points, whole = [], {}
     for s in plan.settings:
         ests = _estimates(s, s.scene(base), results[s.name], edges, window)
@@ -511,7 +497,7 @@ def _analyse(plan, base, results):
         return float(coef[0] + coef[1] / dt)
 
     predicted = {}
-    for X in (0.01, 0.05):
+    for X in accuracy.TARGETS:
         predicted[("alpha", "sqrt", X)] = _predicted(lambda d: c * math.sqrt(d) / a0,
                                                      spread["alpha"], cost, X)
         if power:
@@ -520,11 +506,11 @@ def _analyse(plan, base, results):
         predicted[("tau", "none", X)] = _predicted(lambda d: 0.0, spread["tau"], cost, X)
 
     cheapest = {}
-    for X in (0.01, 0.05):
-        for w in ("alpha", "tau", "distribution", "all"):
+    for X in accuracy.TARGETS:
+        for w in accuracy.WHATS:
             for strict in (True, False):
-                ok = [p for p in points if _within(p, X, w, strict)]
-                cheapest[(X, w, strict)] = min(ok, key=lambda p: p.cost) if ok else None
+                cheapest[(X, w, strict)] = accuracy.cheapest(
+                    points, lambda p, w=w, strict=strict: _error(p, w, strict), X, cost=_cost)
     return dict(ref=ref, ref_runs=ref_runs, ref_scene=ref_scene, split_tv=split_tv,
                 points=points, whole=whole, dt_settings=dt_settings, dts=dts, alpha=alpha,
                 alpha_se=alpha_se, rates=rates, cpu=cpu, a0=(a0, a0_se), c=(c, c_se),
@@ -560,11 +546,8 @@ def _figures(A, base, out):
                 if p.R == max(q.R for q in sel if q.setting == p.setting):
                     ax.annotate(p.setting.split("=")[1], (p.cost, y), fontsize=6,
                                 xytext=(3, 2), textcoords="offset points")
-        front = _pareto(points, key)
-        xs = [points[i].cost for i in front] + [max(p.cost for p in points)]
-        ys = [max(key(points[i]), 1e-4) for i in front]
-        ax.step(xs, ys + ys[-1:], where="post", color="k", lw=1, label="Pareto front")
-        for X in (0.01, 0.05):
+        accuracy.draw_front(ax, points, key, _cost, floor=1e-4)
+        for X in accuracy.TARGETS:
             ax.axhline(X, color="grey", ls=":", lw=0.8)
         ax.axhline(floor, color="C3", ls="--", lw=0.8,
                    label="reference's own noise" if err else "reference split-half")
@@ -578,10 +561,7 @@ def _figures(A, base, out):
                  f"{base.run.t_end:g}): error against run time; labels: knob value at the "
                  f"largest R; reference dt = {A['ref_scene'].run.dt:g}, "
                  f"{len(A['ref_runs'])} realizations", fontsize=10)
-    fig.tight_layout()
-    png = out / "particle_accuracy.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    png = accuracy.save_figure(fig, out / "particle_accuracy.png")
 
     dts, alpha, alpha_se = A["dts"], A["alpha"], A["alpha_se"]
     (a0, a0_se), (c, _) = A["a0"], A["c"]
@@ -621,11 +601,7 @@ def _figures(A, base, out):
         ax.set_xticks(dts, [f"{d:g}" for d in dts], fontsize=7, rotation=40)
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("dt [tau_f]")
-    fig.tight_layout()
-    png_dt = out / "particle_accuracy_dt.png"
-    fig.savefig(png_dt, dpi=110)
-    plt.close(fig)
-    return png, png_dt
+    return png, accuracy.save_figure(fig, out / "particle_accuracy_dt.png")
 
 
 def _write_csv(A, results, window, out):
@@ -666,7 +642,6 @@ def _page(A, plan, base, results, meta, pngs):
     dts, alpha, alpha_se = A["dts"], A["alpha"], A["alpha_se"]
     (a0, a0_se), (c, c_se) = A["a0"], A["c"]
     dt_ref = A["ref_scene"].run.dt
-    whats = ("alpha", "tau", "distribution", "all")
 
     def fmt(p):
         if p is None:
@@ -677,10 +652,10 @@ def _page(A, plan, base, results, meta, pngs):
 
     best = ["| target | criterion | alpha_inf | tau_inf | distribution | all three |",
             "|---|---|---|---|---|---|"]
-    for X in (0.01, 0.05):
+    for X in accuracy.TARGETS:
         for strict, label in ((True, "error + 2 s.e."), (False, "measured error")):
             best.append(f"| {X:.0%} | {label} | " + " | ".join(
-                fmt(A["cheapest"][(X, w, strict)]) for w in whats) + " |")
+                fmt(A["cheapest"][(X, w, strict)]) for w in accuracy.WHATS) + " |")
 
     def pred(key):
         if key not in A["predicted"]:
@@ -692,7 +667,7 @@ def _page(A, plan, base, results, meta, pngs):
         return f"dt = {dt:.2g}, R = {R}: {cost:.0f} s (bias {100 * b:.1f} %)"
 
     predicted = []
-    for X in (0.01, 0.05):
+    for X in accuracy.TARGETS:
         predicted.append(f"- within {X:.0%}: alpha_inf, bias c dt^(1/2): "
                          f"{pred(('alpha', 'sqrt', X))}; bias c dt^p: "
                          f"{pred(('alpha', 'power', X))}; tau_inf (no bias resolved): "
@@ -724,7 +699,7 @@ def _page(A, plan, base, results, meta, pngs):
         knob_rows.append(f"- {p.setting} (R = {p.R}) against dt = {BASE_DT:g} with the "
                          f"scene's kmax2 and N0: alpha_inf {100 * d:+.1f} ± {100 * ds:.1f} %, "
                          f"tau_inf {100 * dtau:+.1f} ± {100 * dtau_s:.1f} %, TV "
-                         f"{_tv(p.dist, base_est.dist):.3f}.")
+                         f"{total_variation(p.dist, base_est.dist):.3f}.")
     (q, q_se), (q3, q3_se) = A["breakup_slope"], A["breakup_slope_small"]
     findings = [
         f"- alpha_inf against dt, fitted a0 + c dt^(1/2): a0 = {a0:.3f} ± {a0_se:.3f}, "
@@ -752,15 +727,15 @@ def _page(A, plan, base, results, meta, pngs):
             f"{A['frag_fit'][0]:.3f} ± {A['frag_fit'][1]:.3f}, p = {A['frag_fit'][3]:.2f} ± "
             f"{A['frag_fit'][4]:.2f}." if A["frag_fit"] else ""),
     ]
-    threads = "one Numba thread each"
     return "\n".join([
         f"# Particle engine: error against run time (scene {base.name}, hash "
         f"{base.content_hash()})", "",
         f"Regenerate: `python -m reports.benchmarks.particle_accuracy"
-        f"{' --fast' if plan is FAST else ''}` ({meta['workers']} worker processes, "
-        f"{threads}). Study wall time {meta['elapsed'] / 60:.1f} min, {meta['cpu'] / 60:.1f} "
-        f"CPU min in the runs; load average {meta['load0']:.1f} at the start, "
-        f"{meta['load1']:.1f} at the end. Run time = CPU seconds of one-thread runs.", "",
+        f"{' --fast' if plan is FAST else ''}` ({meta['workers']} worker processes; threads: "
+        f"{meta.get('threads', 'one Numba thread each')}). Study wall time "
+        f"{meta['elapsed'] / 60:.1f} min, {meta['cpu'] / 60:.1f} CPU min in the runs; load "
+        f"average {meta['load0']:.1f} at the start, {meta['load1']:.1f} at the end. Run time "
+        f"= CPU seconds of one-thread runs.", "",
         f"![Pareto]({pngs[0].name})", "", f"![dt]({pngs[1].name})", "",
         "## Cheapest measured settings", "",
         "Strict: error plus twice its standard error (setting and reference combined) at "
@@ -788,39 +763,33 @@ def _page(A, plan, base, results, meta, pngs):
 
 
 # ----------------------------------------------------------------------------------- main
-class _Unpickler(pickle.Unpickler):
-    """Reads runs saved by `python -m` too, whose Plan and Setting were __main__'s."""
-
-    def find_class(self, module, name):
-        if module == "__main__" and name in ("Plan", "Setting"):
-            return globals()[name]
-        return super().find_class(module, name)
+def _series(stored: dict) -> dict:
+    """A saved study with each run's series as arrays again."""
+    for runs in stored.get("results", {}).values():
+        for run in runs:
+            run.update({k: np.asarray(run[k]) for k in SERIES if k in run})
+    return stored
 
 
 def load_runs(path) -> dict:
-    """The study saved in particle_accuracy_runs.pkl: plan, scene, results, meta."""
-    with open(path, "rb") as fh:
-        return _Unpickler(fh).load()
+    """The study saved in particle_accuracy_runs.json: scene, plan, results, meta; {} where
+    there is no file."""
+    return _series(accuracy.load(path))
 
 
 def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | None = None,
          reuse: bool = False):
     """Run the study and write particle_accuracy.{md,csv,png}, particle_accuracy_dt.png and
-    particle_accuracy_runs.{csv,pkl} into out_dir (default reports/out/benchmarks/);
+    particle_accuracy_runs.{csv,json} into out_dir (default reports/out/benchmarks/);
     returns the analysis. reuse: analyse the runs saved by an earlier call with the same
     plan instead of running them again."""
     plan = plan or (FAST if fast else FULL)
     out = Path(out_dir) if out_dir is not None else OUT
     out.mkdir(parents=True, exist_ok=True)
     base = accuracy_scene().updated({"run.t_end": plan.t_end})
-    saved = out / "particle_accuracy_runs.pkl"
+    saved = out / SAVED
     if reuse and saved.exists():
-        stored = load_runs(saved)
-        # scenes compared as scenes: a file saved before a field was added reads with its
-        # default
-        if stored["plan"] != plan or Scene.from_json(stored["scene"]) != base:
-            raise ValueError(f"{saved} holds the runs of another plan or scene: run without "
-                             f"--reuse")
+        stored = _series(accuracy.reused(saved, base, plan))
         results, meta = stored["results"], stored["meta"]
     else:
         start = time.perf_counter()
@@ -828,9 +797,9 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
         results = _execute(plan, base, workers)
         meta = dict(elapsed=time.perf_counter() - start, load0=load0,
                     load1=os.getloadavg()[0], workers=workers,
-                    cpu=sum(r["cpu"] for runs in results.values() for r in runs))
-        with atomic_open(saved, "wb") as fh:
-            pickle.dump(dict(plan=plan, scene=base.to_json(), results=results, meta=meta), fh)
+                    cpu=sum(r["cpu"] for runs in results.values() for r in runs),
+                    threads=f"one Numba thread in each worker; {thread_settings()}")
+        accuracy.save(saved, base, plan, complete=True, results=results, meta=meta)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ob.NotSteadyWarning)
         A = _analyse(plan, base, results)
@@ -844,12 +813,11 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
 
 
 def _cli(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fast", action="store_true", help="a few-minute version")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--out", type=Path, default=None, help=f"output folder ({OUT})")
-    parser.add_argument("--reuse", action="store_true",
-                        help="analyse the runs saved by the last call instead of rerunning")
+    parser = accuracy.options(
+        "reports.benchmarks.particle_accuracy", __doc__, fast="a few-minute version",
+        reuse="analyse the runs saved by the last call instead of rerunning")
+    parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
+                        help="worker processes (default 2)")
     args = parser.parse_args(argv)
     main(args.out, fast=args.fast, workers=args.workers, reuse=args.reuse)
 

@@ -4,7 +4,7 @@ what every skip saves, in reports/out/benchmarks/report.md (issue 6).
     compare report benchmarks
     python -m reports.benchmarks.report [--fast] [--rerun] [--slow] [--out DIR]
 
-Each half reuses the study its module saved last (`particle_accuracy_runs.pkl`,
+Each half reuses the study its module saved last (`particle_accuracy_runs.json`,
 `smoluchowski_accuracy.json`, same plan and scene) and runs it only when there is none
 (the particle study: about an hour on 2 cores; `--fast` runs the few-minute plans instead;
 `--rerun` runs both again). The stress tests (tests/stress, and the bad-input tests of the
@@ -124,26 +124,26 @@ def stress_table(stress: dict) -> list[str]:
 
 # ------------------------------------------------------------------------------------ page
 def _particle(out: Path, *, fast: bool, rerun: bool):
+    from reports.benchmarks import accuracy
     from reports.benchmarks import particle_accuracy as pa
 
-    saved = out / "particle_accuracy_runs.pkl"
+    saved = out / pa.SAVED
     plan = pa.FAST if fast else pa.FULL
     reuse = False
     if saved.exists() and not rerun:
-        reuse = pa.load_runs(saved).get("plan") == plan
+        reuse = accuracy.load(saved).get("plan") == accuracy.plain(plan)
     return pa.main(out, fast=fast, reuse=reuse), reuse
 
 
 def _smoluchowski(out: Path, *, fast: bool, rerun: bool):
-    import json
-
+    from reports.benchmarks import accuracy
     from reports.benchmarks import smoluchowski_accuracy as sa
 
     saved = out / "smoluchowski_accuracy.json"
     reuse = False
     if saved.exists() and not rerun:
-        stored = json.loads(saved.read_text())
-        reuse = bool(stored.get("complete")) and stored.get("key", {}).get("fast") == fast
+        stored = accuracy.load(saved)
+        reuse = bool(stored.get("complete")) and stored.get("plan", {}).get("fast") == fast
     if rerun and saved.exists():
         saved.unlink()
     return sa.main(out, fast=fast, reuse=reuse, progress=not reuse), reuse
@@ -156,7 +156,7 @@ def realization_savings(out: Path, targets=(0.05, 0.03, 0.02)) -> list[str]:
     from compare.scene import Scene
     from reports.benchmarks import particle_accuracy as pa
 
-    stored = pa.load_runs(out / "particle_accuracy_runs.pkl")
+    stored = pa.load_runs(out / pa.SAVED)
     base = Scene.from_json(stored["scene"])
     lines = ["| setting | runs | target | runs needed | CPU-s needed | CPU-s of all | saved |",
              "|---|---|---|---|---|---|---|"]

@@ -25,26 +25,22 @@ distance of the steady distributions summed into the shared radius bins
 (`compare.observables.distribution_by_radius`, sectional pivots carrying their sections).
 Cost: the median wall time of a full `smoluchowski_model.solve(scene)` call (model build
 included) over repeats after a first call, which also compiles; the first call's time is
-recorded too. Run as a program: one thread each for XLA and OpenBLAS (the page states the
-settings it ran under).
+recorded too. Run as a program: one thread each for XLA, OpenBLAS, OpenMP, MKL and Numba
+(`compare.threads`; the page states the settings it ran under).
 """
 
 from __future__ import annotations
 
-import os
+from compare.threads import pin_one_thread, thread_settings
 
 # One thread each, where this module is the program (set before numpy and jax load);
 # imported, it leaves the importing process's thread settings alone.
 if __name__ == "__main__":
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false "
-                                       "intra_op_parallelism_threads=1")
+    pin_one_thread()
 
-import argparse  # noqa: E402
 import csv  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
+import os  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -54,24 +50,24 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
-from compare import observables as ob  # noqa: E402
+from compare.agreement import total_variation  # noqa: E402
 from compare.io import atomic_open, write_text  # noqa: E402
+from compare.options import positive_int  # noqa: E402
 from compare.physics import names as nm  # noqa: E402
 from compare.physics.crossings import check_correlation  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
+from reports.benchmarks import accuracy  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
 
-OUT = Path("reports/out/benchmarks")
-TARGETS = (0.01, 0.05)
+OUT = accuracy.OUT
+TARGETS = accuracy.TARGETS
 FLOOR = 1e-9          # errors below this are drawn at it
-WHATS = ("alpha", "tau", "distribution", "all")
+WHATS = accuracy.WHATS
 
 
 @dataclass(frozen=True)
-class Setting:
-    name: str
-    knob: str
-    changes: dict
+class Setting(accuracy.Setting):
+    """A setting and the call that measures it."""
     method: str = "solve"          # or "steady_state"
 
 
@@ -142,7 +138,7 @@ def _call(scene: Scene, method: str):
 def measure(setting: Setting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
     """Run one setting: first call, then up to `repeats` timed calls (fewer when one call
     takes longer than budget_s / repeats). Returns a JSON-able row."""
-    scene = base.updated(setting.changes)
+    scene = setting.scene(base)
     t0 = time.perf_counter()
     try:
         ds = _call(scene, setting.method)
@@ -180,22 +176,18 @@ def measure(setting: Setting, base: Scene, *, repeats: int, budget_s: float = 20
 
 # ----------------------------------------------------------------------------------- errors
 def _dist(row, edges, base):
-    _, d = ob.distribution_by_radius(row["counts"], base.particles.r1, base.aggregates.df,
-                                     edges, sizes=row["sizes"])
-    return d / d.sum()
+    return accuracy.by_radius(row["counts"], base, edges, sizes=row["sizes"])
 
 
 def score(rows: list[dict], ref: dict, base: Scene) -> None:
     """Add e_alpha, e_tau, tv (and e_all, their largest) to every row, in place."""
-    from reports.benchmarks.particle_accuracy import _tv
-
     size_max = int(max(max(r["sizes"]) for r in rows + [ref]))
-    edges = ob.radius_bins(base.particles.r1, base.aggregates.df, size_max)
+    edges = accuracy.radius_bins(base, size_max)
     d_ref = _dist(ref, edges, base)
     for r in rows:
         r["e_alpha"] = abs(r["alpha"] / ref["alpha"] - 1.0)
         r["e_tau"] = abs(r["tau"] / ref["tau"] - 1.0) if math.isfinite(r["tau"]) else math.nan
-        r["tv"] = _tv(_dist(r, edges, base), d_ref)
+        r["tv"] = total_variation(_dist(r, edges, base), d_ref)
         r["e_all"] = max(r["e_alpha"], r["tv"], r["e_tau"]) if math.isfinite(r["e_tau"]) \
             else math.nan
 
@@ -205,17 +197,19 @@ def _err(row, what):
                 "all": "e_all"}[what]]
 
 
+def _run_s(row):
+    return row["run_s"]
+
+
 def cheapest(rows, what, X):
-    ok = [r for r in rows if r["steady"] and math.isfinite(_err(r, what)) and _err(r, what) <= X]
-    return min(ok, key=lambda r: r["run_s"]) if ok else None
+    """The fastest steady row whose error of `what` is at most X, or None."""
+    return accuracy.cheapest([r for r in rows if r["steady"]], lambda r: _err(r, what), X,
+                             cost=_run_s)
 
 
 def pareto(rows, what):
     """Rows not dominated in (run time, error of `what`), cheapest first."""
-    from reports.benchmarks.particle_accuracy import _pareto
-
-    good = [r for r in rows if math.isfinite(_err(r, what))]
-    return [good[i] for i in _pareto(good, lambda r: _err(r, what), cost=lambda r: r["run_s"])]
+    return accuracy.pareto(rows, lambda r: _err(r, what), cost=_run_s)
 
 
 # ------------------------------------------------------------------------------ mean-field skips
@@ -330,11 +324,7 @@ def figure(rows, base, out: Path) -> Path:
             ax.scatter([r["run_s"] for r in sel], [max(_err(r, what), FLOOR) for r in sel],
                        s=16, color=col, label=knob, alpha=0.8,
                        marker="o" if knob != "steady_state" else "s")
-        front = pareto(rows, what)
-        if front:
-            xs = [r["run_s"] for r in front] + [max(r["run_s"] for r in rows)]
-            ys = [max(_err(r, what), FLOOR) for r in front]
-            ax.step(xs, ys + ys[-1:], where="post", color="k", lw=1, label="Pareto front")
+        accuracy.draw_front(ax, rows, lambda r, what=what: _err(r, what), _run_s, FLOOR)
         for X in TARGETS:
             ax.axhline(X, color="0.5", ls=":", lw=0.8)
             ax.annotate(f"{X:.0%}", (ax.get_xlim()[0], X), fontsize=7, color="0.4")
@@ -343,11 +333,7 @@ def figure(rows, base, out: Path) -> Path:
     axes[0].legend(fontsize=7, loc="lower left")
     fig.suptitle(f"Smoluchowski solver: error against run time (scene {base.name}, hash "
                  f"{base.content_hash()[:12]}; reference: discrete grid, rtol 1e-11)")
-    fig.tight_layout()
-    path = out / "smoluchowski_accuracy.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return accuracy.save_figure(fig, out / "smoluchowski_accuracy.png")
 
 
 def _fmt(r):
@@ -438,19 +424,7 @@ def _write_csv(rows, path: Path):
             w.writerow([r.get(k) for k in keys])
 
 
-def _atomic_json(obj, path: Path):
-    write_text(path, json.dumps(obj, default=float))
-
-
 # ------------------------------------------------------------------------------------ main
-def _same_key(a: dict, b: dict) -> bool:
-    try:
-        same_scene = Scene.from_json(a["scene"]) == Scene.from_json(b["scene"])
-    except Exception:       # an unreadable scene is another study
-        return False
-    return same_scene and a.get("fast") == b.get("fast") and a.get("repeats") == b.get("repeats")
-
-
 def base_scene(name) -> Scene:
     """'accuracy' (the particle accuracy scene), a scene name, or a Scene."""
     if isinstance(name, Scene):
@@ -460,13 +434,6 @@ def base_scene(name) -> Scene:
 
         return accuracy_scene()
     return load_scene(name)
-
-
-def _threads() -> str:
-    """The thread settings this process runs under (the environment as numpy and jax read
-    it at their import)."""
-    keys = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
-    return ", ".join(f"{k}={os.environ.get(k, '(unset)')!r}" for k in keys)
 
 
 def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bool = False,
@@ -480,18 +447,14 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
     stem = "smoluchowski_accuracy" + ("" if label == "accuracy" else f"_{label}")
     saved = out / f"{stem}.json"
     ref_s, check_s, settings = plan(base, fast=fast)
-    key = dict(scene=base.to_json(), fast=fast, repeats=repeats)
-    stored = json.loads(saved.read_text()) if saved.exists() else {}
-    if stored.get("key") and _same_key(stored["key"], key):
-        stored["key"] = key          # scenes compared as scenes (fields added since read
-                                     # with their defaults)
+    key = dict(fast=fast, repeats=repeats)
+    stored = accuracy.reused(saved, base, key) if reuse else accuracy.load(saved)
     todo = [ref_s, *check_s, *settings]
     wanted = {s.name: (s.changes, s.method) for s in todo}
-    # rows of an interrupted call with the same scene and the same setting are kept
+    # rows of an interrupted call of the same study are kept where their setting is the same
+    same = accuracy.same_study(stored, base, key)
     done = {r["name"]: r for r in stored.get("all", [])
-            if stored.get("key") == key and wanted.get(r["name"]) == (r["changes"], r["method"])}
-    if reuse and not (stored.get("complete") and stored.get("key") == key):
-        raise ValueError(f"{saved} holds no complete study of this plan: run without --reuse")
+            if same and wanted.get(r["name"]) == (r["changes"], r["method"])}
     start, load0 = time.perf_counter(), os.getloadavg()[0]
     for i, s in enumerate(todo):
         if s.name in done:
@@ -504,7 +467,7 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
             r = done[s.name]
             print(f" {r['run_s']:.3f} s (first {r['first_s']:.1f} s), alpha {r['alpha']:.8g}, "
                   f"tau {r['tau']:.8g}", flush=True)
-        _atomic_json(dict(key=key, all=list(done.values()), complete=False), saved)
+        accuracy.save(saved, base, key, all=list(done.values()), complete=False)
     ref = done[ref_s.name]
     checks = [done[s.name] for s in check_s]
     rows = [done[s.name] for s in settings]
@@ -519,11 +482,10 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
         from smoluchowski_model.solve import version
 
         meta = dict(elapsed=time.perf_counter() - start, load0=load0, load1=os.getloadavg()[0],
-                    fast=fast, scene_arg=label, version=version(), threads=_threads())
-    result = dict(key=key, all=list(done.values()), complete=True, skips=skips, meta=meta,
-                  scene=base.to_json(), scene_name=base.name, reference=ref, checks=checks,
-                  rows=rows)
-    _atomic_json(result, saved)
+                    fast=fast, scene_arg=label, version=version(), threads=thread_settings())
+    result = accuracy.save(saved, base, key, all=list(done.values()), complete=True,
+                           skips=skips, meta=meta, scene_name=base.name, reference=ref,
+                           checks=checks, rows=rows)
     png = figure(rows, base, out)
     if stem != "smoluchowski_accuracy":
         png = png.rename(out / f"{stem}.png")
@@ -537,14 +499,13 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
 
 
 def _cli(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--fast", action="store_true", help="a few settings per knob (~2 min)")
+    p = accuracy.options("reports.benchmarks.smoluchowski_accuracy", __doc__,
+                         fast="a few settings per knob (~2 min)",
+                         reuse="rewrite the page from the saved study instead of rerunning it")
     p.add_argument("--scene", default="accuracy",
                    help="'accuracy' (default: the particle accuracy scene) or a scene name")
-    p.add_argument("--out", type=Path, default=None, help=f"output folder ({OUT})")
-    p.add_argument("--reuse", action="store_true",
-                   help="rewrite the page from the saved study instead of rerunning it")
-    p.add_argument("--repeats", type=int, default=3, help="timed calls per setting")
+    p.add_argument("--repeats", type=positive_int, default=3, metavar="N",
+                   help="timed calls per setting (default 3)")
     a = p.parse_args(argv)
     main(a.out, fast=a.fast, scene=a.scene, reuse=a.reuse, repeats=a.repeats)
 
