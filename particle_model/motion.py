@@ -36,7 +36,8 @@ class SizeTables:
     """Per-size laws of one scene at one step size h, indexed by a = 0..a_max (a = 0 unused).
 
     r: radius (Eq. 7); W: settling velocity (Eq. 12); decay: e^(-h/St_a) (0 where inertialess);
-    lag: St_a (1 - e^(-h/St_a)); inert: 1 where the velocity decays (h/St below the switch);
+    lag: St_a (1 - e^(-h/St_a)); inertial: 1 where the velocity is integrated with its
+    inertia (h/St below the switch);
     s_crit: break-up shear (Eq. 17, +inf for a = 1).
     """
 
@@ -44,7 +45,7 @@ class SizeTables:
     W: np.ndarray
     decay: np.ndarray
     lag: np.ndarray
-    inert: np.ndarray
+    inertial: np.ndarray
     s_crit: np.ndarray
 
     @classmethod
@@ -56,17 +57,17 @@ class SizeTables:
         a[0] = 1.0
         St = laws.stokes_number(a, p.St1, g.df, p.density_ratio)
         ratio = np.divide(h, St, out=np.full_like(St, np.inf), where=St > 0)
-        inert = ratio <= (INERTIALESS_RATIO if inertialess else math.inf)
-        decay = np.where(inert, np.exp(-np.where(inert, ratio, 0.0)), 0.0)
+        inertial = ratio <= (INERTIALESS_RATIO if inertialess else math.inf)
+        decay = np.where(inertial, np.exp(-np.where(inertial, ratio, 0.0)), 0.0)
         lag = np.where(St > 0, St * -np.expm1(-np.where(St > 0, ratio, 0.0)), 0.0)
         s_crit = laws.critical_shear(a, g.gamma, g.df, g.zeta_break)
         s_crit[:2] = np.inf
         return cls(r=laws.radius(a, p.r1, g.df), W=laws.settling_velocity(a, p.W1, g.df),
-                   decay=decay, lag=lag, inert=inert.astype(np.uint8), s_crit=s_crit)
+                   decay=decay, lag=lag, inertial=inertial.astype(np.uint8), s_crit=s_crit)
 
 
 @pjit
-def _move_kernel(n, a, v, u, r, W, decay, lag, inert, h, lipschitz, dx, e):
+def _move_kernel(n, a, v, u, r, W, decay, lag, inertial, h, lipschitz, dx, e):
     """One exact step for aggregates 0..n-1: v updated in place, displacement into dx.
 
     e receives each aggregate's extent for the contact search (`cells`): with `lipschitz`,
@@ -85,7 +86,7 @@ def _move_kernel(n, a, v, u, r, W, decay, lag, inert, h, lipschitz, dx, e):
         w0 = u[i, 0]
         w1 = u[i, 1] - W[s]
         w2 = u[i, 2]
-        if inert[s]:
+        if inertial[s]:
             c = decay[s]
             f = lag[s]
             d0 = v[i, 0] - w0
@@ -126,4 +127,4 @@ def move(tables: SizeTables, a, v, u, h: float, dx, e, n=None, lipschitz=True) -
     their displacements to dx and contact-search extents to e; return max |dx|."""
     n = a.shape[0] if n is None else n
     return _move_kernel(n, a, v, u, tables.r, tables.W, tables.decay, tables.lag,
-                        tables.inert, h, lipschitz, dx, e)
+                        tables.inertial, h, lipschitz, dx, e)

@@ -30,7 +30,7 @@ def test_single_aggregate_in_still_fluid_reaches_its_settling_velocity():
     for a in (1, 9, 64):
         St = laws.stokes_number(a, scene.particles.St1, scene.aggregates.df, 0.4)
         W = laws.settling_velocity(a, scene.particles.W1, scene.aggregates.df)
-        assert tables.inert[a]  # h / St < 40: the velocity state is integrated
+        assert tables.inertial[a]  # h / St < 40: the velocity state is integrated
         v = np.zeros((1, 3))
         u = np.zeros((1, 3))
         steps = int(40 * St / h) + 1

@@ -1,6 +1,6 @@
 """Work the particle engine skips, each against the engine with the skip turned off
 (`particle_model.Skips`) or against an independent reference. What each saves is measured
-by `reports.benchmarks.particle_accuracy`.
+by `reports.benchmarks.particle_skips`.
 
 1. inertialess motion where h/St > 40: the velocity set to w, no decay arithmetic
    (reference: the exact exponential update everywhere, `Skips(inertialess=False)`);
@@ -74,7 +74,7 @@ def test_inertialess_skip_changes_nothing(St1):
     scene = _scene(particles__St1=St1, aggregates__gamma=1.5, run__t_end=1.0)
     skip, ds_skip = _run(scene, 1)
     exact, ds_exact = _run(scene, 1, inertialess=False)
-    assert exact.tables.inert.all() and not skip.tables.inert[1]
+    assert exact.tables.inertial.all() and not skip.tables.inertial[1]
     assert ds_skip.identical(ds_exact)
     assert int(ds_skip.collisions.sum()) > 300 and int(ds_skip.breakups.sum()) > 50
     n = skip.n
@@ -226,13 +226,14 @@ def test_event_closed_exposure_equals_the_per_step_histogram():
 
 
 def test_benchmark_measures_every_skip():
-    """`reports.benchmarks.particle_accuracy` times each skip on and off (tiny run here):
+    """`reports.benchmarks.particle_skips` times each skip on and off (tiny run here):
     one line per skip, and the skip-off runs do the work the skip avoids."""
-    from reports.benchmarks import particle_accuracy as pa
+    from reports.benchmarks import particle_skips as ps
+    from reports.benchmarks.particle_accuracy import accuracy_scene
 
-    scene = pa.accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
-    runs = {f"skip:{v}": [pa.skip_run(v, scene.to_json(), 0)] for v in pa.SKIP_VARIANTS}
-    text = "\n".join(pa.skip_lines(runs))
+    scene = accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
+    runs = {f"skip:{v}": [ps.skip_run(v, scene.to_json(), 0)] for v in ps.SKIP_VARIANTS}
+    text = "\n".join(ps.skip_lines(runs))
     for skip in ("inertialess", "S_crit(a) <", "list reused", "aggregation is off",
                  "fragmentation is off", "tallies closed"):
         assert skip in text
