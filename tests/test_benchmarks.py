@@ -257,6 +257,15 @@ def test_stress_run_reports_every_case(tmp_path, monkeypatch):
         [("test_scene", case, "passed")]
 
 
+def test_stress_tests_outside_a_checkout_are_said_not_run(tmp_path):
+    """From a folder without the repository's tests (an installed package) nothing is run
+    and the page says why."""
+    got = report.run_stress(tmp_path, slow=False, root=tmp_path)
+    assert got["returncode"] is None and got["cases"] == []
+    assert got["summary"].startswith("not run: tests/stress") and str(tmp_path) in got["summary"]
+    assert not (tmp_path / "stress_junit.xml").exists()
+
+
 def test_importing_a_benchmark_leaves_the_thread_settings_alone():
     """The benchmarks pin one thread each when run as programs; imported (as this suite does
     at collection), they must not change XLA_FLAGS or the BLAS threads of the importing

@@ -23,10 +23,9 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from compare.io import write_text
+from compare.io import OUT_ROOT, write_text
 
-OUT = Path("reports/out/benchmarks")
-ROOT = Path(__file__).resolve().parents[2]      # the repository: the stress tests' paths
+OUT = OUT_ROOT / "benchmarks"
 STRESS = ("tests/stress", "tests/test_scene.py", "tests/test_cli.py")
 
 
@@ -55,8 +54,17 @@ def page_section(secs: dict, prefix: str) -> str:
 
 
 # ---------------------------------------------------------------------------- stress tests
-def run_stress(out: Path, *, slow: bool) -> dict:
-    """Run the stress tests through pytest with a JUnit report; returns the cases."""
+def run_stress(out: Path, *, slow: bool, root: Path | None = None) -> dict:
+    """Run the stress tests through pytest with a JUnit report; returns the cases. They are
+    the test files of a checkout of the repository, looked for in `root` (default: the
+    current folder); without them (an installed package), none are run and the page says
+    so."""
+    root = Path.cwd() if root is None else Path(root)
+    missing = [f for f in STRESS if not (root / f.split("::")[0]).exists()]
+    if missing:
+        return dict(cases=[], wall=0.0, returncode=None, command="(not run)",
+                    summary=f"not run: {', '.join(missing)} not found under {root} (run "
+                            f"from a checkout of the repository)")
     xml = (out / "stress_junit.xml").resolve()
     xml.unlink(missing_ok=True)          # never read an earlier run's report
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
@@ -64,7 +72,7 @@ def run_stress(out: Path, *, slow: bool) -> dict:
     if slow:
         cmd += ["-m", ""]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     wall = time.perf_counter() - t0
     cases = parse_junit(xml) if xml.exists() else []
     summary = (proc.stdout.strip().splitlines() or ["(no output)"])[-1]
@@ -301,7 +309,9 @@ def main(out_dir=None, *, fast: bool = False, rerun: bool = False, slow: bool = 
         "### Smoluchowski solver", "", page_section(s_secs, "What the skips save"), "",
         "## Stress tests", "", *stress_table(stress), ""])
     page = write_text(out / "report.md", text)
-    if stress["returncode"] != 0:
+    if stress["returncode"] is None:
+        print(f"stress tests {stress['summary']}", file=sys.stderr)
+    elif stress["returncode"] != 0:
         print(f"stress tests failed: {stress['summary']}", file=sys.stderr)
     return page
 

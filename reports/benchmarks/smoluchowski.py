@@ -1,6 +1,6 @@
 """Benchmark of the Smoluchowski solver against scipy's BDF with an analytic Jacobian.
 
-    python -m reports.benchmarks.smoluchowski [--quick] [--out DIR]
+    python -m reports.benchmarks.smoluchowski [--fast] [--out DIR]
 
 Part 1, `integrate()` on dense discrete grids against scipy `solve_ivp(method="BDF")` with
 the analytic Jacobian and a vectorised NumPy right-hand side (np.convolve gain, dense
@@ -40,33 +40,22 @@ from __future__ import annotations
 import os
 import sys
 
-# One thread each for XLA, OpenBLAS, OpenMP and Numba, so the comparison is like for like
-# and stable on a shared machine. Effective only before numpy and jax are loaded: `main`
-# runs the module again in a fresh process where that is not so.
-THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "NUMBA_NUM_THREADS": "1"}
-XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+from compare.options import Parser, add_fast, add_out  # noqa: E402
+from compare.threads import ONE_THREAD, one_thread_env, thread_settings  # noqa: E402
 
-
-def _pinned_env(env) -> dict:
-    env = {**env, **THREADS}
-    flags = env.get("XLA_FLAGS", "")
-    if XLA_ONE_THREAD not in flags:
-        env["XLA_FLAGS"] = (flags + " " + XLA_ONE_THREAD).strip()
-    return env
-
-
-# Pinned only where this module is the program: imported (by the tests, by another
-# benchmark), it must not change the thread settings of the process that imported it.
+# One thread each for XLA, OpenBLAS, OpenMP, MKL and Numba, so the comparison is like for
+# like and stable on a shared machine. Effective only before numpy and jax are loaded: `main`
+# runs the module again in a fresh process where that is not so. Pinned only where this
+# module is the program: imported (by the tests, by another benchmark), it must not change
+# the thread settings of the process that imported it.
 _LOADED_BEFORE = [m for m in ("numpy", "jax", "scipy") if m in sys.modules]
-_UNPINNED = [k for k, v in _pinned_env(os.environ).items() if os.environ.get(k) != v]
+_UNPINNED = [k for k, v in ONE_THREAD.items() if os.environ.get(k) != v]
 if __name__ == "__main__":
     PINNED = not (_LOADED_BEFORE and _UNPINNED)   # one thread each, for sure
-    os.environ.update(_pinned_env(os.environ))
+    os.environ.update(ONE_THREAD)
 else:
     PINNED = not _UNPINNED
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
@@ -97,8 +86,7 @@ def thread_line() -> str:
     state = ("set before numpy and jax were loaded: one thread each" if PINNED else
              f"NOT effective: {', '.join(_LOADED_BEFORE)} loaded before "
              f"{', '.join(_UNPINNED)} were set")
-    return (f"threads: XLA_FLAGS={os.environ['XLA_FLAGS']!r}, "
-            + ", ".join(f"{k}={os.environ[k]}" for k in THREADS) + f" ({state})")
+    return f"threads: {thread_settings()} ({state})"
 
 
 def _cpu_timed(fn):
@@ -462,30 +450,30 @@ def markdown(integ, reuse, paper) -> str:
     return "\n".join(lines)
 
 
-def _rerun_pinned(out_dir, quick):
+def _rerun_pinned(out_dir, fast):
     """Run the benchmark in a fresh process with one thread each (this one loaded numpy or
     jax before the settings could take effect)."""
     cmd = [sys.executable, "-m", "reports.benchmarks.smoluchowski"]
-    cmd += ["--quick"] if quick else []
+    cmd += ["--fast"] if fast else []
     cmd += [] if out_dir is None else ["--out", str(out_dir)]
     print(f"{thread_line()}\nrunning again in a fresh process: {' '.join(cmd[1:])}",
           flush=True)
-    subprocess.run(cmd, check=True, env=_pinned_env(os.environ))
+    subprocess.run(cmd, check=True, env=one_thread_env())
 
 
-def main(out_dir=None, *, quick=False):
+def main(out_dir=None, *, fast=False):
     """Run the benchmark; print (and write to out_dir, if given) a Markdown table."""
     if not PINNED:
-        return _rerun_pinned(out_dir, quick)
+        return _rerun_pinned(out_dir, fast)
     load = os.getloadavg()
     print(f"jax {jax.__version__}, backend {jax.default_backend()}, {os.cpu_count()} cores, "
           f"load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)",
           flush=True)
     print(thread_line(), flush=True)
-    Ks = (300,) if quick else (300, 1000, 3000)
+    Ks = (300,) if fast else (300, 1000, 3000)
     integ = bench_integrate("a", Ks) + bench_integrate("b", Ks)
-    reuse = [] if quick else bench_reuse()
-    paper = bench_paper(repeats=1 if quick else 3, with_discrete=not quick)
+    reuse = [] if fast else bench_reuse()
+    paper = bench_paper(repeats=1 if fast else 3, with_discrete=not fast)
     end_load = os.getloadavg()
     print(f"load average at the end {end_load[0]:.2f} / {end_load[1]:.2f} / "
           f"{end_load[2]:.2f}", flush=True)
@@ -502,9 +490,9 @@ def main(out_dir=None, *, quick=False):
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true",
-                   help="K = 300 and the sectional runs only (no factor-reuse study)")
-    p.add_argument("--out", default=None, help="directory for smoluchowski.md / .json")
+    p = Parser(prog="python -m reports.benchmarks.smoluchowski",
+               description=__doc__.splitlines()[0])
+    add_fast(p, "K = 300 and the sectional runs only (no factor-reuse study)")
+    add_out(p, "folder for smoluchowski.md and .json (default: print only)")
     a = p.parse_args()
-    main(a.out, quick=a.quick)
+    main(a.out, fast=a.fast)
