@@ -5,8 +5,9 @@ The tree in layers; a module imports only from its own layer or those below it
 
     floor        `scene` (the one parameter schema), `errors`, `io` (atomic result files),
                  `jit` (Numba flags), `threads` (one thread per process), `options` (the
-                 shared command-line options), `fields` (what each scene field means), and
-                 `compare.physics` (the laws both models share, and the Dataset vocabulary)
+                 shared command-line options), `fields` (what each scene field means),
+                 `names` (the Dataset vocabulary of both models' results) and
+                 `compare.physics` (the laws both models share)
     models       `particle_model`, `smoluchowski_model`: each imports the floor only, never
                  the other
     comparison   `observables` (alpha_inf, tau_inf, distributions of either model),

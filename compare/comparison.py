@@ -9,8 +9,8 @@ import numpy as np
 import xarray as xr
 
 from compare import agreement as agr
+from compare import names
 from compare import observables as ob
-from compare.physics import names
 from compare.scene import Scene
 
 

@@ -191,7 +191,7 @@ class Decomposition:
     def to_dataset(self):
         import xarray as xr
 
-        from compare.physics import names
+        from compare import names
 
         coords = {"kernel": ("kernel", list(PARTS)), "closure": ("closure", list(PARTS))}
         shape = (len(PARTS), len(PARTS))

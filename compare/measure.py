@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from compare.physics import names
+from compare import names
 from compare.scene import Scene
 
 __all__ = [

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
+from compare import names
 from compare.measure import (
     breakup_on_grid,
     kernel_on_grid,
@@ -22,7 +23,6 @@ from compare.measure import (
     measured_kernel,
     tallies_used,
 )
-from compare.physics import names
 from compare.scene import THEORETICAL_CLOSURES, Scene
 
 __all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "solve_with_timeout",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from compare.physics import names
+from compare import names
 
 __all__ = [
     "NotSteadyWarning",

@@ -1,4 +1,4 @@
-"""What a particle run counts while it runs, per periodic box (compare.physics.names).
+"""What a particle run counts while it runs, per periodic box (compare.names).
 
 - size histogram count[a] and exposure[a] = integral of count[a] dt (aggregates x tau_f),
   closed lazily at each change (`collide.retally`), so they cost O(events), not O(N) a step;

@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import measure
+from compare import measure, names
 from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
-from compare.physics import names
 from compare.physics import shear as shear_laws
 from reports import figures
 from reports.figures import plt

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from compare import names
 from compare.agreement import md_cell
-from compare.physics import names
 from compare.sweep import get_scale
 from reports import figures
 from reports._page import provenance, write_page

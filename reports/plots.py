@@ -20,8 +20,8 @@ import matplotlib.pyplot as plt  # noqa: E402,F401
 import numpy as np  # noqa: E402
 from matplotlib import ticker  # noqa: E402
 
+from compare import names  # noqa: E402
 from compare import observables as ob  # noqa: E402
-from compare.physics import names  # noqa: E402
 
 PARTICLE_COLOUR = "tab:blue"
 MEANFIELD_COLOUR = "tab:red"

@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from compare import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
-from compare.physics import names
 from compare.physics import shear as shear_laws
 
 from .grid import Grid

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import jax
 import numpy as np
 
-from compare.physics import names
+from compare import names
 from compare.scene import SOLVERS
 
 from .closures import check_fragments, fragmentation_operator

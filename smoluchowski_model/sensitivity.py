@@ -39,9 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from compare import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
-from compare.physics import names
 from compare.physics import shear as shear_laws
 from compare.physics.crossings import check_correlation
 

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from compare.physics import names
+from compare import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto

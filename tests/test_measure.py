@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from compare import measure
-from compare.physics import fragments, names
+from compare import measure, names
+from compare.physics import fragments
 from compare.scene import Scene
 
 SCENE = Scene(name="synthetic")          # L = 4: V = 64

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from compare import names
 from compare import observables as ob
-from compare.physics import names
 from compare.scene import load_scene
 
 

@@ -1,4 +1,4 @@
-"""One Dataset vocabulary for both models (`compare.physics.names.VOCABULARY`), and the
+"""One Dataset vocabulary for both models (`compare.names.VOCABULARY`), and the
 pair tallies stored compactly on disk."""
 
 import warnings
@@ -9,8 +9,8 @@ import xarray as xr
 
 import particle_model
 import smoluchowski_model as sm
+from compare import names as nm
 from compare.io import read_dataset, write_dataset
-from compare.physics import names as nm
 from compare.sweep import get_scale
 
 

@@ -8,7 +8,6 @@
 `chi`          positive chi mixtures and Ruben's series
 `shear`        the law of the shear rate S and the spectrum's normalisation (Eq. 18)
 `crossings`    time statistics of S: threshold crossings, correlation times
-`names`        the Dataset vocabulary of both models' results
 
 Importing any of them loads numpy and scipy only: the one Numba kernel here (a row of the
 cascade table in `fragments`) compiles on first use, and the samplers the particle engine

@@ -39,11 +39,11 @@ from pathlib import Path
 
 import numpy as np
 
+from compare import names as nm
 from compare import observables as ob
 from compare.agreement import total_variation
 from compare.io import write_text
 from compare.options import positive_int
-from compare.physics import names as nm
 from compare.scene import Scene, load_scene
 from compare.threads import thread_settings
 from reports.benchmarks import accuracy

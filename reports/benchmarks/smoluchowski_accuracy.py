@@ -50,10 +50,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
+from compare import names as nm  # noqa: E402
 from compare.agreement import total_variation  # noqa: E402
 from compare.io import atomic_open, write_text  # noqa: E402
 from compare.options import positive_int  # noqa: E402
-from compare.physics import names as nm  # noqa: E402
 from compare.physics.crossings import check_correlation  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
 from reports.benchmarks import accuracy  # noqa: E402

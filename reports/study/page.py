@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from compare import names
 from compare import observables as ob
-from compare.physics import names
 from compare.scene import Scene
 from reports.study.definition import (
     CLOSURES,

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from compare import names
 from compare.io import atomic_open
-from compare.physics import names
 from reports.study.definition import (
     CSV_NAME,
     LOCK_NAME,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare.physics import names as nm
+from compare import names as nm
 from compare.scene import Scene
 from particle_model import checkpoint as ckpt
 from particle_model.engine import Simulation

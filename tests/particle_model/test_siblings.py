@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare.physics import names
+from compare import names
 from compare.scene import load_scene
 
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
+from compare import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as fr
-from compare.physics import names
 from compare.physics import shear as shear_laws
 from compare.sweep import get_scale
 from smoluchowski_model.events import fragments_per_event, model_of

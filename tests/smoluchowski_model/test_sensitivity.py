@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare.physics import names
+from compare import names
 from compare.physics import shear as shear_laws
 from compare.scene import load_scene
 from smoluchowski_model.closures import MeasuredClosure

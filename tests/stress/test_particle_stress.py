@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 import particle_model
+from compare import names as nm
 from compare.physics import aggregates as laws
-from compare.physics import names as nm
 from compare.scene import SceneError, load_scene
 from particle_model import checkpoint as ckpt
 from particle_model import flow, fragment

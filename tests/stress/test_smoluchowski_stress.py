@@ -44,8 +44,8 @@ import scipy.linalg
 from scipy import special
 
 import smoluchowski_model as sm
+from compare import names as nm
 from compare.physics import fragments
-from compare.physics import names as nm
 from compare.scene import load_scene
 from smoluchowski_model.closures import daughters_on_grid
 from smoluchowski_model.grid import discrete_grid, sectional_grid
