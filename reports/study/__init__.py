@@ -50,11 +50,13 @@ points.csv and summaries.nc into a folder and run `python -m reports.study merge
 `render` writes `report.md` and its figures beside the data from the data alone.
 
 The package: `definition` (variants, readings, points, the full and tiny studies), `rows`
-(one row computed), `store` (the two files), `fill` (the rows not done yet), `page` (the
-rendered page) and `cli` (`python -m reports.study`).
+(one row computed), `store` (the two files), `fill` (the rows not done yet), `data` (the
+rows as the page reads them), `figures`, `page` (the rendered page) and `cli`
+(`python -m reports.study`).
 """
 
 from reports.study.cli import cli, main
+from reports.study.data import Data
 from reports.study.definition import (
     CHECKPOINTS,
     CLOSURES,
@@ -78,7 +80,7 @@ from reports.study.definition import (
     tiny_study,
 )
 from reports.study.fill import fill, status
-from reports.study.page import Data, findings_table, render
+from reports.study.page import findings_table, render
 from reports.study.rows import code_version, compute_row, downsample, study_edges
 from reports.study.store import (
     COLUMNS,

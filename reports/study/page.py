@@ -1,165 +1,31 @@
-"""The study's page, report.md and its figures, rendered from the data alone."""
+"""The study's page, report.md, rendered from the data alone (figures: `figures`)."""
 
 from __future__ import annotations
 
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from compare import observables as ob
-from compare.scene import Scene
+from reports.study.data import (
+    MIN_SWEEP_POINTS,
+    Data,
+    _fmt,
+    _primary,
+    _rel,
+    _sweep_views,
+)
 from reports.study.definition import (
-    CLOSURES,
     CSV_NAME,
     NC_NAME,
     PAGE_NAME,
     READINGS,
-    VARIANTS,
     Point,
     Study,
-    Variant,
 )
-from reports.study.rows import study_edges
-from reports.study.store import (
-    Store,
-)
-
-
-# ----------------------------------------------------------------------------- render
-@dataclass
-class PointView:
-    """What `reports.paper.findings` and the figures read of a point, from the data."""
-
-    scene: Scene
-    alpha_particle: ob.Estimate | None
-    tau_particle: ob.Estimate | None
-    alpha_meanfield: ob.Estimate | None
-    tau_meanfield: ob.Estimate | None
-    edges: np.ndarray
-    dist_particle: np.ndarray | None
-    dist_meanfield: np.ndarray | None
-    particle: list                    # per realization: fragments-per-event Dataset
-
-
-def _fragments_dataset(s: dict):
-    import xarray as xr
-
-    return xr.Dataset({names.FRAGMENTS_PER_EVENT: (names.FRAGMENTS, s["fragment_events"])},
-                      coords={names.FRAGMENTS: np.asarray(s["fragments"], np.int64)})
-
-
-class Data:
-    """The study's data, indexed by point: particle rows per seed, mean-field rows per
-    closure (only the planned rows; others are counted as stale)."""
-
-    def __init__(self, study: Study, folder: Path | None = None):
-        self.study = study
-        store = Store(folder or study.folder)
-        rows, sums = store.rows(), store.summaries()
-        self.points = study.points()
-        self.by_key = {p.key: p for p in self.points}
-        planned = study.rows()
-        self.planned = planned
-        keys = {r.key for r in planned}
-        self.rows = {k: rows[k] for k in keys if k in rows and k in sums}
-        self.sums = {k: sums[k] for k in self.rows}
-        self.stale = sorted(set(rows) - keys)
-        self.missing = [r for r in planned if r.key not in self.rows]
-
-    def point(self, variant: str, **coords) -> Point | None:
-        """The point of a variant at the base with `coords` changed (group names)."""
-        changes = {self.study.parameter(g): v for g, v in coords.items()}
-        scene = self.study.base.updated({
-            **changes, "aggregates.rule": _variant(variant).rule,
-            "aggregates.zeta_threshold": _variant(variant).zeta_threshold})
-        return self.by_key.get(scene.content_hash(without=("meanfield",)))
-
-    def particle_rows(self, p: Point) -> list[tuple[dict, dict]]:
-        out = []
-        for s in self.study.seeds:
-            k = f"particle_{p.key}_seed{s}"
-            if k in self.rows:
-                out.append((self.rows[k], self.sums[k]))
-        return out
-
-    def meanfield_row(self, p: Point, closure: str) -> tuple[dict, dict] | None:
-        k = self.study.meanfield_row(p, closure).key
-        return (self.rows[k], self.sums[k]) if k in self.rows else None
-
-    def view(self, p: Point | None, closure: str) -> PointView | None:
-        if p is None:
-            return None
-        prs = self.particle_rows(p)
-        edges = study_edges(p.scene)
-        ap = tp = dp = None
-        if prs:
-            a = np.array([r["alpha_inf"] for r, _ in prs])
-            t = np.array([r["tau_inf"] for r, _ in prs])
-            steady = all(r["steady"] for r, _ in prs)
-            R = len(prs)
-            a_se = a.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["alpha_inf_se"]
-            t_se = t.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["tau_inf_se"]
-            ap = ob.Estimate(float(a.mean()), float(a_se), R, steady)
-            tp = ob.Estimate(float(t.mean()), float(t_se), R, steady)
-            dp = np.mean([s["distribution"] for _, s in prs], axis=0)
-        am = tm = dm = None
-        m = self.meanfield_row(p, closure)
-        if m is not None:
-            r, s = m
-            am = ob.Estimate(r["alpha_inf"], 0.0, 1, r["steady"])
-            tm = ob.Estimate(r["tau_inf"], 0.0, 1, r["steady"])
-            dm = s["distribution"] if r["steady"] else None
-        return PointView(p.scene, ap, tp, am, tm, edges, dp, dm,
-                         [_fragments_dataset(s) for _, s in prs])
-
-
-def _variant(name: str) -> Variant:
-    return next(v for v in VARIANTS if v.name == name)
-
-
-def _fmt(e: ob.Estimate | None, spec=".4g") -> str:
-    if e is None:
-        return "-"
-    if not math.isfinite(e.value):
-        return "no steady state"
-    if e.n > 1 or e.stderr > 0:
-        return f"{e.value:{spec}} ± {e.stderr:.2g}" + (f" ({e.n})" if e.n > 1 else "")
-    return f"{e.value:{spec}}"
-
-
-def _rel(a: ob.Estimate | None, b: ob.Estimate | None) -> str:
-    if a is None or b is None or not (math.isfinite(a.value) and math.isfinite(b.value)):
-        return "-"
-    return f"{b.value / a.value - 1:+.1%}"
-
-
-def _primary(study: Study) -> str:
-    c = study.base.meanfield.closure
-    return c if c in study.closures else study.closures[-1]
-
-
-MIN_SWEEP_POINTS = 3   # a sweep's finding needs at least this many points of a rule
-
-
-def _sweep_views(data: Data, variants: dict, group: str, closure: str, model: str) -> dict:
-    """{rule: [(value, PointView)]} over a group: the points with `model`'s data (rules
-    with fewer than MIN_SWEEP_POINTS of them left out)."""
-    out = {}
-    values = next(v for g, _, v in data.study.groups if g == group)
-    for rule, var in variants.items():
-        pts = []
-        for value in values:
-            v = data.view(data.point(var, **{group: value}), closure)
-            if v is not None and getattr(v, f"alpha_{model}") is not None:
-                pts.append((value, v))
-        if len(pts) >= MIN_SWEEP_POINTS:
-            out[rule] = pts
-    return out
+from reports.study.figures import study_figures
 
 
 def findings_table(data: Data) -> list[str]:
@@ -187,126 +53,6 @@ def findings_table(data: Data) -> list[str]:
     if len(lines) == 2:
         lines.append("| - | - | no finding has its points yet | - | - |")
     return lines
-
-
-def _legend(ax, **kwargs) -> None:
-    if ax.get_legend_handles_labels()[0]:   # nothing to label before any row is in
-        ax.legend(**kwargs)
-
-
-def _figures(data: Data, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("agg")
-    import matplotlib.pyplot as plt
-
-    from reports import plots
-    from reports.figures import SWEEP_LABELS, save
-
-    study = data.study
-    variants = [v for v in study.variants]
-    styles = dict(zip(CLOSURES, (":", "-.", "--")))
-    primary = _primary(study)
-    paths = []
-
-    # Fig. 2: <a>(t) at the base point
-    fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
-    for ax, var in zip(np.atleast_1d(axes), variants):
-        p = data.point(var.name)
-        for i, (_, s) in enumerate(data.particle_rows(p) if p else []):
-            ax.plot(s["time"], s["mean_size"], lw=0.7, alpha=0.6, color="tab:blue",
-                    label="particles (each seed)" if i == 0 else None)
-        v = data.view(p, primary)
-        if v is not None and v.alpha_particle is not None:
-            ax.axhline(v.alpha_particle.value, color="tab:blue", lw=1.2,
-                       label=r"particles $\alpha_\infty$")
-        for c in study.closures:
-            m = data.meanfield_row(p, c) if p else None
-            if m is not None and len(m[1]["time"]):
-                ax.plot(m[1]["time"], m[1]["mean_size"], color="tab:red", ls=styles.get(c, "--"),
-                        label=f"mean field, {c}")
-        ax.set_title(var.label, fontsize=9)
-        ax.set_xlabel(r"$t / \tau_f$")
-    np.atleast_1d(axes)[0].set_ylabel(r"$\langle a \rangle$ (block means)")
-    _legend(np.atleast_1d(axes)[0], fontsize=7)
-    paths.append(save(fig, out / "fig2_mean_size.png"))
-
-    # Fig. 3: fragments per break-up event (particles)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    width = 0.8 / len(variants)
-    for i, var in enumerate(variants):
-        p = data.point(var.name)
-        runs = [_fragments_dataset(s) for _, s in (data.particle_rows(p) if p else [])]
-        if runs and any(r.sizes[names.FRAGMENTS] for r in runs):
-            plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
-    ax.set_yscale("log")
-    ax.set_xlim(1.5, 20.5)
-    _legend(ax, fontsize=8)
-    ax.set_title("fragments per break-up event, base point (particles)")
-    ax.set_xlabel("fragments per break-up event")
-    ax.set_ylabel("% of events")
-    paths.append(save(fig, out / "fig3_fragments.png"))
-
-    # Figs. 4, 6, 8 (alpha and tau against a parameter) and 5, 7, 9 (distributions)
-    for group, num in (("gamma", 4), ("N0", 6), ("df", 8)):
-        values = next(v for g, _, v in study.groups if g == group)
-        fig, axes = plt.subplots(2, len(variants), figsize=(4.0 * len(variants), 6.4),
-                                 sharex=True)
-        for j, var in enumerate(variants):
-            pts = [(x, data.point(var.name, **{group: x})) for x in values]
-            for row, q in enumerate(("alpha", "tau")):
-                ax = axes[row, j]
-                views = [(x, data.view(p, primary)) for x, p in pts]
-                xp = [(x, getattr(v, f"{q}_particle")) for x, v in views
-                      if v is not None and getattr(v, f"{q}_particle") is not None]
-                if xp:
-                    ax.errorbar([x for x, _ in xp], [e.value for _, e in xp],
-                                yerr=[e.stderr for _, e in xp], fmt="o-", color="tab:blue",
-                                capsize=3, label="particles (mean ± se)")
-                for c in study.closures:
-                    xm = [(x, data.meanfield_row(p, c)) for x, p in pts if p is not None]
-                    xm = [(x, m[0][f"{q}_inf"]) for x, m in xm if m is not None]
-                    if xm:
-                        ax.plot([x for x, _ in xm], [y for _, y in xm], "s",
-                                ls=styles.get(c, "--"), color="tab:red", mfc="none",
-                                label=f"mean field, {c}")
-                if group == "N0":
-                    ax.set_xscale("log")
-                if q == "alpha":
-                    ax.set_yscale("log")
-                    ax.set_title(var.label, fontsize=9)
-                else:
-                    ax.set_xlabel(SWEEP_LABELS[group])
-        axes[0, 0].set_ylabel(r"$\alpha_\infty$ (Eq. 25)")
-        axes[1, 0].set_ylabel(r"$\tau_\infty / \tau_f$ (Eq. 24)")
-        _legend(axes[0, 0], fontsize=6)
-        paths.append(save(fig, out / f"fig{num}_{group}.png"))
-
-        fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
-        cmap = plt.get_cmap("viridis")
-        for ax, var in zip(np.atleast_1d(axes), variants):
-            for k, x in enumerate(values):
-                v = data.view(data.point(var.name, **{group: x}), primary)
-                if v is None:
-                    continue
-                colour = cmap(k / max(1, len(values) - 1))
-                # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
-                if v.dist_particle is not None:
-                    ax.stairs(plots.per_log_radius(v.dist_particle, v.edges), v.edges,
-                              color=colour, label=f"particles, {group} = {x:g}")
-                if v.dist_meanfield is not None:
-                    ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
-                              color=colour, ls="--", lw=0.9,
-                              label=f"mean field, {group} = {x:g}")
-            plots.log_radius_axis(ax)
-            ax.set_yscale("log")
-            ax.set_ylim(bottom=1e-2)
-            ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
-                         fontsize=8)
-        np.atleast_1d(axes)[0].set_ylabel(plots.DENSITY_LABEL)
-        _legend(np.atleast_1d(axes)[0], fontsize=7)
-        paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
-    return paths
 
 
 def _estimate_rows(data: Data, points: list[tuple[str, Point | None]]) -> list[str]:
@@ -443,7 +189,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
     out = Path(folder or study.folder)
     start = time.perf_counter()
     data = Data(study, out)
-    figs = _figures(data, out)
+    figs = study_figures(data, out)
     primary = _primary(study)
     n_part = sum(r.model == "particle" for r in data.planned)
     have_part = sum(1 for r in data.planned if r.model == "particle" and r.key in data.rows)

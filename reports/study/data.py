@@ -1,0 +1,155 @@
+"""The study's data as the page reads it: the rows by point, variant and closure, with
+their estimates."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from compare import names
+from compare import observables as ob
+from compare.scene import Scene
+from reports.study.definition import (
+    VARIANTS,
+    Point,
+    Study,
+    Variant,
+)
+from reports.study.rows import study_edges
+from reports.study.store import (
+    Store,
+)
+
+
+@dataclass
+class PointView:
+    """What `reports.paper.findings` and the figures read of a point, from the data."""
+
+    scene: Scene
+    alpha_particle: ob.Estimate | None
+    tau_particle: ob.Estimate | None
+    alpha_meanfield: ob.Estimate | None
+    tau_meanfield: ob.Estimate | None
+    edges: np.ndarray
+    dist_particle: np.ndarray | None
+    dist_meanfield: np.ndarray | None
+    particle: list                    # per realization: fragments-per-event Dataset
+
+
+def _fragments_dataset(s: dict):
+    import xarray as xr
+
+    return xr.Dataset({names.FRAGMENTS_PER_EVENT: (names.FRAGMENTS, s["fragment_events"])},
+                      coords={names.FRAGMENTS: np.asarray(s["fragments"], np.int64)})
+
+
+class Data:
+    """The study's data, indexed by point: particle rows per seed, mean-field rows per
+    closure (only the planned rows; others are counted as stale)."""
+
+    def __init__(self, study: Study, folder: Path | None = None):
+        self.study = study
+        store = Store(folder or study.folder)
+        rows, sums = store.rows(), store.summaries()
+        self.points = study.points()
+        self.by_key = {p.key: p for p in self.points}
+        planned = study.rows()
+        self.planned = planned
+        keys = {r.key for r in planned}
+        self.rows = {k: rows[k] for k in keys if k in rows and k in sums}
+        self.sums = {k: sums[k] for k in self.rows}
+        self.stale = sorted(set(rows) - keys)
+        self.missing = [r for r in planned if r.key not in self.rows]
+
+    def point(self, variant: str, **coords) -> Point | None:
+        """The point of a variant at the base with `coords` changed (group names)."""
+        changes = {self.study.parameter(g): v for g, v in coords.items()}
+        scene = self.study.base.updated({
+            **changes, "aggregates.rule": _variant(variant).rule,
+            "aggregates.zeta_threshold": _variant(variant).zeta_threshold})
+        return self.by_key.get(scene.content_hash(without=("meanfield",)))
+
+    def particle_rows(self, p: Point) -> list[tuple[dict, dict]]:
+        out = []
+        for s in self.study.seeds:
+            k = f"particle_{p.key}_seed{s}"
+            if k in self.rows:
+                out.append((self.rows[k], self.sums[k]))
+        return out
+
+    def meanfield_row(self, p: Point, closure: str) -> tuple[dict, dict] | None:
+        k = self.study.meanfield_row(p, closure).key
+        return (self.rows[k], self.sums[k]) if k in self.rows else None
+
+    def view(self, p: Point | None, closure: str) -> PointView | None:
+        if p is None:
+            return None
+        prs = self.particle_rows(p)
+        edges = study_edges(p.scene)
+        ap = tp = dp = None
+        if prs:
+            a = np.array([r["alpha_inf"] for r, _ in prs])
+            t = np.array([r["tau_inf"] for r, _ in prs])
+            steady = all(r["steady"] for r, _ in prs)
+            R = len(prs)
+            a_se = a.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["alpha_inf_se"]
+            t_se = t.std(ddof=1) / np.sqrt(R) if R > 1 else prs[0][0]["tau_inf_se"]
+            ap = ob.Estimate(float(a.mean()), float(a_se), R, steady)
+            tp = ob.Estimate(float(t.mean()), float(t_se), R, steady)
+            dp = np.mean([s["distribution"] for _, s in prs], axis=0)
+        am = tm = dm = None
+        m = self.meanfield_row(p, closure)
+        if m is not None:
+            r, s = m
+            am = ob.Estimate(r["alpha_inf"], 0.0, 1, r["steady"])
+            tm = ob.Estimate(r["tau_inf"], 0.0, 1, r["steady"])
+            dm = s["distribution"] if r["steady"] else None
+        return PointView(p.scene, ap, tp, am, tm, edges, dp, dm,
+                         [_fragments_dataset(s) for _, s in prs])
+
+
+def _variant(name: str) -> Variant:
+    return next(v for v in VARIANTS if v.name == name)
+
+
+def _fmt(e: ob.Estimate | None, spec=".4g") -> str:
+    if e is None:
+        return "-"
+    if not math.isfinite(e.value):
+        return "no steady state"
+    if e.n > 1 or e.stderr > 0:
+        return f"{e.value:{spec}} ± {e.stderr:.2g}" + (f" ({e.n})" if e.n > 1 else "")
+    return f"{e.value:{spec}}"
+
+
+def _rel(a: ob.Estimate | None, b: ob.Estimate | None) -> str:
+    if a is None or b is None or not (math.isfinite(a.value) and math.isfinite(b.value)):
+        return "-"
+    return f"{b.value / a.value - 1:+.1%}"
+
+
+def _primary(study: Study) -> str:
+    c = study.base.meanfield.closure
+    return c if c in study.closures else study.closures[-1]
+
+
+MIN_SWEEP_POINTS = 3   # a sweep's finding needs at least this many points of a rule
+
+
+def _sweep_views(data: Data, variants: dict, group: str, closure: str, model: str) -> dict:
+    """{rule: [(value, PointView)]} over a group: the points with `model`'s data (rules
+    with fewer than MIN_SWEEP_POINTS of them left out)."""
+    out = {}
+    values = next(v for g, _, v in data.study.groups if g == group)
+    for rule, var in variants.items():
+        pts = []
+        for value in values:
+            v = data.view(data.point(var, **{group: value}), closure)
+            if v is not None and getattr(v, f"alpha_{model}") is not None:
+                pts.append((value, v))
+        if len(pts) >= MIN_SWEEP_POINTS:
+            out[rule] = pts
+    return out

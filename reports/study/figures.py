@@ -1,0 +1,133 @@
+"""The study's figures, drawn from its data alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from compare import names
+from reports.study.data import Data, _fragments_dataset, _primary
+from reports.study.definition import (
+    CLOSURES,
+)
+
+
+def _legend(ax, **kwargs) -> None:
+    if ax.get_legend_handles_labels()[0]:   # nothing to label before any row is in
+        ax.legend(**kwargs)
+
+
+def study_figures(data: Data, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    from reports import plots
+    from reports.figures import SWEEP_LABELS, save
+
+    study = data.study
+    variants = [v for v in study.variants]
+    styles = dict(zip(CLOSURES, (":", "-.", "--")))
+    primary = _primary(study)
+    paths = []
+
+    # Fig. 2: <a>(t) at the base point
+    fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
+    for ax, var in zip(np.atleast_1d(axes), variants):
+        p = data.point(var.name)
+        for i, (_, s) in enumerate(data.particle_rows(p) if p else []):
+            ax.plot(s["time"], s["mean_size"], lw=0.7, alpha=0.6, color="tab:blue",
+                    label="particles (each seed)" if i == 0 else None)
+        v = data.view(p, primary)
+        if v is not None and v.alpha_particle is not None:
+            ax.axhline(v.alpha_particle.value, color="tab:blue", lw=1.2,
+                       label=r"particles $\alpha_\infty$")
+        for c in study.closures:
+            m = data.meanfield_row(p, c) if p else None
+            if m is not None and len(m[1]["time"]):
+                ax.plot(m[1]["time"], m[1]["mean_size"], color="tab:red", ls=styles.get(c, "--"),
+                        label=f"mean field, {c}")
+        ax.set_title(var.label, fontsize=9)
+        ax.set_xlabel(r"$t / \tau_f$")
+    np.atleast_1d(axes)[0].set_ylabel(r"$\langle a \rangle$ (block means)")
+    _legend(np.atleast_1d(axes)[0], fontsize=7)
+    paths.append(save(fig, out / "fig2_mean_size.png"))
+
+    # Fig. 3: fragments per break-up event (particles)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    width = 0.8 / len(variants)
+    for i, var in enumerate(variants):
+        p = data.point(var.name)
+        runs = [_fragments_dataset(s) for _, s in (data.particle_rows(p) if p else [])]
+        if runs and any(r.sizes[names.FRAGMENTS] for r in runs):
+            plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
+    ax.set_yscale("log")
+    ax.set_xlim(1.5, 20.5)
+    _legend(ax, fontsize=8)
+    ax.set_title("fragments per break-up event, base point (particles)")
+    ax.set_xlabel("fragments per break-up event")
+    ax.set_ylabel("% of events")
+    paths.append(save(fig, out / "fig3_fragments.png"))
+
+    # Figs. 4, 6, 8 (alpha and tau against a parameter) and 5, 7, 9 (distributions)
+    for group, num in (("gamma", 4), ("N0", 6), ("df", 8)):
+        values = next(v for g, _, v in study.groups if g == group)
+        fig, axes = plt.subplots(2, len(variants), figsize=(4.0 * len(variants), 6.4),
+                                 sharex=True)
+        for j, var in enumerate(variants):
+            pts = [(x, data.point(var.name, **{group: x})) for x in values]
+            for row, q in enumerate(("alpha", "tau")):
+                ax = axes[row, j]
+                views = [(x, data.view(p, primary)) for x, p in pts]
+                xp = [(x, getattr(v, f"{q}_particle")) for x, v in views
+                      if v is not None and getattr(v, f"{q}_particle") is not None]
+                if xp:
+                    ax.errorbar([x for x, _ in xp], [e.value for _, e in xp],
+                                yerr=[e.stderr for _, e in xp], fmt="o-", color="tab:blue",
+                                capsize=3, label="particles (mean ± se)")
+                for c in study.closures:
+                    xm = [(x, data.meanfield_row(p, c)) for x, p in pts if p is not None]
+                    xm = [(x, m[0][f"{q}_inf"]) for x, m in xm if m is not None]
+                    if xm:
+                        ax.plot([x for x, _ in xm], [y for _, y in xm], "s",
+                                ls=styles.get(c, "--"), color="tab:red", mfc="none",
+                                label=f"mean field, {c}")
+                if group == "N0":
+                    ax.set_xscale("log")
+                if q == "alpha":
+                    ax.set_yscale("log")
+                    ax.set_title(var.label, fontsize=9)
+                else:
+                    ax.set_xlabel(SWEEP_LABELS[group])
+        axes[0, 0].set_ylabel(r"$\alpha_\infty$ (Eq. 25)")
+        axes[1, 0].set_ylabel(r"$\tau_\infty / \tau_f$ (Eq. 24)")
+        _legend(axes[0, 0], fontsize=6)
+        paths.append(save(fig, out / f"fig{num}_{group}.png"))
+
+        fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
+        cmap = plt.get_cmap("viridis")
+        for ax, var in zip(np.atleast_1d(axes), variants):
+            for k, x in enumerate(values):
+                v = data.view(data.point(var.name, **{group: x}), primary)
+                if v is None:
+                    continue
+                colour = cmap(k / max(1, len(values) - 1))
+                # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
+                if v.dist_particle is not None:
+                    ax.stairs(plots.per_log_radius(v.dist_particle, v.edges), v.edges,
+                              color=colour, label=f"particles, {group} = {x:g}")
+                if v.dist_meanfield is not None:
+                    ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
+                              color=colour, ls="--", lw=0.9,
+                              label=f"mean field, {group} = {x:g}")
+            plots.log_radius_axis(ax)
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=1e-2)
+            ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
+                         fontsize=8)
+        np.atleast_1d(axes)[0].set_ylabel(plots.DENSITY_LABEL)
+        _legend(np.atleast_1d(axes)[0], fontsize=7)
+        paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
+    return paths
