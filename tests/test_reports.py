@@ -87,9 +87,14 @@ def test_quick_report_at_tiny_scale(tmp_path):
         assert (tmp_path / fig).exists()
 
 
+# modules of reports/ that are not a report: the registry and the drawing code the figures
+# share (tested in tests/test_figures.py)
+HELPERS = {"registry", "figures", "plots"}
+
+
 def report_modules():
     return sorted(m.name for m in pkgutil.iter_modules([str(Path(reports.__file__).parent)])
-                  if not m.name.startswith("_") and not m.ispkg and m.name != "registry")
+                  if not m.name.startswith("_") and not m.ispkg and m.name not in HELPERS)
 
 
 def test_every_report_module_has_a_test():
