@@ -86,26 +86,19 @@ def _move_kernel(n, a, v, u, r, W, decay, lag, inertial, h, lipschitz, dx, e):
         w0 = u[i, 0]
         w1 = u[i, 1] - W[s]
         w2 = u[i, 2]
-        if inertial[s]:
+        f = lag[s]
+        d0 = v[i, 0] - w0
+        d1 = v[i, 1] - w1
+        d2 = v[i, 2] - w2
+        x0 = w0 * h + f * d0
+        x1 = w1 * h + f * d1
+        x2 = w2 * h + f * d2
+        if inertial[s]:                 # the velocity relaxes towards w
             c = decay[s]
-            f = lag[s]
-            d0 = v[i, 0] - w0
-            d1 = v[i, 1] - w1
-            d2 = v[i, 2] - w2
-            x0 = w0 * h + f * d0
-            x1 = w1 * h + f * d1
-            x2 = w2 * h + f * d2
             v[i, 0] = w0 + d0 * c
             v[i, 1] = w1 + d1 * c
             v[i, 2] = w2 + d2 * c
-        else:
-            f = lag[s]
-            d0 = v[i, 0] - w0
-            d1 = v[i, 1] - w1
-            d2 = v[i, 2] - w2
-            x0 = w0 * h + f * d0
-            x1 = w1 * h + f * d1
-            x2 = w2 * h + f * d2
+        else:                           # inertialess: the velocity is w (decay < 4e-18)
             v[i, 0] = w0
             v[i, 1] = w1
             v[i, 2] = w2
