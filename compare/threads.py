@@ -19,8 +19,6 @@ ONE_THREAD = {
     "MKL_NUM_THREADS": "1",
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
 }
-SHOWN = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-         "XLA_FLAGS")
 
 
 def one_thread_env(base: dict | None = None) -> dict:
@@ -37,7 +35,7 @@ def pin_one_thread() -> None:
 def thread_settings() -> str:
     """The thread variables in effect here, for a benchmark page: `KEY=value` or `KEY unset`."""
     return ", ".join(f"{k}={os.environ[k]}" if k in os.environ else f"{k} unset"
-                     for k in SHOWN)
+                     for k in ONE_THREAD)
 
 
 __all__ = ["ONE_THREAD", "one_thread_env", "pin_one_thread", "thread_settings"]

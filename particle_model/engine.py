@@ -257,7 +257,6 @@ class Simulation:
         self.counters = dict.fromkeys(COUNTERS, 0)
         self._dyn_steps = 0
         self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
-        self._audit = None                           # advance(on_break_up=...)
         self._warned_big = False
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
         rng = _generator(self.seed, _INIT)
@@ -328,21 +327,17 @@ class Simulation:
         with the shear-bound skip off) and run() performs the pass (the audit must call it
         once; what it checks around the call is its own)."""
         end = self.plan.n_steps if to_step is None else min(int(to_step), self.plan.n_steps)
-        self._audit = on_break_up
-        try:
-            while self.step < end:
-                self._step()
-                if progress is not None:
-                    progress.update(1)
-                if on_step is not None:
-                    on_step(self)
-            if to_step is None and not self.done:
-                self._step(final=True)
-                self.done = True
-        finally:
-            self._audit = None
+        while self.step < end:
+            self._step(audit=on_break_up)
+            if progress is not None:
+                progress.update(1)
+            if on_step is not None:
+                on_step(self)
+        if to_step is None and not self.done:
+            self._step(final=True, audit=on_break_up)
+            self.done = True
 
-    def _step(self, final: bool = False) -> None:
+    def _step(self, final: bool = False, audit=None) -> None:
         clock = time.perf_counter
         T = self.timers
         plan, tal = self.plan, self.tallies
@@ -356,10 +351,10 @@ class Simulation:
         grad_bound = flow.shear_bound(self.modes, u_hat)
         if self.fragmentation and self.step > 0:
             bound = grad_bound if self.skips.shear_bound else math.inf
-            if self._audit is None:
+            if audit is None:
                 self._break_up(u_hat, bound, t)
             else:
-                self._audit(self, u_hat, bound, lambda: self._break_up(u_hat, bound, t))
+                audit(self, u_hat, bound, lambda: self._break_up(u_hat, bound, t))
             n = self.n
         t2 = clock()
         T["fragmentation"] += t2 - t1

@@ -60,8 +60,7 @@ class SizeTables:
         inertial = ratio <= (INERTIALESS_RATIO if inertialess else math.inf)
         decay = np.where(inertial, np.exp(-np.where(inertial, ratio, 0.0)), 0.0)
         lag = np.where(St > 0, St * -np.expm1(-np.where(St > 0, ratio, 0.0)), 0.0)
-        s_crit = laws.critical_shear(a, g.gamma, g.df, g.zeta_break)
-        s_crit[:2] = np.inf
+        s_crit = laws.AggregateLaws.from_scene(scene).critical_shear_on(np.arange(a_max + 1))
         return cls(r=laws.radius(a, p.r1, g.df), W=laws.settling_velocity(a, p.W1, g.df),
                    decay=decay, lag=lag, inertial=inertial.astype(np.uint8), s_crit=s_crit)
 

@@ -67,8 +67,13 @@ def run_system(system, grid: Grid, y0, t_out, *, rtol, atol, solver=None, t_end=
                      progress=progress)
 
 
+def solver_name(solver) -> str:
+    """The integrator a `meanfield.solver` value runs: "auto" (or None) is "ndf"."""
+    return "ndf" if solver in (None, "auto") else solver
+
+
 def _stats_attrs(result, solver):
-    out = {"solver": "ndf" if solver in (None, "auto") else solver,
+    out = {"solver": solver_name(solver),
            "status": STATUS.get(int(result.status), str(int(result.status)))}
     for k, v in result.stats.items():
         out[k] = int(v)

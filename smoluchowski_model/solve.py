@@ -22,6 +22,7 @@ from .integrate import (
     check_result,
     run_system,
     size_coords,
+    solver_name,
 )
 from .model import MeanFieldModel, auto_grids, build_model, given_size
 
@@ -250,7 +251,7 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
                   "steady_time": t_final if steady else float("nan"),
                   "final_time": t_final, "final_mean_size": a_final, "final_tau": tau_final,
-                  "solver": "ndf" if solver in (None, "auto") else solver,
+                  "solver": solver_name(solver),
                   **{k: int(v) for k, v in res.stats.items()}, **checks})
     ds.attrs = attrs
     return ds

@@ -93,6 +93,23 @@ def test_saved_study_round_trips_through_json(tmp_path):
     assert accuracy.load(tmp_path / "absent.json") == {}
 
 
+def test_the_benchmark_page_reuses_only_a_complete_study_of_its_own_scene(tmp_path):
+    """report.py reuses the saved particle runs only where the study would accept them: the
+    same plan, the study's own scene (the plan's t_end) and complete."""
+    from reports.benchmarks import particle_accuracy as pa
+
+    own = pa.accuracy_scene().updated({"run.t_end": pa.FAST.t_end})
+    path = tmp_path / pa.SAVED
+    assert not pa.can_reuse(tmp_path, fast=True)                      # nothing saved
+    accuracy.save(path, own, pa.FAST, complete=True, results={})
+    assert pa.can_reuse(tmp_path, fast=True) and not pa.can_reuse(tmp_path, fast=False)
+    accuracy.save(path, own.updated({"aggregates.gamma": 9.0}), pa.FAST, complete=True,
+                  results={})
+    assert not pa.can_reuse(tmp_path, fast=True)                      # another scene
+    accuracy.save(path, own, pa.FAST, complete=False, results={})
+    assert not pa.can_reuse(tmp_path, fast=True)                      # interrupted
+
+
 def test_shared_command_line(capsys):
     p = accuracy.options("reports.benchmarks.x", "Title.\n\nMore.", fast="f", reuse="r")
     assert p.description == "Title." and p.prog == "python -m reports.benchmarks.x"

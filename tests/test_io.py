@@ -43,7 +43,8 @@ def test_an_interrupted_first_write_leaves_nothing(tmp_path):
 def test_only_write_modes_are_accepted(tmp_path):
     with pytest.raises(ValueError, match="mode"):
         with atomic_open(tmp_path / "x", "a"):
-            pass
+            raise AssertionError("the block must not run")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_dataset_round_trips_and_a_failed_write_keeps_the_old_one(tmp_path, monkeypatch):

@@ -132,11 +132,16 @@ def same_study(stored: dict, scene: Scene, plan) -> bool:
     return same_scene and stored.get("plan") == plain(plan)
 
 
+def reusable(stored: dict, scene: Scene, plan) -> bool:
+    """Whether `stored` is the complete study of `scene` and `plan`."""
+    return bool(stored.get("complete")) and same_study(stored, scene, plan)
+
+
 def reused(path: Path, scene: Scene, plan) -> dict:
     """The complete study of `scene` and `plan` saved in `path`; ValueError where the file
     holds none."""
     stored = load(path)
-    if not (stored.get("complete") and same_study(stored, scene, plan)):
+    if not reusable(stored, scene, plan):
         raise ValueError(f"{path} holds no complete study of this plan and scene: run "
                          f"without --reuse")
     return stored

@@ -425,6 +425,16 @@ def load_runs(path) -> dict:
     return _series(accuracy.load(path))
 
 
+def _base(plan: Plan) -> Scene:
+    return accuracy_scene().updated({"run.t_end": plan.t_end})
+
+
+def can_reuse(out_dir, *, fast: bool = False) -> bool:
+    """Whether out_dir holds the complete saved runs of this plan (`main(reuse=True)`)."""
+    plan = FAST if fast else FULL
+    return accuracy.reusable(accuracy.load(Path(out_dir) / SAVED), _base(plan), plan)
+
+
 def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | None = None,
          reuse: bool = False):
     """Run the study and write particle_accuracy.{md,csv,png}, particle_accuracy_dt.png and
@@ -434,7 +444,7 @@ def main(out_dir=None, *, fast: bool = False, workers: int = 2, plan: Plan | Non
     plan = plan or (FAST if fast else FULL)
     out = Path(out_dir) if out_dir is not None else OUT
     out.mkdir(parents=True, exist_ok=True)
-    base = accuracy_scene().updated({"run.t_end": plan.t_end})
+    base = _base(plan)
     saved = out / SAVED
     if reuse and saved.exists():
         stored = _series(accuracy.reused(saved, base, plan))

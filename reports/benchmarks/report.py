@@ -132,26 +132,17 @@ def stress_table(stress: dict) -> list[str]:
 
 # ------------------------------------------------------------------------------------ page
 def _particle(out: Path, *, fast: bool, rerun: bool):
-    from reports.benchmarks import accuracy
     from reports.benchmarks import particle_accuracy as pa
 
-    saved = out / pa.SAVED
-    plan = pa.FAST if fast else pa.FULL
-    reuse = False
-    if saved.exists() and not rerun:
-        reuse = accuracy.load(saved).get("plan") == accuracy.plain(plan)
+    reuse = not rerun and pa.can_reuse(out, fast=fast)
     return pa.main(out, fast=fast, reuse=reuse), reuse
 
 
 def _smoluchowski(out: Path, *, fast: bool, rerun: bool):
-    from reports.benchmarks import accuracy
     from reports.benchmarks import smoluchowski_accuracy as sa
 
+    reuse = not rerun and sa.can_reuse(out, fast=fast)
     saved = out / "smoluchowski_accuracy.json"
-    reuse = False
-    if saved.exists() and not rerun:
-        stored = accuracy.load(saved)
-        reuse = bool(stored.get("complete")) and stored.get("plan", {}).get("fast") == fast
     if rerun and saved.exists():
         saved.unlink()
     return sa.main(out, fast=fast, reuse=reuse, progress=not reuse), reuse

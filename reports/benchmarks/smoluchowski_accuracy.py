@@ -314,6 +314,13 @@ def base_scene(name) -> Scene:
     return load_scene(name)
 
 
+def can_reuse(out_dir, *, fast: bool = False, repeats: int = 3) -> bool:
+    """Whether out_dir holds the complete saved study of the accuracy scene with this plan
+    (`main(reuse=True)`)."""
+    stored = accuracy.load(Path(out_dir) / "smoluchowski_accuracy.json")
+    return accuracy.reusable(stored, base_scene("accuracy"), dict(fast=fast, repeats=repeats))
+
+
 def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bool = False,
          repeats: int = 3, progress: bool = True) -> dict:
     """Run the study (resuming from the rows saved by an interrupted call of the same plan)
