@@ -1,5 +1,6 @@
 """Fixtures shared by the test files: the command line in a fresh process and the check of
-its one-line errors."""
+its one-line errors; the property tests draw the same examples on every run (a fixed seed,
+like every statistical test here)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,12 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import settings
 
 from compare.threads import one_thread_env
+
+settings.register_profile("fixed", derandomize=True)
+settings.load_profile("fixed")
 
 
 @pytest.fixture
