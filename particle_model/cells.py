@@ -263,27 +263,33 @@ def _wrap_index(c, nc, L):
 
 @jit(inline="always")
 def _close(x, R, i, j, s0, s1, s2):
+    """|d|^2 of the pair (i, j) when |d| <= R_i + R_j, else -1."""
     d0 = x[j, 0] + s0 - x[i, 0]
     d1 = x[j, 1] + s1 - x[i, 1]
     d2 = x[j, 2] + s2 - x[i, 2]
     lim = R[i] + R[j]
-    return d0 * d0 + d1 * d1 + d2 * d2 <= lim * lim
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    return dd if dd <= lim * lim else -1.0
 
 
 @jit(inline="always")
-def _keep(i, j, cnt, cap, base, out_i, out_j):
+def _keep(i, j, dd, cnt, cap, base, out_i, out_j, out_d):
+    """Keep the pair (i, j) at squared distance dd (none when dd < 0)."""
+    if dd < 0.0:
+        return cnt
     if cnt < cap:
         out_i[base + cnt] = min(i, j)
         out_j[base + cnt] = max(i, j)
+        out_d[base + cnt] = math.sqrt(dd)
     return cnt + 1
 
 
 @pjit
-def _sweep_pairs(nc, start, x, R, R_cut, L, half, cap, out_i, out_j, out_n):
+def _sweep_pairs(nc, start, x, R, R_cut, L, half, cap, out_i, out_j, out_d, out_n):
     """Pairs of listed slots with |d| <= R_i + R_j: each column swept against itself and its
-    half-stencil neighbours in x3 (periodic), within R_i + R_cut of slot i. One buffer of
-    `cap` pairs per chunk of columns; out_n[chunk] > cap means the caller must retry with more
-    room."""
+    half-stencil neighbours in x3 (periodic), within R_i + R_cut of slot i, with their
+    distance |d| (out_d). One buffer of `cap` pairs per chunk of columns; out_n[chunk] > cap
+    means the caller must retry with more room."""
     ncol = nc * nc
     nch = out_n.shape[0]
     per = (ncol + nch - 1) // nch
@@ -302,14 +308,14 @@ def _sweep_pairs(nc, start, x, R, R_cut, L, half, cap, out_i, out_j, out_n):
                 win = R[i] + R_cut
                 j = i + 1
                 while j < i1 and x[j, 2] - zi <= win:
-                    if _close(x, R, i, j, 0.0, 0.0, 0.0):
-                        cnt = _keep(i, j, cnt, cap, base, out_i, out_j)
+                    cnt = _keep(i, j, _close(x, R, i, j, 0.0, 0.0, 0.0), cnt, cap, base,
+                                out_i, out_j, out_d)
                     j += 1
                 if zi < win:
                     j = i1 - 1
                     while j > i and x[j, 2] - L >= zi - win:
-                        if _close(x, R, i, j, 0.0, 0.0, -L):
-                            cnt = _keep(i, j, cnt, cap, base, out_i, out_j)
+                        cnt = _keep(i, j, _close(x, R, i, j, 0.0, 0.0, -L), cnt, cap, base,
+                                    out_i, out_j, out_d)
                         j -= 1
             for o in range(half.shape[0]):
                 nx, sx = _wrap_index(cx + half[o, 0], nc, L)
@@ -327,40 +333,43 @@ def _sweep_pairs(nc, start, x, R, R_cut, L, half, cap, out_i, out_j, out_n):
                         lo += 1
                     j = lo
                     while j < j1 and x[j, 2] <= zi + win:
-                        if _close(x, R, i, j, sx, sy, 0.0):
-                            cnt = _keep(i, j, cnt, cap, base, out_i, out_j)
+                        cnt = _keep(i, j, _close(x, R, i, j, sx, sy, 0.0), cnt, cap, base,
+                                    out_i, out_j, out_d)
                         j += 1
                     if zi < win:
                         j = j1 - 1
                         while j >= j0 and x[j, 2] - L >= zi - win:
-                            if _close(x, R, i, j, sx, sy, -L):
-                                cnt = _keep(i, j, cnt, cap, base, out_i, out_j)
+                            cnt = _keep(i, j, _close(x, R, i, j, sx, sy, -L), cnt, cap, base,
+                                        out_i, out_j, out_d)
                             j -= 1
                     if zi > L - win:
                         j = j0
                         while j < j1 and x[j, 2] + L <= zi + win:
-                            if _close(x, R, i, j, sx, sy, L):
-                                cnt = _keep(i, j, cnt, cap, base, out_i, out_j)
+                            cnt = _keep(i, j, _close(x, R, i, j, sx, sy, L), cnt, cap, base,
+                                        out_i, out_j, out_d)
                             j += 1
         out_n[ch] = cnt
 
 
 def list_pairs(grid: ColumnGrid, start: np.ndarray, x: np.ndarray, R: np.ndarray,
                cap: int = 256):
-    """(i, j), i < j, of every pair of listed slots with |d| <= R_i + R_j (min image), and
-    the per-chunk buffer size that held them (a hint for the next build)."""
+    """(i, j), i < j, of every pair of listed slots with |d| <= R_i + R_j (min image), their
+    distances |d|, and the per-chunk buffer size that held them (a hint for the next
+    build)."""
     if grid.all_pairs:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), cap
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros(0), cap
     ncol = grid.nc ** 2
     nch = int(min(256, ncol))
     while True:
         out_i = np.empty(nch * cap, dtype=np.int64)
         out_j = np.empty(nch * cap, dtype=np.int64)
+        out_d = np.empty(nch * cap)
         out_n = np.zeros(nch, dtype=np.int64)
         _sweep_pairs(grid.nc, start, x, R, grid.R_cut, grid.L, _HALF, cap, out_i, out_j,
-                     out_n)
+                     out_d, out_n)
         if out_n.max(initial=0) <= cap:
             break
         cap = int(1.25 * out_n.max()) + 16
     keep = (np.arange(cap)[None, :] < out_n[:, None]).ravel()
-    return out_i[keep], out_j[keep], cap
+    return out_i[keep], out_j[keep], out_d[keep], cap

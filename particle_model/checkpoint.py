@@ -25,7 +25,11 @@ from .tallies import PairTally, Tallies
 __all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "particle_model.checkpoint"
-FORMAT_VERSION = 4  # bump with every change of the array layout below
+FORMAT_VERSION = 5  # bump with every change of the array layout below
+# older versions also read: 4 lacks the listed pairs' distances (nb_gap), so a run resumed
+# from it tests every listed pair until its next build (the same contacts, at more cost)
+OLDER_READ = (4,)
+SINCE = {"nb_gap": 5}   # arrays required from a version on
 KEYS = ("x", "v", "a", "v_hat", "acc_e", "xref", "dyn", "dyn_list", "nb_start", "nb_zkey",
         "nb_pairs_i", "nb_pairs_j", "nb_R", "count", "exposure", "last", "breakups",
         "fragments_per_event", "collision_keys", "collision_counts", "fragment_keys",
@@ -73,7 +77,7 @@ def save(sim, path) -> Path:
         "acc_e": sim.acc_e[:n].copy(), "xref": sim.xref[:n].copy(),
         "dyn": sim.dyn[:n].copy(), "dyn_list": sim.dyn_list[:sim.n_dyn].copy(),
         "nb_start": sim.nb.start, "nb_zkey": sim.nb.zkey, "nb_pairs_i": sim.nb.pairs_i,
-        "nb_pairs_j": sim.nb.pairs_j, "nb_R": sim.nb.R,
+        "nb_pairs_j": sim.nb.pairs_j, "nb_R": sim.nb.R, "nb_gap": sim.nb.gap,
         "count": tal.count[:K].copy(), "exposure": tal.exposure[:K].copy(),
         "last": tal.last[:K].copy(), "breakups": tal.breakups[:K].copy(),
         "fragments_per_event": tal.fragments_per_event[:K].copy(),
@@ -132,10 +136,13 @@ def load(path, sim) -> None:
                               f"{exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
-    if meta.get("version") != FORMAT_VERSION:
-        raise CheckpointError(f"checkpoint {path} has format version {meta.get('version')}; "
-                              f"this engine reads version {FORMAT_VERSION}")
-    missing = sorted(set(KEYS) - set(arrays))
+    version = meta.get("version")
+    reads = (FORMAT_VERSION, *OLDER_READ)
+    if version not in reads:
+        raise CheckpointError(f"checkpoint {path} has format version {version}; this engine "
+                              f"reads versions {', '.join(map(str, reads))}")
+    needed = set(KEYS) | {k for k, since in SINCE.items() if version >= since}
+    missing = sorted(needed - set(arrays))
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks the arrays {', '.join(missing)}: it "
                               f"was not written by this engine")
@@ -171,7 +178,8 @@ def load(path, sim) -> None:
         start=arrays["nb_start"].copy(), zkey=arrays["nb_zkey"].copy(),
         n_build=int(g["n_build"]), first_big=int(g["first_big"]),
         pairs_i=arrays["nb_pairs_i"].copy(), pairs_j=arrays["nb_pairs_j"].copy(),
-        R=arrays["nb_R"].copy(), P=float(g["P"]), steps=int(g["steps"]),
+        R=arrays["nb_R"].copy(), gap=arrays["nb_gap"].copy() if "nb_gap" in arrays else None,
+        P=float(g["P"]), steps=int(g["steps"]),
         pair_cap=int(g["pair_cap"]))
     sim.counters.update({k: int(v) for k, v in meta["counters"].items()})
     sim.v_hat = arrays["v_hat"].copy()

@@ -30,6 +30,10 @@ from .neighbours import LISTED, SEARCHED
 __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_events",
            "retally"]
 
+# a pair of reference positions d_0 apart is skipped when P |d_0| exceeds need_i + need_j by
+# more than this fraction (`neighbours`): room for the round-off of the bound's terms
+GAP_MARGIN = 1e-9
+
 
 @jit(inline="always")
 def _wrap_delta(d, L):
@@ -100,11 +104,14 @@ def _upper_bound(z, lo, hi, value):
 
 @jit
 def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q, zq, reach,
-                   out_s, out_k, nout):
+                   out_s, out_k, nout, xref, need, skip, need_q, P):
     """Contacts of aggregate q from s0 on with every live listed aggregate whose position at
     the build (zkey: its x3 then, the sort key of its column) lies within `reach` of the
     point (c0q, c1q, zq) per axis; appended to out_* from index nout. Returns the new count
-    (which may exceed the buffer)."""
+    (which may exceed the buffer).
+
+    With `skip`, a listed k whose build position xref[k] lies more than (need_q + need[k]) / P
+    from the point is not tested (it cannot touch q: `neighbours`)."""
     scale = nc / L
     m = int(math.ceil(reach * scale + 1e-9))
     full = 2 * m + 1 >= nc
@@ -144,6 +151,13 @@ def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q
                 for k in range(a0, a1):
                     if dyn[k] or not alive[k] or k == q:
                         continue
+                    if skip:
+                        g0 = _wrap_delta(xref[k, 0] - c0q, L)
+                        g1 = _wrap_delta(xref[k, 1] - c1q, L)
+                        g2 = _wrap_delta(xref[k, 2] - zq, L)
+                        far = (need_q + need[k]) * (1.0 + GAP_MARGIN)
+                        if P * P * (g0 * g0 + g1 * g1 + g2 * g2) > far * far:
+                            continue
                     s = _pair_time(x0, dx, q, k, rq + r[a[k]], L, s0)
                     if s >= 0.0:
                         if nout < out_s.shape[0]:
@@ -189,21 +203,30 @@ def _leads(reach, p, p2, o, o2):
 
 
 @jit
-def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, alive, nc, start,
-                 zkey, L, lip, M, P, out_s, out_i, out_j):
+def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn,
+                 alive, nc, start, zkey, L, lip, M, P, out_s, out_i, out_j):
     """Every first contact of the step among live aggregates: listed pairs of listed
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
-    number of events (may exceed the buffers: then the caller retries).
+    number of events (may exceed the buffers: then the caller retries) and of listed pairs
+    tested.
+
+    With `skip`, a listed pair with P gap > need_i + need_j (its distance at the build, the
+    slots' A + e lip of this step) is not tested: it cannot touch (`neighbours`).
 
     A SEARCHED slot is searched around its reference position xref within
     (e lip + A + M) / P (the drift bound of `cells`); an ALL_PAIRS one (all-pairs grids)
     meets only the other dynamic ones (`neighbours`: any state but LISTED is dynamic)."""
     nout = 0
+    scale = P / (1.0 + GAP_MARGIN)
+    tested = 0
     for p in range(pi.shape[0]):
         i = pi[p]
         j = pj[p]
+        if skip and gap[p] * scale > need[i] + need[j]:
+            continue
         if dyn[i] or dyn[j] or not alive[i] or not alive[j]:
             continue
+        tested += 1
         s = _pair_time(x0, dx, i, j, r[a[i]] + r[a[j]], L, 0.0)
         if s >= 0.0:
             nout = _push(s, i, j, nout, out_s, out_i, out_j)
@@ -230,9 +253,10 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, ali
     if nc > 0:
         for p in range(m):
             q = live[p]
+            need_q = e[q] * lip + acc_e[q]
             nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                xref[q, 0], xref[q, 1], xref[q, 2],
-                                (e[q] * lip + acc_e[q] + M) / P, ss, ks, 0)
+                                xref[q, 0], xref[q, 1], xref[q, 2], (need_q + M) / P, ss, ks,
+                                0, xref, need, skip, need_q, P)
             for k in range(min(nq, size)):
                 nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
             nout += max(0, nq - size)
@@ -264,7 +288,7 @@ def _step_events(pi, pj, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, ali
                 if _leads(reach, p, p2, o, o2):
                     nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L,
                                          nout, out_s, out_i, out_j)
-    return nout
+    return nout, tested
 
 
 def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
@@ -274,18 +298,22 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
     nb: the candidate list of the last build (`neighbours.NeighbourList`); dyn, dyn_list,
     n_dyn: the dynamic slots (`neighbours.SEARCHED`, `neighbours.ALL_PAIRS`);
     drift = (e, acc_e, xref, lip, M): extents, accumulated |eps| since the build, reference
-    positions, the step's lip and the largest A + e lip over the listed slots."""
+    positions, the step's lip and the largest A + e lip over the listed slots. The listed
+    pairs that cannot touch are skipped when `neighbours.drift_bounds` ran for this step
+    (nb.need); nb.tested receives the number of listed pairs tested."""
     e, acc_e, xref, lip, M = drift
     alive = (a > 0).astype(np.uint8)
     size = max(256, 2 * nb.pairs_i.shape[0] // 64 + 64)
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
+    skip = nb.need_step == nb.steps
     while True:
         out_s = np.empty(size)
         out_i = np.empty(size, dtype=np.int64)
         out_j = np.empty(size, dtype=np.int64)
-        k = _step_events(nb.pairs_i, nb.pairs_j, dyn_list, n_dyn, x0, dx, a, r, e, acc_e,
-                         xref, dyn, alive, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
-                         max(nb.P, 1e-300), out_s, out_i, out_j)
+        k, nb.tested = _step_events(nb.pairs_i, nb.pairs_j, nb.gap, nb.need, skip, dyn_list,
+                                    n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, alive, nc,
+                                    nb.start, nb.zkey, nb.grid.L, lip, M, max(nb.P, 1e-300),
+                                    out_s, out_i, out_j)
         if k <= size:
             return out_s[:k], out_i[:k], out_j[:k]
         size = 2 * k
@@ -313,7 +341,7 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
-                    last, coll_a, coll_b, coll_i, coll_j):
+                    last, coll_a, coll_b, coll_i, coll_j, need, skip):
     """Merge the contacts in time order, chaining; returns (merges, dynamic count). Merge
     m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m] (absorbed).
 
@@ -371,6 +399,9 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         merges += 1
         listed = dyn[i] == LISTED and i < n_build and acc_e[i] + e[i] * lip < P * R[i]
         if listed:
+            # its wider extent from now on in the bounds of the later searches
+            need[i] = acc_e[i] + e[i] * lip
+            M = max(M, need[i])
             # search the merged aggregate again for the rest of the step: its listed
             # partners (a pair not listed cannot touch while both pass their check)
             for p in range(adj_start[i], adj_start[i + 1]):
@@ -384,9 +415,10 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         # a dynamic one through the columns
         if nc > 0 and not listed:
             while True:
+                need_i = e[i] * lip + acc_e[i]
                 nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                    xref[i, 0], xref[i, 1], xref[i, 2],
-                                    (e[i] * lip + acc_e[i] + M) / P, buf_s, buf_k, 0)
+                                    xref[i, 0], xref[i, 1], xref[i, 2], (need_i + M) / P,
+                                    buf_s, buf_k, 0, xref, need, skip, need_i, P)
                 if nq <= buf_s.shape[0]:
                     break
                 buf_s = np.empty(2 * nq)
@@ -429,7 +461,7 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
                                     dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.R,
                                     nb.adj_start, nb.adj, nb.grid.L, lip, M,
                                     max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
-                                    coll_b, coll_i, coll_j)
+                                    coll_b, coll_i, coll_j, nb.need, nb.need_step == nb.steps)
     return coll_a[:merges], coll_b[:merges], n_dyn
 
 

@@ -88,7 +88,7 @@ class Skips:
 
 
 COUNTERS = ("steps", "builds", "shear_points", "breakup_passes", "breakup_passes_skipped",
-            "listed_pair_steps", "dynamic_slot_steps", "made_dynamic")
+            "listed_pair_steps", "listed_pairs_tested", "dynamic_slot_steps", "made_dynamic")
 
 
 @dataclass(frozen=True)
@@ -490,6 +490,7 @@ class Simulation:
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
             self.dyn_list, self.n_dyn, drift, t, self.plan.h, tal.count, tal.exposure,
             tal.last, slots=self._slots)
+        c["listed_pairs_tested"] += nb.tested
         if len(ai):
             tal.add_collisions(ai, aj)
             self.n_live -= len(ai)

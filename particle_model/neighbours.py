@@ -10,6 +10,12 @@ SEARCHED before the contact search). Any state but LISTED is dynamic.
 Between builds the engine keeps, per slot, A (accumulated |eps|, `acc_e`) since the build and
 the reference position, and globally P = prod (1 - G h). A listed slot stays listed while
 P R > A + e lip, lip = 1 / (1 - G h) of the step; one that fails is made dynamic on the spot.
+
+The same bound skips most listed pairs in a step: a pair at distance |d_0| at the build is
+at least P |d_0| - A_i - A_j apart now, and touches in the step only if that is at most
+(e_i + e_j) lip. So a pair with P |d_0| > need_i + need_j, need = A + e lip (each listed
+slot's, written by `drift_bounds` for the step), cannot touch and is not tested; early in a
+list's life, when P is near 1 and the slots' drifts small, that is most of them.
 """
 
 from __future__ import annotations
@@ -33,8 +39,10 @@ LISTED, SEARCHED, ALL_PAIRS, FAILING = 0, 1, 2, 3
 class NeighbourList:
     """The columns and listed pairs of one build. Rows 0..n_build-1 were the live slots in
     column order at the build (big ones from first_big), with list radii R; later slots are
-    dynamic. pair_cap: the per-chunk pair buffer that held the sweep (the next build's
-    first try)."""
+    dynamic. gap: each listed pair's distance |d_0| at the build; need: each row's A + e lip
+    of the step `need_step` (`drift_bounds`; pairs are skipped by it only in that step);
+    tested: the listed pairs tested in the last contact search.
+    pair_cap: the per-chunk pair buffer that held the sweep (the next build's first try)."""
 
     grid: cells.ColumnGrid
     start: np.ndarray
@@ -44,13 +52,21 @@ class NeighbourList:
     pairs_i: np.ndarray
     pairs_j: np.ndarray
     R: np.ndarray
+    gap: np.ndarray | None = None
     P: float = 1.0
     steps: int = 0
     pair_cap: int = 256
     adj_start: np.ndarray | None = None
     adj: np.ndarray | None = None
+    need: np.ndarray | None = None
+    need_step: int = -1
+    tested: int = 0
 
     def __post_init__(self):
+        if self.gap is None:  # unknown distances (a version 4 checkpoint): skip no pair
+            self.gap = np.zeros(self.pairs_i.shape[0])
+        if self.need is None:
+            self.need = np.zeros(self.n_build)
         # each listed slot's partners (both ways), for re-testing a merged slot that stays
         # listed: rows adj_start[i]..adj_start[i+1]-1 of adj
         if self.adj is None:
@@ -66,7 +82,7 @@ class NeighbourList:
         z = np.zeros(0, np.int64)
         return cls(grid=cells.ColumnGrid(nc=1, R_cut=-1.0, L=L), start=np.zeros(3, np.int64),
                    zkey=np.zeros(0), n_build=0, first_big=0, pairs_i=z, pairs_j=z,
-                   R=np.zeros(0), P=0.0, pair_cap=pair_cap)
+                   R=np.zeros(0), gap=np.zeros(0), P=0.0, pair_cap=pair_cap)
 
     def advance(self, shrink: float) -> None:
         """One more step on this list: P <- P (1 - G h). (Each slot's A is advanced with its
@@ -94,10 +110,10 @@ def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, r: np.ndarr
     start, n_sorted, srt, R_sorted = cells.sort_by_column(grid, n, state, spare, R,
                                                               order)
     first_big = int(start[grid.nc ** 2])
-    pi, pj, cap = cells.list_pairs(grid, start, srt[0], R_sorted, pair_cap)
+    pi, pj, gap, cap = cells.list_pairs(grid, start, srt[0], R_sorted, pair_cap)
     nb = NeighbourList(grid=grid, start=start, zkey=np.ascontiguousarray(srt[0][:first_big, 2]),
                        n_build=n_sorted, first_big=first_big,
-                       pairs_i=pi, pairs_j=pj, R=R_sorted, pair_cap=cap)
+                       pairs_i=pi, pairs_j=pj, R=R_sorted, gap=gap, pair_cap=cap)
     return nb, srt, n_sorted
 
 
@@ -120,16 +136,19 @@ def _adjacency(n, pi, pj):
 
 
 @pjit
-def _drift_kernel(n, R, P, a, dyn, e, acc_e, lip):
-    """M over the listed slots that pass their check; those that fail become FAILING (to be
-    made dynamic). Returns (M, number failed)."""
+def _drift_kernel(n, R, P, a, dyn, e, acc_e, lip, needs):
+    """M over the listed slots that pass their check, and each one's A + e lip in needs
+    (0 for the others); those that fail become FAILING (to be made dynamic). Returns (M,
+    number failed)."""
     M = 0.0
     failed = 0
     for i in prange(n):
+        needs[i] = 0.0
         if a[i] > 0 and dyn[i] == LISTED:
             need = acc_e[i] + e[i] * lip
             if need < P * R[i]:
                 M = max(M, need)
+                needs[i] = need
             else:
                 dyn[i] = FAILING
                 failed += 1
@@ -148,12 +167,14 @@ def _demote(n, dyn, dyn_list, n_dyn):
 
 def drift_bounds(nb: NeighbourList, n, a, dyn, e, acc_e, dyn_list, n_dyn, lip):
     """Check every listed slot for this step (see the module docstring): those that fail are
-    made dynamic (appended to dyn_list in slot order). Returns (M, new n_dyn, number made
-    dynamic), M the largest A + e lip over the slots still listed."""
+    made dynamic (appended to dyn_list in slot order), and each listed one's A + e lip is kept
+    in nb.need for this step's pair skip. Returns (M, new n_dyn, number made dynamic), M the
+    largest A + e lip over the slots still listed."""
     if nb.n_build == 0:
         return math.inf, n_dyn, 0
     m = min(n, nb.n_build)
-    M, failed = _drift_kernel(m, nb.R, nb.P, a, dyn, e, acc_e, lip)
+    M, failed = _drift_kernel(m, nb.R, nb.P, a, dyn, e, acc_e, lip, nb.need)
+    nb.need_step = nb.steps
     if failed:
         n_dyn = _demote(m, dyn, dyn_list, n_dyn)
     return M, n_dyn, int(failed)

@@ -145,6 +145,9 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
     assert seen["steps"] == sim.plan.n_steps
     assert seen["contacts"] > 100
     assert seen["reused"] >= 10  # steps served by a list built at an earlier step
+    # ... and most listed pairs were skipped by the drift bound, not tested
+    c = sim.counters
+    assert 0 < c["listed_pairs_tested"] < 0.5 * c["listed_pair_steps"], c
     assert sim.tallies.breakups.sum() > 0 or not changes
 
 

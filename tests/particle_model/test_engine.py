@@ -119,6 +119,32 @@ def test_resumed_run_is_identical_to_an_uninterrupted_one(tmp_path):
                               checkpoint_every=0.0).identical(whole)
 
 
+def test_a_version_4_checkpoint_resumes_bit_for_bit(tmp_path):
+    """Version 4 files lack the listed pairs' build distances (nb_gap): the run resumed from
+    one tests every listed pair until its next build, and finds the same contacts."""
+    scene = _scene()
+    whole = particle_model.run(scene, seed=6)
+    sim = Simulation(scene, seed=6)
+    sim.advance(17)
+    assert sim.nb.steps > 0 and sim.nb.pairs_i.shape[0] > 0   # resumed inside a list's life
+    path = ckpt.save(sim, tmp_path / "run.ckpt")
+    with np.load(path) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    del arrays["nb_gap"]
+    meta.update(version=4, digest=ckpt.content_digest(arrays))
+    old = tmp_path / "v4.ckpt"
+    with open(old, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+    assert particle_model.run(scene, seed=6, checkpoint=old).identical(whole)
+    # a version 5 file without the distances is incomplete, not an old one
+    meta.update(version=ckpt.FORMAT_VERSION)
+    with open(old, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(particle_model.CheckpointError, match="nb_gap"):
+        particle_model.run(scene, seed=6, checkpoint=old)
+
+
 def test_corrupt_or_foreign_checkpoints_are_refused(tmp_path):
     scene = _scene()
     sim = Simulation(scene, seed=7)
