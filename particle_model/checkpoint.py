@@ -179,7 +179,7 @@ def load(path, sim) -> None:
         n_build=int(g["n_build"]), first_big=int(g["first_big"]),
         pairs_i=arrays["nb_pairs_i"].copy(), pairs_j=arrays["nb_pairs_j"].copy(),
         R=arrays["nb_R"].copy(), gap=arrays["nb_gap"].copy() if "nb_gap" in arrays else None,
-        P=float(g["P"]), steps=int(g["steps"]),
+        P=float(g["P"]), steps=int(g["steps"]), capacity=sim.x.shape[0],
         pair_cap=int(g["pair_cap"]))
     sim.counters.update({k: int(v) for k, v in meta["counters"].items()})
     sim.v_hat = arrays["v_hat"].copy()

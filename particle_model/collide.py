@@ -33,6 +33,10 @@ __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_event
 # a pair of reference positions d_0 apart is skipped when P |d_0| exceeds need_i + need_j by
 # more than this fraction (`neighbours`): room for the round-off of the bound's terms
 GAP_MARGIN = 1e-9
+# a dynamic slot's candidates (the listed slots near its reference position) are collected
+# from the columns once for this multiple of its search distance and kept, by distance,
+# until the distance outgrows them: the listed slots' build positions do not move
+CACHE_SLACK = 1.5
 
 
 @jit(inline="always")
@@ -103,15 +107,12 @@ def _upper_bound(z, lo, hi, value):
 
 
 @jit
-def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q, zq, reach,
-                   out_s, out_k, nout, xref, need, skip, need_q, P):
-    """Contacts of aggregate q from s0 on with every live listed aggregate whose position at
-    the build (zkey: its x3 then, the sort key of its column) lies within `reach` of the
-    point (c0q, c1q, zq) per axis; appended to out_* from index nout. Returns the new count
-    (which may exceed the buffer).
-
-    With `skip`, a listed k whose build position xref[k] lies more than (need_q + need[k]) / P
-    from the point is not tested (it cannot touch q: `neighbours`)."""
+def _walk_columns(q, xref, dyn, alive, nc, start, zkey, L, reach, out_k, out_d, nout):
+    """The live listed slots k != q whose position at the build (xref; zkey: its x3 then, the
+    sort key of its column) lies within `reach` of xref[q] (minimum image), from the
+    columns around it: appended with their distances to out_k, out_d from index nout.
+    Returns the new count (which may exceed the buffers)."""
+    c0q, c1q, zq = xref[q, 0], xref[q, 1], xref[q, 2]
     scale = nc / L
     m = int(math.ceil(reach * scale + 1e-9))
     full = 2 * m + 1 >= nc
@@ -120,7 +121,6 @@ def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q
     cq0 = min(int(c0q * scale), nc - 1)
     cq1 = min(int(c1q * scale), nc - 1)
     whole = 2.0 * reach >= L
-    rq = r[a[q]]
     for o0 in range(lo, hi + 1):
         c0 = o0 if full else (cq0 + o0) % nc
         for o1 in range(lo, hi + 1):
@@ -151,20 +151,61 @@ def _query_columns(q, s0, x0, dx, a, r, dyn, alive, nc, start, zkey, L, c0q, c1q
                 for k in range(a0, a1):
                     if dyn[k] or not alive[k] or k == q:
                         continue
-                    if skip:
-                        g0 = _wrap_delta(xref[k, 0] - c0q, L)
-                        g1 = _wrap_delta(xref[k, 1] - c1q, L)
-                        g2 = _wrap_delta(xref[k, 2] - zq, L)
-                        far = (need_q + need[k]) * (1.0 + GAP_MARGIN)
-                        if P * P * (g0 * g0 + g1 * g1 + g2 * g2) > far * far:
-                            continue
-                    s = _pair_time(x0, dx, q, k, rq + r[a[k]], L, s0)
-                    if s >= 0.0:
-                        if nout < out_s.shape[0]:
-                            out_s[nout] = s
-                            out_k[nout] = k
-                        nout += 1
+                    g0 = _wrap_delta(xref[k, 0] - c0q, L)
+                    g1 = _wrap_delta(xref[k, 1] - c1q, L)
+                    g2 = _wrap_delta(xref[k, 2] - zq, L)
+                    dd = g0 * g0 + g1 * g1 + g2 * g2
+                    if dd > reach * reach:
+                        continue
+                    if nout < out_k.shape[0]:
+                        out_k[nout] = k
+                        out_d[nout] = math.sqrt(dd)
+                    nout += 1
     return nout
+
+
+@jit
+def _cover(q, reach, xref, dyn, alive, nc, start, zkey, L, cache, pool):
+    """Make slot q's candidate cache cover `reach`: the live listed slots within
+    CACHE_SLACK x reach of its reference position, by distance, in the pool (grown when
+    full). Returns (first, end) of its candidates within reach, and the pool."""
+    c_start, c_len, c_R = cache
+    pool_k, pool_d, used = pool
+    if c_R[q] < reach:
+        wide = reach * CACHE_SLACK
+        while True:
+            cnt = _walk_columns(q, xref, dyn, alive, nc, start, zkey, L, wide, pool_k, pool_d,
+                                used[0])
+            if cnt <= pool_k.shape[0]:
+                break
+            size = max(2 * pool_k.shape[0], cnt + cnt // 2)
+            grown_k = np.empty(size, dtype=np.int64)
+            grown_d = np.empty(size)
+            grown_k[:used[0]] = pool_k[:used[0]]
+            grown_d[:used[0]] = pool_d[:used[0]]
+            pool_k, pool_d = grown_k, grown_d
+        first = used[0]
+        order = np.argsort(pool_d[first:cnt], kind="mergesort")
+        seg_k = pool_k[first:cnt][order]
+        seg_d = pool_d[first:cnt][order]
+        pool_k[first:cnt] = seg_k
+        pool_d[first:cnt] = seg_d
+        c_start[q] = first
+        c_len[q] = cnt - first
+        c_R[q] = wide
+        used[0] = cnt
+    first = c_start[q]
+    end = _upper_bound(pool_d, first, first + c_len[q], reach)
+    return first, end, (pool_k, pool_d, used)
+
+
+@jit(inline="always")
+def _may_touch(k, dk, need_q, need, skip, P, dyn, alive):
+    """Whether listed slot k, dk from the searched slot's reference position at the build,
+    can still touch it (`neighbours`: P dk <= need_q + need_k)."""
+    if dyn[k] or not alive[k]:
+        return False
+    return not skip or P * dk <= (need_q + need[k]) * (1.0 + GAP_MARGIN)
 
 
 @jit(inline="always")
@@ -204,11 +245,11 @@ def _leads(reach, p, p2, o, o2):
 
 @jit
 def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn,
-                 alive, nc, start, zkey, L, lip, M, P, out_s, out_i, out_j):
+                 alive, nc, start, zkey, L, lip, M, P, out_s, out_i, out_j, cache, pool):
     """Every first contact of the step among live aggregates: listed pairs of listed
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
-    number of events (may exceed the buffers: then the caller retries) and of listed pairs
-    tested.
+    number of events (may exceed the buffers: then the caller retries), of listed pairs
+    tested, and the candidate pool (`_cover`).
 
     With `skip`, a listed pair with P gap > need_i + need_j (its distance at the build, the
     slots' A + e lip of this step) is not tested: it cannot touch (`neighbours`).
@@ -230,9 +271,6 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
         s = _pair_time(x0, dx, i, j, r[a[i]] + r[a[j]], L, 0.0)
         if s >= 0.0:
             nout = _push(s, i, j, nout, out_s, out_i, out_j)
-    size = out_s.shape[0]
-    ks = np.empty(size, dtype=np.int64)
-    ss = np.empty(size)
     # the live dynamic slots gathered into contiguous arrays, with their plain reach
     inv_L = 1.0 / L
     m = 0
@@ -254,12 +292,16 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
         for p in range(m):
             q = live[p]
             need_q = e[q] * lip + acc_e[q]
-            nq = _query_columns(q, 0.0, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                xref[q, 0], xref[q, 1], xref[q, 2], (need_q + M) / P, ss, ks,
-                                0, xref, need, skip, need_q, P)
-            for k in range(min(nq, size)):
-                nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
-            nout += max(0, nq - size)
+            first, end, pool = _cover(q, (need_q + M) / P, xref, dyn, alive, nc, start, zkey,
+                                      L, cache, pool)
+            rq = r[a[q]]
+            pool_k, pool_d = pool[0], pool[1]
+            for c in range(first, end):
+                k = pool_k[c]
+                if _may_touch(k, pool_d[c], need_q, need, skip, P, dyn, alive):
+                    s = _pair_time(x0, dx, q, k, rq + r[a[k]], L, 0.0)
+                    if s >= 0.0:
+                        nout = _push(s, q, k, nout, out_s, out_i, out_j)
     # each dynamic pair from its member of larger reach (ties: lower position in the
     # order), within twice that reach in x3 on both sides (periodic)
     zs = np.empty(m)
@@ -288,7 +330,7 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
                 if _leads(reach, p, p2, o, o2):
                     nout = _dynamic_pair(p, p2, px, reach, live, x0, dx, a, r, L, inv_L,
                                          nout, out_s, out_i, out_j)
-    return nout, tested
+    return nout, tested, pool
 
 
 def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
@@ -310,10 +352,10 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
         out_s = np.empty(size)
         out_i = np.empty(size, dtype=np.int64)
         out_j = np.empty(size, dtype=np.int64)
-        k, nb.tested = _step_events(nb.pairs_i, nb.pairs_j, nb.gap, nb.need, skip, dyn_list,
-                                    n_dyn, x0, dx, a, r, e, acc_e, xref, dyn, alive, nc,
-                                    nb.start, nb.zkey, nb.grid.L, lip, M, max(nb.P, 1e-300),
-                                    out_s, out_i, out_j)
+        k, nb.tested, nb.pool = _step_events(
+            nb.pairs_i, nb.pairs_j, nb.gap, nb.need, skip, dyn_list, n_dyn, x0, dx, a, r, e,
+            acc_e, xref, dyn, alive, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
+            max(nb.P, 1e-300), out_s, out_i, out_j, nb.cache, nb.pool)
         if k <= size:
             return out_s[:k], out_i[:k], out_j[:k]
         size = 2 * k
@@ -341,7 +383,7 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
-                    last, coll_a, coll_b, coll_i, coll_j, need, skip):
+                    last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool):
     """Merge the contacts in time order, chaining; returns (merges, dynamic count). Merge
     m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m] (absorbed).
 
@@ -361,8 +403,6 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
     for k in range(ev_s.shape[0]):
         heap.append((ev_s[k], ev_i[k], ev_j[k], 0, 0))
     heapq.heapify(heap)
-    buf_s = np.empty(64)
-    buf_k = np.empty(64, dtype=np.int64)
     merges = 0
     while len(heap) > 0:
         s, i, j, vi, vj = heapq.heappop(heap)
@@ -414,24 +454,19 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
             dyn[i] = SEARCHED
         # a dynamic one through the columns
         if nc > 0 and not listed:
-            while True:
-                need_i = e[i] * lip + acc_e[i]
-                nq = _query_columns(i, s, x0, dx, a, r, dyn, alive, nc, start, zkey, L,
-                                    xref[i, 0], xref[i, 1], xref[i, 2], (need_i + M) / P,
-                                    buf_s, buf_k, 0, xref, need, skip, need_i, P)
-                if nq <= buf_s.shape[0]:
-                    break
-                buf_s = np.empty(2 * nq)
-                buf_k = np.empty(2 * nq, dtype=np.int64)
-            for k in range(nq):
-                lo = min(i, buf_k[k])
-                hi = max(i, buf_k[k])
-                heapq.heappush(heap, (buf_s[k], lo, hi, ver[lo], ver[hi]))
+            need_i = e[i] * lip + acc_e[i]
+            first, end, pool = _cover(i, (need_i + M) / P, xref, dyn, alive, nc, start, zkey,
+                                      L, cache, pool)
+            pool_k, pool_d = pool[0], pool[1]
+            for c in range(first, end):
+                k = pool_k[c]
+                if _may_touch(k, pool_d[c], need_i, need, skip, P, dyn, alive):
+                    _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
         for p in range(n_dyn):
             k = dyn_list[p]
             if k != i and alive[k]:
                 _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
-    return merges, n_dyn
+    return merges, n_dyn, pool
 
 
 def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, exposure,
@@ -457,11 +492,12 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
     coll_i = np.empty(n, dtype=np.int64) if slots is None else slots[0]
     coll_j = np.empty(n, dtype=np.int64) if slots is None else slots[1]
     nc = nb.grid.nc if not nb.grid.all_pairs else 0
-    merges, n_dyn = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn,
+    merges, n_dyn, nb.pool = _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn,
                                     dyn_list, n_dyn, nc, nb.start, nb.zkey, nb.R,
                                     nb.adj_start, nb.adj, nb.grid.L, lip, M,
                                     max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
-                                    coll_b, coll_i, coll_j, nb.need, nb.need_step == nb.steps)
+                                    coll_b, coll_i, coll_j, nb.need, nb.need_step == nb.steps,
+                                    nb.cache, nb.pool)
     return coll_a[:merges], coll_b[:merges], n_dyn
 
 

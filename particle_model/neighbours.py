@@ -41,7 +41,8 @@ class NeighbourList:
     column order at the build (big ones from first_big), with list radii R; later slots are
     dynamic. gap: each listed pair's distance |d_0| at the build; need: each row's A + e lip
     of the step `need_step` (`drift_bounds`; pairs are skipped by it only in that step);
-    tested: the listed pairs tested in the last contact search.
+    tested: the listed pairs tested in the last contact search. cache, pool: each dynamic
+    slot's candidates among the listed slots (`collide._cover`), for slots below capacity.
     pair_cap: the per-chunk pair buffer that held the sweep (the next build's first try)."""
 
     grid: cells.ColumnGrid
@@ -61,12 +62,21 @@ class NeighbourList:
     need: np.ndarray | None = None
     need_step: int = -1
     tested: int = 0
+    capacity: int = 0
+    cache: tuple | None = None
+    pool: tuple | None = None
 
     def __post_init__(self):
         if self.gap is None:  # unknown distances (a version 4 checkpoint): skip no pair
             self.gap = np.zeros(self.pairs_i.shape[0])
         if self.need is None:
             self.need = np.zeros(self.n_build)
+        if self.cache is None:  # (first, length, distance covered) per slot; (slots,
+            # distances, used) of the pool
+            cap = max(self.capacity, self.n_build)
+            self.cache = (np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros(cap))
+            size = max(1024, cap // 8)
+            self.pool = (np.empty(size, np.int64), np.empty(size), np.zeros(1, np.int64))
         # each listed slot's partners (both ways), for re-testing a merged slot that stays
         # listed: rows adj_start[i]..adj_start[i+1]-1 of adj
         if self.adj is None:
@@ -113,7 +123,8 @@ def build(L: float, n: int, n_live: int, state: tuple, spare: tuple, r: np.ndarr
     pi, pj, gap, cap = cells.list_pairs(grid, start, srt[0], R_sorted, pair_cap)
     nb = NeighbourList(grid=grid, start=start, zkey=np.ascontiguousarray(srt[0][:first_big, 2]),
                        n_build=n_sorted, first_big=first_big,
-                       pairs_i=pi, pairs_j=pj, R=R_sorted, gap=gap, pair_cap=cap)
+                       pairs_i=pi, pairs_j=pj, R=R_sorted, gap=gap, pair_cap=cap,
+                       capacity=x.shape[0])
     return nb, srt, n_sorted
 
 
