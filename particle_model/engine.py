@@ -227,6 +227,8 @@ class Simulation:
         self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0,
                                               inertialess=skips.inertialess)
         self.fragment_law = fragment.scene_law(scene)
+        # -S_crit(a) from a = 2 on, rising: the break-up pass's search table
+        self._falling_s_crit = -self.tables.s_crit[2:]
         self.aggregation = scene.run.aggregation
         self.fragmentation = scene.run.fragmentation
         cap = self.N0
@@ -391,7 +393,7 @@ class Simulation:
         n = self.n
         s_crit = self.tables.s_crit
         # smallest size that may break anywhere in the box now (S_crit falls with a)
-        a_min = 2 + int(np.searchsorted(-s_crit[2:], -bound, side="right"))
+        a_min = 2 + int(np.searchsorted(self._falling_s_crit, -bound, side="right"))
         c = self.counters
         if a_min > self.tallies.a_max:
             c["breakup_passes_skipped"] += 1
