@@ -34,9 +34,12 @@ __all__ = ["contact_fraction", "candidate_events", "resolve", "brute_force_event
 # more than this fraction (`neighbours`): room for the round-off of the bound's terms
 GAP_MARGIN = 1e-9
 # a dynamic slot's candidates (the listed slots near its reference position) are collected
-# from the columns once for this multiple of its search distance and kept, by distance,
-# until the distance outgrows them: the listed slots' build positions do not move
+# from the columns with their distances, for this multiple of its search distance, and kept
+# until the distance outgrows them (the listed slots' build positions do not move) ...
 CACHE_SLACK = 1.5
+# ... from its CACHE_AFTER-th search on one list on: a slot searched once or twice (short
+# lists, as in dense scenes rebuilt every step or two) walks the columns itself each time
+CACHE_AFTER = 3
 
 
 @jit(inline="always")
@@ -107,11 +110,14 @@ def _upper_bound(z, lo, hi, value):
 
 
 @jit
-def _walk_columns(q, xref, dyn, alive, nc, start, zkey, L, reach, out_k, out_d, nout):
+def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, reach, test,
+                  need_q, need, skip, P, out_k, out_d, nout):
     """The live listed slots k != q whose position at the build (xref; zkey: its x3 then, the
     sort key of its column) lies within `reach` of xref[q] (minimum image), from the
-    columns around it: appended with their distances to out_k, out_d from index nout.
-    Returns the new count (which may exceed the buffers)."""
+    columns around it (per axis; within the sphere without `test`), appended to out_k from
+    index nout with their distances in out_d; with `test`, only those that touch q from s0
+    on (P |d| <= need_q + need_k when `skip`, then the contact time), with that time in
+    out_d. Returns the new count (which may exceed the buffers)."""
     c0q, c1q, zq = xref[q, 0], xref[q, 1], xref[q, 2]
     scale = nc / L
     m = int(math.ceil(reach * scale + 1e-9))
@@ -155,27 +161,48 @@ def _walk_columns(q, xref, dyn, alive, nc, start, zkey, L, reach, out_k, out_d, 
                     g1 = _wrap_delta(xref[k, 1] - c1q, L)
                     g2 = _wrap_delta(xref[k, 2] - zq, L)
                     dd = g0 * g0 + g1 * g1 + g2 * g2
-                    if dd > reach * reach:
+                    if test:
+                        far = (need_q + need[k]) * (1.0 + GAP_MARGIN)
+                        if skip and P * P * dd > far * far:
+                            continue
+                        value = _pair_time(x0, dx, q, k, r[a[q]] + r[a[k]], L, s0)
+                        if value < 0.0:
+                            continue
+                    elif dd > reach * reach:
                         continue
+                    else:
+                        value = math.sqrt(dd)
                     if nout < out_k.shape[0]:
                         out_k[nout] = k
-                        out_d[nout] = math.sqrt(dd)
+                        out_d[nout] = value
                     nout += 1
     return nout
 
 
+@jit(inline="always")
+def _direct(c_R, q, after):
+    """Whether slot q's search walks the columns itself (its first after - 1 searches on
+    this list: c_R[q] counts them down from 0) rather than through its cache."""
+    if c_R[q] <= 0.0 and c_R[q] > 1.0 - after:
+        c_R[q] -= 1.0
+        return True
+    return False
+
+
 @jit
-def _cover(q, reach, xref, dyn, alive, nc, start, zkey, L, cache, pool):
-    """Make slot q's candidate cache cover `reach`: the live listed slots within
-    CACHE_SLACK x reach of its reference position, by distance, in the pool (grown when
-    full). Returns (first, end) of its candidates within reach, and the pool."""
+def _cover(q, reach, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, cache, pool):
+    """Slot q's candidate cache for `reach`: the live listed slots within CACHE_SLACK x reach
+    of its reference position and their distances, in the pool (grown when full), made when
+    the search outgrows it (`_direct` says when a search uses it). Returns (first, end) of
+    its candidates in the pool (the caller skips those beyond reach) and the pool."""
     c_start, c_len, c_R = cache
     pool_k, pool_d, used = pool
     if c_R[q] < reach:
         wide = reach * CACHE_SLACK
         while True:
-            cnt = _walk_columns(q, xref, dyn, alive, nc, start, zkey, L, wide, pool_k, pool_d,
-                                used[0])
+            cnt = _walk_columns(q, 0.0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L,
+                                wide, False, 0.0, c_R, False, 1.0, pool_k, pool_d, used[0])
+            # (need_q, need, skip, P: unused without a test)
             if cnt <= pool_k.shape[0]:
                 break
             size = max(2 * pool_k.shape[0], cnt + cnt // 2)
@@ -184,26 +211,19 @@ def _cover(q, reach, xref, dyn, alive, nc, start, zkey, L, cache, pool):
             grown_k[:used[0]] = pool_k[:used[0]]
             grown_d[:used[0]] = pool_d[:used[0]]
             pool_k, pool_d = grown_k, grown_d
-        first = used[0]
-        order = np.argsort(pool_d[first:cnt], kind="mergesort")
-        seg_k = pool_k[first:cnt][order]
-        seg_d = pool_d[first:cnt][order]
-        pool_k[first:cnt] = seg_k
-        pool_d[first:cnt] = seg_d
-        c_start[q] = first
-        c_len[q] = cnt - first
+        c_start[q] = used[0]
+        c_len[q] = cnt - used[0]
         c_R[q] = wide
         used[0] = cnt
-    first = c_start[q]
-    end = _upper_bound(pool_d, first, first + c_len[q], reach)
-    return first, end, (pool_k, pool_d, used)
+    return c_start[q], c_start[q] + c_len[q], (pool_k, pool_d, used)
 
 
 @jit(inline="always")
-def _may_touch(k, dk, need_q, need, skip, P, dyn, alive):
+def _may_touch(k, dk, reach, need_q, need, skip, P, dyn, alive):
     """Whether listed slot k, dk from the searched slot's reference position at the build,
-    can still touch it (`neighbours`: P dk <= need_q + need_k)."""
-    if dyn[k] or not alive[k]:
+    can still touch it: within reach (need_q + M) / P and, with `skip`, P dk <= need_q +
+    need_k (`neighbours`)."""
+    if dk > reach or dyn[k] or not alive[k]:
         return False
     return not skip or P * dk <= (need_q + need[k]) * (1.0 + GAP_MARGIN)
 
@@ -245,7 +265,7 @@ def _leads(reach, p, p2, o, o2):
 
 @jit
 def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_e, xref, dyn,
-                 alive, nc, start, zkey, L, lip, M, P, out_s, out_i, out_j, cache, pool):
+                 alive, nc, start, zkey, L, lip, M, P, out_s, out_i, out_j, cache, pool, after):
     """Every first contact of the step among live aggregates: listed pairs of listed
     aggregates, each dynamic one against the columns and the later dynamic ones. Returns the
     number of events (may exceed the buffers: then the caller retries), of listed pairs
@@ -271,6 +291,9 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
         s = _pair_time(x0, dx, i, j, r[a[i]] + r[a[j]], L, 0.0)
         if s >= 0.0:
             nout = _push(s, i, j, nout, out_s, out_i, out_j)
+    size = out_s.shape[0]
+    ks = np.empty(size, dtype=np.int64)
+    ss = np.empty(size)
     # the live dynamic slots gathered into contiguous arrays, with their plain reach
     inv_L = 1.0 / L
     m = 0
@@ -292,13 +315,21 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
         for p in range(m):
             q = live[p]
             need_q = e[q] * lip + acc_e[q]
-            first, end, pool = _cover(q, (need_q + M) / P, xref, dyn, alive, nc, start, zkey,
-                                      L, cache, pool)
+            reach_q = (need_q + M) / P
+            if _direct(cache[2], q, after):
+                nq = _walk_columns(q, 0.0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L,
+                                   reach_q, True, need_q, need, skip, P, ks, ss, 0)
+                for k in range(min(nq, size)):
+                    nout = _push(ss[k], q, ks[k], nout, out_s, out_i, out_j)
+                nout += max(0, nq - size)
+                continue
+            first, end, pool = _cover(q, reach_q, x0, dx, a, r, xref, dyn, alive, nc, start,
+                                      zkey, L, cache, pool)
             rq = r[a[q]]
             pool_k, pool_d = pool[0], pool[1]
             for c in range(first, end):
                 k = pool_k[c]
-                if _may_touch(k, pool_d[c], need_q, need, skip, P, dyn, alive):
+                if _may_touch(k, pool_d[c], reach_q, need_q, need, skip, P, dyn, alive):
                     s = _pair_time(x0, dx, q, k, rq + r[a[k]], L, 0.0)
                     if s >= 0.0:
                         nout = _push(s, q, k, nout, out_s, out_i, out_j)
@@ -355,7 +386,7 @@ def candidate_events(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
         k, nb.tested, nb.pool = _step_events(
             nb.pairs_i, nb.pairs_j, nb.gap, nb.need, skip, dyn_list, n_dyn, x0, dx, a, r, e,
             acc_e, xref, dyn, alive, nc, nb.start, nb.zkey, nb.grid.L, lip, M,
-            max(nb.P, 1e-300), out_s, out_i, out_j, nb.cache, nb.pool)
+            max(nb.P, 1e-300), out_s, out_i, out_j, nb.cache, nb.pool, CACHE_AFTER)
         if k <= size:
             return out_s[:k], out_i[:k], out_j[:k]
         size = 2 * k
@@ -383,7 +414,7 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
-                    last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool):
+                    last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool, after):
     """Merge the contacts in time order, chaining; returns (merges, dynamic count). Merge
     m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m] (absorbed).
 
@@ -403,6 +434,8 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
     for k in range(ev_s.shape[0]):
         heap.append((ev_s[k], ev_i[k], ev_j[k], 0, 0))
     heapq.heapify(heap)
+    buf_s = np.empty(64)
+    buf_k = np.empty(64, dtype=np.int64)
     merges = 0
     while len(heap) > 0:
         s, i, j, vi, vj = heapq.heappop(heap)
@@ -455,13 +488,27 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         # a dynamic one through the columns
         if nc > 0 and not listed:
             need_i = e[i] * lip + acc_e[i]
-            first, end, pool = _cover(i, (need_i + M) / P, xref, dyn, alive, nc, start, zkey,
-                                      L, cache, pool)
-            pool_k, pool_d = pool[0], pool[1]
-            for c in range(first, end):
-                k = pool_k[c]
-                if _may_touch(k, pool_d[c], need_i, need, skip, P, dyn, alive):
-                    _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
+            reach_i = (need_i + M) / P
+            if _direct(cache[2], i, after):
+                while True:
+                    nq = _walk_columns(i, s, x0, dx, a, r, xref, dyn, alive, nc, start, zkey,
+                                       L, reach_i, True, need_i, need, skip, P, buf_k, buf_s, 0)
+                    if nq <= buf_s.shape[0]:
+                        break
+                    buf_s = np.empty(2 * nq)
+                    buf_k = np.empty(2 * nq, dtype=np.int64)
+                for k in range(nq):
+                    lo = min(i, buf_k[k])
+                    hi = max(i, buf_k[k])
+                    heapq.heappush(heap, (buf_s[k], lo, hi, ver[lo], ver[hi]))
+            else:
+                first, end, pool = _cover(i, reach_i, x0, dx, a, r, xref, dyn, alive, nc,
+                                          start, zkey, L, cache, pool)
+                pool_k, pool_d = pool[0], pool[1]
+                for c in range(first, end):
+                    k = pool_k[c]
+                    if _may_touch(k, pool_d[c], reach_i, need_i, need, skip, P, dyn, alive):
+                        _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
         for p in range(n_dyn):
             k = dyn_list[p]
             if k != i and alive[k]:
@@ -497,7 +544,7 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
                                     nb.adj_start, nb.adj, nb.grid.L, lip, M,
                                     max(nb.P, 1e-300), t0, h, count, exposure, last, coll_a,
                                     coll_b, coll_i, coll_j, nb.need, nb.need_step == nb.steps,
-                                    nb.cache, nb.pool)
+                                    nb.cache, nb.pool, CACHE_AFTER)
     return coll_a[:merges], coll_b[:merges], n_dyn
 
 

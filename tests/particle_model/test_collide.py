@@ -121,9 +121,12 @@ def test_column_search_with_the_flow_lipschitz_bound():
     {"particles.St1": 0.003, "particles.W1": 0.2, "aggregates.gamma": 3.0,
      "run.dt": 0.02},  # inertial, settling
 ], ids=["inertialess", "inertial"])
-def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes):
+@pytest.mark.parametrize("after", [collide.CACHE_AFTER, 1], ids=["cache-later", "cache-now"])
+def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes, after):
     """The candidate list is reused between builds: at every step of real runs (merges,
-    break-ups, dynamic slots, rebuilds) it gives exactly the brute-force contacts."""
+    break-ups, dynamic slots, rebuilds) it gives exactly the brute-force contacts; so do the
+    dynamic slots' candidate caches when every search goes through them (after = 1)."""
+    monkeypatch.setattr(collide, "CACHE_AFTER", after)
     scene = _scene({"particles.N0": 2500, "particles.r1": 0.04, "run.dt": 0.05,
                     "run.t_end": 2.0, **changes})
     original = collide.candidate_events
