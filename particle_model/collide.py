@@ -415,8 +415,9 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
                     last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool, after):
-    """Merge the contacts in time order, chaining; returns (merges, dynamic count). Merge
-    m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m] (absorbed).
+    """Merge the contacts in time order, chaining; returns (merges, dynamic count, candidate
+    pool). Merge m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m]
+    (absorbed).
 
     The merged aggregate keeps slot i and its reference position; it leaves i's line by at
     most f (r_i + r_j + |dx_j - dx_i|) over the step, f = a_j / (a_i + a_j), which is added
