@@ -7,7 +7,8 @@ caches and memory they share):
 
 1. a `paper` run of t_end tau_f (default 500): CPU-s in the dense phase (t < 150) and the
    steady phase, per stage (the engine's wall-clock timers, scaled to the phase's CPU time),
-   the list's life in steps and the listed pairs per aggregate in each phase;
+   the list's life in steps, the listed pairs per aggregate in each phase and how many of
+   them were tested (the others ruled out by the drift bound);
 2. the `quick` scene's run: CPU per aggregate-step against the bare flow evaluation (fluid
    velocity and its gradient, u and grad u, at the same number of points), measured in the
    same process on the run's own mean number of aggregates;
@@ -44,10 +45,11 @@ def _phase(sim, to_step):
     total = sum(wall.values()) or 1.0
     c = {k: sim.counters[k] - c0[k] for k in c0}
     steps = max(c["steps"], 1)
+    live = max(0.5 * (live0 + sim.n_live), 1.0)
     return dict(cpu=cpu, stages={k: cpu * v / total for k, v in wall.items()},
                 steps=c["steps"], builds=c["builds"], life=steps / max(c["builds"], 1),
-                pairs_per_aggregate=c["listed_pair_steps"] / steps
-                / max(0.5 * (live0 + sim.n_live), 1.0),
+                pairs_per_aggregate=c["listed_pair_steps"] / steps / live,
+                tested_per_aggregate=c["listed_pairs_tested"] / steps / live,
                 dynamic_per_step=c["dynamic_slot_steps"] / steps, n_end=sim.n_live)
 
 
@@ -135,14 +137,15 @@ def _main(out_dir, *, t_end, paper):
         lines += [f"`paper` run to t = {t_end:g} tau_f: {total:.1f} CPU-s (target <= "
                   f"{TARGETS['paper_cpu']:g})", "",
                   "| phase | CPU-s | flow | fragmentation | motion | collisions | other | "
-                  "steps per build | listed pairs / aggregate | dynamic slots / step | "
-                  "aggregates at the end |", "|" + "---|" * 11]
+                  "steps per build | listed pairs / aggregate | of which tested | "
+                  "dynamic slots / step | aggregates at the end |", "|" + "---|" * 12]
         for name, ph in ((f"t < {DENSE_END:g}", dense), ("steady", steady)):
             st = ph["stages"]
             lines.append(f"| {name} | {ph['cpu']:.1f} | {st['flow']:.1f} | "
                          f"{st['fragmentation']:.1f} | {st['motion']:.1f} | "
                          f"{st['collisions']:.1f} | {st['other']:.1f} | {ph['life']:.1f} | "
-                         f"{ph['pairs_per_aggregate']:.3f} | {ph['dynamic_per_step']:.0f} | "
+                         f"{ph['pairs_per_aggregate']:.3f} | "
+                         f"{ph['tested_per_aggregate']:.3f} | {ph['dynamic_per_step']:.0f} | "
                          f"{ph['n_end']} |")
         lines.append("")
     per, bare, ratio, n_mean = quick_ratio()

@@ -218,4 +218,6 @@ def test_run_benchmark_phases_add_up():
     assert dense["steps"] == 19 and steady["steps"] == 0  # step 0 ran before the timing
     assert abs(sum(dense["stages"].values()) - dense["cpu"]) <= 1e-9 * max(dense["cpu"], 1)
     assert dense["pairs_per_aggregate"] > 0  # the list built at step 0 is in use
+    # ... and the drift bound spares most of its pairs the test
+    assert 0 < dense["tested_per_aggregate"] < 0.5 * dense["pairs_per_aggregate"]
     assert pr.fixed_cost(steps=10) > 0
