@@ -32,11 +32,18 @@ def test_the_full_study_plan():
     assert base[2].scene.aggregates.zeta_break == 0.6
     rows = s.rows()
     assert len(rows) == 64 * 3 + 64 * 5 == len({r.key for r in rows})
-    # the base point's 12 mean-field solves and 20 realizations come first, then gamma
-    assert {r.point.key for r in rows[:32]} == {p.key for p in base}
-    assert rows[32].point.groups[0][0] == "gamma"
-    assert [r.point.groups[0][0] for r in rows][-1] == "W1"
-    assert {r.seed for r in rows if r.model == "particle"} == {0, 1, 2, 3, 4}
+    # the mean-field solves first, the base point's 12 leading, then gamma's ...
+    assert [r.model for r in rows] == ["meanfield"] * 192 + ["particle"] * 320
+    assert {r.point.key for r in rows[:12]} == {p.key for p in base}
+    assert rows[12].point.groups[0][0] == "gamma"
+    # ... then the realizations seed by seed, each seed over every point (base first, W1
+    # last), so that every sweep has one realization before any has two
+    particle = rows[192:]
+    assert [r.seed for r in particle] == [s for s in range(5) for _ in range(64)]
+    assert all({r.point.key for r in particle[64 * s: 64 * (s + 1)]} == {p.key for p in points}
+               for s in range(5))
+    assert {r.point.key for r in particle[:4]} == {p.key for p in base}
+    assert particle[63].point.groups[0][0] == "W1"
     assert {r.closure for r in rows if r.model == "meanfield"} == set(st.CLOSURES)
     # an asked group includes the shared base point
     gamma = s.rows(only=("gamma",))

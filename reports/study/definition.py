@@ -128,20 +128,22 @@ class Study:
 
     def rows(self, *, only: tuple = (), models: tuple = ("meanfield", "particle")
              ) -> list[RowSpec]:
-        """Every row in work order: group by group, the mean-field solves first (cheap),
-        then the particle runs seed by seed, so each group's picture fills in evenly."""
+        """Every row in work order: the mean-field solves first (cheap), group by group,
+        then the particle runs seed by seed over every group's points, so that each sweep's
+        picture fills in evenly and every sweep has a realization before any has five."""
         points = self.points()
-        out = []
+        out, chosen = [], []
         for group, _, _ in self.groups:
             if only and group not in only:
                 continue
             first = [p for p in points if p.groups[0][0] == group]
             if only:   # an explicitly asked group includes its points listed earlier
                 first = [p for p in points if any(g == group for g, _ in p.groups)]
+            chosen += first
             if "meanfield" in models:
                 out += [self.meanfield_row(p, c) for p in first for c in self.closures]
-            if "particle" in models:
-                out += [self.particle_row(p, s) for s in self.seeds for p in first]
+        if "particle" in models:
+            out += [self.particle_row(p, s) for s in self.seeds for p in chosen]
         return list({r.key: r for r in out}.values())
 
     def particle_row(self, p: Point, seed: int) -> RowSpec:
