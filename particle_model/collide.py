@@ -162,8 +162,7 @@ def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, rea
                     g2 = _wrap_delta(xref[k, 2] - zq, L)
                     dd = g0 * g0 + g1 * g1 + g2 * g2
                     if test:
-                        far = (need_q + need[k]) * (1.0 + GAP_MARGIN)
-                        if skip and P * P * dd > far * far:
+                        if skip and _ruled_out(math.sqrt(dd), P, need_q + need[k]):
                             continue
                         value = _pair_time(x0, dx, q, k, r[a[q]] + r[a[k]], L, s0)
                         if value < 0.0:
@@ -225,7 +224,14 @@ def _may_touch(k, dk, reach, need_q, need, skip, P, dyn, alive):
     need_k (`neighbours`)."""
     if dk > reach or dyn[k] or not alive[k]:
         return False
-    return not skip or P * dk <= (need_q + need[k]) * (1.0 + GAP_MARGIN)
+    return not (skip and _ruled_out(dk, P, need_q + need[k]))
+
+
+@jit(inline="always")
+def _ruled_out(d, P, needs):
+    """Whether two slots d apart at the build cannot touch in this step: P d exceeds the sum
+    of their A + e lip (`neighbours`), with GAP_MARGIN for the round-off."""
+    return P * d > needs * (1.0 + GAP_MARGIN)
 
 
 @jit(inline="always")
@@ -278,12 +284,11 @@ def _step_events(pi, pj, gap, need, skip, dyn_list, n_dyn, x0, dx, a, r, e, acc_
     (e lip + A + M) / P (the drift bound of `cells`); an ALL_PAIRS one (all-pairs grids)
     meets only the other dynamic ones (`neighbours`: any state but LISTED is dynamic)."""
     nout = 0
-    scale = P / (1.0 + GAP_MARGIN)
     tested = 0
     for p in range(pi.shape[0]):
         i = pi[p]
         j = pj[p]
-        if skip and gap[p] * scale > need[i] + need[j]:
+        if skip and _ruled_out(gap[p], P, need[i] + need[j]):
             continue
         if dyn[i] or dyn[j] or not alive[i] or not alive[j]:
             continue

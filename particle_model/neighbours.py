@@ -71,10 +71,10 @@ class NeighbourList:
             self.gap = np.zeros(self.pairs_i.shape[0])
         if self.need is None:
             self.need = np.zeros(self.n_build)
-        if self.cache is None:  # (first, length, distance covered) per slot; (slots,
-            # distances, used) of the pool
+        if self.cache is None:  # (first, length, distance covered) per slot, the first two
+            # read only where the third is > 0; (slots, distances, used) of the pool
             cap = max(self.capacity, self.n_build)
-            self.cache = (np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros(cap))
+            self.cache = (np.empty(cap, np.int64), np.empty(cap, np.int64), np.zeros(cap))
             size = max(1024, cap // 8)
             self.pool = (np.empty(size, np.int64), np.empty(size), np.zeros(1, np.int64))
         # each listed slot's partners (both ways), for re-testing a merged slot that stays
@@ -92,7 +92,7 @@ class NeighbourList:
         z = np.zeros(0, np.int64)
         return cls(grid=cells.ColumnGrid(nc=1, R_cut=-1.0, L=L), start=np.zeros(3, np.int64),
                    zkey=np.zeros(0), n_build=0, first_big=0, pairs_i=z, pairs_j=z,
-                   R=np.zeros(0), gap=np.zeros(0), P=0.0, pair_cap=pair_cap)
+                   R=np.zeros(0), P=0.0, pair_cap=pair_cap)
 
     def advance(self, shrink: float) -> None:
         """One more step on this list: P <- P (1 - G h). (Each slot's A is advanced with its
