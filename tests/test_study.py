@@ -169,6 +169,32 @@ def test_command_line(filled, capsys):
     assert "study 'nope' is unknown" in capsys.readouterr().err
 
 
+def test_time_left_uses_each_class_median_and_scales_the_rest_from_the_base():
+    from reports.study.fill import time_left
+
+    s = st.full_study()
+    rows = s.rows()
+    base_key = {r.point.key for r in rows[:12]}
+    b = s.base
+    done = {}
+    for i, w in enumerate((1e4, 3e4, 2e4)):      # base point: median 2e4 s
+        done[f"b{i}"] = {"model": "particle", "N0": b.particles.N0, "df": b.aggregates.df,
+                         "dt": b.run.dt, "wall_s": w}
+    done["d"] = {"model": "particle", "N0": b.particles.N0, "df": 1.5, "dt": b.run.dt,
+                 "wall_s": 9e4}
+    done["m"] = {"model": "meanfield", "N0": b.particles.N0, "df": 2.0, "dt": 0.01,
+                 "wall_s": 3600.0}
+    todo = [r for r in rows if r.model == "particle" and r.seed == 4]
+    todo = [next(r for r in todo if r.point.key in base_key),                   # 2e4
+            next(r for r in todo if r.scene.aggregates.df == 1.5),             # 9e4
+            next(r for r in todo if r.scene.run.dt == 0.0025),                 # 2e4 * 4
+            next(r for r in todo if r.scene.particles.N0 == 25_000),           # 2e4 / 4
+            next(r for r in rows if r.model == "meanfield")]                   # 3600
+    line = time_left(s, done, todo)
+    assert "about 55.2 h" in line          # (2 + 9 + 8 + 0.5) 1e4 s + 3600 s
+    assert "5 rows (4 particle)" in line and "2 scaled from the base point" in line
+
+
 def test_a_failed_mean_field_solve_is_a_nan_row(monkeypatch):
     import json
 

@@ -7,6 +7,8 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 from reports.study.definition import (
     GROUPS,
     Study,
@@ -71,15 +73,54 @@ def fill(study: Study, *, folder: Path | None = None, workers: int | None = None
 
 def status(study: Study, folder: Path | None = None) -> list[str]:
     """Rows present against planned, per group and model."""
-    done = Store(folder or study.folder).done()
+    store = Store(folder or study.folder)
+    done = store.done()
     lines = []
     for group, _, _ in study.groups:
         for model in ("meanfield", "particle"):
             keys = [r.key for r in study.rows(only=(group,), models=(model,))]
             lines.append(f"{group:<6} {model:<10} {sum(k in done for k in keys):>4} of "
                          f"{len(keys)}")
-    everything = [r.key for r in study.rows()]
-    lines.append(f"all    rows       {sum(k in done for k in everything):>4} of "
+    everything = study.rows()
+    lines.append(f"all    rows       {sum(r.key in done for r in everything):>4} of "
                  f"{len(everything)}")
+    todo = [r for r in everything if r.key not in done]
+    if todo:
+        lines.append(time_left(study, store.rows(), todo))
     return lines
+
+
+def time_left(study: Study, rows: dict[str, dict], todo: list) -> str:
+    """The missing rows' cost at the computed rows' median wall time: per model, and for
+    particles per (N0, df, dt), where the cost changes; a class with no computed row yet is
+    scaled from the base point's median by N0 / dt (so an unmeasured df counts as df's base
+    value: a lower bound where df is lower)."""
+    walls: dict = {}
+    for row in rows.values():
+        if row["model"] == "particle":
+            walls.setdefault((row["N0"], row["df"], row["dt"]), []).append(row["wall_s"])
+        else:
+            walls.setdefault("meanfield", []).append(row["wall_s"])
+    med = {k: float(np.median(v)) for k, v in walls.items() if v}
+    b = study.base
+    base = med.get((b.particles.N0, b.aggregates.df, b.run.dt))
+    total, scaled, unknown = 0.0, 0, 0
+    for r in todo:
+        if r.model != "particle":
+            total += med.get("meanfield", 0.0)
+            continue
+        s = r.scene
+        k = (s.particles.N0, s.aggregates.df, s.run.dt)
+        if k in med:
+            total += med[k]
+        elif base is not None:
+            total += base * s.particles.N0 / b.particles.N0 * b.run.dt / s.run.dt
+            scaled += 1
+        else:
+            unknown += 1
+    n_part = sum(r.model == "particle" for r in todo)
+    note = f"; {scaled} scaled from the base point" if scaled else ""
+    note += f"; {unknown} with no estimate" if unknown else ""
+    return (f"left   {len(todo)} rows ({n_part} particle): about {total / 3600:.1f} h of one "
+            f"worker at the computed rows' median wall time per N0, df and dt{note}")
 
