@@ -8,7 +8,9 @@ normalisation of `compare.physics.shear.flow_modes`, so this flow and the mean-f
 share one law of S.
 
 The series is summed with per-axis phase factors exp(i 2 pi x_d / L) raised to integer
-powers: three sincos per point, then a few multiplies per mode.
+powers: three sincos per point, then a few multiplies per mode. Where every |k_d| <= 1 (the
+paper's kmax^2 = 3) the factors are exp(+-i theta_d) or 1, and each mode multiplies only its
+nonzero ones (`_unit_plan`): the same products, without the ones by 1 and 0.
 
 Shapes: x [n, 3] positions in [0, L); v, u_hat [M, 3] complex amplitudes; u [n, 3].
 """
@@ -148,6 +150,141 @@ def _phases(x, rows, lo, m, inv_L, K, pr, pi, r0, c1, s1):
                 pi[d, K - p, b] = -s
 
 
+@jit
+def _unit_plan(kk):
+    """Per mode (every |k_d| <= 1): the number of nonzero components, then for each in axis
+    order its axis and its sine row in `_unit_phases` (1: exp(+i theta_d), 2: exp(-i theta_d))."""
+    M = kk.shape[0]
+    plan = np.zeros((M, 7), dtype=np.int64)
+    for q in range(M):
+        m = 0
+        for d in range(3):
+            if kk[q, d] != 0:
+                plan[q, 1 + 2 * m] = d
+                plan[q, 2 + 2 * m] = 1 if kk[q, d] > 0 else 2
+                m += 1
+        plan[q, 0] = m
+    return plan
+
+
+@jit
+def _unit_phases(x, rows, lo, m, inv_L, cs, r0):
+    """cs[d, :, b] = (cos, sin, -sin) of 2 pi x_d / L of point rows[lo + b] (or lo + b when
+    rows is empty): the values `_phases` tabulates at p = +-1, by the same arithmetic."""
+    gather = rows.shape[0] > 0
+    for d in range(3):
+        if gather:
+            for b in range(m):
+                r0[b] = x[rows[lo + b], d] * inv_L
+        else:
+            for b in range(m):
+                r0[b] = x[lo + b, d] * inv_L
+        for b in range(m):
+            r = r0[b] - math.floor(r0[b])
+            c, s = _cis_unit(r)
+            cs[d, 0, b] = c
+            cs[d, 1, b] = s
+            cs[d, 2, b] = -s
+
+
+@jit
+def _unit_velocity_sum(cs, plan, ur, ui, m, acc):
+    """acc[:, b] += sum_q Re(2 u_q exp(i theta_q)) from `_unit_phases`: per mode the product
+    of its nonzero axis factors in axis order, as `_phases`' tables give it (the factors 1
+    left out change no bit but the sign of a zero), accumulated as it is formed."""
+    for q in range(plan.shape[0]):
+        nz = plan[q, 0]
+        da, ja, db, jb, dc, jc = (plan[q, 1], plan[q, 2], plan[q, 3], plan[q, 4], plan[q, 5],
+                                  plan[q, 6])
+        a0r, a1r, a2r = ur[q, 0], ur[q, 1], ur[q, 2]
+        a0i, a1i, a2i = ui[q, 0], ui[q, 1], ui[q, 2]
+        if nz == 3:
+            for b in range(m):
+                pa, qa = cs[da, 0, b], cs[da, ja, b]
+                pb, qb = cs[db, 0, b], cs[db, jb, b]
+                re = pa * pb - qa * qb
+                im = pa * qb + qa * pb
+                cr = re * cs[dc, 0, b] - im * cs[dc, jc, b]
+                ci = re * cs[dc, jc, b] + im * cs[dc, 0, b]
+                acc[0, b] += a0r * cr - a0i * ci
+                acc[1, b] += a1r * cr - a1i * ci
+                acc[2, b] += a2r * cr - a2i * ci
+        elif nz == 2:
+            for b in range(m):
+                pa, qa = cs[da, 0, b], cs[da, ja, b]
+                pb, qb = cs[db, 0, b], cs[db, jb, b]
+                cr = pa * pb - qa * qb
+                ci = pa * qb + qa * pb
+                acc[0, b] += a0r * cr - a0i * ci
+                acc[1, b] += a1r * cr - a1i * ci
+                acc[2, b] += a2r * cr - a2i * ci
+        elif nz == 1:
+            for b in range(m):
+                cr = cs[da, 0, b]
+                ci = cs[da, ja, b]
+                acc[0, b] += a0r * cr - a0i * ci
+                acc[1, b] += a1r * cr - a1i * ci
+                acc[2, b] += a2r * cr - a2i * ci
+        else:
+            for b in range(m):
+                acc[0, b] += a0r * 1.0 - a0i * 0.0
+                acc[1, b] += a1r * 1.0 - a1i * 0.0
+                acc[2, b] += a2r * 1.0 - a2i * 0.0
+
+
+@jit(inline="always")
+def _add_gradient(acc, b, cr, ci, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2):
+    """acc[:, b] += d_j u_i of one mode at one point (`_gradient_kernel`'s products)."""
+    g0 = a0r * ci + a0i * cr
+    g1 = a1r * ci + a1i * cr
+    g2 = a2r * ci + a2i * cr
+    acc[0, b] += g0 * f0
+    acc[1, b] += g0 * f1
+    acc[2, b] += g0 * f2
+    acc[3, b] += g1 * f0
+    acc[4, b] += g1 * f1
+    acc[5, b] += g1 * f2
+    acc[6, b] += g2 * f0
+    acc[7, b] += g2 * f1
+    acc[8, b] += g2 * f2
+
+
+@jit
+def _unit_gradient_sum(cs, plan, kk, ur, ui, w, m, acc):
+    """acc[3 i + j, b] += d_j u_i from `_unit_phases` (the products of
+    `_unit_velocity_sum`)."""
+    for q in range(plan.shape[0]):
+        nz = plan[q, 0]
+        da, ja, db, jb, dc, jc = (plan[q, 1], plan[q, 2], plan[q, 3], plan[q, 4], plan[q, 5],
+                                  plan[q, 6])
+        f0, f1, f2 = -w * kk[q, 0], -w * kk[q, 1], -w * kk[q, 2]
+        a0r, a1r, a2r = ur[q, 0], ur[q, 1], ur[q, 2]
+        a0i, a1i, a2i = ui[q, 0], ui[q, 1], ui[q, 2]
+        if nz == 3:
+            for b in range(m):
+                pa, qa = cs[da, 0, b], cs[da, ja, b]
+                pb, qb = cs[db, 0, b], cs[db, jb, b]
+                re = pa * pb - qa * qb
+                im = pa * qb + qa * pb
+                cr = re * cs[dc, 0, b] - im * cs[dc, jc, b]
+                ci = re * cs[dc, jc, b] + im * cs[dc, 0, b]
+                _add_gradient(acc, b, cr, ci, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2)
+        elif nz == 2:
+            for b in range(m):
+                pa, qa = cs[da, 0, b], cs[da, ja, b]
+                pb, qb = cs[db, 0, b], cs[db, jb, b]
+                cr = pa * pb - qa * qb
+                ci = pa * qb + qa * pb
+                _add_gradient(acc, b, cr, ci, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2)
+        elif nz == 1:
+            for b in range(m):
+                _add_gradient(acc, b, cs[da, 0, b], cs[da, ja, b], a0r, a1r, a2r, a0i, a1i,
+                              a2i, f0, f1, f2)
+        else:
+            for b in range(m):
+                _add_gradient(acc, b, 1.0, 0.0, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2)
+
+
 @pjit
 def _velocity_kernel(x, lo_all, hi_all, kk, ur, ui, w, K, u):
     """u[i] for lo_all <= i < hi_all (Eq. 20)."""
@@ -156,17 +293,24 @@ def _velocity_kernel(x, lo_all, hi_all, kk, ur, ui, w, K, u):
     M = kk.shape[0]
     none = np.empty(0, dtype=np.int64)
     inv_L = w / (2.0 * np.pi)
+    unit = K == 1
+    plan = _unit_plan(kk)
     for ch in prange(nchunks):
         pr = np.empty((3, 2 * K + 1, _BLOCK))
         pi = np.empty((3, 2 * K + 1, _BLOCK))
+        cs = np.empty((3, 3, _BLOCK))
         r0, c1, s1 = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
         acc = np.empty((3, _BLOCK))
         hi_ch = min(hi_all, lo_all + (ch + 1) * _CHUNK)
         for lo in range(lo_all + ch * _CHUNK, hi_ch, _BLOCK):
             m = min(_BLOCK, hi_ch - lo)
-            _phases(x, none, lo, m, inv_L, K, pr, pi, r0, c1, s1)
             acc[:] = 0.0
-            for q in range(M):
+            if unit:
+                _unit_phases(x, none, lo, m, inv_L, cs, r0)
+                _unit_velocity_sum(cs, plan, ur, ui, m, acc)
+            else:
+                _phases(x, none, lo, m, inv_L, K, pr, pi, r0, c1, s1)
+            for q in range(0 if unit else M):
                 k0 = kk[q, 0] + K
                 k1 = kk[q, 1] + K
                 k2 = kk[q, 2] + K
@@ -195,17 +339,24 @@ def _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G):
     M = kk.shape[0]
     full = G.shape[0] > 0
     inv_L = w / (2.0 * np.pi)
+    unit = K == 1
+    plan = _unit_plan(kk)
     for ch in prange(nchunks):
         pr = np.empty((3, 2 * K + 1, _BLOCK))
         pi = np.empty((3, 2 * K + 1, _BLOCK))
+        cs = np.empty((3, 3, _BLOCK))
         r0, c1, s1 = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
         acc = np.empty((9, _BLOCK))
         hi_ch = min(n, (ch + 1) * _CHUNK)
         for lo in range(ch * _CHUNK, hi_ch, _BLOCK):
             m = min(_BLOCK, hi_ch - lo)
-            _phases(x, rows, lo, m, inv_L, K, pr, pi, r0, c1, s1)
             acc[:] = 0.0
-            for q in range(M):
+            if unit:
+                _unit_phases(x, rows, lo, m, inv_L, cs, r0)
+                _unit_gradient_sum(cs, plan, kk, ur, ui, w, m, acc)
+            else:
+                _phases(x, rows, lo, m, inv_L, K, pr, pi, r0, c1, s1)
+            for q in range(0 if unit else M):
                 k0 = kk[q, 0] + K
                 k1 = kk[q, 1] + K
                 k2 = kk[q, 2] + K
@@ -217,18 +368,7 @@ def _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G):
                     im = pr[0, k0, b] * pi[1, k1, b] + pi[0, k0, b] * pr[1, k1, b]
                     cr = re * pr[2, k2, b] - im * pi[2, k2, b]
                     ci = re * pi[2, k2, b] + im * pr[2, k2, b]
-                    g0 = a0r * ci + a0i * cr
-                    g1 = a1r * ci + a1i * cr
-                    g2 = a2r * ci + a2i * cr
-                    acc[0, b] += g0 * f0
-                    acc[1, b] += g0 * f1
-                    acc[2, b] += g0 * f2
-                    acc[3, b] += g1 * f0
-                    acc[4, b] += g1 * f1
-                    acc[5, b] += g1 * f2
-                    acc[6, b] += g2 * f0
-                    acc[7, b] += g2 * f1
-                    acc[8, b] += g2 * f2
+                    _add_gradient(acc, b, cr, ci, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2)
             for b in range(m):
                 s01 = 0.5 * (acc[1, b] + acc[3, b])
                 s02 = 0.5 * (acc[2, b] + acc[6, b])

@@ -42,6 +42,29 @@ def test_velocity_and_gradient_match_reference_and_divergence_vanishes(kmax2):
     assert S.max() <= flow.shear_bound(modes, u_hat)
 
 
+def test_unit_wave_numbers_give_the_bits_of_the_general_tables():
+    """Where every |k_d| <= 1 the kernels multiply only a mode's nonzero axis factors; one
+    extra mode with k = (2, 0, 0) and zero amplitude sends the same modes through the general
+    phase tables, which must give the same bits (the paper study's rows were computed by
+    both)."""
+    from dataclasses import replace
+
+    modes = flow.modes_from_scene(_scene(3))
+    assert np.abs(modes.k).max() == 1
+    rng = np.random.default_rng(7)
+    u_hat = flow.projected(modes, flow.stationary_amplitudes(modes, rng))
+    wide = replace(modes, k=np.vstack([modes.k, [[2, 0, 0]]]), E=np.append(modes.E, 0.0),
+                   sigma=np.append(modes.sigma, 0.0))
+    u_wide = np.vstack([u_hat, np.zeros((1, 3))])
+    x = rng.uniform(0.0, modes.L, (700, 3))         # several blocks, the last one partial
+    rows = rng.permutation(700)[:333]
+    assert np.array_equal(flow.velocity(modes, u_hat, x), flow.velocity(wide, u_wide, x))
+    S, G = flow.velocity_gradient(modes, u_hat, x)
+    S_w, G_w = flow.velocity_gradient(wide, u_wide, x)
+    assert np.array_equal(S, S_w) and np.array_equal(G, G_w)
+    assert np.array_equal(flow.shear(modes, u_hat, x, rows), flow.shear(wide, u_wide, x, rows))
+
+
 def test_positions_outside_the_box_are_periodic_images():
     scene = _scene()
     modes = flow.modes_from_scene(scene)
