@@ -40,6 +40,9 @@ CACHE_SLACK = 1.5
 # ... from its CACHE_AFTER-th search on one list on: a slot searched once or twice (short
 # lists, as in dense scenes rebuilt every step or two) walks the columns itself each time
 CACHE_AFTER = 3
+# a column is passed over when its cross-section lies beyond (1 + COLUMN_MARGIN) x the search
+# distance (`_walk_columns`): far above the round-off of the binning and GAP_MARGIN
+COLUMN_MARGIN = 1e-6
 
 
 @jit(inline="always")
@@ -98,18 +101,6 @@ def _lower_bound(z, lo, hi, value):
 
 
 @jit
-def _upper_bound(z, lo, hi, value):
-    """First index k in [lo, hi) with z[k] > value (z sorted there)."""
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if z[mid] <= value:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@jit
 def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, reach, test,
                   need_q, need, skip, P, out_k, out_d, nout):
     """The live listed slots k != q whose position at the build (xref; zkey: its x3 then, the
@@ -127,23 +118,36 @@ def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, rea
     cq0 = min(int(c0q * scale), nc - 1)
     cq1 = min(int(c1q * scale), nc - 1)
     whole = 2.0 * reach >= L
+    # a column whose cross-section lies farther than reach from (c0q, c1q) holds no slot
+    # within reach (COLUMN_MARGIN: room for the round-off of the binning and of the test's
+    # own margin); only the columns of the square around q's are pruned this way
+    w = L / nc
+    far = (reach * (1.0 + COLUMN_MARGIN)) ** 2
     for o0 in range(lo, hi + 1):
         c0 = o0 if full else (cq0 + o0) % nc
+        h0 = 0.0 if full else max(0.0, (cq0 + o0) * w - c0q, c0q - (cq0 + o0 + 1) * w)
         for o1 in range(lo, hi + 1):
             c1 = o1 if full else (cq1 + o1) % nc
+            if not full:
+                h1 = max(0.0, (cq1 + o1) * w - c1q, c1q - (cq1 + o1 + 1) * w)
+                if h0 * h0 + h1 * h1 > far:
+                    continue
             col = c0 * nc + c1
             k0 = start[col]
             k1 = start[col + 1]
             if k0 == k1:
                 continue
             for part in range(3):
+                # [a0, a1) and, from part 0 and 2's lower ends, the slots up to z_top
+                z_top = math.inf
                 if whole:
                     if part > 0:
                         break
                     a0, a1 = k0, k1
                 elif part == 0:
                     a0 = _lower_bound(zkey, k0, k1, zq - reach)
-                    a1 = _upper_bound(zkey, a0, k1, zq + reach)
+                    a1 = k1
+                    z_top = zq + reach
                 elif part == 1:
                     if zq - reach >= 0.0:
                         continue
@@ -153,8 +157,11 @@ def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, rea
                     if zq + reach < L:
                         continue
                     a0 = k0
-                    a1 = _upper_bound(zkey, k0, k1, zq + reach - L)
+                    a1 = k1
+                    z_top = zq + reach - L
                 for k in range(a0, a1):
+                    if zkey[k] > z_top:
+                        break
                     if dyn[k] or not alive[k] or k == q:
                         continue
                     g0 = _wrap_delta(xref[k, 0] - c0q, L)
