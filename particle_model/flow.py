@@ -116,31 +116,20 @@ def _cis_unit(r):
 
 
 @jit
-def _phases(x, rows, lo, m, inv_L, K, pr, pi, r0, c1, s1):
+def _phases(x, rows, lo, m, inv_L, K, pr, pi, cs, r0):
     """pr + i pi [d, K + p, b] = exp(i 2 pi p x_d / L) of point rows[lo + b] (or lo + b when
-    rows is empty), p = -K..K. The sines and cosines go through the separate 1-d scratch
-    arrays r0, c1, s1, which the compiler knows do not alias, so that loop vectorises."""
-    gather = rows.shape[0] > 0
+    rows is empty), p = -K..K, by powers of `_unit_phases`' factors (in cs)."""
+    _unit_phases(x, rows, lo, m, inv_L, cs, r0)
     for d in range(3):
-        if gather:
-            for b in range(m):
-                r0[b] = x[rows[lo + b], d] * inv_L
-        else:
-            for b in range(m):
-                r0[b] = x[lo + b, d] * inv_L
-        for b in range(m):
-            r = r0[b] - math.floor(r0[b])
-            c, s = _cis_unit(r)
-            c1[b] = c
-            s1[b] = s
         for b in range(m):
             pr[d, K, b] = 1.0
             pi[d, K, b] = 0.0
-            pr[d, K + 1, b] = c1[b]
-            pi[d, K + 1, b] = s1[b]
-            pr[d, K - 1, b] = c1[b]
-            pi[d, K - 1, b] = -s1[b]
+            pr[d, K + 1, b] = cs[d, 0, b]
+            pi[d, K + 1, b] = cs[d, 1, b]
+            pr[d, K - 1, b] = cs[d, 0, b]
+            pi[d, K - 1, b] = cs[d, 2, b]
         for p in range(2, K + 1):
+            c1, s1 = cs[d, 0], cs[d, 1]
             for b in range(m):
                 c = pr[d, K + p - 1, b] * c1[b] - pi[d, K + p - 1, b] * s1[b]
                 s = pr[d, K + p - 1, b] * s1[b] + pi[d, K + p - 1, b] * c1[b]
@@ -170,7 +159,9 @@ def _unit_plan(kk):
 @jit
 def _unit_phases(x, rows, lo, m, inv_L, cs, r0):
     """cs[d, :, b] = (cos, sin, -sin) of 2 pi x_d / L of point rows[lo + b] (or lo + b when
-    rows is empty): the values `_phases` tabulates at p = +-1, by the same arithmetic."""
+    rows is empty): the factors at p = +-1. The sines and cosines are computed from the
+    separate 1-d scratch array r0, which the compiler knows does not alias cs, so that the
+    loop vectorises."""
     gather = rows.shape[0] > 0
     for d in range(3):
         if gather:
@@ -299,7 +290,7 @@ def _velocity_kernel(x, lo_all, hi_all, kk, ur, ui, w, K, u):
         pr = np.empty((3, 2 * K + 1, _BLOCK))
         pi = np.empty((3, 2 * K + 1, _BLOCK))
         cs = np.empty((3, 3, _BLOCK))
-        r0, c1, s1 = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
+        r0 = np.empty(_BLOCK)
         acc = np.empty((3, _BLOCK))
         hi_ch = min(hi_all, lo_all + (ch + 1) * _CHUNK)
         for lo in range(lo_all + ch * _CHUNK, hi_ch, _BLOCK):
@@ -309,7 +300,7 @@ def _velocity_kernel(x, lo_all, hi_all, kk, ur, ui, w, K, u):
                 _unit_phases(x, none, lo, m, inv_L, cs, r0)
                 _unit_velocity_sum(cs, plan, ur, ui, m, acc)
             else:
-                _phases(x, none, lo, m, inv_L, K, pr, pi, r0, c1, s1)
+                _phases(x, none, lo, m, inv_L, K, pr, pi, cs, r0)
             for q in range(0 if unit else M):
                 k0 = kk[q, 0] + K
                 k1 = kk[q, 1] + K
@@ -345,7 +336,7 @@ def _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G):
         pr = np.empty((3, 2 * K + 1, _BLOCK))
         pi = np.empty((3, 2 * K + 1, _BLOCK))
         cs = np.empty((3, 3, _BLOCK))
-        r0, c1, s1 = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
+        r0 = np.empty(_BLOCK)
         acc = np.empty((9, _BLOCK))
         hi_ch = min(n, (ch + 1) * _CHUNK)
         for lo in range(ch * _CHUNK, hi_ch, _BLOCK):
@@ -355,7 +346,7 @@ def _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G):
                 _unit_phases(x, rows, lo, m, inv_L, cs, r0)
                 _unit_gradient_sum(cs, plan, kk, ur, ui, w, m, acc)
             else:
-                _phases(x, rows, lo, m, inv_L, K, pr, pi, r0, c1, s1)
+                _phases(x, rows, lo, m, inv_L, K, pr, pi, cs, r0)
             for q in range(0 if unit else M):
                 k0 = kk[q, 0] + K
                 k1 = kk[q, 1] + K
