@@ -223,6 +223,9 @@ def _unit_velocity_sum(cs, plan, ur, ui, m, acc):
                 acc[2, b] += a2r * 1.0 - a2i * 0.0
 
 
+# `_unit_gradient_sum` repeats `_unit_velocity_sum`'s branches on purpose: with the branch
+# on the mode's kind inside the point loop (one shared inline factor function) both kernels
+# ran 7-9 % slower.
 @jit(inline="always")
 def _add_gradient(acc, b, cr, ci, a0r, a1r, a2r, a0i, a1i, a2i, f0, f1, f2):
     """acc[:, b] += d_j u_i of one mode at one point (`_gradient_kernel`'s products)."""
