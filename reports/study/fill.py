@@ -72,7 +72,8 @@ def fill(study: Study, *, folder: Path | None = None, workers: int | None = None
 
 
 def status(study: Study, folder: Path | None = None) -> list[str]:
-    """Rows present against planned, per group and model."""
+    """Rows present against planned, per group and model, and the time the missing ones
+    will take (`time_left`)."""
     store = Store(folder or study.folder)
     done = store.done()
     lines = []
@@ -97,6 +98,8 @@ def time_left(study: Study, rows: dict[str, dict], todo: list) -> str:
     value: a lower bound where df is lower)."""
     walls: dict = {}
     for row in rows.values():
+        if not np.isfinite(row["wall_s"]):
+            continue
         if row["model"] == "particle":
             walls.setdefault((row["N0"], row["df"], row["dt"]), []).append(row["wall_s"])
         else:
