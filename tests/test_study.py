@@ -184,6 +184,7 @@ def test_time_left_uses_each_class_median_and_scales_the_rest_from_the_base():
                  "wall_s": 9e4}
     done["m"] = {"model": "meanfield", "N0": b.particles.N0, "df": 2.0, "dt": 0.01,
                  "wall_s": 3600.0}
+    done["r"] = {**done["d"], "wall_s": 1.0, "resumed": True}   # its last part only: left out
     todo = [r for r in rows if r.model == "particle" and r.seed == 4]
     todo = [next(r for r in todo if r.point.key in base_key),                   # 2e4
             next(r for r in todo if r.scene.aggregates.df == 1.5),             # 9e4

@@ -92,14 +92,15 @@ def status(study: Study, folder: Path | None = None) -> list[str]:
 
 
 def time_left(study: Study, rows: dict[str, dict], todo: list) -> str:
-    """The missing rows' cost at the computed rows' median wall time: per model, and for
+    """The missing rows' cost at the computed rows' median wall time (runs not resumed from a
+    checkpoint): per model, and for
     particles per (N0, df, dt), where the cost changes; a class with no computed row yet is
     scaled from the base point's median by N0 / dt (so an unmeasured df counts as df's base
     value: a lower bound where df is lower)."""
     walls: dict = {}
     for row in rows.values():
-        if not np.isfinite(row["wall_s"]):
-            continue
+        if not np.isfinite(row["wall_s"]) or row.get("resumed"):
+            continue                      # a resumed run's wall time is its last part's
         if row["model"] == "particle":
             walls.setdefault((row["N0"], row["df"], row["dt"]), []).append(row["wall_s"])
         else:
