@@ -105,7 +105,8 @@ def _walk_columns(q, s0, x0, dx, a, r, xref, dyn, alive, nc, start, zkey, L, rea
                   need_q, need, skip, P, out_k, out_d, nout):
     """The live listed slots k != q whose position at the build (xref; zkey: its x3 then, the
     sort key of its column) lies within `reach` of xref[q] (minimum image), from the
-    columns around it (per axis; within the sphere without `test`), appended to out_k from
+    columns whose cross-section comes within reach of it (per axis in x3; within the sphere
+    without `test`), appended to out_k from
     index nout with their distances in out_d; with `test`, only those that touch q from s0
     on (P |d| <= need_q + need_k when `skip`, then the contact time), with that time in
     out_d. Returns the new count (which may exceed the buffers)."""

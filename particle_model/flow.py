@@ -290,8 +290,8 @@ def _velocity_kernel(x, lo_all, hi_all, kk, ur, ui, w, K, u):
     unit = K == 1
     plan = _unit_plan(kk)
     for ch in prange(nchunks):
-        pr = np.empty((3, 2 * K + 1, _BLOCK))
-        pi = np.empty((3, 2 * K + 1, _BLOCK))
+        pr = np.empty((3, 0 if unit else 2 * K + 1, _BLOCK))   # the general tables
+        pi = np.empty((3, 0 if unit else 2 * K + 1, _BLOCK))
         cs = np.empty((3, 3, _BLOCK))
         r0 = np.empty(_BLOCK)
         acc = np.empty((3, _BLOCK))
@@ -336,8 +336,8 @@ def _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G):
     unit = K == 1
     plan = _unit_plan(kk)
     for ch in prange(nchunks):
-        pr = np.empty((3, 2 * K + 1, _BLOCK))
-        pi = np.empty((3, 2 * K + 1, _BLOCK))
+        pr = np.empty((3, 0 if unit else 2 * K + 1, _BLOCK))   # the general tables
+        pi = np.empty((3, 0 if unit else 2 * K + 1, _BLOCK))
         cs = np.empty((3, 3, _BLOCK))
         r0 = np.empty(_BLOCK)
         acc = np.empty((9, _BLOCK))
