@@ -30,6 +30,12 @@ def test_the_full_study_plan():
     assert all(len(p.groups) == 6 for p in base)      # the base point is in every group
     assert base[3].scene.aggregates.zeta_break == 0.0
     assert base[2].scene.aggregates.zeta_break == 0.6
+    # slower aggregation runs longer: t_end ~ 1 / (N0 W1) from the base's 500, df 1.5 1000
+    longer = {(p.groups[0], p.scene.run.t_end) for p in points if p.scene.run.t_end != 500.0}
+    assert longer == {(("N0", 25_000), 2000.0), (("N0", 50_000), 1000.0),
+                      (("W1", 0.052), 1000.0), (("df", 1.5), 1000.0)}
+    assert all(p.scene.run.t_end == 500.0 for p in points
+               if p.groups[0] in (("N0", 200_000), ("df", 1.7), ("gamma", 4.0)))
     rows = s.rows()
     assert len(rows) == 64 * 3 + 64 * 5 == len({r.key for r in rows})
     # the mean-field solves first, the base point's 12 leading, then gamma's ...
@@ -169,7 +175,7 @@ def test_command_line(filled, capsys):
     assert "study 'nope' is unknown" in capsys.readouterr().err
 
 
-def test_time_left_uses_each_class_median_and_scales_the_rest_from_the_base():
+def test_time_left_uses_each_class_median_and_scales_the_rest():
     from reports.study.fill import time_left
 
     s = st.full_study()
@@ -179,21 +185,23 @@ def test_time_left_uses_each_class_median_and_scales_the_rest_from_the_base():
     done = {}
     for i, w in enumerate((1e4, 3e4, 2e4)):      # base point: median 2e4 s
         done[f"b{i}"] = {"model": "particle", "N0": b.particles.N0, "df": b.aggregates.df,
-                         "dt": b.run.dt, "wall_s": w}
-    done["d"] = {"model": "particle", "N0": b.particles.N0, "df": 1.5, "dt": b.run.dt,
-                 "wall_s": 9e4}
+                         "dt": b.run.dt, "W1": b.particles.W1, "t_end": 500.0, "wall_s": w}
+    # df 1.5 measured at 500 tau_f: its rows run 1000
+    done["d"] = {**done["b0"], "df": 1.5, "wall_s": 9e4}
     done["m"] = {"model": "meanfield", "N0": b.particles.N0, "df": 2.0, "dt": 0.01,
                  "wall_s": 3600.0}
     done["r"] = {**done["d"], "wall_s": 1.0, "resumed": True}   # its last part only: left out
     todo = [r for r in rows if r.model == "particle" and r.seed == 4]
     todo = [next(r for r in todo if r.point.key in base_key),                   # 2e4
-            next(r for r in todo if r.scene.aggregates.df == 1.5),             # 9e4
+            next(r for r in todo if r.scene.aggregates.df == 1.5),             # 9e4 * 2
             next(r for r in todo if r.scene.run.dt == 0.0025),                 # 2e4 * 4
-            next(r for r in todo if r.scene.particles.N0 == 25_000),           # 2e4 / 4
+            next(r for r in todo if r.scene.particles.N0 == 25_000),           # 2e4 / 4 * 4
+            next(r for r in todo if r.scene.particles.W1 == 0.052),            # 2e4 * 2
             next(r for r in rows if r.model == "meanfield")]                   # 3600
     line = time_left(s, done, todo)
-    assert "about 55.2 h" in line          # (2 + 9 + 8 + 0.5) 1e4 s + 3600 s
-    assert "5 rows (4 particle)" in line and "2 scaled from the base point" in line
+    assert "about 95.4 h" in line          # (2 + 18 + 8 + 2 + 4) 1e4 s + 3600 s
+    assert "6 rows (5 particle)" in line and "3 scaled from the base point" in line
+    assert "1 scaled by t_end from their class" in line
 
 
 def test_a_failed_mean_field_solve_is_a_nan_row(monkeypatch):

@@ -99,6 +99,10 @@ class Study:
     variants: tuple = VARIANTS
     folder: Path = FOLDER
     checkpoints: Path = CHECKPOINTS
+    t_end: tuple = ()        # ((group, value, t_end), ...): points that run longer than the base
+
+    def run_length(self, group: str, value) -> float | None:
+        return next((t for g, v, t in self.t_end if g == group and v == value), None)
 
     def parameter(self, group: str) -> str | None:
         return next(p for g, p, _ in self.groups if g == group)
@@ -116,6 +120,8 @@ class Study:
                                        + ("" if param is None else f"_{value:g}")}
                     if param is not None:
                         changes[param] = value
+                    if self.run_length(group, value) is not None:
+                        changes["run.t_end"] = self.run_length(group, value)
                     scene = self.base.updated(changes)
                     key = scene.content_hash(without=("meanfield",))
                     if key in seen:
@@ -168,7 +174,16 @@ def full_study() -> Study:
               ("N0", "particles.N0", (25_000, 50_000, 100_000, 200_000)),
               ("dt", "run.dt", (0.01, 0.005, 0.0025)),
               ("W1", "particles.W1", (0.1, 0.052)))
-    return Study("full", base, groups)
+    # Where aggregation is slower, 500 tau_f (about 3 tau_inf at the base point) does not
+    # reach the steady state. Settling drives the collisions, so their rate scales as
+    # N0 * W1 and tau_inf as 1 / (N0 W1): the first realizations at 500 tau_f relaxed with
+    # tau_inf 330 at N0 = 5e4 and 310 at W1 = 0.052 (base 164) and had not left the dense
+    # phase at N0 = 2.5e4. Those points run 500 tau_f * (1e5 / N0) (0.1 / W1), rounded up
+    # to 1000 at W1 = 0.052; df = 1.5 was still drifting (+10 % over the last 250 tau_f)
+    # and runs 1000.
+    t_end = (("N0", 25_000, 2000.0), ("N0", 50_000, 1000.0), ("W1", 0.052, 1000.0),
+             ("df", 1.5, 1000.0))
+    return Study("full", base, groups, t_end=t_end)
 
 
 def tiny_study() -> Study:

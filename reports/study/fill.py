@@ -93,38 +93,47 @@ def status(study: Study, folder: Path | None = None) -> list[str]:
 
 def time_left(study: Study, rows: dict[str, dict], todo: list) -> str:
     """The missing rows' cost at the computed rows' median wall time (runs not resumed from a
-    checkpoint): per model, and for
-    particles per (N0, df, dt), where the cost changes; a class with no computed row yet is
-    scaled from the base point's median by N0 / dt (so an unmeasured df counts as df's base
-    value: a lower bound where df is lower)."""
+    checkpoint): per model, and for particles per (N0, df, dt, W1, t_end), where the cost
+    changes. A class with no computed row yet is scaled by t_end from the same class at
+    another t_end, or else from the base point's median by N0 t_end / dt (so an unmeasured
+    df counts as df's base value: a lower bound where df is lower)."""
+    b = study.base
     walls: dict = {}
     for row in rows.values():
         if not np.isfinite(row["wall_s"]) or row.get("resumed"):
             continue                      # a resumed run's wall time is its last part's
         if row["model"] == "particle":
-            walls.setdefault((row["N0"], row["df"], row["dt"]), []).append(row["wall_s"])
+            k = (row["N0"], row["df"], row["dt"], row.get("W1", b.particles.W1))
+            walls.setdefault(k, {}).setdefault(row.get("t_end", b.run.t_end), []).append(
+                row["wall_s"])
         else:
-            walls.setdefault("meanfield", []).append(row["wall_s"])
-    med = {k: float(np.median(v)) for k, v in walls.items() if v}
-    b = study.base
-    base = med.get((b.particles.N0, b.aggregates.df, b.run.dt))
-    total, scaled, unknown = 0.0, 0, 0
+            walls.setdefault("meanfield", {}).setdefault(0, []).append(row["wall_s"])
+    med = {k: {t: float(np.median(v)) for t, v in byt.items()} for k, byt in walls.items()}
+    base = med.get((b.particles.N0, b.aggregates.df, b.run.dt, b.particles.W1), {}).get(
+        b.run.t_end)
+    total, scaled, stretched, unknown = 0.0, 0, 0, 0
     for r in todo:
         if r.model != "particle":
-            total += med.get("meanfield", 0.0)
+            total += med.get("meanfield", {}).get(0, 0.0)
             continue
         s = r.scene
-        k = (s.particles.N0, s.aggregates.df, s.run.dt)
-        if k in med:
-            total += med[k]
+        t_end = s.run.t_end
+        byt = med.get((s.particles.N0, s.aggregates.df, s.run.dt, s.particles.W1), {})
+        if t_end in byt:
+            total += byt[t_end]
+        elif byt:
+            t_near = min(byt, key=lambda t: abs(t - t_end))
+            total += byt[t_near] * t_end / t_near
+            stretched += 1
         elif base is not None:
-            total += base * s.particles.N0 / b.particles.N0 * b.run.dt / s.run.dt
+            total += (base * s.particles.N0 / b.particles.N0 * b.run.dt / s.run.dt
+                      * t_end / b.run.t_end)
             scaled += 1
         else:
             unknown += 1
     n_part = sum(r.model == "particle" for r in todo)
-    note = f"; {scaled} scaled from the base point" if scaled else ""
+    note = f"; {stretched} scaled by t_end from their class" if stretched else ""
+    note += f"; {scaled} scaled from the base point" if scaled else ""
     note += f"; {unknown} with no estimate" if unknown else ""
     return (f"left   {len(todo)} rows ({n_part} particle): about {total / 3600:.1f} h of one "
-            f"worker at the computed rows' median wall time per N0, df and dt{note}")
-
+            f"worker at the computed rows' median wall time per N0, df, dt, W1 and t_end{note}")
