@@ -61,7 +61,7 @@ class Data:
         keys = {r.key for r in planned}
         self.rows = {k: rows[k] for k in keys if k in rows and k in sums}
         self.sums = {k: sums[k] for k in self.rows}
-        self.stale = sorted(set(rows) - keys)
+        self.stale = {k: rows[k] for k in sorted(set(rows) - keys)}
         self.missing = [r for r in planned if r.key not in self.rows]
 
     def point(self, variant: str, **coords) -> Point | None:

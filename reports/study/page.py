@@ -160,6 +160,22 @@ def _reading(data: Data) -> list[str]:
     return lines
 
 
+def _run_lengths(data: Data) -> list[str]:
+    """Which points run longer than the base, and the superseded shorter runs' steadiness."""
+    study = data.study
+    if not study.t_end:
+        return []
+    longer = ", ".join(f"{g} = {v:g}: {t:g}" for g, v, t in study.t_end)
+    stale = [r for r in data.stale.values() if r["model"] == "particle"]
+    unsteady = sum(not r["steady"] for r in stale)
+    return ["", f"Where aggregation is slower the points run longer than the base's t_end = "
+            f"{study.base.run.t_end:g} tau_f (t_end ~ 1 / (N0 W1), see "
+            f"`reports/study/definition.py`): {longer}."
+            + (f" Their {len(stale)} earlier particle realizations at the base's t_end, "
+               f"{unsteady} of them not steady, stay in the data as ignored rows."
+               if stale else "")]
+
+
 def _missing_table(data: Data) -> list[str]:
     missing = {}
     for r in data.missing:
@@ -170,14 +186,14 @@ def _missing_table(data: Data) -> list[str]:
         return ["Every planned row is present."]
     lines = [f"{len(data.missing)} of {len(data.planned)} planned rows are not computed yet "
              f"(`python -m reports.study fill` computes them):", "",
-             "| groups | variant | gamma | N0 | df | dt | W1 | particle seeds missing | "
-             "mean-field closures missing |", "|---|---|---|---|---|---|---|---|---|"]
+             "| groups | variant | gamma | N0 | df | dt | W1 | t_end | particle seeds missing "
+             "| mean-field closures missing |", "|---|---|---|---|---|---|---|---|---|---|"]
     for e in missing.values():
         p, s = e["point"], e["point"].scene
         groups = ", ".join(g for g, _ in p.groups)
         lines.append(f"| {groups} | {p.variant.label} | {s.aggregates.gamma:g} | "
                      f"{s.particles.N0} | {s.aggregates.df:g} | {s.run.dt:g} | "
-                     f"{s.particles.W1:g} | {', '.join(e['seeds']) or '-'} | "
+                     f"{s.particles.W1:g} | {s.run.t_end:g} | {', '.join(e['seeds']) or '-'} | "
                      f"{', '.join(e['closures']) or '-'} |")
     return lines
 
@@ -205,6 +221,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
         f"{n_part} particle realizations, {have_mf} of {n_mf} mean-field solves"
         + (f" ({len(data.stale)} rows in the data belong to no planned point and are "
            f"ignored)" if data.stale else "") + ".",
+        *_run_lengths(data),
         "",
         "Variants: " + "; ".join(f"**{v.name}** = {v.label} (rule `{v.rule}`, "
                                  f"aggregates.zeta_threshold = {v.zeta_threshold!r})"
