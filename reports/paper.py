@@ -7,10 +7,11 @@ At the paper's own scale (`--scale full`, `make report`) the report is the study
 
 Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both models:
 1. alpha_inf ordering: large-scale > uniform > erosion;
-2. tau_inf independent of gamma;
+2. tau_inf independent of gamma; alpha_inf rising with gamma for every rule, fastest for
+   large-scale and slowest for erosion;
 3. alpha_inf nearly linear in N0, and tau_inf falling with N0;
 4. alpha_inf rising about 100-fold from df = 1.5 to 2.3 (at the scale's df range: the same
-   exponential rate, extrapolated);
+   exponential rate, extrapolated); tau_inf rising with df;
 5. distribution shapes: large-scale a single peak at intermediate radii with an exponential
    tail; erosion a maximum at the smallest size; uniform a plateau at small sizes;
 6. erosion gives the most fragments per break-up event.
@@ -100,6 +101,24 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
             rows.append((f"tau_inf independent of gamma (change over the range < 25 %, "
                          f"{label})", ", ".join(parts),
                          "reproduced" if ok_all and parts else "not reproduced"))
+    # 2b. alpha rises with gamma for every rule, fastest for large-scale, slowest for erosion
+    # (Sec. 3.3: the fitted slope d alpha_inf / d gamma over the sweep)
+    if "gamma" in sweeps:
+        for label, m in models:
+            slope = {}
+            for rule, pts in sweeps["gamma"].items():
+                g = np.array([v for v, _ in pts], float)
+                a = np.array([est(c, "alpha", m) or np.nan for _, c in pts])
+                if not np.isnan(a).any() and g.size >= 2:
+                    slope[rule] = float(_fit_line(g, a)[0][0])
+            if not {"large_scale", "uniform", "erosion"} <= set(slope):
+                continue
+            ok = (min(slope.values()) > 0
+                  and slope["large_scale"] > slope["uniform"] > slope["erosion"])
+            rows.append((f"alpha_inf rises with gamma for every rule, fastest for large-scale, "
+                         f"slowest for erosion (fitted d alpha_inf / d gamma, {label})",
+                         ", ".join(f"{r} {v:+.3g}" for r, v in slope.items()),
+                         "reproduced" if ok else "not reproduced"))
     # 3. alpha linear in N0, tau falling
     if "N0" in sweeps:
         for label, m in models:
@@ -135,6 +154,23 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
             rows.append(("alpha_inf rises ~100-fold from df 1.5 to 2.3 (30-300 accepted; "
                          f"exp fit over the sweep, {label})", ", ".join(parts),
                          "reproduced" if ok and parts else "not reproduced"))
+    # 4b. tau rises with df (Sec. 4: "with increasing fractal dimension the relaxation time
+    # towards steady state ... increase[s]"): the fitted slope over the sweep
+    if "df" in sweeps:
+        for label, m in models:
+            parts, ok = [], True
+            for rule, pts in sweeps["df"].items():
+                d = np.array([v for v, _ in pts], float)
+                tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
+                if np.isnan(tau).any():
+                    ok = False
+                    continue
+                (slope, _), _ = _fit_line(d, tau)
+                change = slope * (d.max() - d.min()) / tau.mean()
+                ok &= change > 0
+                parts.append(f"{rule} {change:+.0%}")
+            rows.append((f"tau_inf rises with df (fitted change over the sweep > 0, {label})",
+                         ", ".join(parts), "reproduced" if ok and parts else "not reproduced"))
     # 5. shapes
     for label, which in (("particles", "dist_particle"), ("mean field", "dist_meanfield")):
         if not all_rules or any(getattr(c, which) is None for c in rules.values()):

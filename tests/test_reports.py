@@ -140,3 +140,41 @@ def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monke
         assert f"## {name}" in page and f"| table of {name} |" in page
         assert f"# title {name}" not in page
     assert "elsewhere" not in page and "python -m reports.measured_paper" in page
+
+
+def _sweep_point(alpha, tau):
+    from types import SimpleNamespace
+
+    from compare.observables import Estimate
+
+    return SimpleNamespace(alpha_particle=Estimate(alpha, 0.0, 1),
+                           tau_particle=Estimate(tau, 0.0, 1), alpha_meanfield=None,
+                           tau_meanfield=None)
+
+
+def test_the_gamma_and_df_trend_findings_follow_the_slopes():
+    from reports.paper import findings
+
+    def verdict(rows, start):
+        return next(v for t, _, v in rows if t.startswith(start))
+
+    gamma = (4.0, 8.0, 12.0)
+    # alpha = slope * gamma: large-scale 3 per unit, uniform 2, erosion 1
+    paper_like = {r: [(g, _sweep_point(k * g, 100.0)) for g in gamma]
+                  for r, k in (("large_scale", 3.0), ("uniform", 2.0), ("erosion", 1.0))}
+    rows = findings({}, {"gamma": paper_like})
+    assert verdict(rows, "alpha_inf rises with gamma") == "reproduced"
+    swapped = {**paper_like, "erosion": paper_like["large_scale"],
+               "large_scale": paper_like["erosion"]}
+    assert verdict(findings({}, {"gamma": swapped}),
+                   "alpha_inf rises with gamma") == "not reproduced"
+    falling = {**paper_like, "erosion": [(g, _sweep_point(20.0 - g, 100.0)) for g in gamma]}
+    assert verdict(findings({}, {"gamma": falling}),
+                   "alpha_inf rises with gamma") == "not reproduced"
+    df = (1.5, 1.9, 2.3)
+    rising = {r: [(d, _sweep_point(10.0, 100.0 * d)) for d in df]
+              for r in ("large_scale", "uniform", "erosion")}
+    assert verdict(findings({}, {"df": rising}), "tau_inf rises with df") == "reproduced"
+    one_falls = {**rising, "uniform": [(d, _sweep_point(10.0, 300.0 - 100.0 * d)) for d in df]}
+    assert verdict(findings({}, {"df": one_falls}),
+                   "tau_inf rises with df") == "not reproduced"
