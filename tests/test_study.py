@@ -56,6 +56,20 @@ def test_the_full_study_plan():
     assert len(gamma) == 4 * 5 * (3 + 5)
 
 
+def test_every_point_is_found_by_its_group_value(tmp_path):
+    from reports.study.data import Data
+
+    data = Data(st.full_study(), tmp_path)          # no rows: the plan alone
+    found = 0
+    for p in data.points:
+        for g, value in p.groups:
+            if g != "base":
+                assert data.point(p.variant.name, **{g: value}) is p
+                found += 1
+    assert found > len(data.points)                 # the base point through every group
+    assert data.point("uniform", N0=25_000).scene.run.t_end == 2000.0
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     folder = tmp_path_factory.mktemp("study")

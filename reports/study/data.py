@@ -67,6 +67,9 @@ class Data:
     def point(self, variant: str, **coords) -> Point | None:
         """The point of a variant at the base with `coords` changed (group names)."""
         changes = {self.study.parameter(g): v for g, v in coords.items()}
+        for g, v in coords.items():       # points that run longer (`Study.t_end`)
+            if self.study.run_length(g, v) is not None:
+                changes["run.t_end"] = self.study.run_length(g, v)
         scene = self.study.base.updated({
             **changes, "aggregates.rule": _variant(variant).rule,
             "aggregates.zeta_threshold": _variant(variant).zeta_threshold})

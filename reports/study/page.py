@@ -130,31 +130,44 @@ def _reading(data: Data) -> list[str]:
             lines.append(f"- {label}, {who}: alpha_inf ordered "
                          + " > ".join(f"{n} ({e.value:.4g})" for n, e in order)
                          + f"; erosion / large-scale = {es[2].value / es[0].value:.3g}.")
+    medians = {}
     for c in study.closures:
-        da, dt_ = [], []
+        da, dt_, where, unsteady = [], [], [], 0
         for p in data.points:
             v = data.view(p, c)
             if v.alpha_particle is None or v.alpha_meanfield is None:
                 continue
+            if not v.alpha_particle.steady:      # a realization that had not settled
+                unsteady += 1
+                continue
             if math.isfinite(v.alpha_meanfield.value):
                 da.append(v.alpha_meanfield.value / v.alpha_particle.value - 1)
                 dt_.append(v.tau_meanfield.value / v.tau_particle.value - 1)
+                where.append(_point_label(p))
         if da:
-            lines.append(f"- mean field {c} against the particles over {len(da)} points: "
-                         f"alpha_inf {min(da):+.0%} to {max(da):+.0%} (median "
-                         f"{np.median(da):+.0%}), tau_inf {min(dt_):+.0%} to {max(dt_):+.0%} "
-                         f"(median {np.median(dt_):+.0%}).")
-    for group, what in (("dt", "dt"), ("W1", "W1")):
+            medians[c] = float(np.median(da))
+            lo, hi = int(np.argmin(da)), int(np.argmax(da))
+            lines.append(f"- mean field {c} against the particles over {len(da)} points "
+                         f"whose particle realizations are all steady"
+                         + (f" ({unsteady} others left out)" if unsteady else "") + ": "
+                         f"alpha_inf {da[lo]:+.0%} ({where[lo]}) to {da[hi]:+.0%} "
+                         f"({where[hi]}), median {np.median(da):+.0%}; tau_inf "
+                         f"{min(dt_):+.0%} to {max(dt_):+.0%} (median {np.median(dt_):+.0%}).")
+    lines += _closure_reason(medians) + _df_tau_reason(data, primary)
+    for group in ("dt", "W1"):
         values = next(v for g, _, v in study.groups if g == group)
-        parts = []
-        for var in study.variants:
-            a = data.view(data.point(var.name, **{group: values[0]}), primary)
-            b = data.view(data.point(var.name, **{group: values[-1]}), primary)
-            if a and b and a.alpha_particle and b.alpha_particle:
-                parts.append(f"{var.label} {_rel(a.alpha_particle, b.alpha_particle)}")
-        if parts:
-            lines.append(f"- particles' alpha_inf from {what} = {values[0]:g} to "
-                         f"{values[-1]:g}: " + ", ".join(parts) + ".")
+        for m, who in (("particle", "particles'"), ("meanfield", f"mean field ({primary})")):
+            parts = []
+            for var in study.variants:
+                a = data.view(data.point(var.name, **{group: values[0]}), primary)
+                b = data.view(data.point(var.name, **{group: values[-1]}), primary)
+                ea = getattr(a, f"alpha_{m}") if a else None
+                eb = getattr(b, f"alpha_{m}") if b else None
+                if ea and eb:
+                    parts.append(f"{var.label} {_rel(ea, eb)}")
+            if parts:
+                lines.append(f"- {who} alpha_inf from {group} = {values[0]:g} to "
+                             f"{values[-1]:g}: " + ", ".join(parts) + ".")
     if not lines[1:]:
         lines.append("- no point has both models yet: see the missing rows below.")
     return lines
@@ -174,6 +187,49 @@ def _run_lengths(data: Data) -> list[str]:
             + (f" Their {len(stale)} earlier particle realizations at the base's t_end, "
                f"{unsteady} of them not steady, stay in the data as ignored rows."
                if stale else "")]
+
+
+def _point_label(p: Point) -> str:
+    g, value = p.groups[0]
+    return f"{p.variant.name}, " + ("base point" if g == "base" else f"{g} = {value:g}")
+
+
+def _closure_reason(medians: dict) -> list[str]:
+    """Why the closures differ: formation alone never breaks an existing aggregate."""
+    if "formation" not in medians or len(medians) < 2:
+        return []
+    others = ", ".join(f"{c} {m:+.0%}" for c, m in medians.items() if c != "formation")
+    return [f"- why the closures differ: `formation` breaks only aggregates formed above "
+            f"their threshold, never an existing one (docs/meanfield.md#f1-formation), so "
+            f"the mean field grows too large (median {medians['formation']:+.0%}); letting "
+            f"existing aggregates break as well brings the median to {others}. "
+            f"`formation_crossing` is the particle model's own mechanism (a check every dt)."]
+
+
+def _df_tau_reason(data: Data, closure: str) -> list[str]:
+    """tau_inf against df in both models, at the df sweep's ends (large-scale)."""
+    values = next(v for g, _, v in data.study.groups if g == "df")
+    ends = {}
+    for m in ("particle", "meanfield"):
+        pts = [(x, getattr(v, f"tau_{m}")) for x in values
+               if (v := data.view(data.point("large_scale", df=x), closure)) is not None
+               and getattr(v, f"tau_{m}") is not None
+               and math.isfinite(getattr(v, f"tau_{m}").value)]
+        if len(pts) >= 2:
+            ends[m] = (pts[0], pts[-1])
+    if len(ends) < 2:
+        return []
+    (p0, p1), (m0, m1) = ends["particle"], ends["meanfield"]
+    falls = p1[1].value < p0[1].value and m1[1].value < m0[1].value
+    text = (f"- tau_inf against df (large-scale): particles {p0[1].value:.4g} at df = "
+            f"{p0[0]:g} to {p1[1].value:.4g} at {p1[0]:g}, mean field ({closure}) "
+            f"{m0[1].value:.4g} at {m0[0]:g} to {m1[1].value:.4g} at {m1[0]:g}")
+    if falls:
+        text += (": both fall, where the paper says it rises. The two models agree with each "
+                 "other, so the difference from the paper lies in what they share (kernels, "
+                 "the thresholds of Eq. 17, the flow's shear law), not in what the mean field "
+                 "leaves out.")
+    return [text + ("" if falls else ".")]
 
 
 def _missing_table(data: Data) -> list[str]:
