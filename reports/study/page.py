@@ -286,6 +286,10 @@ def render(study: Study, folder: Path | None = None) -> Path:
           "uses `erosion_zeta0`; large-scale and uniform have zeta = 0 and are the same "
           "under both.",
         "", "## Reading", "", *_reading(data),
+        *(["", "Which part of the mean field (kernel or closure) carries its distance from the "
+            "particles at the base point, from kernels and closures measured in particle runs: "
+            "[measured.md](measured.md) (`python -m reports.measured_paper`)."]
+          if (out / "measured.md").exists() else []),
         "", "## Base point", "", *_estimate_header(study, "variant"),
         *_estimate_rows(data, [(v.label, data.point(v.name)) for v in study.variants]),
         "", "Particles: mean ± standard error over the realizations (their number); "
