@@ -182,8 +182,8 @@ def _run_lengths(data: Data) -> list[str]:
     stale = [r for r in data.stale.values() if r["model"] == "particle"]
     unsteady = sum(not r["steady"] for r in stale)
     return ["", f"Where aggregation is slower the points run longer than the base's t_end = "
-            f"{study.base.run.t_end:g} tau_f (t_end ~ 1 / (N0 W1), see "
-            f"`reports/study/definition.py`): {longer}."
+            f"{study.base.run.t_end:g} tau_f (where N0 or W1 changes, t_end ~ 1 / (N0 W1); see "
+            f"`reports/study/definition.py` for the others): {longer}."
             + (f" Their {len(stale)} earlier particle realizations at the base's t_end, "
                f"{unsteady} of them not steady, stay in the data as ignored rows."
                if stale else "")]
@@ -227,8 +227,8 @@ def _df_tau_reason(data: Data, closure: str) -> list[str]:
     if falls:
         text += (": both fall, where the paper says it rises. The two models agree with each "
                  "other, so the difference from the paper lies in what they share (kernels, "
-                 "the thresholds of Eq. 17, the flow's shear law), not in what the mean field "
-                 "leaves out.")
+                 "the thresholds of Eq. 17, the flow's shear law, the measure of Eq. 24), not "
+                 "in what the mean field leaves out.")
     return [text + ("" if falls else ".")]
 
 
