@@ -74,6 +74,20 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
         e = getattr(comp, f"{q}_{m}")
         return None if e is None else e.value
 
+    def tau_changes(sweep, m) -> dict:
+        """Per rule, tau_inf's fitted change over the sweep relative to its mean (None
+        where a point lacks it)."""
+        out = {}
+        for rule, pts in sweep.items():
+            x = np.array([v for v, _ in pts], float)
+            tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
+            if np.isnan(tau).any():
+                out[rule] = None
+                continue
+            (slope, _), _ = _fit_line(x, tau)
+            out[rule] = float(slope * (x.max() - x.min()) / tau.mean())
+        return out
+
     all_rules = {"large_scale", "uniform", "erosion"} <= set(rules)
     # 1. ordering
     for label, m in models:
@@ -87,17 +101,10 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # 2. tau independent of gamma: fitted relative slope over the range below 25 %
     if "gamma" in sweeps:
         for label, m in models:
-            parts, ok_all = [], True
-            for rule, pts in sweeps["gamma"].items():
-                g = np.array([v for v, _ in pts], float)
-                tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
-                if np.isnan(tau).any():
-                    ok_all = False
-                    continue
-                (slope, _), _ = _fit_line(g, tau)
-                change = slope * (g.max() - g.min()) / tau.mean()
-                ok_all &= abs(change) < 0.25
-                parts.append(f"{rule} {change:+.0%}")
+            change = tau_changes(sweeps["gamma"], m)
+            ok_all = None not in change.values() and all(abs(c) < 0.25 for c in
+                                                         change.values())
+            parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
             rows.append((f"tau_inf independent of gamma (change over the range < 25 %, "
                          f"{label})", ", ".join(parts),
                          "reproduced" if ok_all and parts else "not reproduced"))
@@ -158,17 +165,9 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # towards steady state ... increase[s]"): the fitted slope over the sweep
     if "df" in sweeps:
         for label, m in models:
-            parts, ok = [], True
-            for rule, pts in sweeps["df"].items():
-                d = np.array([v for v, _ in pts], float)
-                tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
-                if np.isnan(tau).any():
-                    ok = False
-                    continue
-                (slope, _), _ = _fit_line(d, tau)
-                change = slope * (d.max() - d.min()) / tau.mean()
-                ok &= change > 0
-                parts.append(f"{rule} {change:+.0%}")
+            change = tau_changes(sweeps["df"], m)
+            ok = None not in change.values() and all(c > 0 for c in change.values())
+            parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
             rows.append((f"tau_inf rises with df (fitted change over the sweep > 0, {label})",
                          ", ".join(parts), "reproduced" if ok and parts else "not reproduced"))
     # 5. shapes
