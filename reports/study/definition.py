@@ -180,7 +180,10 @@ def full_study() -> Study:
     # tau_inf 330 at N0 = 5e4 and 310 at W1 = 0.052 (base 164) and had not left the dense
     # phase at N0 = 2.5e4. Those points run 500 tau_f * (1e5 / N0) (0.1 / W1), rounded up
     # to 1000 at W1 = 0.052; df = 1.5 was still drifting (+10 % over the last 250 tau_f)
-    # and runs 1000.
+    # and runs 1000: the same seeds then end 1-6 % higher (4 realizations). gamma = 4, as
+    # low in alpha_inf (about 3.5), had 3 of 15 realizations not steady at 500 and stays
+    # there (running it to 1000 would cost about as much as the whole df sweep): expect
+    # its alpha_inf a few per cent low.
     t_end = (("N0", 25_000, 2000.0), ("N0", 50_000, 1000.0), ("W1", 0.052, 1000.0),
              ("df", 1.5, 1000.0))
     return Study("full", base, groups, t_end=t_end)
