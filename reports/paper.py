@@ -74,18 +74,19 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
         e = getattr(comp, f"{q}_{m}")
         return None if e is None else e.value
 
-    def tau_changes(sweep, m) -> dict:
-        """Per rule, tau_inf's fitted change over the sweep relative to its mean (None
-        where a point lacks it)."""
+    def fitted(sweep, q, m, relative=True) -> dict:
+        """Per rule, the slope of q (alpha or tau) fitted over the sweep, or with `relative`
+        its change over the sweep's range relative to its mean (None where a point lacks
+        it)."""
         out = {}
         for rule, pts in sweep.items():
             x = np.array([v for v, _ in pts], float)
-            tau = np.array([est(c, "tau", m) or np.nan for _, c in pts])
-            if np.isnan(tau).any():
+            y = np.array([est(c, q, m) or np.nan for _, c in pts])
+            if np.isnan(y).any() or x.size < 2:
                 out[rule] = None
                 continue
-            (slope, _), _ = _fit_line(x, tau)
-            out[rule] = float(slope * (x.max() - x.min()) / tau.mean())
+            (slope, _), _ = _fit_line(x, y)
+            out[rule] = float(slope * (x.max() - x.min()) / y.mean() if relative else slope)
         return out
 
     all_rules = {"large_scale", "uniform", "erosion"} <= set(rules)
@@ -101,7 +102,7 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # 2. tau independent of gamma: fitted relative slope over the range below 25 %
     if "gamma" in sweeps:
         for label, m in models:
-            change = tau_changes(sweeps["gamma"], m)
+            change = fitted(sweeps["gamma"], "tau", m)
             ok_all = None not in change.values() and all(abs(c) < 0.25 for c in
                                                          change.values())
             parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
@@ -112,12 +113,8 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # (Sec. 3.3: the fitted slope d alpha_inf / d gamma over the sweep)
     if "gamma" in sweeps:
         for label, m in models:
-            slope = {}
-            for rule, pts in sweeps["gamma"].items():
-                g = np.array([v for v, _ in pts], float)
-                a = np.array([est(c, "alpha", m) or np.nan for _, c in pts])
-                if not np.isnan(a).any() and g.size >= 2:
-                    slope[rule] = float(_fit_line(g, a)[0][0])
+            slope = {r: v for r, v in fitted(sweeps["gamma"], "alpha", m, relative=False).items()
+                     if v is not None}
             if not {"large_scale", "uniform", "erosion"} <= set(slope):
                 continue
             ok = (min(slope.values()) > 0
@@ -165,7 +162,7 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # towards steady state ... increase[s]"): the fitted slope over the sweep
     if "df" in sweeps:
         for label, m in models:
-            change = tau_changes(sweeps["df"], m)
+            change = fitted(sweeps["df"], "tau", m)
             ok = None not in change.values() and all(c > 0 for c in change.values())
             parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
             rows.append((f"tau_inf rises with df (fitted change over the sweep > 0, {label})",

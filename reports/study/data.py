@@ -13,10 +13,8 @@ from compare import names
 from compare import observables as ob
 from compare.scene import Scene
 from reports.study.definition import (
-    VARIANTS,
     Point,
     Study,
-    Variant,
 )
 from reports.study.rows import study_edges
 from reports.study.store import (
@@ -56,6 +54,7 @@ class Data:
         rows, sums = store.rows(), store.summaries()
         self.points = study.points()
         self.by_key = {p.key: p for p in self.points}
+        self.by_group = {(p.variant.name, g, v): p for p in self.points for g, v in p.groups}
         planned = study.rows()
         self.planned = planned
         keys = {r.key for r in planned}
@@ -65,15 +64,12 @@ class Data:
         self.missing = [r for r in planned if r.key not in self.rows]
 
     def point(self, variant: str, **coords) -> Point | None:
-        """The point of a variant at the base with `coords` changed (group names)."""
-        changes = {self.study.parameter(g): v for g, v in coords.items()}
-        for g, v in coords.items():       # points that run longer (`Study.t_end`)
-            if self.study.run_length(g, v) is not None:
-                changes["run.t_end"] = self.study.run_length(g, v)
-        scene = self.study.base.updated({
-            **changes, "aggregates.rule": _variant(variant).rule,
-            "aggregates.zeta_threshold": _variant(variant).zeta_threshold})
-        return self.by_key.get(scene.content_hash(without=("meanfield",)))
+        """The point of a variant at the base, or at one group's value (`point("uniform",
+        N0=25_000)`), as the study planned it (run length included)."""
+        if len(coords) > 1:
+            raise TypeError(f"a point is looked up by one group's value, not {coords}")
+        group, value = next(iter(coords.items()), ("base", None))
+        return self.by_group.get((variant, group, value))
 
     def particle_rows(self, p: Point) -> list[tuple[dict, dict]]:
         out = []
@@ -112,10 +108,6 @@ class Data:
             dm = s["distribution"] if r["steady"] else None
         return PointView(p.scene, ap, tp, am, tm, edges, dp, dm,
                          [_fragments_dataset(s) for _, s in prs])
-
-
-def _variant(name: str) -> Variant:
-    return next(v for v in VARIANTS if v.name == name)
 
 
 def _fmt(e: ob.Estimate | None, spec=".4g") -> str:

@@ -101,9 +101,6 @@ class Study:
     checkpoints: Path = CHECKPOINTS
     t_end: tuple = ()        # ((group, value, t_end), ...): points that run longer than the base
 
-    def run_length(self, group: str, value) -> float | None:
-        return next((t for g, v, t in self.t_end if g == group and v == value), None)
-
     def parameter(self, group: str) -> str | None:
         return next(p for g, p, _ in self.groups if g == group)
 
@@ -111,6 +108,7 @@ class Study:
         """Every point, each once, in the order of the groups (then the variants)."""
         seen: dict[str, Point] = {}
         order = []
+        longer = {(g, v): t for g, v, t in self.t_end}
         for group, param, values in self.groups:
             for value in values:
                 for var in self.variants:
@@ -120,8 +118,8 @@ class Study:
                                        + ("" if param is None else f"_{value:g}")}
                     if param is not None:
                         changes[param] = value
-                    if self.run_length(group, value) is not None:
-                        changes["run.t_end"] = self.run_length(group, value)
+                    if (group, value) in longer:
+                        changes["run.t_end"] = longer[(group, value)]
                     scene = self.base.updated(changes)
                     key = scene.content_hash(without=("meanfield",))
                     if key in seen:

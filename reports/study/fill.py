@@ -98,23 +98,24 @@ def time_left(study: Study, rows: dict[str, dict], todo: list) -> str:
     another t_end, or else from the base point's median by N0 t_end / dt (so an unmeasured
     df counts as df's base value: a lower bound where df is lower)."""
     b = study.base
-    walls: dict = {}
+    walls: dict = {}                      # (N0, df, dt, W1) -> {t_end: [wall_s, ...]}
+    mf_walls = []
     for row in rows.values():
         if not np.isfinite(row["wall_s"]) or row.get("resumed"):
             continue                      # a resumed run's wall time is its last part's
         if row["model"] == "particle":
-            k = (row["N0"], row["df"], row["dt"], row.get("W1", b.particles.W1))
-            walls.setdefault(k, {}).setdefault(row.get("t_end", b.run.t_end), []).append(
-                row["wall_s"])
+            k = (row["N0"], row["df"], row["dt"], row["W1"])
+            walls.setdefault(k, {}).setdefault(row["t_end"], []).append(row["wall_s"])
         else:
-            walls.setdefault("meanfield", {}).setdefault(0, []).append(row["wall_s"])
+            mf_walls.append(row["wall_s"])
     med = {k: {t: float(np.median(v)) for t, v in byt.items()} for k, byt in walls.items()}
+    mf_med = float(np.median(mf_walls)) if mf_walls else 0.0
     base = med.get((b.particles.N0, b.aggregates.df, b.run.dt, b.particles.W1), {}).get(
         b.run.t_end)
     total, scaled, stretched, unknown = 0.0, 0, 0, 0
     for r in todo:
         if r.model != "particle":
-            total += med.get("meanfield", {}).get(0, 0.0)
+            total += mf_med
             continue
         s = r.scene
         t_end = s.run.t_end

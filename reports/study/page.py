@@ -156,11 +156,12 @@ def _reading(data: Data) -> list[str]:
     lines += _closure_reason(medians) + _df_tau_reason(data, primary)
     for group in ("dt", "W1"):
         values = next(v for g, _, v in study.groups if g == group)
+        ends = [(var, data.view(data.point(var.name, **{group: values[0]}), primary),
+                 data.view(data.point(var.name, **{group: values[-1]}), primary))
+                for var in study.variants]
         for m, who in (("particle", "particles'"), ("meanfield", f"mean field ({primary})")):
             parts = []
-            for var in study.variants:
-                a = data.view(data.point(var.name, **{group: values[0]}), primary)
-                b = data.view(data.point(var.name, **{group: values[-1]}), primary)
+            for var, a, b in ends:
                 ea = getattr(a, f"alpha_{m}") if a else None
                 eb = getattr(b, f"alpha_{m}") if b else None
                 if ea and eb:
