@@ -253,3 +253,14 @@ def test_compare_report_routes_the_full_paper_report_to_the_study(monkeypatch, t
     registry.run_report("study", out_dir=tmp_path, scale="tiny", scheduler="tcp://x:1")
     assert calls == [(None, {"scheduler": None, "study": "full"}),
                      (tmp_path, {"scheduler": "tcp://x:1", "study": "tiny"})]
+
+
+def test_a_particle_estimate_names_its_realizations_even_one():
+    """One realization's error is its time average's, not the spread over realizations: the
+    count says which, and a mean-field value (no error) stands alone."""
+    from compare.observables import Estimate
+    from reports.study.data import _fmt
+
+    assert _fmt(Estimate(25.73, 0.19, 1)) == "25.73 ± 0.19 (1)"
+    assert _fmt(Estimate(37.44, 1.1, 5)) == "37.44 ± 1.1 (5)"
+    assert _fmt(Estimate(31.29, 0.0, 1)) == "31.29"

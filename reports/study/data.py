@@ -116,7 +116,7 @@ def _fmt(e: ob.Estimate | None, spec=".4g") -> str:
     if not math.isfinite(e.value):
         return "no steady state"
     if e.n > 1 or e.stderr > 0:
-        return f"{e.value:{spec}} ± {e.stderr:.2g}" + (f" ({e.n})" if e.n > 1 else "")
+        return f"{e.value:{spec}} ± {e.stderr:.2g} ({e.n})"
     return f"{e.value:{spec}}"
 
 

@@ -293,7 +293,8 @@ def render(study: Study, folder: Path | None = None) -> Path:
           if (out / "measured.md").exists() else []),
         "", "## Base point", "", *_estimate_header(study, "variant"),
         *_estimate_rows(data, [(v.label, data.point(v.name)) for v in study.variants]),
-        "", "Particles: mean ± standard error over the realizations (their number); "
+        "", "Particles: mean ± standard error over the realizations (their number; of one "
+        "realization, the standard error of its own time average); "
         "mean field: the relative difference to the particles in brackets.",
         "", "## Findings of the paper at this scale", "",
         "The checklist of `reports/paper.py` on the points computed so far, for each "
