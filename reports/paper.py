@@ -12,8 +12,10 @@ Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both m
 3. alpha_inf nearly linear in N0, and tau_inf falling with N0;
 4. alpha_inf rising about 100-fold from df = 1.5 to 2.3 (at the scale's df range: the same
    exponential rate, extrapolated); tau_inf rising with df;
-5. distribution shapes: large-scale a single peak at intermediate radii with an exponential
-   tail; erosion a maximum at the smallest size; uniform a plateau at small sizes;
+5. distribution shapes, as the number of aggregates per unit radius (dN/dr: a histogram of
+   equal-width radius bins, whatever the bins the data are kept on): large-scale a single
+   peak at intermediate radii with an exponential tail; erosion a maximum at the smallest
+   size; uniform a plateau at small sizes;
 6. erosion gives the most fragments per break-up event.
 """
 
@@ -50,19 +52,29 @@ def _mean_fragments(comp) -> float:
     return float((n * ev).sum() / ev.sum()) if ev.sum() > 0 else float("nan")
 
 
-def _shape(dist: np.ndarray) -> dict:
-    """Peak position and the log-linear fit of the right tail of a radius histogram."""
+def _shape(dist: np.ndarray, edges: np.ndarray) -> dict:
+    """Shape of a steady size distribution given as counts per radius bin (edges): as dN/dr,
+    each count over its bin's width in r, the peak bin, the fits of the right tail (the
+    peak's bin on) as an exponential in r (ln dN/dr linear in r: tail_r2) and as a power law
+    (linear in ln r: power_r2), and the plateau: min / max of dN/dr over the bins up to the
+    peak, the first three at least. log_peak: the peak of dN/d ln r, the figures' axis."""
     d = np.asarray(dist, float)
+    edges = np.asarray(edges, float)
     nz = np.flatnonzero(d > 0)
     if nz.size < 3:
-        return {"peak": 0, "tail_r2": float("nan"), "plateau": float("nan")}
-    peak = int(np.argmax(d))
+        return {"peak": 0, "log_peak": 0, "tail_r2": float("nan"),
+                "power_r2": float("nan"), "plateau": float("nan")}
+    dens = d / np.diff(edges)
+    r = 0.5 * (edges[1:] + edges[:-1])
+    peak = int(np.argmax(dens))
     tail = np.arange(peak, nz[-1] + 1)
     tail = tail[d[tail] > 0]
-    r2 = _fit_line(tail, np.log(d[tail]))[1] if tail.size >= 3 else float("nan")
-    head = d[: max(2, peak + 1)]
-    plateau = float(head.min() / head.max()) if head.max() > 0 else float("nan")
-    return {"peak": peak, "tail_r2": float(r2), "plateau": plateau}
+    fits = [_fit_line(x, np.log(dens[tail]))[1] if tail.size >= 3 else float("nan")
+            for x in (r[tail], np.log(r[tail]))]
+    head = dens[: max(3, peak + 1)]
+    return {"peak": peak, "log_peak": int(np.argmax(d / np.diff(np.log(edges)))),
+            "tail_r2": float(fits[0]), "power_r2": float(fits[1]),
+            "plateau": float(head.min() / head.max())}
 
 
 def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
@@ -134,11 +146,11 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
                 if np.isnan(a).any():
                     lin_ok = fall_ok = False
                     continue
-                _, r2 = _fit_line(n0, a)
-                lin_ok &= r2 > 0.9
+                (slope, _), r2 = _fit_line(n0, a)
+                lin_ok &= r2 > 0.9 and slope > 0
                 fall_ok &= bool(np.all(np.diff(tau) < 0))
                 parts.append(f"{rule}: R^2 {r2:.3f}, tau {' > '.join(f'{t:.3g}' for t in tau)}")
-            rows.append((f"alpha_inf nearly linear in N0 (R^2 > 0.9), tau_inf falling "
+            rows.append((f"alpha_inf rising nearly linearly in N0 (R^2 > 0.9), tau_inf falling "
                          f"({label})", "; ".join(parts),
                          "reproduced" if lin_ok and fall_ok and parts else "not reproduced"))
     # 4. ~100-fold rise from df 1.5 to 2.3
@@ -171,17 +183,21 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     for label, which in (("particles", "dist_particle"), ("mean field", "dist_meanfield")):
         if not all_rules or any(getattr(c, which) is None for c in rules.values()):
             continue
-        sh = {r: _shape(getattr(c, which)) for r, c in rules.items()}
-        checks = [("large-scale: peak at intermediate radius and exponential tail "
-                   "(log-linear R^2 > 0.9)",
-                   sh["large_scale"]["peak"] > 0 and sh["large_scale"]["tail_r2"] > 0.9,
-                   f"peak bin {sh['large_scale']['peak']}, tail R^2 "
-                   f"{sh['large_scale']['tail_r2']:.3f}"),
-                  ("erosion: maximum at the smallest size", sh["erosion"]["peak"] == 0,
-                   f"peak bin {sh['erosion']['peak']}"),
-                  ("uniform: plateau at small sizes (min/max up to the peak > 0.3)",
-                   sh["uniform"]["plateau"] > 0.3,
-                   f"min/max {sh['uniform']['plateau']:.2f}, peak bin {sh['uniform']['peak']}")]
+        sh = {r: _shape(getattr(c, which), c.edges) for r, c in rules.items()}
+        ls, er, un = sh["large_scale"], sh["erosion"], sh["uniform"]
+
+        def peaks(s):
+            return f"peak bin {s['peak']} ({s['log_peak']} per unit ln r)"
+
+        checks = [("large-scale: peak at intermediate radius and exponential tail (dN/dr; "
+                   "ln dN/dr linear in r, R^2 > 0.9)",
+                   ls["peak"] > 0 and ls["tail_r2"] > 0.9,
+                   f"{peaks(ls)}, tail R^2 {ls['tail_r2']:.3f} (power law "
+                   f"{ls['power_r2']:.3f})"),
+                  ("erosion: maximum at the smallest size (dN/dr)", er["peak"] == 0,
+                   peaks(er)),
+                  ("uniform: plateau at small sizes (dN/dr, min/max up to the peak > 0.3)",
+                   un["plateau"] > 0.3, f"min/max {un['plateau']:.2f}, {peaks(un)}")]
         for text, ok, numbers in checks:
             rows.append((f"{text} ({label})", numbers,
                          "reproduced" if ok else "not reproduced"))

@@ -153,7 +153,8 @@ def _reading(data: Data) -> list[str]:
                          f"alpha_inf {da[lo]:+.0%} ({where[lo]}) to {da[hi]:+.0%} "
                          f"({where[hi]}), median {np.median(da):+.0%}; tau_inf "
                          f"{min(dt_):+.0%} to {max(dt_):+.0%} (median {np.median(dt_):+.0%}).")
-    lines += _closure_reason(medians) + _df_tau_reason(data, primary)
+    lines += (_closure_reason(medians) + _df_tau_reason(data, primary)
+              + _primaries(data, primary))
     for group in ("dt", "W1"):
         values = next(v for g, _, v in study.groups if g == group)
         ends = [(var, data.view(data.point(var.name, **{group: values[0]}), primary),
@@ -231,6 +232,33 @@ def _df_tau_reason(data: Data, closure: str) -> list[str]:
                  "the thresholds of Eq. 17, the flow's shear law, the measure of Eq. 24), not "
                  "in what the mean field leaves out.")
     return [text + ("" if falls else ".")]
+
+
+def _primaries(data: Data, closure: str) -> list[str]:
+    """The share of primaries (the smallest radius bin: size 1 alone) among the steady
+    aggregates at the base point, in both models: what the shape findings' smallest radius
+    holds."""
+    parts = {}
+    for m in ("particle", "meanfield"):
+        shares = []
+        for var in data.study.variants:
+            v = data.view(data.point(var.name), closure)
+            dist = getattr(v, f"dist_{m}") if v else None
+            if dist is None or not np.sum(dist) > 0:
+                continue
+            scene = v.scene
+            if (v.edges[1] / scene.particles.r1) ** scene.aggregates.df >= 2.0:
+                return []                    # the smallest bin holds more than size 1
+            shares.append(f"{var.label} {dist[0] / np.sum(dist):.1%}")
+        if shares:
+            parts[m] = ", ".join(shares)
+    if len(parts) < 2:
+        return []
+    return [f"- primaries (size 1) among the steady aggregates at the base point: particles "
+            f"{parts['particle']}; mean field ({closure}) {parts['meanfield']}. The paper's "
+            f"large-scale distribution has 'no particles of the smallest sizes'; the shape "
+            f"findings read the number per unit radius (dN/dr), whose smallest radius bin "
+            f"holds these."]
 
 
 def _missing_table(data: Data) -> list[str]:
