@@ -6,7 +6,7 @@ At the paper's own scale (`--scale full`, `make report`) the report is the study
 `reports/study.py`, kept as data in reports/paper/; it uses `findings` below.
 
 Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both models:
-1. alpha_inf ordering: large-scale > uniform > erosion;
+1. alpha_inf ordering: large-scale > uniform > erosion (at the base point, and at every N0);
 2. tau_inf independent of gamma; alpha_inf rising with gamma for every rule, fastest for
    large-scale and slowest for erosion;
 3. alpha_inf nearly linear in N0, and tau_inf falling with N0;
@@ -16,7 +16,7 @@ Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both m
    equal-width radius bins, whatever the bins the data are kept on): large-scale a single
    peak at intermediate radii with an exponential tail; erosion a maximum at the smallest
    size; uniform a plateau at small sizes;
-6. erosion gives the most fragments per break-up event.
+6. erosion gives the most fragments per break-up event, large-scale the fewest.
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ from compare.agreement import md_cell
 from compare.sweep import get_scale
 from reports import figures
 from reports._page import provenance, write_page
+
+MIN_ORDER_POINTS = 2   # the ordering over a sweep needs this many values with all three rules
 
 
 def _fit_line(x, y):
@@ -135,7 +137,23 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
                          f"slowest for erosion (fitted d alpha_inf / d gamma, {label})",
                          ", ".join(f"{r} {v:+.3g}" for r, v in slope.items()),
                          "reproduced" if ok else "not reproduced"))
-    # 3. alpha linear in N0, tau falling
+    # 3. the ordering at every N0 (Sec. 3.4), alpha linear in N0, tau falling
+    if "N0" in sweeps and {"large_scale", "uniform", "erosion"} <= set(sweeps["N0"]):
+        for label, m in models:
+            by_n0 = {}
+            for rule, pts in sweeps["N0"].items():
+                for n0, c in pts:
+                    by_n0.setdefault(n0, {})[rule] = est(c, "alpha", m)
+            whole = {n0: a for n0, a in sorted(by_n0.items())
+                     if None not in (a.get("large_scale"), a.get("uniform"), a.get("erosion"))}
+            if len(whole) < MIN_ORDER_POINTS:
+                continue
+            bad = [n0 for n0, a in whole.items()
+                   if not a["large_scale"] > a["uniform"] > a["erosion"]]
+            rows.append((f"alpha_inf: large-scale > uniform > erosion at every N0 ({label})",
+                         f"{len(whole) - len(bad)} of {len(whole)} N0 values"
+                         + (f" (not at {', '.join(f'{n:g}' for n in bad)})" if bad else ""),
+                         "not reproduced" if bad else "reproduced"))
     if "N0" in sweeps:
         for label, m in models:
             parts, lin_ok, fall_ok = [], True, True
@@ -205,8 +223,9 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     if not all_rules:
         return rows
     mf = {r: _mean_fragments(c) for r, c in rules.items()}
-    ok = mf["erosion"] > max(mf["large_scale"], mf["uniform"])
-    rows.append(("erosion gives the most fragments per event (particles)",
+    ok = mf["erosion"] > mf["uniform"] > mf["large_scale"]
+    rows.append(("erosion gives the most fragments per event, large-scale the fewest "
+                 "(particles)",
                  ", ".join(f"{r} {v:.3g}" for r, v in mf.items()),
                  "reproduced" if ok else "not reproduced"))
     return rows

@@ -205,3 +205,20 @@ def test_distribution_shapes_are_read_per_unit_radius_whatever_the_bins():
     centres = 0.5 * (lo + hi)
     assert hump["peak"] == int(np.argmin(abs(centres - mu))) > 0
     assert hump["plateau"] < 0.35
+
+
+def test_the_ordering_holds_at_every_n0_or_names_where_not():
+    from reports.paper import findings
+
+    n0s = (25_000.0, 50_000.0, 100_000.0)
+    ordered = {r: [(n, _sweep_point(k * n / 1e4, 100.0)) for n in n0s]
+               for r, k in (("large_scale", 3.0), ("uniform", 2.0), ("erosion", 1.0))}
+    rows = {t: (num, v) for t, num, v in findings({}, {"N0": ordered})}
+    assert rows["alpha_inf: large-scale > uniform > erosion at every N0 (particles)"] == (
+        "3 of 3 N0 values", "reproduced")
+    # erosion above uniform at N0 = 50 000 only
+    one_off = {**ordered, "erosion": [(n, _sweep_point((2.5 if n == 50_000.0 else 1.0)
+                                                       * n / 1e4, 100.0)) for n in n0s]}
+    rows = {t: (num, v) for t, num, v in findings({}, {"N0": one_off})}
+    assert rows["alpha_inf: large-scale > uniform > erosion at every N0 (particles)"] == (
+        "2 of 3 N0 values (not at 50000)", "not reproduced")
