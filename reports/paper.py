@@ -54,7 +54,7 @@ def _mean_fragments(comp) -> float:
     return float((n * ev).sum() / ev.sum()) if ev.sum() > 0 else float("nan")
 
 
-def _shape(dist: np.ndarray, edges: np.ndarray) -> dict:
+def distribution_shape(dist: np.ndarray, edges: np.ndarray) -> dict:
     """Shape of a steady size distribution given as counts per radius bin (edges): as dN/dr,
     each count over its bin's width in r, the peak bin, the fits of the right tail (the
     peak's bin on) as an exponential in r (ln dN/dr linear in r: tail_r2) and as a power law
@@ -201,7 +201,7 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     for label, which in (("particles", "dist_particle"), ("mean field", "dist_meanfield")):
         if not all_rules or any(getattr(c, which) is None for c in rules.values()):
             continue
-        sh = {r: _shape(getattr(c, which), c.edges) for r, c in rules.items()}
+        sh = {r: distribution_shape(getattr(c, which), c.edges) for r, c in rules.items()}
         ls, er, un = sh["large_scale"], sh["erosion"], sh["uniform"]
 
         def peaks(s):

@@ -182,26 +182,27 @@ def test_the_gamma_and_df_trend_findings_follow_the_slopes():
 
 
 def test_distribution_shapes_are_read_per_unit_radius_whatever_the_bins():
-    """`_shape` on counts made from known densities dN/dr on the shared geometric bins (each
-    bin's count the density's exact integral over it): a flat density is a plateau although
+    """`distribution_shape` on counts made from known densities dN/dr on the shared geometric
+    bins (each bin's count the density's exact integral over it): a flat density is a plateau
+    although
     the wider bins hold more, a falling exponential peaks at the smallest size and fits an
     exponential better than a power law, and a hump peaks inside."""
     from compare.observables import radius_bins
-    from reports.paper import _shape
+    from reports.paper import distribution_shape
 
     edges = radius_bins(1.0, 2.0, 400)
     lo, hi = edges[:-1], edges[1:]
     lam = 4.0
-    flat = _shape(hi - lo, edges)
+    flat = distribution_shape(hi - lo, edges)
     assert flat["plateau"] > 0.999 and flat["log_peak"] == len(lo) - 1
-    falling = _shape(lam * (np.exp(-lo / lam) - np.exp(-hi / lam)), edges)
+    falling = distribution_shape(lam * (np.exp(-lo / lam) - np.exp(-hi / lam)), edges)
     assert falling["peak"] == 0 and falling["log_peak"] > 0
     assert falling["tail_r2"] > 0.999 > falling["power_r2"]
     # r exp(-r / mu): dN/dr peaks at r = mu, inside the range; the first bins (r ~ 1) hold
     # about 0.3 of its density there
     mu = 8.0
     F = lambda r: -mu * (r + mu) * np.exp(-r / mu)   # noqa: E731 (its antiderivative)
-    hump = _shape(F(hi) - F(lo), edges)
+    hump = distribution_shape(F(hi) - F(lo), edges)
     centres = 0.5 * (lo + hi)
     assert hump["peak"] == int(np.argmin(abs(centres - mu))) > 0
     assert hump["plateau"] < 0.35

@@ -259,8 +259,8 @@ def test_a_particle_estimate_names_its_realizations_even_one():
     """One realization's error is its time average's, not the spread over realizations: the
     count says which, and a mean-field value (no error) stands alone."""
     from compare.observables import Estimate
-    from reports.study.data import _fmt
+    from reports.study.data import estimate_text
 
-    assert _fmt(Estimate(25.73, 0.19, 1)) == "25.73 ± 0.19 (1)"
-    assert _fmt(Estimate(37.44, 1.1, 5)) == "37.44 ± 1.1 (5)"
-    assert _fmt(Estimate(31.29, 0.0, 1)) == "31.29"
+    assert estimate_text(Estimate(25.73, 0.19, 1)) == "25.73 ± 0.19 (1)"
+    assert estimate_text(Estimate(37.44, 1.1, 5)) == "37.44 ± 1.1 (5)"
+    assert estimate_text(Estimate(31.29, 0.0, 1)) == "31.29"

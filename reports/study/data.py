@@ -110,7 +110,7 @@ class Data:
                          [_fragments_dataset(s) for _, s in prs])
 
 
-def _fmt(e: ob.Estimate | None, spec=".4g") -> str:
+def estimate_text(e: ob.Estimate | None, spec=".4g") -> str:
     if e is None:
         return "-"
     if not math.isfinite(e.value):

@@ -12,10 +12,10 @@ import numpy as np
 from reports.study.data import (
     MIN_SWEEP_POINTS,
     Data,
-    _fmt,
     _primary,
     _rel,
     _sweep_views,
+    estimate_text,
 )
 from reports.study.definition import (
     CSV_NAME,
@@ -61,12 +61,12 @@ def _estimate_rows(data: Data, points: list[tuple[str, Point | None]]) -> list[s
     lines = []
     for label, p in points:
         v = data.view(p, study.closures[0]) if p else None
-        cells = [label, _fmt(v.alpha_particle) if v else "-"]
+        cells = [label, estimate_text(v.alpha_particle) if v else "-"]
         mfs = [data.view(p, c) if p else None for c in study.closures]
-        cells += [f"{_fmt(m.alpha_meanfield)} ({_rel(v.alpha_particle, m.alpha_meanfield)})"
-                  if m else "-" for m in mfs]
-        cells.append(_fmt(v.tau_particle) if v else "-")
-        cells += [f"{_fmt(m.tau_meanfield)} ({_rel(v.tau_particle, m.tau_meanfield)})"
+        cells += [f"{estimate_text(m.alpha_meanfield)} "
+                  f"({_rel(v.alpha_particle, m.alpha_meanfield)})" if m else "-" for m in mfs]
+        cells.append(estimate_text(v.tau_particle) if v else "-")
+        cells += [f"{estimate_text(m.tau_meanfield)} ({_rel(v.tau_particle, m.tau_meanfield)})"
                   if m else "-" for m in mfs]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -97,7 +97,7 @@ def _convergence_table(data: Data, group: str) -> list[str]:
             for q in ("alpha", "tau"):
                 for m in ("particle", "meanfield"):
                     e = getattr(v, f"{q}_{m}")
-                    cells += [_fmt(e), _rel(getattr(ref, f"{q}_{m}") if ref else None, e)
+                    cells += [estimate_text(e), _rel(getattr(ref, f"{q}_{m}") if ref else None, e)
                               if x != values[0] else ""]
             lines.append("| " + " | ".join(cells) + " |")
     return lines
