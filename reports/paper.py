@@ -88,10 +88,11 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
         e = getattr(comp, f"{q}_{m}")
         return None if e is None else e.value
 
-    def fitted(sweep, q, m, relative=True) -> dict:
+    def fitted(sweep, q, m, relative=True, errors=None) -> dict:
         """Per rule, the slope of q (alpha or tau) fitted over the sweep, or with `relative`
         its change over the sweep's range relative to its mean (None where a point lacks
-        it)."""
+        it). errors, a dict, receives per rule the standard error of that value propagated
+        from the points' own (None where a point has none: the mean field)."""
         out = {}
         for rule, pts in sweep.items():
             x = np.array([v for v, _ in pts], float)
@@ -100,8 +101,17 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
                 out[rule] = None
                 continue
             (slope, _), _ = _fit_line(x, y)
-            out[rule] = float(slope * (x.max() - x.min()) / y.mean() if relative else slope)
+            scale = (x.max() - x.min()) / y.mean() if relative else 1.0
+            out[rule] = float(slope * scale)
+            if errors is not None:
+                se = np.array([getattr(c, f"{q}_{m}").stderr for _, c in pts], float)
+                w = (x - x.mean()) / ((x - x.mean()) ** 2).sum()  # slope = sum w_i y_i
+                errors[rule] = (float(np.sqrt((w ** 2 * se ** 2).sum()) * abs(scale))
+                                if (se > 0).all() else None)
         return out
+
+    def with_error(c, se, spec):
+        return f"{c:{spec}}" + (f" ± {se:{spec[1:]}}" if se is not None else "")
 
     all_rules = {"large_scale", "uniform", "erosion"} <= set(rules)
     # 1. ordering
@@ -116,10 +126,12 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # 2. tau independent of gamma: fitted relative slope over the range below 25 %
     if "gamma" in sweeps:
         for label, m in models:
-            change = fitted(sweeps["gamma"], "tau", m)
+            se = {}
+            change = fitted(sweeps["gamma"], "tau", m, errors=se)
             ok_all = None not in change.values() and all(abs(c) < 0.25 for c in
                                                          change.values())
-            parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
+            parts = [f"{r} {with_error(c, se.get(r), '+.0%')}" for r, c in change.items()
+                     if c is not None]
             rows.append((f"tau_inf independent of gamma (change over the range < 25 %, "
                          f"{label})", ", ".join(parts),
                          "reproduced" if ok_all and parts else "not reproduced"))
@@ -127,15 +139,17 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # (Sec. 3.3: the fitted slope d alpha_inf / d gamma over the sweep)
     if "gamma" in sweeps:
         for label, m in models:
-            slope = {r: v for r, v in fitted(sweeps["gamma"], "alpha", m, relative=False).items()
-                     if v is not None}
+            se = {}
+            slope = {r: v for r, v in fitted(sweeps["gamma"], "alpha", m, relative=False,
+                                             errors=se).items() if v is not None}
             if not {"large_scale", "uniform", "erosion"} <= set(slope):
                 continue
             ok = (min(slope.values()) > 0
                   and slope["large_scale"] > slope["uniform"] > slope["erosion"])
             rows.append((f"alpha_inf rises with gamma for every rule, fastest for large-scale, "
                          f"slowest for erosion (fitted d alpha_inf / d gamma, {label})",
-                         ", ".join(f"{r} {v:+.3g}" for r, v in slope.items()),
+                         ", ".join(f"{r} {with_error(v, se.get(r), '+.3g')}"
+                                   for r, v in slope.items()),
                          "reproduced" if ok else "not reproduced"))
     # 3. the ordering at every N0 (Sec. 3.4), alpha linear in N0, tau falling
     if "N0" in sweeps and {"large_scale", "uniform", "erosion"} <= set(sweeps["N0"]):
@@ -192,9 +206,11 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
     # towards steady state ... increase[s]"): the fitted slope over the sweep
     if "df" in sweeps:
         for label, m in models:
-            change = fitted(sweeps["df"], "tau", m)
+            se = {}
+            change = fitted(sweeps["df"], "tau", m, errors=se)
             ok = None not in change.values() and all(c > 0 for c in change.values())
-            parts = [f"{r} {c:+.0%}" for r, c in change.items() if c is not None]
+            parts = [f"{r} {with_error(c, se.get(r), '+.0%')}" for r, c in change.items()
+                     if c is not None]
             rows.append((f"tau_inf rises with df (fitted change over the sweep > 0, {label})",
                          ", ".join(parts), "reproduced" if ok and parts else "not reproduced"))
     # 5. shapes

@@ -223,3 +223,23 @@ def test_the_ordering_holds_at_every_n0_or_names_where_not():
     rows = {t: (num, v) for t, num, v in findings({}, {"N0": one_off})}
     assert rows["alpha_inf: large-scale > uniform > erosion at every N0 (particles)"] == (
         "2 of 3 N0 values (not at 50000)", "not reproduced")
+
+
+def test_a_fitted_trend_carries_the_error_of_its_points():
+    """Least squares over gamma = 4, 8, 12 with every point's standard error s: the slope's
+    error is s / sqrt(sum (g - mean)^2) = s / sqrt(32)."""
+    from types import SimpleNamespace
+
+    from compare.observables import Estimate
+    from reports.paper import findings
+
+    def point(alpha):
+        return SimpleNamespace(alpha_particle=Estimate(alpha, 32 ** 0.5, 5),
+                               tau_particle=Estimate(100.0, 0.0, 5), alpha_meanfield=None,
+                               tau_meanfield=None)
+
+    sweep = {r: [(g, point(k * g)) for g in (4.0, 8.0, 12.0)]
+             for r, k in (("large_scale", 3.0), ("uniform", 2.0), ("erosion", 1.0))}
+    numbers = next(n for t, n, _ in findings({}, {"gamma": sweep})
+                   if t.startswith("alpha_inf rises with gamma"))
+    assert numbers == "large_scale +3 ± 1, uniform +2 ± 1, erosion +1 ± 1"
