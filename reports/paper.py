@@ -32,6 +32,7 @@ from compare.sweep import get_scale
 from reports import figures
 from reports._page import provenance, write_page
 
+DF_LOW, DF_HIGH = 1.5, 2.3   # the df range over which the paper finds a ~100-fold rise
 MIN_ORDER_POINTS = 2   # the ordering over a sweep needs this many values with all three rules
 
 
@@ -196,11 +197,18 @@ def findings(rules: dict, sweeps: dict) -> list[tuple[str, str, str]]:
                     ok = False
                     continue
                 (rate, _), _ = _fit_line(d, np.log(a))
-                fold = float(np.exp(rate * 0.8))
-                ok &= 30 <= fold <= 300
-                parts.append(f"{rule} x{fold:.3g}")
+                fit = float(np.exp(rate * (DF_HIGH - DF_LOW)))
+                lo, hi = np.isclose(d, DF_LOW), np.isclose(d, DF_HIGH)
+                if lo.any() and hi.any():      # the paper's own ends: their ratio
+                    ends = float(a[hi][0] / a[lo][0])
+                    ok &= 30 <= ends <= 300
+                    parts.append(f"{rule} x{ends:.3g} (fit x{fit:.3g})")
+                else:
+                    ok &= 30 <= fit <= 300
+                    parts.append(f"{rule} x{fit:.3g} (fit)")
             rows.append(("alpha_inf rises ~100-fold from df 1.5 to 2.3 (30-300 accepted; "
-                         f"exp fit over the sweep, {label})", ", ".join(parts),
+                         "alpha_inf(2.3) / alpha_inf(1.5), or where the sweep lacks an end the "
+                         f"exp fit over it, {label})", ", ".join(parts),
                          "reproduced" if ok and parts else "not reproduced"))
     # 4b. tau rises with df (Sec. 4: "with increasing fractal dimension the relaxation time
     # towards steady state ... increase[s]"): the fitted slope over the sweep

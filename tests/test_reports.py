@@ -243,3 +243,21 @@ def test_a_fitted_trend_carries_the_error_of_its_points():
     numbers = next(n for t, n, _ in findings({}, {"gamma": sweep})
                    if t.startswith("alpha_inf rises with gamma"))
     assert numbers == "large_scale +3 ± 1, uniform +2 ± 1, erosion +1 ± 1"
+
+
+def test_the_df_rise_is_read_from_the_paper_s_ends_or_extrapolated():
+    from reports.paper import findings
+
+    def rows(dfs, fold):
+        rate = np.log(fold) / 0.8
+        sweep = {r: [(d, _sweep_point(2.0 * np.exp(rate * (d - 1.5)), 100.0)) for d in dfs]
+                 for r in ("large_scale", "uniform", "erosion")}
+        return next((n, v) for t, n, v in findings({}, {"df": sweep})
+                    if t.startswith("alpha_inf rises ~100-fold"))
+
+    numbers, verdict = rows((1.5, 1.9, 2.3), 100.0)
+    assert verdict == "reproduced" and numbers.startswith("large_scale x100 (fit x100)")
+    assert rows((1.5, 1.9, 2.3), 1000.0)[1] == "not reproduced"
+    numbers, verdict = rows((1.8, 2.0, 2.2), 100.0)      # no end in the sweep: the fit's
+    assert verdict == "reproduced" and numbers.startswith("large_scale x100 (fit)")
+    assert rows((1.8, 2.0, 2.2), 10.0)[1] == "not reproduced"
