@@ -10,8 +10,8 @@ Findings of Zahnow, Maerz & Feudel (2011), Sec. 3 and 4.2, each tested on both m
 2. tau_inf independent of gamma; alpha_inf rising with gamma for every rule, fastest for
    large-scale and slowest for erosion;
 3. alpha_inf nearly linear in N0, and tau_inf falling with N0;
-4. alpha_inf rising about 100-fold from df = 1.5 to 2.3 (at the scale's df range: the same
-   exponential rate, extrapolated); tau_inf rising with df;
+4. alpha_inf rising about 100-fold from df = 1.5 to 2.3 (the ratio at those ends where the
+   sweep has them, else its exponential rate extrapolated); tau_inf rising with df;
 5. distribution shapes, as the number of aggregates per unit radius (dN/dr: a histogram of
    equal-width radius bins, whatever the bins the data are kept on): large-scale a single
    peak at intermediate radii with an exponential tail; erosion a maximum at the smallest
