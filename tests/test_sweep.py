@@ -92,3 +92,25 @@ def test_unknown_names_are_usage_errors_that_name_the_choices():
         with pytest.raises(UsageError) as info:
             call()
         assert not isinstance(info.value, SceneError)
+
+
+def _worker_settings():
+    import os
+
+    import dask
+
+    return (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            dask.config.get("distributed.worker.profile.enabled"))
+
+
+def test_local_cluster_workers_keep_glibc_s_malloc_and_run_no_profiler():
+    """dask's MALLOC_TRIM_THRESHOLD_ (fixing glibc's mmap threshold: a page fault storm in
+    the engine's steps) and its 10 ms profiler stay off the local workers, and the parent
+    process is not left with the variable either."""
+    import os
+
+    assert sweep.LOCAL_CLUSTER_CONFIG      # the settings the cluster is started with
+    before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    [(_, settings, exc)] = list(sweep.compute(_worker_settings, [()], workers=1))
+    assert exc is None and settings == (before, False)
+    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before
