@@ -181,8 +181,8 @@ def plan(spec: SweepSpec, root: Path) -> list[Task]:
 # Two of dask's defaults cost a local cluster's workers time the points need. Its
 # MALLOC_TRIM_THRESHOLD_ = 65536 (memory handed back to the OS) also fixes glibc's mmap
 # threshold at 128 KiB, so the engine's large temporary arrays are mapped, faulted in and
-# unmapped afresh at every step: 39 000 page faults a second in a paper run, which took
-# 1.17x the time of the same run without it (reports/benchmarks/README.md). Its statistical
+# unmapped afresh at every step: 38 000 page faults a second in a paper run, which took
+# 1.16x the CPU time of the same run without it (reports/benchmarks/README.md). Its statistical
 # profiler wakes every 10 ms and takes the GIL from the run: about 5 % of a core per worker.
 # Neither serves runs of minutes each; a cluster at `--scheduler` keeps its own settings.
 LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
