@@ -184,9 +184,17 @@ def plan(spec: SweepSpec, root: Path) -> list[Task]:
 # unmapped afresh at every step: 38 000 page faults a second in a paper run, which took
 # 1.16x the CPU time of the same run without it (reports/benchmarks/README.md). Its statistical
 # profiler wakes every 10 ms and takes the GIL from the run: about 5 % of a core per worker.
-# Neither serves runs of minutes each; a cluster at `--scheduler` keeps its own settings.
+# Neither serves runs of minutes each. Nor do the event loops' fast timers (a tick every
+# 20 ms, system and memory monitors every 0.5 and 0.1 s, work stealing every 0.1 s): with
+# them the local cluster's own process took 4-5.4 % of a core while two workers ran, 0.8 %
+# with the slower ones below (a worker's memory limit is still checked every second).
+# A cluster at `--scheduler` keeps its own settings.
 LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                        "distributed.worker.profile.enabled": False}
+                        "distributed.worker.profile.enabled": False,
+                        "distributed.admin.tick.interval": "1s",
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.scheduler.work-stealing": False}
 
 
 def _client(scheduler: str | None, workers: int | None):

@@ -307,7 +307,8 @@ def test_cluster_env_benchmark_runs_both_environments_to_the_same_bits():
     from reports.benchmarks import cluster_env
 
     lines = cluster_env.main(argv=["--scene", "quick", "--N0", "2000", "--start", "5",
-                                   "--steps", "20", "--repeats", "1"])
+                                   "--steps", "20", "--repeats", "1", "--busy", "2"])
     text = "\n".join(lines)
     assert "| dask's default (MALLOC_TRIM_THRESHOLD_ = 65536) |" in text
     assert "same bits in both: yes" in text and "CPU time ratio" in text
+    assert "of a core with dask's defaults" in text

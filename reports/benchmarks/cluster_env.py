@@ -4,10 +4,12 @@ processes, alternately with the environment a default local cluster gives its wo
 engine's large temporary arrays are then mapped and faulted in afresh at every step) and with
 the one `compare.sweep` starts its local clusters with (the variable unset: glibc's own
 adaptive thresholds), one Numba thread each. Prints CPU time (user + system), page faults
-and their ratio, median over the pairs, and checks that both give the same bits.
+and their ratio, median over the pairs, and checks that both give the same bits. Then the
+local cluster's own process (scheduler, nannies, client): its CPU per second while two
+workers run busy tasks, with dask's defaults and with `compare.sweep.LOCAL_CLUSTER_CONFIG`.
 
     python -m reports.benchmarks.cluster_env [--scene paper] [--start 200] [--steps 800]
-        [--repeats 3]
+        [--repeats 3] [--busy 20]
 """
 
 from __future__ import annotations
@@ -81,7 +83,47 @@ def measure(args) -> list[str]:
     ratio = np.median([(a["user"] + a["sys"]) / (b["user"] + b["sys"]) for a, b in pairs])
     lines += ["", f"- CPU time ratio, dask's default / unset: {ratio:.2f}x (median of the pairs)",
               f"- same bits in both: {'yes' if same else 'NO'}"]
+    if args.busy > 0:
+        from compare.sweep import LOCAL_CLUSTER_CONFIG
+
+        default = cluster_overhead(args.busy, {})
+        ours = cluster_overhead(args.busy, LOCAL_CLUSTER_CONFIG)
+        lines.append(f"- the local cluster's own process, two workers busy for {args.busy:g} s: "
+                     f"{default:.1%} of a core with dask's defaults, {ours:.1%} with "
+                     f"compare.sweep's settings")
     return lines
+
+
+def _busy(seconds: float) -> float:
+    """Pure Python work for `seconds` of wall time (holds the GIL, as the engine's step
+    loop does between kernels)."""
+    import time
+
+    end = time.time() + seconds
+    while time.time() < end:
+        sum(i * i for i in range(10_000))
+    return seconds
+
+
+def cluster_overhead(seconds: float, config: dict) -> float:
+    """CPU-s per second of this process (a local cluster's scheduler, nannies and client)
+    while two one-thread workers, started under `config`, run `seconds` of busy work."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(cluster)
+    try:
+        client.gather([client.submit(_busy, 1.0, pure=False) for _ in range(2)])  # started
+        t0 = os.times()
+        client.gather([client.submit(_busy, seconds, pure=False) for _ in range(2)])
+        t1 = os.times()
+    finally:
+        client.close()
+        cluster.close()
+    return (t1.user + t1.system - t0.user - t0.system) / (t1.elapsed - t0.elapsed)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -92,6 +134,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--start", type=int, default=200, help="steps run before the window")
     p.add_argument("--steps", type=int, default=800, help="steps measured")
     p.add_argument("--repeats", type=int, default=3, help="alternating pairs of processes")
+    p.add_argument("--busy", type=float, default=20.0,
+                   help="seconds of busy work per worker for the cluster's own CPU (0: skip)")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     return p
 
