@@ -29,7 +29,7 @@ import numpy as np
 from compare import names
 from compare.agreement import md_cell
 from compare.sweep import get_scale
-from reports import figures
+from reports import figures, plots
 from reports._page import provenance, write_page
 
 DF_LOW, DF_HIGH = 1.5, 2.3   # the df range over which the paper finds a ~100-fold rise
@@ -75,7 +75,7 @@ def distribution_shape(dist: np.ndarray, edges: np.ndarray) -> dict:
     fits = [_fit_line(x, np.log(dens[tail]))[1] if tail.size >= 3 else float("nan")
             for x in (r[tail], np.log(r[tail]))]
     head = dens[: max(3, peak + 1)]
-    return {"peak": peak, "log_peak": int(np.argmax(d / np.diff(np.log(edges)))),
+    return {"peak": peak, "log_peak": int(np.argmax(plots.per_log_radius(d, edges))),
             "tail_r2": float(fits[0]), "power_r2": float(fits[1]),
             "plateau": float(head.min() / head.max())}
 

@@ -184,9 +184,8 @@ def test_the_gamma_and_df_trend_findings_follow_the_slopes():
 def test_distribution_shapes_are_read_per_unit_radius_whatever_the_bins():
     """`distribution_shape` on counts made from known densities dN/dr on the shared geometric
     bins (each bin's count the density's exact integral over it): a flat density is a plateau
-    although
-    the wider bins hold more, a falling exponential peaks at the smallest size and fits an
-    exponential better than a power law, and a hump peaks inside."""
+    although the wider bins hold more, a falling exponential peaks at the smallest size and
+    fits an exponential better than a power law, and a hump peaks inside."""
     from compare.observables import radius_bins
     from reports.paper import distribution_shape
 

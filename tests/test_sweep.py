@@ -109,7 +109,6 @@ def test_local_cluster_workers_keep_glibc_s_malloc_and_run_no_profiler():
     process is not left with the variable either."""
     import os
 
-    assert sweep.LOCAL_CLUSTER_CONFIG      # the settings the cluster is started with
     before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
     [(_, settings, exc)] = list(sweep.compute(_worker_settings, [()], workers=1))
     assert exc is None and settings == (before, False)

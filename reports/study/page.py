@@ -238,18 +238,15 @@ def _primaries(data: Data, closure: str) -> list[str]:
     """The share of primaries (the smallest radius bin: size 1 alone) among the steady
     aggregates at the base point, in both models: what the shape findings' smallest radius
     holds."""
+    views = [(var, v) for var in data.study.variants
+             if (v := data.view(data.point(var.name), closure)) is not None]
+    if any((v.edges[1] / v.scene.particles.r1) ** v.scene.aggregates.df >= 2.0
+           for _, v in views):
+        return []                            # a smallest bin holds more than size 1
     parts = {}
     for m in ("particle", "meanfield"):
-        shares = []
-        for var in data.study.variants:
-            v = data.view(data.point(var.name), closure)
-            dist = getattr(v, f"dist_{m}") if v else None
-            if dist is None or not np.sum(dist) > 0:
-                continue
-            scene = v.scene
-            if (v.edges[1] / scene.particles.r1) ** scene.aggregates.df >= 2.0:
-                return []                    # the smallest bin holds more than size 1
-            shares.append(f"{var.label} {dist[0] / np.sum(dist):.1%}")
+        shares = [f"{var.label} {dist[0] / np.sum(dist):.1%}" for var, v in views
+                  if (dist := getattr(v, f"dist_{m}")) is not None and np.sum(dist) > 0]
         if shares:
             parts[m] = ", ".join(shares)
     if len(parts) < 2:
