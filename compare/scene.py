@@ -49,7 +49,7 @@ DEFAULT_ZETA = {"large_scale": 0.0, "erosion": 0.6, "uniform": 0.0}  # aggregate
 PREFACTORS = ("volume", "printed")
 KERNELS = ("shear", "settling", "additive", "quadrature", "ghost", "measured")
 CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "formation_crossing",
-            "measured")
+            "first_passage", "measured")
 THEORETICAL_CLOSURES = tuple(c for c in CLOSURES if c not in ("none", "measured"))
 GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "ndf", "kvaerno5", "kencarp4")
@@ -273,7 +273,8 @@ class MeanField(_Section):
     kernel: str = _spec("shear", kind="str", choices=KERNELS, doc="aggregation kernel")
     closure: str = _spec("formation", kind="str", choices=CLOSURES,
                          doc="fragmentation closure: formation (F1), renewal (F2), "
-                             "crossing (F3), measured, none")
+                             "crossing (F3), first_passage (F4: size x shear balance, "
+                             "break-up at first passage), measured, none")
     grid: str = _spec("discrete", kind="str", choices=GRIDS, doc="size grid")
     max_size: int | str = _spec("auto", kind="int", lo=2, hi=10**8, words=("auto",),
                                 doc="largest size on the grid (auto: sized from the shear "
@@ -284,6 +285,8 @@ class MeanField(_Section):
     renewal_time: float | None = _spec(None, kind="float", lo=0.0, lo_open=True,
                                        optional=True,
                                        doc="F2 decorrelation time of S (unset: from the flow)")
+    shear_cells: int = _spec(48, kind="int", lo=8, hi=1024,
+                             doc="first_passage: cells of the shear rate S per size")
     solver: str = _spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
     rtol: float = _spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
     atol: float = _spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
@@ -418,6 +421,9 @@ class Scene:
         for key in NEUTRAL_MEANFIELD:
             if data["meanfield"].get(key) == NEUTRAL_MEANFIELD[key]:
                 data["meanfield"].pop(key)
+        # used by the first_passage closure only: the other closures keep their hash
+        if data["meanfield"].get("closure") != "first_passage":
+            data["meanfield"].pop("shear_cells", None)
         for section in without:
             data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))

@@ -109,6 +109,19 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     reached, steps, mass on the grid; `progress.Progress`, which may also be given itself,
     e.g. with another stream or clock). The NDF integrator only; the result is the same.
     """
+    name = scene.meanfield.closure if closure is None else closure
+    if isinstance(name, str) and name == "first_passage" and scene.run.fragmentation:
+        from .resolved_solve import solve_resolved
+
+        parts = None
+        if kernel is not None and not isinstance(kernel, str):
+            from .resolved_solve import measured_parts
+
+            parts, grid = measured_parts(scene, kernel, law=law)
+        elif kernel is not None:
+            scene = scene.updated({"meanfield.kernel": kernel})
+        return solve_resolved(scene, t_end=t_end, grid=grid, law=law, snapshots=snapshots,
+                              steady_limit=steady_limit, kernel=parts)
     reporter = _reporter(progress, scene)
     try:
         if grid is not None or not is_auto(scene):

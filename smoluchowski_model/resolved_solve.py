@@ -1,0 +1,224 @@
+"""`solve_resolved(scene)`: the size x shear population balance (closure F4, first passage)
+from N0 primaries to the steady state, as a Dataset like `solve`'s.
+
+The state is N [M, K] (`shear_resolved`) and q = int_0^t <a> dt (for tau_inf, Eq. 24).
+Integrated by scipy's variable-order BDF with the exact sparse Jacobian: the transport
+matrix A plus one dense K x K block of the collisions per shear cell
+(`shear_resolved.collision_jacobian`), plus the row of q. It stops at the steady state,
+when ||dN/dt|| t <= rtol ||N|| (the criterion of `solve`), at most at 100 t_end.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.integrate import solve_ivp
+
+from compare import names
+from compare.physics import shear as shear_laws
+
+from . import shear_resolved as sr
+from .grid import AUTO_GROWTH, Grid, auto_grid, auto_max_size, max_size_cap
+from .integrate import size_coords
+from .model import initial_state
+
+__all__ = ["solve_resolved", "resolved_rhs", "measured_parts"]
+
+STEADY_RTOL = 1e-7      # ||dN/dt|| t <= STEADY_RTOL ||N||: steady
+_CHECK_EVERY = 10       # steps between two steady-state checks
+
+
+def resolved_rhs(model: sr.ResolvedModel, x):
+    """(f(t, y), jac(t, y)) of the state y = [N.ravel(), q]."""
+    M, K = model.M, model.K
+    n = M * K
+    A = model.A.tocsr()
+
+    def f(t, y):
+        N = y[:n].reshape(M, K)
+        gain, loss, _ = sr.collisions(model, N)
+        d = A @ y[:n] + (gain - loss * N).reshape(-1)
+        return np.append(d, (N.sum(0) @ x) / N.sum())
+
+    def jac(t, y):
+        N = y[:n].reshape(M, K)
+        blocks = sp.block_diag(list(sr.collision_jacobian(model, N)), format="csr")
+        tot = N.sum()
+        a = (N.sum(0) @ x) / tot
+        row = sp.csr_matrix(np.tile((x - a) / tot, M)[None, :])
+        return sp.bmat([[A + blocks, None], [row, sp.csr_matrix((1, 1))]], format="csc")
+
+    return f, jac
+
+
+def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
+    x = model.x
+    M, K = model.M, model.K
+    n = M * K
+    y0 = np.append(sr.initial_cells(model, n0).reshape(-1), 0.0)
+    f, jac = resolved_rhs(model, x)
+    state = {"calls": 0, "steady": None}
+
+    def steady(t, y):
+        # positive until the check finds the state steady at t_s, then t_s - t: the root
+        # is t_s itself (checked every _CHECK_EVERY steps, so a step costs no extra f)
+        if state["steady"] is not None:
+            return state["steady"] - t
+        state["calls"] += 1
+        if state["calls"] % _CHECK_EVERY:
+            return 1.0
+        d = f(t, y)[:n]
+        if np.abs(d).sum() * max(t, 1.0) <= STEADY_RTOL * np.abs(y[:n]).sum():
+            state["steady"] = t
+            return 0.0
+        return 1.0
+
+    steady.terminal = True
+    atol = 1e-12 * float(np.abs(y0[:n]).max())
+    sol = solve_ivp(f, (0.0, limit), y0, method="BDF", jac=jac, rtol=rtol, atol=atol,
+                    events=steady, dense_output=True)
+    if sol.status < 0:
+        raise RuntimeError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")
+    return sol, state["steady"] is not None
+
+
+def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=None,
+                   kernel=None, n_cells=None, snapshots=101, steady_limit=None, rtol=1e-6):
+    """The first-passage mean field of `scene` (meanfield.closure = "first_passage").
+
+    dt: the break-up check interval (default run.dt; 0: the continuous limit);
+    n_cells: shear cells (default meanfield.shear_cells); kernel: `KernelParts` on the
+    grid's pivots (a measured kernel; default meanfield.kernel). The grid is `grid`, or the
+    automatic one of `solve`, made AUTO_GROWTH times longer while more than rtol of the
+    mass leaves it. Returns the Dataset of `solve` (alpha_inf, tau_inf, steady, ... in
+    attrs), with the steady distribution over S per size as well
+    (`steady_shear_distribution`).
+    """
+    import xarray as xr
+
+    if law is None:
+        law = shear_laws.shear_law(scene)
+    mf = scene.meanfield
+    run = scene.run
+    n_cells = int(mf.shear_cells if n_cells is None else n_cells)
+    t_end = float(run.t_end if t_end is None else t_end)
+    limit = 100.0 * t_end if steady_limit is None else max(float(steady_limit), t_end)
+    grids = [grid] if grid is not None else _auto_grids(scene, law)
+    total = float(scene.particles.N0) / float(scene.flow.L) ** 3
+    for k, g in enumerate(grids):
+        model = sr.build_resolved(scene, g, law=law, n_cells=n_cells, dt=dt,
+                                  kernel=mf.kernel if kernel is None else kernel)
+        n0 = initial_state(scene, g)
+        sol, steady = _integrate(scene, model, n0, limit, rtol)
+        M, K = model.M, model.K
+        n = M * K
+        N_end = sol.y[:n, -1].reshape(M, K)
+        lost = total - float(N_end.sum(0) @ g.x)
+        if lost <= mf.rtol * total * 10 or k == len(grids) - 1:
+            break
+    if lost > 10 * mf.rtol * total:
+        warnings.warn(f"scene {scene.name!r}: {lost / total:.3g} of the mass left the grid "
+                      f"(max_size {g.max_size})", RuntimeWarning, stacklevel=2)
+        steady = False
+    t_final = float(sol.t[-1])
+    n_end = N_end.sum(0)
+    a_final = float(n_end @ g.x / n_end.sum())
+    tau_final = float(t_final - sol.y[n, -1] / a_final)
+    if steady:
+        alpha, tau = a_final, tau_final
+    else:
+        alpha = tau = float("nan")
+        warnings.warn(f"scene {scene.name!r}: no steady state by t = {t_final:.6g} "
+                      f"(alpha_inf and tau_inf are nan)", RuntimeWarning, stacklevel=2)
+    n_out = int(math.floor(t_end / run.output_interval + 1e-9)) + 1
+    t_obs = np.arange(n_out) * run.output_interval
+    t_snap = np.linspace(0.0, t_end, max(int(snapshots), 2))
+    number, mass = [], []
+    for chunk in np.array_split(t_obs, max(1, t_obs.size // 500)):
+        Y = np.clip(sol.sol(np.minimum(chunk, t_final))[:n], 0.0, None).reshape(M, K, -1)
+        nk = Y.sum(0)
+        number.append(nk.sum(0))
+        mass.append(g.x @ nk)
+    number, mass = np.concatenate(number), np.concatenate(mass)
+    snaps = np.clip(sol.sol(np.minimum(t_snap, t_final))[:n], 0.0, None)
+    snaps = snaps.reshape(M, K, -1).sum(0).T
+    V = float(scene.flow.L) ** 3
+    var = names.variable
+    ds = xr.Dataset(
+        {names.SIZE_SNAPSHOTS: var(names.SIZE_SNAPSHOTS, snaps * V),
+         names.STEADY_DISTRIBUTION: var(names.STEADY_DISTRIBUTION, n_end * V,
+                                        comment="the last state (the steady state where "
+                                                "attrs steady = 1)"),
+         names.N_AGGREGATES: var(names.N_AGGREGATES, number * V),
+         names.MEAN_SIZE: var(names.MEAN_SIZE, mass / number),
+         names.TOTAL_NUMBER: var(names.TOTAL_NUMBER, number),
+         names.TOTAL_MASS: var(names.TOTAL_MASS, mass),
+         names.MASS_LOST: var(names.MASS_LOST, total - mass)},
+        coords=size_coords(g) | {names.SNAPSHOT_TIME: var(names.SNAPSHOT_TIME, t_snap),
+                                 names.TIME: var(names.TIME, t_obs)})
+    ds["steady_shear_distribution"] = (("shear_cell", names.SIZE), N_end * V,
+                                       {"units": "1", "long_name": "aggregates per box in "
+                                        "each shear cell at the last state"})
+    ds = ds.assign_coords(shear_cell_mean=("shear_cell", model.cells.s_mean,
+                                           {"units": "1/tau_f",
+                                            "long_name": "mean S of the shear cell"}))
+    from .solve import version
+
+    ds.attrs = {
+        names.ATTR_MODEL: "smoluchowski", names.ATTR_VERSION: version(),
+        names.ATTR_SCENE: scene.to_json(), names.ATTR_SCENE_HASH: scene.content_hash(),
+        "kernel": str(mf.kernel) if kernel is None else "measured",
+        "closure": "first_passage", "grid": g.kind,
+        "n_pivots": int(g.K), "max_size": int(g.max_size),
+        "max_size_setting": str(mf.max_size), "grid_extensions": int(k),
+        "rtol": float(rtol), "atol": float(mf.atol), "shear_cells": int(n_cells),
+        "check_interval": float(run.dt if dt is None else dt),
+        "alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
+        "steady_time": t_final if steady else float("nan"), "final_time": t_final,
+        "final_mean_size": a_final, "final_tau": tau_final, "solver": "scipy BDF (sparse)",
+        "mass_lost": float(lost), "rhs_evaluations": int(sol.nfev),
+        "jacobian_evaluations": int(sol.njev), "lu_decompositions": int(sol.nlu),
+    }
+    return ds
+
+
+def measured_parts(scene, kernel, *, law=None):
+    """(KernelParts, grid) of a kernel given per size (a measured one) for the size x shear
+    balance: the discrete grid of its size, each pair's collisions attributed to shear and
+    settling in the proportion of the scene's theoretical kernel (meanfield.kernel, its
+    settling part if it is "measured"), since a tally per size pair does not say at which S
+    the collisions happened."""
+    from .grid import grid_from_scene
+    from .kernels import SETTLING, KernelParts, kernel_parts, scene_kernel
+    from .model import given_size
+
+    size = given_size(kernel)
+    grid = grid_from_scene(scene.updated({"meanfield.grid": "discrete"}), size)
+    total = kernel_parts(kernel, grid.x).matrix
+    name = scene.meanfield.kernel if scene.meanfield.kernel != "measured" else "ghost"
+    theory = scene_kernel(name, scene, grid.x, law=law)
+    shear = sum((m for d, m in theory.parts if d != SETTLING), np.zeros_like(total))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(theory.matrix > 0, shear / theory.matrix, 1.0)
+    return KernelParts(total, ((sr.SHEAR, total * frac), (SETTLING, total * (1 - frac)))), grid
+
+
+def _auto_grids(scene, law):
+    """The automatic grids of `solve`: from `auto_max_size`, AUTO_GROWTH times longer each,
+    up to `max_size_cap`; an integer meanfield.max_size gives that grid only."""
+    from .grid import grid_from_scene, is_auto
+
+    if not is_auto(scene):
+        return [grid_from_scene(scene)]
+    cap = max_size_cap(scene)
+    size = auto_max_size(scene, law)
+    out = []
+    while True:
+        g = auto_grid(scene, size)
+        out.append(g)
+        if g.max_size >= cap:
+            return out
+        size = min(AUTO_GROWTH * g.max_size, cap)

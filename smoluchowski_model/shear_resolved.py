@@ -1,0 +1,347 @@
+"""The population balance in size x shear: break-up at first passage (closure F4,
+docs/meanfield.md#f4-first-passage).
+
+Every aggregate carries the shear rate S at its place. N[i, a] is the concentration (per
+l_f^3) of aggregates of pivot size a whose S lies in shear cell i; the cells of
+`ShearCells` partition [0, s_top], P_i their stationary probability. Three processes
+change N:
+
+- S moves (`transport`): for every size, the Markov projection of S
+  (`compare.physics.passage`, diffusivity D(s), stationary law p) discretised as a chain
+  between neighbouring cells that satisfies detailed balance with the cell probabilities
+  (rate G / P_i from i to i + 1 and G / P_{i+1} back, G = D p / distance at the shared
+  edge), so that S keeps its law exactly wherever nothing breaks or merges.
+- First passage (`transport`, `fragment injection`): size a lives below its barrier b_a,
+  the break-up threshold S_crit(a) of Eq. 17 raised for checks every run.dt
+  (`passage.checked_level`); at b_a it is absorbed (u = N / P vanishes there), at the
+  rate D p / (distance to b_a) out of its last cell, and its two fragments (the split
+  matrix B of Eq. 19) appear in the same cell: fragments start at the shear that broke
+  their parent, just below their own, higher, barrier.
+- Collisions happen between aggregates at the same place, so at the same S: in cell i,
+  pairs (k, l) merge at the rate K_kl(s) N_ik N_il / P_i (the local concentrations are
+  N / P_i over a share P_i of the volume), with the shear part of the kernel scaled by
+  E[S | cell] / <S> and the settling part unchanged (so that its mean over S is the
+  scene's kernel). The new aggregate sits at the same S; where S exceeds its own threshold
+  it breaks at once and cascades at that S (closure F1, with the law of S restricted to
+  the cell, collision-weighted for the shear part).
+
+The linear part (S transport, absorption, fragments) is a constant sparse matrix A; the
+collisions a quadratic G(N). `solve_resolved` integrates dN/dt = A N + G(N) by the
+second-order implicit-explicit BDF (A implicit, G explicit), whose fixed points are exactly
+the steady states A N + G(N) = 0, and finishes the steady state by Newton's method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from compare.physics import aggregates as agg_laws
+from compare.physics import fragments as frag_laws
+from compare.physics import passage
+from compare.physics import shear as shear_laws
+
+from .closures import daughters_on_grid
+from .grid import Grid
+from .kernels import SHEAR, KernelParts, scene_kernel
+
+__all__ = ["ShearCells", "shear_cells", "ResolvedModel", "build_resolved", "cell_formation_maps",
+           "collisions", "collision_jacobian", "initial_cells", "TOP_TAIL", "SHEAR"]
+
+TOP_TAIL = 1e-13      # the cells reach the shear exceeded with this probability
+_MIN_CUT = 0.1        # a cut cell narrower than this share of its cell joins its neighbour
+
+
+@dataclass(frozen=True, eq=False)
+class ShearCells:
+    """Cells of S: edges [M + 1] from 0 to s_top; P [M] stationary probabilities;
+    s_mean [M] E[S | cell]."""
+
+    edges: np.ndarray
+    P: np.ndarray
+    s_mean: np.ndarray
+
+    @property
+    def M(self) -> int:
+        return int(self.P.size)
+
+
+def _between(law, lo, hi):
+    """P(lo < S <= hi) with the tails' relative precision."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    by_cdf = law.cdf(hi) - law.cdf(lo)
+    by_sf = law.sf(lo) - law.sf(hi)
+    return np.where(law.sf(lo) < 0.5, by_sf, by_cdf)
+
+
+def shear_cells(law, n_cells: int) -> ShearCells:
+    """`n_cells` equal cells of S on [0, s_top], s_top exceeded with probability TOP_TAIL."""
+    s_top = float(law.isf(TOP_TAIL))
+    edges = np.linspace(0.0, s_top, int(n_cells) + 1)
+    P = _between(law, edges[:-1], edges[1:])
+    cw = law.collision_weighted
+    Pw = _between(cw, edges[:-1], edges[1:])
+    s_mean = law.mean * Pw / P
+    return ShearCells(edges, P, s_mean)
+
+
+def cell_formation_maps(B, law, edges, s_crit) -> np.ndarray:
+    """[M, K, K]: F1's formation map (`closures.formation_map`) in every cell of S, with the
+    law of S restricted to the cell [edges[i], edges[i + 1]]."""
+    from .closures import cascade_at_shear
+
+    s = np.asarray(s_crit, dtype=float)
+    finite = np.isfinite(s)
+    pts = np.concatenate([edges, s[finite]])
+    order = np.unique(pts)
+    cdf = law.cdf(order)
+    sf = law.sf(order)
+
+    def between(lo, hi):          # P(lo < S <= hi), lo <= hi, both in `order`
+        il, ih = np.searchsorted(order, lo), np.searchsorted(order, hi)
+        return np.where(sf[il] < 0.5, sf[il] - sf[ih], cdf[ih] - cdf[il])
+
+    K = s.size
+    M = edges.size - 1
+    out = np.empty((M, K, K))
+    for i in range(M):
+        lo, hi = edges[i], edges[i + 1]
+        mass = between(lo, hi)
+        c = np.where(finite, np.clip(s, lo, hi), hi)       # thresholds inside the cell
+        stable = between(np.full(K, lo), c) / mass
+        # P(s_n < S <= s_k | cell) for s_k >= s_n
+        lo_n = np.broadcast_to(c[None, :], (K, K))
+        hi_k = np.broadcast_to(c[:, None], (K, K))
+        btw = np.where(hi_k >= lo_n, between(np.minimum(lo_n, hi_k), hi_k), 0.0) / mass
+        btw = np.where(s[:, None] >= s[None, :], np.maximum(btw, 0.0), 0.0)
+        out[i] = np.diag(stable) + cascade_at_shear(B, btw)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedModel:
+    """Arrays of the size x shear balance on one size grid.
+
+    cells: the shear cells; barrier [K]: b_a (inf: never breaks within the cells);
+    last [K]: index of the last cell of each size; Pa [M, K]: each size's probability
+    of each cell (cut at its barrier; 0 beyond); A: the linear operator (sparse, on the
+    state flattened cell-major, index i K + a); absorb [K]: the first-passage rate out of
+    the last cell; pairs: (ip, jp, t, w_lo, w_hi, inside) of the pairs ip <= jp;
+    pair_rate: per kernel part [M, P] the rate coefficients (half on the diagonal, over
+    the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
+    formation maps; x [K] pivots.
+    """
+
+    grid: Grid
+    cells: ShearCells
+    barrier: np.ndarray
+    last: np.ndarray
+    Pa: np.ndarray
+    A: sp.csr_matrix
+    absorb: np.ndarray
+    pairs: tuple
+    pair_rate: tuple
+    maps: tuple
+    scatter: sp.csr_matrix
+    lose_i: sp.csr_matrix
+    lose_j: sp.csr_matrix
+    out_mass: np.ndarray
+
+    @property
+    def K(self) -> int:
+        return self.grid.K
+
+    @property
+    def M(self) -> int:
+        return self.cells.M
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.grid.x
+
+
+def _domains(cells: ShearCells, law, barrier):
+    """(last [K], Pa [M, K], centre [M, K]): each size's cells below its barrier."""
+    e = cells.edges
+    M = cells.M
+    K = barrier.size
+    width = e[1] - e[0]
+    last = np.full(K, M - 1)
+    Pa = np.repeat(cells.P[:, None], K, 1)
+    top = np.repeat(e[1:, None], K, 1)
+    for a in range(K):
+        b = barrier[a]
+        if not b < e[-1]:
+            continue
+        J = int(np.searchsorted(e, b, side="right") - 1)
+        if b - e[J] < _MIN_CUT * width and J > 0:
+            J -= 1
+        last[a] = J
+        Pa[J, a] = float(_between(law, e[J], b))
+        Pa[J + 1:, a] = 0.0
+        top[J, a] = b
+        top[J + 1:, a] = np.nan
+    centre = 0.5 * (e[:-1, None] + top)
+    return last, Pa, centre
+
+
+def _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale):
+    """The S chain and the absorption at the barriers: (rows, cols, vals, absorb [K])."""
+    e = cells.edges
+    K = barrier.size
+    p_edge = law.pdf(e)
+    rows, cols, vals = [], [], []
+    absorb = np.zeros(K)
+    for a in range(K):
+        J = last[a]
+        i = np.arange(J)
+        G = tau_scale[a] * D_edge[1:J + 1] * p_edge[1:J + 1] / (centre[i + 1, a] - centre[i, a])
+        up = G / Pa[i, a]
+        down = G / Pa[i + 1, a]
+        ia = i * K + a
+        ib = (i + 1) * K + a
+        rows += [ib, ia, ia, ib]
+        cols += [ia, ib, ia, ib]
+        vals += [up, down, -up, -down]
+        b = barrier[a]
+        if b < e[-1]:
+            Db = float(passage.shear_diffusivity(law, b)) * tau_scale[a]
+            absorb[a] = Db * float(law.pdf(b)) / ((b - centre[J, a]) * Pa[J, a])
+    return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), absorb)
+
+
+def _bracket(centres, s):
+    """(cells, weights): linear weights of the point s on the two neighbouring centres
+    that bracket it (one cell, weight 1, beyond the first or last centre)."""
+    j = int(np.searchsorted(centres, s))
+    if j == 0:
+        return np.array([0]), np.array([1.0])
+    if j >= centres.size:
+        return np.array([centres.size - 1]), np.array([1.0])
+    w = (s - centres[j - 1]) / (centres[j] - centres[j - 1])
+    return np.array([j - 1, j]), np.array([1.0 - w, w])
+
+
+def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "ghost",
+                   n_cells: int = 48, dt: float | None = None) -> ResolvedModel:
+    """The size x shear model of `scene` on `grid`.
+
+    dt: the break-up check interval (default run.dt; 0 for the continuous limit).
+    n_cells: shear cells on [0, s_top]. kernel: a scene kernel name, or `KernelParts` on
+    the grid's pivots (a SHEAR part scales with the cell's S, a SETTLING part does not).
+    """
+    if law is None:
+        law = shear_laws.shear_law(scene)
+    tau_f = float(scene.flow.tau_f)
+    dt = float(scene.run.dt if dt is None else dt)
+    laws = agg_laws.AggregateLaws.from_scene(scene)
+    x = grid.x
+    K = grid.K
+    s_crit = laws.critical_shear_on(x)
+    barrier = np.where(np.isfinite(s_crit), passage.checked_level(law, s_crit, dt, tau_f),
+                       np.inf)
+    cells = shear_cells(law, n_cells)
+    last, Pa, centre = _domains(cells, law, barrier)
+    D_edge = passage.shear_diffusivity(law, cells.edges, tau_f)
+    tau_scale = np.ones(K)
+    r, c, v, absorb = _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale)
+    # fragments of a first passage: one binary split at the parent's barrier, each fragment
+    # shared between its two cells whose centres bracket that shear (linear weights, so
+    # that the fragments start at the barrier on average, not at a cell's centre)
+    B = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
+    fr, fc, fv = [], [], []
+    for a in range(K):
+        if absorb[a] == 0.0:
+            continue
+        col = last[a] * K + a
+        for k in np.flatnonzero(B[:, a]):
+            cells_k, w = _bracket(centre[: last[k] + 1, k], barrier[a])
+            fr.append(cells_k * K + k)
+            fc.append(np.full(cells_k.size, col))
+            fv.append(w * B[k, a] * absorb[a])
+        fr.append([col])
+        fc.append([col])
+        fv.append([-absorb[a]])
+    rows = np.concatenate([r] + [np.asarray(q) for q in fr])
+    cols = np.concatenate([c] + [np.asarray(q) for q in fc])
+    vals = np.concatenate([v] + [np.asarray(q, float) for q in fv])
+    n = cells.M * K
+    A = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    # collisions: pairs ip <= jp, their product on the grid (fixed-pivot weights) or off it
+    parts = scene_kernel(kernel, scene, x, law=law) if isinstance(kernel, str) else kernel
+    ip, jp = np.triu_indices(K)
+    t, w_lo, w_hi, inside = grid.locate(x[ip] + x[jp])
+    half = np.where(ip == jp, 0.5, 1.0)
+    Pmax = np.maximum(Pa[:, ip], Pa[:, jp])
+    live = (Pa[:, ip] > 0) & (Pa[:, jp] > 0)
+    inv = np.where(live, 1.0 / np.where(live, Pmax, 1.0), 0.0)
+    pair_rate, maps = [], []
+    for driver, m in parts.parts:
+        fac = cells.s_mean / law.mean if driver == SHEAR else np.ones(cells.M)
+        pair_rate.append(fac[:, None] * (half * m[ip, jp])[None, :] * inv)
+        base = law.collision_weighted if driver == SHEAR else law
+        maps.append(cell_formation_maps(B, base, cells.edges, s_crit))
+    P = ip.size
+    tt = np.minimum(t + 1, K - 1)
+    keep = inside
+    scatter = sp.csr_matrix(
+        (np.concatenate([w_lo[keep], w_hi[keep]]),
+         (np.concatenate([np.flatnonzero(keep)] * 2), np.concatenate([t[keep], tt[keep]]))),
+        shape=(P, K))
+    lose_i = sp.csr_matrix((np.ones(P), (np.arange(P), ip)), shape=(P, K))
+    lose_j = sp.csr_matrix((np.ones(P), (np.arange(P), jp)), shape=(P, K))
+    out_mass = np.where(inside, 0.0, x[ip] + x[jp])
+    return ResolvedModel(grid=grid, cells=cells, barrier=barrier, last=last, Pa=Pa, A=A,
+                         absorb=absorb, pairs=(ip, jp, t, w_lo, w_hi, inside),
+                         pair_rate=tuple(pair_rate), maps=tuple(maps), scatter=scatter,
+                         lose_i=lose_i, lose_j=lose_j, out_mass=out_mass)
+
+
+def collisions(model: ResolvedModel, N: np.ndarray):
+    """(gain [M, K], loss rate per aggregate [M, K], mass lost per time) of the collisions:
+    dN/dt = gain - loss * N, the gain after break-up at formation."""
+    ip, jp = model.pairs[0], model.pairs[1]
+    gain = np.zeros_like(N)
+    coef = None
+    lost = 0.0
+    for rate, Phi in zip(model.pair_rate, model.maps):
+        R = rate * (N[:, ip] * N[:, jp])
+        g = (model.scatter.T @ R.T).T
+        gain += np.einsum("ikl,il->ik", Phi, g)
+        lost += float(R.sum(0) @ model.out_mass)
+        coef = rate if coef is None else coef + rate
+    # loss rate of size ip from pairs with jp and vice versa (a pair ip = jp twice, its
+    # coefficient carries the 1/2)
+    loss = (model.lose_i.T @ (coef * N[:, jp]).T).T + (model.lose_j.T @ (coef * N[:, ip]).T).T
+    return gain, loss, lost
+
+
+def collision_jacobian(model: ResolvedModel, N: np.ndarray) -> np.ndarray:
+    """d(gain - loss N)/dN per cell: [M, K, K] (cells do not exchange by collisions).
+
+    With R_p = c_p N_ip N_jp, dR/dN = diag(c N_jp) E_i + diag(c N_ip) E_j (E the pairs'
+    size indicators), so the gain's derivative is Phi S^T dR/dN and the loss's
+    (E_i + E_j)^T dR/dN, sparse products of O(P) per cell."""
+    ip, jp = model.pairs[0], model.pairs[1]
+    M, K = N.shape
+    Ei, Ej = model.lose_i, model.lose_j
+    L = (Ei + Ej).T.tocsr()
+    ST = model.scatter.T.tocsr()
+    J = np.zeros((M, K, K))
+    coef_total = sum(model.pair_rate)
+    for m in range(M):
+        for rate, Phi in zip(model.pair_rate, model.maps):
+            dR = sp.diags(rate[m] * N[m, jp]) @ Ei + sp.diags(rate[m] * N[m, ip]) @ Ej
+            J[m] += Phi[m] @ (ST @ dR).toarray()
+        dR = sp.diags(coef_total[m] * N[m, jp]) @ Ei + sp.diags(coef_total[m] * N[m, ip]) @ Ej
+        J[m] -= (L @ dR).toarray()
+    return J
+
+
+def initial_cells(model: ResolvedModel, n0: np.ndarray) -> np.ndarray:
+    """N [M, K] for pivot concentrations n0 spread over the cells by the law of S (each
+    size below its barrier, renormalised)."""
+    w = model.Pa / np.maximum(model.Pa.sum(0, keepdims=True), 1e-300)
+    return w * np.asarray(n0)[None, :]
