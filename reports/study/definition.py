@@ -100,6 +100,7 @@ class Study:
     folder: Path = FOLDER
     checkpoints: Path = CHECKPOINTS
     t_end: tuple = ()        # ((group, value, t_end), ...): points that run longer than the base
+    only_variants: tuple = ()  # ((group, value, (variant names)), ...): points of a few
 
     def parameter(self, group: str) -> str | None:
         return next(p for g, p, _ in self.groups if g == group)
@@ -109,9 +110,12 @@ class Study:
         seen: dict[str, Point] = {}
         order = []
         longer = {(g, v): t for g, v, t in self.t_end}
+        few = {(g, v): names for g, v, names in self.only_variants}
         for group, param, values in self.groups:
             for value in values:
                 for var in self.variants:
+                    if (group, value) in few and var.name not in few[(group, value)]:
+                        continue
                     changes = {"aggregates.rule": var.rule,
                                "aggregates.zeta_threshold": var.zeta_threshold,
                                "name": f"{self.base.name}_{var.name}_{group}"
@@ -170,7 +174,7 @@ def full_study() -> Study:
               ("gamma", "aggregates.gamma", (4.0, 6.0, 8.0, 10.0, 12.0)),
               ("df", "aggregates.df", (1.5, 1.7, 1.9, 2.0, 2.1, 2.3)),
               ("N0", "particles.N0", (25_000, 50_000, 100_000, 200_000)),
-              ("dt", "run.dt", (0.01, 0.005, 0.0025)),
+              ("dt", "run.dt", (0.01, 0.005, 0.0025, 0.00125)),
               ("W1", "particles.W1", (0.1, 0.052)))
     # Where aggregation is slower, 500 tau_f (about 3 tau_inf at the base point) does not
     # reach the steady state. Settling drives the collisions, so their rate scales as
@@ -184,7 +188,10 @@ def full_study() -> Study:
     # its alpha_inf a few per cent low.
     t_end = (("N0", 25_000, 2000.0), ("N0", 50_000, 1000.0), ("W1", 0.052, 1000.0),
              ("df", 1.5, 1000.0))
-    return Study("full", base, groups, t_end=t_end)
+    # dt = 0.00125 (eight times the base's steps) for the particles' own dt -> 0 limit at
+    # the base point, large-scale only: about 6 CPU-min per realization
+    few = (("dt", 0.00125, ("large_scale",)),)
+    return Study("full", base, groups, t_end=t_end, only_variants=few)
 
 
 def tiny_study() -> Study:
