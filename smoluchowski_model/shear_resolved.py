@@ -127,8 +127,8 @@ class ResolvedModel:
     cells: the shear cells; barrier [K]: b_a (inf: never breaks within the cells);
     last [K]: index of the last cell of each size; Pa [M, K]: each size's probability
     of each cell (cut at its barrier; 0 beyond); A: the linear operator (sparse, on the
-    state flattened cell-major, index i K + a); absorb [K]: the first-passage rate out of
-    the last cell; pairs: (ip, jp, t, w_lo, w_hi, inside) of the pairs ip <= jp;
+    state flattened cell-major, index i K + a); absorb [K, 2, 2]: per size the two
+    (cell, coefficient) terms of its first-passage flux; pairs: (ip, jp, t, w_lo, w_hi, inside) of the pairs ip <= jp;
     pair_rate: per kernel part [M, P] the rate coefficients (half on the diagonal, over
     the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
     formation maps; x [K] pivots.
@@ -188,12 +188,17 @@ def _domains(cells: ShearCells, law, barrier):
 
 
 def _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale):
-    """The S chain and the absorption at the barriers: (rows, cols, vals, absorb [K])."""
+    """The S chain and the barriers: (rows, cols, vals, absorb [K, 2, 2]).
+
+    absorb[a] = ((cell, coefficient), (cell, coefficient)): the first-passage flux of size a
+    is sum coefficient N[cell, a]. With u = N / P vanishing at the barrier b, the flux
+    D p du/ds at b is taken from the quadratic through (b, 0) and the last two cell centres
+    (second order in the cell width; the last centre alone where a size has one cell)."""
     e = cells.edges
     K = barrier.size
     p_edge = law.pdf(e)
     rows, cols, vals = [], [], []
-    absorb = np.zeros(K)
+    absorb = np.zeros((K, 2, 2))
     for a in range(K):
         J = last[a]
         i = np.arange(J)
@@ -206,9 +211,16 @@ def _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale):
         cols += [ia, ib, ia, ib]
         vals += [up, down, -up, -down]
         b = barrier[a]
-        if b < e[-1]:
-            Db = float(passage.shear_diffusivity(law, b)) * tau_scale[a]
-            absorb[a] = Db * float(law.pdf(b)) / ((b - centre[J, a]) * Pa[J, a])
+        if not b < e[-1]:
+            continue
+        Dp = float(passage.shear_diffusivity(law, b)) * tau_scale[a] * float(law.pdf(b))
+        d1 = b - centre[J, a]
+        if J == 0:
+            absorb[a] = ((J, Dp / (d1 * Pa[J, a])), (J, 0.0))
+            continue
+        d2 = b - centre[J - 1, a]
+        absorb[a] = ((J, Dp * d2 / (d1 * (d2 - d1) * Pa[J, a])),
+                     (J - 1, -Dp * d1 / (d2 * (d2 - d1) * Pa[J - 1, a])))
     return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), absorb)
 
 
@@ -253,17 +265,19 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     B = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
     fr, fc, fv = [], [], []
     for a in range(K):
-        if absorb[a] == 0.0:
+        if not np.any(absorb[a, :, 1]):
             continue
-        col = last[a] * K + a
-        for k in np.flatnonzero(B[:, a]):
-            cells_k, w = _bracket(centre[: last[k] + 1, k], barrier[a])
-            fr.append(cells_k * K + k)
-            fc.append(np.full(cells_k.size, col))
-            fv.append(w * B[k, a] * absorb[a])
-        fr.append([col])
-        fc.append([col])
-        fv.append([-absorb[a]])
+        here = last[a] * K + a
+        for cell, coef in absorb[a]:
+            col = int(cell) * K + a
+            for k in np.flatnonzero(B[:, a]):
+                cells_k, w = _bracket(centre[: last[k] + 1, k], barrier[a])
+                fr.append(cells_k * K + k)
+                fc.append(np.full(cells_k.size, col))
+                fv.append(w * B[k, a] * coef)
+            fr.append([here])
+            fc.append([col])
+            fv.append([-coef])
     rows = np.concatenate([r] + [np.asarray(q) for q in fr])
     cols = np.concatenate([c] + [np.asarray(q) for q in fc])
     vals = np.concatenate([v] + [np.asarray(q, float) for q in fv])
