@@ -5,7 +5,10 @@ The state is N [M, K] (`shear_resolved`) and q = int_0^t <a> dt (for tau_inf, Eq
 Integrated by scipy's variable-order BDF with the exact sparse Jacobian: the transport
 matrix A plus one dense K x K block of the collisions per shear cell
 (`shear_resolved.collision_jacobian`), plus the row of q. It stops at the steady state,
-when ||dN/dt|| t <= rtol ||N|| (the criterion of `solve`), at most at 100 t_end.
+when the number and the mean size change by less than STEADY_RTOL per elapsed time
+(|d ln N / dt| t and |d ln <a> / dt| t, the observables of Eqs. 23-25: the sum over cells
+and sizes averages out the integrator's noise in single entries, which the norm of dN/dt
+of `solve` would see), at most at 100 t_end.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from .model import initial_state
 
 __all__ = ["solve_resolved", "resolved_rhs", "measured_parts"]
 
-STEADY_RTOL = 1e-7      # ||dN/dt|| t <= STEADY_RTOL ||N||: steady
+STEADY_RTOL = 1e-7      # |d ln N/dt| t and |d ln <a>/dt| t below this: steady
 _CHECK_EVERY = 10       # steps between two steady-state checks
 
 
@@ -60,18 +63,24 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
     n = M * K
     y0 = np.append(sr.initial_cells(model, n0).reshape(-1), 0.0)
     f, jac = resolved_rhs(model, x)
-    state = {"calls": 0, "steady": None}
+    state = {"calls": 0, "steady": None, "near": False}
 
     def steady(t, y):
         # positive until the check finds the state steady at t_s, then t_s - t: the root
-        # is t_s itself (checked every _CHECK_EVERY steps, so a step costs no extra f)
+        # is t_s itself (checked every _CHECK_EVERY steps, every step once near steady)
         if state["steady"] is not None:
             return state["steady"] - t
         state["calls"] += 1
-        if state["calls"] % _CHECK_EVERY:
+        if state["calls"] % _CHECK_EVERY and not state["near"]:
             return 1.0
-        d = f(t, y)[:n]
-        if np.abs(d).sum() * max(t, 1.0) <= STEADY_RTOL * np.abs(y[:n]).sum():
+        d = f(t, y)[:n].reshape(M, K).sum(0)
+        N = y[:n].reshape(M, K).sum(0)
+        tot = N.sum()
+        a = (N @ x) / tot
+        da = ((x - a) @ d) / tot          # d<a>/dt
+        level = max(abs(da) / a, abs(d.sum()) / tot) * max(t, 1.0)
+        state["near"] = level < 1e3 * STEADY_RTOL
+        if level <= STEADY_RTOL:
             state["steady"] = t
             return 0.0
         return 1.0

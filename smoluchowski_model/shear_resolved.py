@@ -128,7 +128,8 @@ class ResolvedModel:
     last [K]: index of the last cell of each size; Pa [M, K]: each size's probability
     of each cell (cut at its barrier; 0 beyond); A: the linear operator (sparse, on the
     state flattened cell-major, index i K + a); absorb [K, 2, 2]: per size the two
-    (cell, coefficient) terms of its first-passage flux; pairs: (ip, jp, t, w_lo, w_hi, inside) of the pairs ip <= jp;
+    (cell, coefficient) terms of its first-passage flux; pairs: (ip, jp, t, w_lo, w_hi,
+    inside) of the pairs ip <= jp (weights 0 off the grid);
     pair_rate: per kernel part [M, P] the rate coefficients (half on the diagonal, over
     the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
     formation maps; x [K] pivots.
@@ -287,6 +288,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     parts = scene_kernel(kernel, scene, x, law=law) if isinstance(kernel, str) else kernel
     ip, jp = np.triu_indices(K)
     t, w_lo, w_hi, inside = grid.locate(x[ip] + x[jp])
+    w_lo, w_hi = np.where(inside, w_lo, 0.0), np.where(inside, w_hi, 0.0)   # off the grid
     half = np.where(ip == jp, 0.5, 1.0)
     Pmax = np.maximum(Pa[:, ip], Pa[:, jp])
     live = (Pa[:, ip] > 0) & (Pa[:, jp] > 0)
@@ -316,41 +318,63 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
 def collisions(model: ResolvedModel, N: np.ndarray):
     """(gain [M, K], loss rate per aggregate [M, K], mass lost per time) of the collisions:
     dN/dt = gain - loss * N, the gain after break-up at formation."""
-    ip, jp = model.pairs[0], model.pairs[1]
-    gain = np.zeros_like(N)
-    coef = None
+    ip, jp, t, w_lo, w_hi, inside = model.pairs
+    M, K = N.shape
+    base = (np.arange(M) * K)[:, None]
+    nj, ni = N[:, jp], N[:, ip]
+    prod = ni * nj
+    lo_idx = (base + t[None, :]).reshape(-1)
+    hi_idx = (base + np.minimum(t + 1, K - 1)[None, :]).reshape(-1)
+    gain = np.zeros((M, K))
     lost = 0.0
     for rate, Phi in zip(model.pair_rate, model.maps):
-        R = rate * (N[:, ip] * N[:, jp])
-        g = (model.scatter.T @ R.T).T
-        gain += np.einsum("ikl,il->ik", Phi, g)
+        R = rate * prod
+        g = (np.bincount(lo_idx, weights=(R * w_lo).reshape(-1), minlength=M * K)
+             + np.bincount(hi_idx, weights=(R * w_hi).reshape(-1), minlength=M * K))
+        gain += np.einsum("ikl,il->ik", Phi, g.reshape(M, K))
         lost += float(R.sum(0) @ model.out_mass)
-        coef = rate if coef is None else coef + rate
-    # loss rate of size ip from pairs with jp and vice versa (a pair ip = jp twice, its
-    # coefficient carries the 1/2)
-    loss = (model.lose_i.T @ (coef * N[:, jp]).T).T + (model.lose_j.T @ (coef * N[:, ip]).T).T
-    return gain, loss, lost
+    # the loss rate of size ip from pairs with jp and of jp from pairs with ip (a pair
+    # ip = jp twice: its coefficient carries the 1/2)
+    c = sum(model.pair_rate)
+    loss = (np.bincount((base + ip[None, :]).reshape(-1), weights=(c * nj).reshape(-1),
+                        minlength=M * K)
+            + np.bincount((base + jp[None, :]).reshape(-1), weights=(c * ni).reshape(-1),
+                          minlength=M * K))
+    return gain, loss.reshape(M, K), lost
 
 
 def collision_jacobian(model: ResolvedModel, N: np.ndarray) -> np.ndarray:
     """d(gain - loss N)/dN per cell: [M, K, K] (cells do not exchange by collisions).
 
-    With R_p = c_p N_ip N_jp, dR/dN = diag(c N_jp) E_i + diag(c N_ip) E_j (E the pairs'
-    size indicators), so the gain's derivative is Phi S^T dR/dN and the loss's
-    (E_i + E_j)^T dR/dN, sparse products of O(P) per cell."""
-    ip, jp = model.pairs[0], model.pairs[1]
+    With R_p = c_p N_ip N_jp, dR_p/dN_ip = c_p N_jp and dR_p/dN_jp = c_p N_ip. The gain
+    before break-up at formation, S^T dR/dN, has the entries (t_p, ip) and (t_p + 1, ip)
+    with weights w_lo, w_hi times c_p N_jp, and the same at column jp times c_p N_ip;
+    the formation maps multiply it (one K x K product per cell); the loss (E_i + E_j)^T
+    dR/dN has the entries (ip | jp, ip) times c N_jp and (ip | jp, jp) times c N_ip. All
+    are summed by one bincount over the cells."""
+    ip, jp, t, w_lo, w_hi, inside = model.pairs
     M, K = N.shape
-    Ei, Ej = model.lose_i, model.lose_j
-    L = (Ei + Ej).T.tocsr()
-    ST = model.scatter.T.tocsr()
+    KK = K * K
+    t_hi = np.minimum(t + 1, K - 1)
+    base = (np.arange(M) * KK)[:, None]
+    nj, ni = N[:, jp], N[:, ip]
+
+    def summed(flat_idx, values):
+        idx = (base + flat_idx[None, :]).reshape(-1)
+        return np.bincount(idx, weights=values.reshape(-1), minlength=M * KK).reshape(M, K, K)
+
+    w_in = np.where(inside, 1.0, 0.0)
+    g_idx = np.concatenate([t * K + ip, t_hi * K + ip, t * K + jp, t_hi * K + jp])
     J = np.zeros((M, K, K))
-    coef_total = sum(model.pair_rate)
-    for m in range(M):
-        for rate, Phi in zip(model.pair_rate, model.maps):
-            dR = sp.diags(rate[m] * N[m, jp]) @ Ei + sp.diags(rate[m] * N[m, ip]) @ Ej
-            J[m] += Phi[m] @ (ST @ dR).toarray()
-        dR = sp.diags(coef_total[m] * N[m, jp]) @ Ei + sp.diags(coef_total[m] * N[m, ip]) @ Ej
-        J[m] -= (L @ dR).toarray()
+    for rate, Phi in zip(model.pair_rate, model.maps):
+        a, b = rate * nj, rate * ni
+        vals = np.concatenate([a * (w_lo * w_in), a * (w_hi * w_in), b * (w_lo * w_in),
+                               b * (w_hi * w_in)], axis=1)
+        J += Phi @ summed(g_idx, vals)
+    c = sum(model.pair_rate)
+    a, b = c * nj, c * ni
+    l_idx = np.concatenate([ip * K + ip, jp * K + ip, ip * K + jp, jp * K + jp])
+    J -= summed(l_idx, np.concatenate([a, a, b, b], axis=1))
     return J
 
 
