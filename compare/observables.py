@@ -1,14 +1,26 @@
 """Observables of either model: running mean, steady window, alpha_inf, tau_inf, distributions.
 
-Steady-window criterion (stated once, used everywhere): a window [t_s, T] ending at the end of
-the run is steady when the means of its two halves agree, |m1 - m2| <= z * sqrt(se1^2 +
-se2^2) + rel_tol * m, with the standard errors from block averages (block length = the
-running-mean window, at least `min_blocks` blocks per half), and it is at least
-`min_fraction` of the run long. Among the candidate starts t_s that pass, a noisy series
-takes the one with the most effective samples var/se^2 (the relaxing start inflates se, so
-this keeps it out of the mean); a smooth series (an ODE solution) takes the earliest. A
-series with no steady window raises `NotSteadyWarning` and is returned flagged
-`steady = False` with its last `min_fraction`.
+Steady-window rule (stated once, used everywhere). The series is cut into blocks of the
+running-mean window (at least `4 min_blocks` blocks in all); a window [t_s, T] ends at the
+end of the run, starts on a block boundary and is at least `min_fraction` of the run (and
+`4 min_blocks` blocks) long. The standard error of a mean over m block means with standard
+deviation sd is sd sqrt(g / m), g their statistical inefficiency (1 + 2 sum of the
+autocorrelation up to its first non-positive lag).
+1. Start (marginal standard error rule with correlation): for a noisy series, each start's
+   se^2 = var(w) g(w) / m of the window's block means w; a transient raises both var and g,
+   so windows that hold it have a large se. The start is the latest one whose se is within
+   `se_margin` (10 %) of the smallest: a few blocks later costs little precision and leaves
+   out what remains of a slow relaxation, which the smallest se still lets in at about one
+   standard error. A smooth series (an ODE solution, no noise) starts at the first block.
+2. From that start on, the first window that passes both tests is the steady window (noise:
+   its block means about a quadratic fit, so that a transient's curvature is not noise):
+   - no trend: the least-squares slope b of its block means over its length D satisfies
+     |b| D <= z se(b) D + rel_tol |m|;
+   - no transient at its start: the mean of its first quarter agrees with the mean of its
+     last quarter, |m_1 - m_4| <= z sqrt(se_1^2 + se_4^2) + rel_tol |m|.
+3. No window passes: the series is not steady (it does not settle, or its settled part is
+   shorter than the shortest window). `NotSteadyWarning` says why, and the last
+   `min_fraction` of the run is returned flagged `steady = False`.
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ __all__ = [
     "SteadyWindow",
     "steady_window",
     "block_standard_error",
+    "statistical_inefficiency",
     "Estimate",
     "alpha_inf",
     "tau_inf",
@@ -76,6 +89,27 @@ def block_standard_error(y: np.ndarray, block: int) -> float:
     return float(means.std(ddof=1) / np.sqrt(nb))
 
 
+def statistical_inefficiency(x) -> float:
+    """g = 1 + 2 sum_k (1 - k/n) rho_k of a series, summed up to the first lag whose
+    autocorrelation rho_k is not positive (at least 1): the number of correlated samples
+    worth one independent one, so that se(mean) = sd sqrt(g / n)."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 3:
+        return 1.0
+    d = x - x.mean()
+    var = float(d @ d) / n
+    if not var > 0:
+        return 1.0
+    f = np.fft.rfft(d, 2 * n)
+    acov = np.fft.irfft(f * np.conj(f), 2 * n)[:n] / np.arange(n, 0, -1)
+    rho = acov[1:] / var
+    stop = np.flatnonzero(rho <= 0)
+    k = stop[0] if stop.size else rho.size
+    lags = np.arange(1, k + 1)
+    return max(1.0, 1.0 + 2.0 * float(np.sum((1.0 - lags / n) * rho[:k])))
+
+
 @dataclass(frozen=True)
 class SteadyWindow:
     start: float
@@ -83,57 +117,97 @@ class SteadyWindow:
     steady: bool
     mean: float
     stderr: float
+    reason: str = ""       # why a series is not steady ("" when it is)
 
     def mask(self, t):
         t = np.asarray(t)
         return (t >= self.start) & (t <= self.end)
 
 
-def steady_window(t, y, *, window: float, z: float = 2.0, rel_tol: float = 1e-4,
-                  min_fraction: float = 0.25, min_blocks: int = 4, candidates: int = 60,
-                  warn: bool = True) -> SteadyWindow:
-    """The steady window of a series (criterion in the module docstring)."""
+def _block_means(t, y, block):
+    """Block means of (t, y) in blocks of `block` samples ending at the last sample."""
+    nb = y.size // block
+    cut = y.size - nb * block
+    return (t[cut:].reshape(nb, block).mean(axis=1), y[cut:].reshape(nb, block).mean(axis=1),
+            t[cut])
+
+
+def _window_noise(tb, w):
+    """(sd, g) of block means about their quadratic fit: the noise of a window."""
+    if w.size < 5:
+        return float(np.std(w)), statistical_inefficiency(w)
+    x = tb - tb.mean()
+    res = w - np.polyval(np.polyfit(x, w, 2), x)
+    return float(np.sqrt(res @ res / (w.size - 3))), statistical_inefficiency(res)
+
+
+def _window_test(tb, w, *, z, rel_tol, min_blocks, smooth):
+    """'' when the window of block means w (at block times tb) has no trend and no
+    transient at its start within its noise, else the reason it fails."""
+    m = w.mean()
+    sd, g = (0.0, 1.0) if smooth else _window_noise(tb, w)
+    x = tb - tb.mean()
+    sxx = float(x @ x)
+    slope = float(x @ (w - m)) / sxx
+    D = tb[-1] - tb[0]
+    se_slope = sd * np.sqrt(g / sxx)
+    if abs(slope) * D > z * se_slope * D + rel_tol * abs(m):
+        return (f"a trend of {slope * D:+.3g} over its {D:.3g} (standard error "
+                f"{se_slope * D:.2g})")
+    q = max(min_blocks, w.size // 4)
+    first, last = w[:q].mean(), w[-q:].mean()
+    se_q = sd * np.sqrt(g / q)
+    if abs(first - last) > z * np.sqrt(2.0) * se_q + rel_tol * abs(m):
+        return (f"its first quarter's mean {first:.4g} against its last quarter's "
+                f"{last:.4g} (standard error {np.sqrt(2.0) * se_q:.2g})")
+    return ""
+
+
+def steady_window(t, y, *, window: float, z: float = 3.0, rel_tol: float = 1e-4,
+                  min_fraction: float = 0.25, min_blocks: int = 4, candidates: int = 200,
+                  se_margin: float = 0.1, warn: bool = True) -> SteadyWindow:
+    """The steady window of a series (rule in the module docstring)."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     T = t[-1]
     dt = np.median(np.diff(t)) if t.size > 1 else 1.0
-    block = max(1, int(round(window / dt)))
+    block = max(1, min(int(round(window / dt)), y.size // (4 * min_blocks)))
     # noise level from second differences, which a smooth trend does not feed
     smooth = y.size < 3 or np.std(np.diff(y, 2)) <= 1e-9 * max(np.abs(y).max(), 1e-300)
-    best = None
-    for t_s in np.linspace(t[0], T - min_fraction * (T - t[0]), candidates):
-        sel = y[t >= t_s]
-        n_half = sel.size // 2
-        if n_half < 2:
-            break
-        b = min(block, max(1, n_half // min_blocks))
-        first, second = sel[:n_half], sel[-n_half:]
-        se1 = block_standard_error(first, b)
-        se2 = block_standard_error(second, b)
-        noise = np.sqrt(np.nan_to_num(se1) ** 2 + np.nan_to_num(se2) ** 2)
-        m = sel.mean()
-        if abs(first.mean() - second.mean()) > z * noise + rel_tol * abs(m):
-            continue
-        se = block_standard_error(sel, b)
-        var = sel.var()
-        if smooth or not se > 0:
-            # a smooth series (an ODE solution): the earliest window that passes
-            return SteadyWindow(float(t_s), float(T), True, float(m), float(se))
-        # a noisy one: among windows that pass, the one with the most effective samples
-        # var / se^2, which keeps the relaxing start (a trend inflates se) out of the mean
-        n_eff = var / se**2
-        if best is None or n_eff > best[0]:
-            best = (n_eff, SteadyWindow(float(t_s), float(T), True, float(m), float(se)))
-    if best is not None:
-        return best[1]
+    reason = "the run is too short for a steady window"
+    if y.size >= 4 * min_blocks:
+        tb, yb, t_first = _block_means(t, y, block)
+        nb = yb.size
+        shortest = max(4 * min_blocks, int(np.ceil(min_fraction * (T - t[0]) / (block * dt))))
+        starts = np.unique(np.linspace(0, max(0, nb - shortest), candidates).round()
+                           .astype(int))
+        if smooth:
+            first = 0
+        else:
+            se2 = np.array([np.var(yb[d:]) * statistical_inefficiency(yb[d:]) / (nb - d)
+                            for d in starts])
+            first = int(np.flatnonzero(se2 <= (1.0 + se_margin) ** 2 * se2.min())[-1])
+        for d in starts[first:]:
+            w = yb[d:]
+            reason = _window_test(tb[d:], w, z=z, rel_tol=rel_tol, min_blocks=min_blocks,
+                                  smooth=smooth)
+            if not reason:
+                t_s = t_first if d == 0 else 0.5 * (tb[d - 1] + tb[d])
+                sel = y[t >= t_s]
+                # the error from the samples' own correlation, not from the block means
+                # whose se chose the start (which would favour an underestimate)
+                se = 0.0 if smooth else float(np.std(sel) * np.sqrt(
+                    statistical_inefficiency(sel) / sel.size))
+                return SteadyWindow(float(t_s), float(T), True, float(sel.mean()), se)
     t_s = T - min_fraction * (T - t[0])
     sel = y[t >= t_s]
     if warn:
-        warnings.warn(f"no steady window found up to t = {T:g}: the last "
-                      f"{min_fraction:.0%} of the run is used, and its mean is not a steady "
-                      f"value (run longer)", NotSteadyWarning, stacklevel=2)
+        warnings.warn(f"not steady: no window up to t = {T:g} is free of trend and "
+                      f"transient within its noise (the last one tried has {reason}); the "
+                      f"last {min_fraction:.0%} of the run is used, and its mean is not a "
+                      f"steady value (run longer)", NotSteadyWarning, stacklevel=2)
     return SteadyWindow(float(t_s), float(T), False, float(sel.mean()),
-                        block_standard_error(sel, block))
+                        block_standard_error(sel, block), reason)
 
 
 @dataclass(frozen=True)
