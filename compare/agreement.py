@@ -8,8 +8,10 @@
   mean-field distribution); the p-value is the fraction of null distances at least as large as
   the observed one. A bootstrap of the particle counts gives the distance's confidence
   interval.
-- Undecided: fewer than `min_aggregates` aggregates behind the particle statistics, or a run
-  that never reached a steady window (paper Sec. 3.5: high d_f leaves few aggregates).
+- Not steady: a run that never reached a steady window (`compare.observables.steady_window`):
+  its values are not steady ones, so neither "agree" nor "disagree" is said.
+- Undecided: fewer than `min_aggregates` aggregates behind the particle statistics (paper
+  Sec. 3.5: high d_f leaves few aggregates).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 
 from compare.observables import Estimate
 
-AGREE, DISAGREE, UNDECIDED = "agree", "disagree", "undecided"
+AGREE, DISAGREE, UNDECIDED, NOT_STEADY = "agree", "disagree", "undecided", "not steady"
 
 
 @dataclass(frozen=True)
@@ -58,8 +60,10 @@ def compare_scalars(name: str, particle: Estimate, meanfield: Estimate, *,
     rel = diff / meanfield.value if meanfield.value else np.nan
     stat = f"z = {z:+.2f} (relative difference {rel:+.1%})"
     if not particle.steady or not meanfield.steady:
-        return Verdict(name, f"{particle}", f"{meanfield}", stat, UNDECIDED,
-                       "no steady window")
+        who = " and ".join(m for m, e in (("particle model", particle),
+                                          ("mean field", meanfield)) if not e.steady)
+        return Verdict(name, f"{particle}", f"{meanfield}", stat, NOT_STEADY,
+                       f"{who}: no steady window")
     if n_aggregates is not None and n_aggregates < min_aggregates:
         return Verdict(name, f"{particle}", f"{meanfield}", stat, UNDECIDED,
                        f"only {n_aggregates:.0f} aggregates")
@@ -120,9 +124,14 @@ def compare_distributions(particle_counts, meanfield_counts, *, n_effective: flo
 
 
 def distribution_verdict(name: str, test: DistributionTest, *, alpha: float = 0.01,
-                         min_aggregates: int = 30) -> Verdict:
+                         min_aggregates: int = 30, steady: bool = True) -> Verdict:
+    """The verdict of a distribution test; `steady = False` (a particle run without a steady
+    window, so its distribution is not a steady one) says "not steady"."""
     stat = (f"TV = {test.distance:.3f} [{test.ci[0]:.3f}, {test.ci[1]:.3f}], "
             f"p = {test.p_value:.3g}")
+    if not steady:
+        return Verdict(name, f"n_eff = {test.n_effective:.0f}", "", stat, NOT_STEADY,
+                       "particle model: no steady window")
     if test.n_effective < min_aggregates:
         return Verdict(name, "", "", stat, UNDECIDED,
                        f"only {test.n_effective:.0f} effective aggregates")

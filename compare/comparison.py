@@ -112,8 +112,8 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
     if np.isfinite(dist_m).all() and dist_p.sum() > 0 and dist_m.sum() > 0:
         test = agr.compare_distributions(dist_p, dist_m, n_effective=n_eff, n_boot=n_boot,
                                          seed=scene.run.seed)
-        comp.verdicts.append(agr.distribution_verdict(name, test,
-                                                      min_aggregates=min_aggregates))
+        comp.verdicts.append(agr.distribution_verdict(
+            name, test, min_aggregates=min_aggregates, steady=all(w.steady for w in windows)))
     else:
         comp.verdicts.append(agr.Verdict(name, "", "", "", agr.UNDECIDED,
                                          "no steady mean-field distribution"))

@@ -52,6 +52,10 @@ __all__ = [
 ]
 
 
+# blocks are the running-mean window, or shorter where the run holds fewer than this many
+BLOCKS = 100
+
+
 class NotSteadyWarning(UserWarning):
     """A run never reached a steady window: its alpha_inf is not a steady value."""
 
@@ -132,34 +136,40 @@ def _block_means(t, y, block):
             t[cut])
 
 
-def _window_noise(tb, w):
-    """(sd, g) of block means about their quadratic fit: the noise of a window."""
-    if w.size < 5:
-        return float(np.std(w)), statistical_inefficiency(w)
+def _tail_noise(tb, tail):
+    """(sd, g) of the last part's block means about their straight-line fit: the noise the
+    tests measure every window against."""
     x = tb - tb.mean()
-    res = w - np.polyval(np.polyfit(x, w, 2), x)
-    return float(np.sqrt(res @ res / (w.size - 3))), statistical_inefficiency(res)
+    res = tail - tail.mean() - x * float(x @ tail) / float(x @ x)
+    return float(np.sqrt(res @ res / (tail.size - 2))), statistical_inefficiency(res)
 
 
-def _window_test(tb, w, *, z, rel_tol, min_blocks, smooth):
-    """'' when the window of block means w (at block times tb) has no trend and no
-    transient at its start within its noise, else the reason it fails."""
+def _window_test(tb, w, tail_size, noise, *, z, rel_tol, min_blocks):
+    """'' when the window of block means w (at block times tb) has no trend, no transient
+    at its start and no offset from the run's last part (its last `tail_size` blocks)
+    within the noise (sd, g) of one block mean, else the reason it fails."""
+    sd, g = noise
     m = w.mean()
-    sd, g = (0.0, 1.0) if smooth else _window_noise(tb, w)
+    tol = rel_tol * abs(m)
     x = tb - tb.mean()
     sxx = float(x @ x)
-    slope = float(x @ (w - m)) / sxx
-    D = tb[-1] - tb[0]
-    se_slope = sd * np.sqrt(g / sxx)
-    if abs(slope) * D > z * se_slope * D + rel_tol * abs(m):
-        return (f"a trend of {slope * D:+.3g} over its {D:.3g} (standard error "
-                f"{se_slope * D:.2g})")
+    drift = float(x @ (w - m)) / sxx * (tb[-1] - tb[0])
+    se_drift = sd * np.sqrt(g / sxx) * (tb[-1] - tb[0])
+    if abs(drift) > z * se_drift + tol:
+        return f"a trend of {drift:+.3g} over its length (standard error {se_drift:.2g})"
     q = max(min_blocks, w.size // 4)
     first, last = w[:q].mean(), w[-q:].mean()
-    se_q = sd * np.sqrt(g / q)
-    if abs(first - last) > z * np.sqrt(2.0) * se_q + rel_tol * abs(m):
+    se_q = sd * np.sqrt(2.0 * g / q)
+    if abs(first - last) > z * se_q + tol:
         return (f"its first quarter's mean {first:.4g} against its last quarter's "
-                f"{last:.4g} (standard error {np.sqrt(2.0) * se_q:.2g})")
+                f"{last:.4g} (standard error {se_q:.2g})")
+    head = w.size - tail_size
+    if head > 0:
+        m_head, m_tail = w[:head].mean(), w[head:].mean()
+        se_h = sd * np.sqrt(g * (1.0 / head + 1.0 / tail_size))
+        if abs(m_head - m_tail) > z * se_h + tol:
+            return (f"a mean {m_head:.4g} before the run's last part against {m_tail:.4g} "
+                    f"in it (standard error {se_h:.2g})")
     return ""
 
 
@@ -171,26 +181,27 @@ def steady_window(t, y, *, window: float, z: float = 3.0, rel_tol: float = 1e-4,
     y = np.asarray(y, float)
     T = t[-1]
     dt = np.median(np.diff(t)) if t.size > 1 else 1.0
-    block = max(1, min(int(round(window / dt)), y.size // (4 * min_blocks)))
+    block = max(1, min(int(round(window / dt)), y.size // BLOCKS))
     # noise level from second differences, which a smooth trend does not feed
     smooth = y.size < 3 or np.std(np.diff(y, 2)) <= 1e-9 * max(np.abs(y).max(), 1e-300)
-    reason = "the run is too short for a steady window"
+    reason = "too few samples for a steady window"
     if y.size >= 4 * min_blocks:
         tb, yb, t_first = _block_means(t, y, block)
         nb = yb.size
-        shortest = max(4 * min_blocks, int(np.ceil(min_fraction * (T - t[0]) / (block * dt))))
-        starts = np.unique(np.linspace(0, max(0, nb - shortest), candidates).round()
-                           .astype(int))
+        shortest = min(nb, max(4 * min_blocks,
+                               int(np.ceil(min_fraction * (T - t[0]) / (block * dt)))))
+        starts = np.unique(np.linspace(0, nb - shortest, candidates).round().astype(int))
         if smooth:
-            first = 0
+            first, noise = 0, (0.0, 1.0)
         else:
             se2 = np.array([np.var(yb[d:]) * statistical_inefficiency(yb[d:]) / (nb - d)
                             for d in starts])
             first = int(np.flatnonzero(se2 <= (1.0 + se_margin) ** 2 * se2.min())[-1])
+            noise = _tail_noise(tb[-shortest:], yb[-shortest:])
         for d in starts[first:]:
             w = yb[d:]
-            reason = _window_test(tb[d:], w, z=z, rel_tol=rel_tol, min_blocks=min_blocks,
-                                  smooth=smooth)
+            reason = _window_test(tb[d:], w, shortest, noise, z=z, rel_tol=rel_tol,
+                                  min_blocks=min_blocks)
             if not reason:
                 t_s = t_first if d == 0 else 0.5 * (tb[d - 1] + tb[d])
                 sel = y[t >= t_s]

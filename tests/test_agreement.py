@@ -46,12 +46,24 @@ def test_too_few_aggregates_is_undecided():
     assert ag.distribution_verdict("d", test).verdict == ag.UNDECIDED
 
 
+def test_a_distribution_from_an_unsteady_run_is_not_steady():
+    q = _geometric(20.0, K)
+    sample = np.random.default_rng(0).multinomial(5000, q / q.sum())
+    test = ag.compare_distributions(sample, q, n_effective=5000, n_boot=200)
+    assert ag.distribution_verdict("d", test).verdict == ag.AGREE
+    assert ag.distribution_verdict("d", test, steady=False).verdict == ag.NOT_STEADY
+
+
 def test_scalar_verdicts():
     mf = Estimate(30.0, 0.0, 1)
     assert ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), mf).verdict == ag.AGREE
     assert ag.compare_scalars("alpha", Estimate(36.0, 1.0, 5), mf).verdict == ag.DISAGREE
     unsteady = Estimate(31.0, 1.0, 5, steady=False)
-    assert ag.compare_scalars("alpha", unsteady, mf).verdict == ag.UNDECIDED
+    assert ag.compare_scalars("alpha", unsteady, mf).verdict == ag.NOT_STEADY
+    # a mean field without a steady state is "not steady" too, even where the values agree
+    mf_unsteady = Estimate(31.0, 0.0, 1, steady=False)
+    v = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), mf_unsteady)
+    assert v.verdict == ag.NOT_STEADY and "mean field" in v.note
     few = ag.compare_scalars("alpha", Estimate(31.0, 1.0, 5), mf, n_aggregates=8)
     assert few.verdict == ag.UNDECIDED
 
