@@ -1,4 +1,5 @@
-"""The study's command line: python -m reports.study fill | render | status | merge."""
+"""The study's command line: python -m reports.study fill | render | status | merge |
+rewindow."""
 
 from __future__ import annotations
 
@@ -48,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     add_quiet(f, "no progress bar (default: shown)")
     sub.add_parser("render", parents=[common], help="write report.md and the figures")
     sub.add_parser("status", parents=[common], help="rows present, per group")
+    sub.add_parser("rewindow", parents=[common],
+                   help="recompute the particle rows' alpha_inf and tau_inf from their stored "
+                        "<a>(t) under the current steady-window rule")
     m = sub.add_parser("merge", parents=[common], help="add another folder's rows")
     m.add_argument("other", help="folder with the other points.csv and summaries.nc")
     return p
@@ -67,6 +71,12 @@ def cli(argv: list[str] | None = None) -> int:
             return 1 if res["failed"] else 0
         if args.command == "render":
             print(f"wrote {render(study, folder)}")
+        elif args.command == "rewindow":
+            from reports.study.rewindow import REWINDOW_NAME, rewindow
+
+            changes = rewindow(folder)
+            print(f"recomputed {len(changes)} particle rows; the changes are in "
+                  f"{folder / REWINDOW_NAME}")
         elif args.command == "status":
             print("\n".join(status(study, folder)))
         else:

@@ -329,6 +329,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
           "uses `erosion_zeta0`; large-scale and uniform have zeta = 0 and are the same "
           "under both.",
         "", "## Reading", "", *_reading(data),
+        *_rewindow_section(data, out),
         *(["", "Which part of the mean field (kernel or closure) carries its distance from the "
             "particles at the base point, from kernels and closures measured in particle runs: "
             "[measured.md](measured.md) (`python -m reports.measured_paper`)."]
@@ -388,6 +389,13 @@ def render(study: Study, folder: Path | None = None) -> Path:
                                             f"{_study_flag(study)}", seeds=study.seeds),
                       scene=b)
     return page
+
+
+def _rewindow_section(data: Data, folder: Path) -> list[str]:
+    from reports.study.rewindow import read_changes, summary_lines
+
+    lines = summary_lines(read_changes(folder), keys=set(data.rows))
+    return ["", "## Steady windows", "", *lines] if lines else []
 
 
 def _study_flag(study: Study) -> str:
