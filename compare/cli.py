@@ -138,8 +138,11 @@ def _cmd_run(args) -> int:
     def report(path: Path, computed: bool):
         print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
 
-    runner.run_models(scene, models=args.model, out_dir=out_dir,
-                      realizations=args.realizations, progress=not args.quiet, report=report)
+    paths = runner.run_models(scene, models=args.model, out_dir=out_dir,
+                              realizations=args.realizations, progress=not args.quiet,
+                              report=report)
+    for line in runner.answers(paths, scene):
+        print(line, flush=True)
     return 0
 
 

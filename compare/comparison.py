@@ -94,9 +94,9 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
     if meanfield is None:
         return comp
     alpha_m = ob.Estimate(float(meanfield.attrs["alpha_inf"]), 0.0, 1,
-                          bool(meanfield.attrs.get("steady", True)))
+                          bool(meanfield.attrs.get("steady", True)), deterministic=True)
     tau_m = ob.Estimate(float(meanfield.attrs["tau_inf"]), 0.0, 1,
-                        bool(meanfield.attrs.get("steady", True)))
+                        bool(meanfield.attrs.get("steady", True)), deterministic=True)
     # per size on a discrete grid, per pivot (the whole section) on a sectional one
     _, dist_m = ob.distribution_by_radius(meanfield[names.STEADY_DISTRIBUTION].values,
                                           scene.particles.r1, scene.aggregates.df, edges,

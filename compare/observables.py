@@ -25,6 +25,7 @@ autocorrelation up to its first non-positive lag).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -42,6 +43,7 @@ __all__ = [
     "block_standard_error",
     "statistical_inefficiency",
     "Estimate",
+    "format_estimate",
     "alpha_inf",
     "tau_inf",
     "relaxation",
@@ -221,18 +223,39 @@ def steady_window(t, y, *, window: float, z: float = 3.0, rel_tol: float = 1e-4,
                         block_standard_error(sel, block), reason)
 
 
+def format_estimate(value: float, stderr: float, *, deterministic: bool = False) -> str:
+    """A value rounded to its standard error: the error to two significant figures, the
+    value to the same decimal place ("4.698 ± 0.088", 12346 ± 678 as "12350 ± 680"); a deterministic
+    value (a mean-field solve) has no error and says so ("31.29 (deterministic)")."""
+    value, stderr = float(value), float(stderr)
+    if not math.isfinite(value):
+        return "nan" if math.isnan(value) else f"{value}"
+    if deterministic:
+        return f"{value:.4g} (deterministic)"
+    if not (math.isfinite(stderr) and stderr > 0):
+        return f"{value:.4g} (no error estimate)"
+    places = 1 - math.floor(math.log10(stderr))
+    if round(stderr, places) >= 10.0 ** (2 - places):     # 99.6 -> 100: one place fewer
+        places -= 1
+
+    def text(x):
+        return f"{x:.{places}f}" if places > 0 else f"{round(x, places):.0f}"
+    return f"{text(value)} ± {text(stderr)}"
+
+
 @dataclass(frozen=True)
 class Estimate:
-    """A value with its standard error and how many independent samples it came from."""
+    """A value with its standard error and how many independent samples it came from;
+    `deterministic`: a value without sampling error (a mean-field solve)."""
 
     value: float
     stderr: float
     n: int
     steady: bool = True
+    deterministic: bool = False
 
     def __format__(self, spec):
-        spec = spec or ".4g"
-        return f"{self.value:{spec}} ± {self.stderr:{spec}}"
+        return format_estimate(self.value, self.stderr, deterministic=self.deterministic)
 
 
 def stack_realizations(runs) -> xr.Dataset:

@@ -341,6 +341,8 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
             path = None if out_dir is None else particle_path(out_dir, scene, seed)
             if path is not None and path.exists():
                 ds = read_result(path)
+                if "alpha_inf" not in ds.attrs:     # a file written before they were kept
+                    ds.attrs.update(realization_answer(ds, run_scene))
                 computed = False
             else:
                 try:
@@ -350,6 +352,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                     if ckpt is not None:   # it would only run away again
                         ckpt.unlink(missing_ok=True)
                     raise
+                ds.attrs.update(realization_answer(ds, run_scene))
                 if path is not None:
                     write_result(ds, path)
                 computed = True
@@ -363,12 +366,61 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                 if i + 1 < n and realizations_needed(alphas, target) == i + 1:
                     if progress:
                         a = np.asarray(alphas)
-                        print(f"particle {scene.name}: alpha_inf {a.mean():.4g} ± "
-                              f"{a.std(ddof=1) / np.sqrt(a.size):.2g} after {i + 1} of {n} "
+                        from compare import observables as ob
+
+                        se = a.std(ddof=1) / np.sqrt(a.size)
+                        print(f"particle {scene.name}: alpha_inf "
+                              f"{ob.format_estimate(a.mean(), se)} after {i + 1} of {n} "
                               f"realizations: within run.target_error = {target:g}, the "
                               f"rest skipped", flush=True)
                     break
     return out
+
+
+def realization_answer(ds, scene: Scene) -> dict:
+    """The attributes a particle realization's file carries: its alpha_inf and tau_inf with
+    their errors (`compare.observables.relaxation`), its steady window and whether it found
+    one (a run without one warns, `NotSteadyWarning`)."""
+    from compare import names
+    from compare import observables as ob
+
+    a, a_se, tau, tau_se, win = ob.relaxation(ds[names.TIME].values,
+                                              ds[names.MEAN_SIZE].values,
+                                              window=scene.run.window)
+    return {"alpha_inf": float(a), "alpha_inf_se": float(a_se), "tau_inf": float(tau),
+            "tau_inf_se": float(tau_se), "steady_window_start": float(win.start),
+            "steady_window_end": float(win.end), "steady": int(win.steady)}
+
+
+def answers(paths, scene: Scene) -> list[str]:
+    """alpha_inf and tau_inf per model from the files `run_models` wrote or found, each
+    rounded to its standard error (across realizations; of one, its own time average)."""
+    from compare import names
+    from compare import observables as ob
+
+    runs = [read_result(p) for p in paths if Path(p).name.startswith("particle_")]
+    meanfield = [read_result(p) for p in paths if Path(p).name.startswith("smoluchowski_")]
+    lines = []
+    if runs:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ob.NotSteadyWarning)
+            stacked = ob.stack_realizations(runs)
+            a = ob.alpha_inf(stacked, window=scene.run.window)
+            tau = ob.tau_inf(stacked, window=scene.run.window)
+        unsteady = sum(not int(r.attrs.get("steady", 1)) for r in runs)
+        what = (f"not steady: {unsteady} of {len(runs)} realizations have no steady window "
+                f"(run longer)" if unsteady or not a.steady else "")
+        lines.append(f"particle model ({len(runs)} realization{'s' * (len(runs) > 1)}): "
+                     f"alpha_inf = {a}, tau_inf = {tau}" + (f"; {what}" if what else ""))
+    for ds in meanfield:
+        steady = bool(int(ds.attrs.get("steady", 1)))
+        if not steady:
+            lines.append("mean field: no steady state (alpha_inf and tau_inf are nan)")
+            continue
+        a = ob.Estimate(float(ds.attrs[names.ALPHA_INF]), 0.0, 1, deterministic=True)
+        tau = ob.Estimate(float(ds.attrs["tau_inf"]), 0.0, 1, deterministic=True)
+        lines.append(f"mean field: alpha_inf = {a}, tau_inf = {tau}")
+    return lines
 
 
 def _alpha(ds, scene: Scene) -> float:

@@ -199,7 +199,7 @@ def mean_size(ax, comp, *, label: str = "") -> None:
                        label=f"steady window, seed {seed} [{win.start:.3g}, {win.end:.3g}]")
     a = comp.alpha_particle
     ax.axhline(a.value, lw=1.4, color=PARTICLE_COLOUR,
-               label=rf"particles{tag} $\alpha_\infty$ = {a.value:.4g} ± {a.stderr:.2g}")
+               label=rf"particles{tag} $\alpha_\infty$ = {a}")
     values.append([a.value])
     if comp.meanfield is not None:
         mf = comp.meanfield

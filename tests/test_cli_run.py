@@ -76,11 +76,55 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, com
     scene = load_scene(tmp_path / "tiny.toml")
     expected = [runner.particle_path(out, scene, seed).name for seed in (0, 1)]
     assert _files(out) == sorted(expected)        # no checkpoint left once all are done
-    assert [line.split()[0] for line in proc.stdout.splitlines()] == ["wrote", "wrote"]
+    lines = proc.stdout.splitlines()
+    assert [line.split()[0] for line in lines[:2]] == ["wrote", "wrote"]
+    assert lines[2].startswith("particle model (2 realizations): alpha_inf = ")
     again = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
                       "deep/new/folder"], tmp_path)
     assert again.returncode == 0, again.stderr
-    assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
+    assert [line.split()[0] for line in again.stdout.splitlines()[:2]] == ["kept", "kept"]
+    assert again.stdout.splitlines()[2] == lines[2]
+
+
+def test_run_ends_with_the_answers_and_each_file_carries_its_own(tmp_path, compare_cli):
+    from compare import names
+    from compare.io import read_dataset
+
+    _tiny(tmp_path, t_end=20.0, realizations=2)
+    proc = compare_cli(["run", "tiny.toml", "--model", "both", "--quiet", "--out", "o"],
+                       tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    scene = load_scene(tmp_path / "tiny.toml")
+    alphas = []
+    for seed in (0, 1):
+        ds = read_dataset(runner.particle_path(tmp_path / "o", scene, seed))
+        at = ds.attrs
+        assert {"alpha_inf", "alpha_inf_se", "tau_inf", "tau_inf_se", "steady",
+                "steady_window_start", "steady_window_end"} <= set(at)
+        t, y = ds[names.TIME].values, ds[names.MEAN_SIZE].values
+        sel = (t >= at["steady_window_start"]) & (t <= at["steady_window_end"])
+        assert at["alpha_inf"] == pytest.approx(y[sel].mean(), rel=1e-12)
+        assert at["steady_window_end"] == pytest.approx(t[-1])
+        alphas.append(at["alpha_inf"])
+    out = proc.stdout.splitlines()
+    particle = next(line for line in out if line.startswith("particle model (2"))
+    # the mean of the two files' alpha_inf, printed to the decimal place of its error
+    value, error = particle.split("alpha_inf = ")[1].split(",")[0].split(" ± ")
+    places = len(error.split(".")[1]) if "." in error else 0
+    assert float(value) == pytest.approx(np.mean(alphas), abs=0.51 * 10.0 ** -places)
+    mf = next(line for line in out if line.startswith("mean field: "))
+    assert "± 0" not in mf
+
+
+def test_the_mean_fields_answer_is_deterministic(tmp_path):
+    import xarray as xr
+
+    path = tmp_path / "smoluchowski_0123.nc"
+    runner.write_result(xr.Dataset(attrs={"alpha_inf": 31.2851, "tau_inf": 180.77,
+                                          "steady": 1}), path)
+    line, = runner.answers([path], load_scene("quick"))
+    assert line == ("mean field: alpha_inf = 31.29 (deterministic), "
+                    "tau_inf = 180.8 (deterministic)")
 
 
 def test_the_default_folder_is_made_under_the_current_one(tmp_path, compare_cli):

@@ -100,3 +100,21 @@ def test_fragments_histogram_drops_non_events():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert ob.fragments_histogram([2], [0]).sum() == 0
+
+
+@pytest.mark.parametrize("value, stderr, text", [
+    (4.698, 0.08803, "4.698 ± 0.088"),
+    (12346.0, 678.0, "12350 ± 680"),
+    (1.23456, 0.996, "1.2 ± 1.0"),
+    (237.31, 3.84, "237.3 ± 3.8"),
+    (-0.0123, 0.00045, "-0.01230 ± 0.00045"),
+    (5.0, 0.0, "5 (no error estimate)"),
+])
+def test_a_value_is_rounded_to_its_standard_error(value, stderr, text):
+    assert ob.format_estimate(value, stderr) == text
+
+
+def test_a_deterministic_value_says_so_instead_of_a_zero_error():
+    assert ob.format_estimate(31.2851, 0.0, deterministic=True) == "31.29 (deterministic)"
+    assert f"{ob.Estimate(31.2851, 0.0, 1, deterministic=True)}" == "31.29 (deterministic)"
+    assert f"{ob.Estimate(4.698, 0.08803, 5)}" == "4.698 ± 0.088"

@@ -107,8 +107,8 @@ class Data:
         m = self.meanfield_row(p, closure)
         if m is not None:
             r, s = m
-            am = ob.Estimate(r["alpha_inf"], 0.0, 1, r["steady"])
-            tm = ob.Estimate(r["tau_inf"], 0.0, 1, r["steady"])
+            am = ob.Estimate(r["alpha_inf"], 0.0, 1, r["steady"], deterministic=True)
+            tm = ob.Estimate(r["tau_inf"], 0.0, 1, r["steady"], deterministic=True)
             dm = s["distribution"] if r["steady"] else None
         return PointView(p.scene, ap, tp, am, tm, edges, dp, dm,
                          [_fragments_dataset(s) for _, s in prs], runaway)
@@ -123,7 +123,7 @@ def estimate_text(e: ob.Estimate | None, spec=".4g", runaway: int = 0) -> str:
     if not math.isfinite(e.value):
         return "no steady state" + (f" ({away})" if away else "")
     if e.n > 1 or e.stderr > 0:
-        return f"{e.value:{spec}} ± {e.stderr:.2g} ({e.n}{'; ' + away if away else ''})"
+        return f"{e} ({e.n}{'; ' + away if away else ''})"
     return f"{e.value:{spec}}" + (f" ({away})" if away else "")
 
 
