@@ -127,8 +127,8 @@ class Decomposition:
             "| kernel | closure | alpha_inf | vs particles | tau_inf | vs particles | "
             "TV distance [95 % CI] | p | note |",
             "|---|---|---|---|---|---|---|---|---|",
-            f"| particles | (reference) | {a.value:.3f} ± {a.stderr:.3f} | | "
-            f"{t.value:.2f} ± {t.stderr:.2f} | | {self.tv_noise:.3f} (sampling alone) | | "
+            f"| particles | (reference) | {a} | | "
+            f"{t} | | {self.tv_noise:.3f} (sampling alone) | | "
             f"{a.n} realizations, n_eff = {self.n_effective:.0f}; <a>(t_end) = "
             f"{_num(self.mean_size_end_particle, '.3f')} |",
         ]

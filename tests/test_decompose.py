@@ -11,6 +11,7 @@ import pytest
 
 from compare import cli, decompose, runner
 from compare import measured_meanfield as mmf
+from compare import observables as ob
 from compare.comparison import compare_scene
 from compare.scene import Scene
 from reports import quick
@@ -57,7 +58,8 @@ def test_the_table_has_four_cells_and_the_particles_as_reference(result):
     text = result.table()
     lines = text.splitlines()
     assert lines[2].startswith("| particles | (reference) |")
-    assert f"± {result.alpha_particle.stderr:.3f}" in lines[2]
+    a = result.alpha_particle       # rounded to its standard error
+    assert f"| {ob.format_estimate(a.value, a.stderr)} |" in lines[2]
     for label in ("| theory (`ghost`) | theory (`formation_crossing`) |",
                   "| measured | theory (`formation_crossing`) |",
                   "| theory (`ghost`) | measured |", "| measured | measured |"):
