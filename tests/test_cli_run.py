@@ -354,7 +354,10 @@ def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_pa
     again = compare_cli(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
                       "aggregates.gamma=5"], tmp_path)
     assert again.returncode == 0, again.stderr
-    assert [line.split()[0] for line in again.stdout.splitlines()] == ["kept", "kept"]
+    lines = again.stdout.splitlines()
+    assert [line.split()[0] for line in lines[:2]] == ["kept", "kept"]
+    assert [line.split(":")[0] for line in lines[2:]] == ["particle model (1 realization)",
+                                                          "mean field"]
 
 
 def test_an_unreachable_scheduler_is_one_line_saying_what_to_start(tmp_path, one_line_error):

@@ -262,7 +262,8 @@ def test_a_particle_estimate_names_its_realizations_even_one():
     from reports.study.data import estimate_text
 
     assert estimate_text(Estimate(25.73, 0.19, 1)) == "25.73 ± 0.19 (1)"
-    assert estimate_text(Estimate(37.44, 1.1, 5)) == "37.44 ± 1.1 (5)"
+    # rounded to the error's second significant figure
+    assert estimate_text(Estimate(37.44, 1.1, 5)) == "37.4 ± 1.1 (5)"
     assert estimate_text(Estimate(31.29, 0.0, 1)) == "31.29"
     # realizations stopped by runaway growth are named beside the others' estimate
     assert estimate_text(Estimate(7729.0, 31.0, 2), runaway=3) == "7729 ± 31 (2; 3 ran away)"
