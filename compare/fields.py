@@ -149,7 +149,8 @@ def scene_file(name_or_path: str | Path) -> Path | None:
 
 
 def given_fields(name_or_path: str | Path) -> set[str] | None:
-    """The dotted fields the scene's file sets (None: no file to read)."""
+    """The dotted fields the scene's file sets, and "name" if it names the scene (None: no
+    file to read)."""
     path = scene_file(name_or_path)
     if path is None:
         return None
@@ -157,8 +158,8 @@ def given_fields(name_or_path: str | Path) -> set[str] | None:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
-    return {f"{section}.{key}" for section, table in data.items() if isinstance(table, dict)
-            for key in table}
+    return ({f"{section}.{key}" for section, table in data.items() if isinstance(table, dict)
+             for key in table} | ({"name"} if "name" in data else set()))
 
 
 def _allowed(dotted: str, meta) -> list[str]:
@@ -202,4 +203,39 @@ def describe(scene: sc.Scene, *, given: set[str] | None = None,
     agg = scene.aggregates
     lines.append(f"zeta used: {agg.zeta_value} in the fragment sizes (Eq. 19), "
                  f"{agg.zeta_break} in the break-up threshold (Eq. 17)")
+    return "\n".join(lines)
+
+
+def commented_toml(scene: sc.Scene) -> str:
+    """The scene as an editable TOML file: every field with its meaning, unit and allowed
+    values as comments (`compare show NAME --toml`). `Scene.from_toml` of it is `scene`;
+    an unset optional field (TOML has no null) is a commented-out line saying so."""
+    lines = [f"# scene {scene.name!r} (hash {scene.content_hash()}): every field, with its "
+             f"meaning, unit and allowed values.",
+             f"# {PREAMBLE}",
+             "# Edit and run it: compare run FILE.toml (a field left out takes the schema's "
+             "default, the paper scene's).",
+             f"# name: {sc.NAME_RULE}",
+             f"name = {sc.toml_value(scene.name)}", ""]
+    for key, cls in sc.SECTIONS.items():
+        section = getattr(scene, key)
+        lines.append(f"[{key}]")
+        lines.append(f"# {(cls.__doc__ or '').strip().splitlines()[0]}")
+        for f in dataclasses.fields(section):
+            dotted = f"{key}.{f.name}"
+            value = getattr(section, f.name)
+            unit, _ = FIELDS.get(dotted, ("?", "?"))
+            meaning = MEANINGS.get(dotted, f.metadata["doc"])
+            allowed = _allowed(dotted, f.metadata)
+            lines.append(f"# {f.name}: {meaning}" + ("" if unit == "-" else f" [unit {unit}]"))
+            if len(allowed) == 1:
+                lines.append(f"#   allowed: {allowed[0]}")
+            else:
+                lines.append("#   allowed:")
+                lines += [f"#     {a}" for a in allowed]
+            if value is None:
+                lines.append(f"# {f.name} =    (unset; write a value to set it)")
+            else:
+                lines.append(f"{f.name} = {sc.toml_value(value)}")
+        lines.append("")
     return "\n".join(lines)

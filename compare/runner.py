@@ -83,11 +83,19 @@ def realizations_needed(alphas, target: float, minimum: int = MIN_REALIZATIONS) 
 
 
 # -- where results live -----------------------------------------------------------------
+# the mean-field options every particle realization's scene carries in place of the scene's
+# own (a particle run does not depend on them): the schema's defaults when particle keys
+# were introduced, written out so that a later change of the defaults keeps every key, and
+# the files already on disk are still found
+KEY_MEANFIELD = MeanField(kernel="shear", closure="formation", grid="discrete")
+
+
 def particle_scene(scene: Scene, seed: int) -> Scene:
-    """The scene one particle realization depends on: without the mean-field options, with
-    its own seed as run.seed (one realization; target_error only decides how many run)."""
+    """The scene one particle realization depends on: without the mean-field options
+    (`KEY_MEANFIELD` in their place), with its own seed as run.seed (one realization;
+    target_error only decides how many run)."""
     run = dataclasses.replace(scene.run, seed=int(seed), realizations=1, target_error=0.0)
-    return dataclasses.replace(scene, meanfield=MeanField(), run=run)
+    return dataclasses.replace(scene, meanfield=KEY_MEANFIELD, run=run)
 
 
 def particle_key(scene: Scene, seed: int) -> str:

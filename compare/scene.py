@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +54,13 @@ CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "fo
 THEORETICAL_CLOSURES = tuple(c for c in CLOSURES if c not in ("none", "measured"))
 GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "ndf", "kvaerno5", "kencarp4")
+
+
+# a scene's name names its output folder (reports/out/<name>) and its files: one word
+NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}"
+NAME_RULE = ("a file-name-safe word of at most 100 characters: letters, digits and _ . + -, "
+             "starting with a letter or digit, without '..' or a path separator (it names "
+             "the output folder reports/out/<name>)")
 
 
 class SceneError(UsageError):
@@ -246,7 +254,7 @@ class Run(_Section):
 
     _name = "run"
     dt: float = _spec(0.01, kind="float", lo=0.0, lo_open=True, doc="time step / tau_f")
-    t_end: float = _spec(200.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
+    t_end: float = _spec(500.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
     seed: int = _spec(0, kind="int", lo=0, doc="seed of the first flow realization")
     realizations: int = _spec(5, kind="int", lo=1, doc="flow realizations (seeds)")
     target_error: float = _spec(0.0, kind="float", lo=0.0, hi=1.0, lo_open=False,
@@ -267,14 +275,17 @@ class Run(_Section):
 
 @dataclass(frozen=True)
 class MeanField(_Section):
-    """Smoluchowski model options (docs/meanfield.md, docs/numerics.md#size-grids)."""
+    """Smoluchowski model options (docs/meanfield.md, docs/numerics.md#size-grids).
+
+    Like every section's, the defaults are the paper scene's (compare/scenes/paper.toml;
+    tests/test_scene.py holds them equal)."""
 
     _name = "meanfield"
-    kernel: str = _spec("shear", kind="str", choices=KERNELS, doc="aggregation kernel")
-    closure: str = _spec("formation", kind="str", choices=CLOSURES,
+    kernel: str = _spec("ghost", kind="str", choices=KERNELS, doc="aggregation kernel")
+    closure: str = _spec("formation_crossing", kind="str", choices=CLOSURES,
                          doc="fragmentation closure: formation (F1), renewal (F2), "
                              "crossing (F3), measured, none")
-    grid: str = _spec("discrete", kind="str", choices=GRIDS, doc="size grid")
+    grid: str = _spec("sectional", kind="str", choices=GRIDS, doc="size grid")
     max_size: int | str = _spec("auto", kind="int", lo=2, hi=10**8, words=("auto",),
                                 doc="largest size on the grid (auto: sized from the shear "
                                     "law and extended while mass reaches its end)")
@@ -323,6 +334,8 @@ class Scene:
         if not isinstance(self.name, str) or not self.name:
             raise SceneError(f"name = {self.name!r} has the wrong type: must be a non-empty "
                              f"string")
+        if not re.fullmatch(NAME_PATTERN, self.name) or ".." in self.name:
+            raise SceneError(f"name = {self.name!r} is not allowed: must be {NAME_RULE}")
         for key, cls in SECTIONS.items():
             if not isinstance(getattr(self, key), cls):
                 raise SceneError(f"[{key}] must be a {cls.__name__}, not "
@@ -554,12 +567,16 @@ def load_scene(name_or_path: str | Path) -> Scene:
     """Load a named scene (compare/scenes/NAME.toml) or a TOML file by path."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if path.suffix != ".toml" and not path.exists():
+    allowed = "must be a path to a .toml file or one of " + ", ".join(scene_names())
+    if path.suffix != ".toml" and not path.is_file():
+        # a named scene, even where a folder of that name is here (its output folder)
         candidate = SCENES_DIR / f"{text_name}.toml"
-        if not candidate.exists():
-            raise SceneError(f"scene {text_name!r} is unknown: must be a path to a .toml file "
-                             f"or one of " + ", ".join(scene_names()))
-        path = candidate
+        if "/" not in text_name and "\\" not in text_name and candidate.is_file():
+            path = candidate
+        elif not path.is_dir():
+            raise SceneError(f"scene {text_name!r} is unknown: {allowed}")
+    if path.is_dir():
+        raise SceneError(f"scene {text_name} is a directory, not a scene file: {allowed}")
     if not path.is_file():
         raise SceneError(f"scene file {text_name} does not exist")
     try:

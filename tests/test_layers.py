@@ -7,7 +7,7 @@
                  .decompose,
                  .calibrate, .sweep, .runner
     reports      reports.*
-    command line compare.cli (the only module that knows every layer)
+    command line compare.cli, its package (the only one that knows every layer)
 
 Imports inside functions count as much as those at the top. The check parses the source, so
 it sees what a module could import on any path, not only what one run happened to load.
@@ -36,7 +36,7 @@ def layer(module: str) -> str:
     top = module.split(".")[0]
     if top in ("particle_model", "smoluchowski_model", "reports"):
         return top
-    if module == "compare.cli":
+    if module == "compare.cli" or module.startswith("compare.cli."):
         return "cli"
     two = ".".join(module.split(".")[:2])
     if two in COMPARISON:

@@ -1,0 +1,73 @@
+"""The `compare` command line.
+
+    compare scenes                       list the named scenes
+    compare show SCENE                   every field of a scene: meaning, unit, range, equation
+    compare run SCENE --model MODEL      run one model (or both) and write netCDF
+    compare quick [SCENE]                both models and the agreement page (default: quick)
+    compare decompose SCENE              which part of the mean field carries its error
+    compare sweep NAME                   a parameter sweep on dask.distributed
+    compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
+    compare bench                        the benchmarks
+    compare calibrate [POINTS]           fit the mean field's correction factors to particles
+
+Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
+run that cannot go on (runaway growth, a corrupt checkpoint, a full disk, Ctrl-C) is one line
+naming the cause and what to do, exit status 1 (130 for Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+
+from compare.cli.commands import note_defaults, parse_overrides
+from compare.cli.parser import build_parser
+from compare.errors import UsageError
+
+__all__ = ["main", "build_parser", "note_defaults", "parse_overrides", "show_warning"]
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line each: no source line, no path of the installed package."""
+    text = " ".join(str(message).split())
+    print(f"compare: warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    from compare.runner import RunError, os_message
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    shown = warnings.showwarning
+    warnings.showwarning = show_warning
+    try:
+        code = args.func(args)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # the reader went away (`compare show paper | head -1`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except (UsageError, FileNotFoundError, ValueError) as exc:
+        print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except RunError as exc:
+        print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
+    except OSError as exc:
+        print(f"compare: error: {os_message(exc, f'running compare {args.command}')}",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("compare: interrupted: results finished so far are kept; run the same command "
+              "again to go on", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = shown
+

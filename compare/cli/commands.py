@@ -1,0 +1,269 @@
+"""The handlers of the `compare` subcommands: each takes the parsed arguments and returns
+the exit status; the user's input errors are raised as `UsageError` (one line, status 2)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from compare.errors import UsageError
+from compare.io import OUT_ROOT
+from compare.scene import load_scene, scene_names
+
+# the fields that set a run's cost: a scene file that leaves them out is told so
+COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _cluster_errors(args, run):
+    """run(), with a scheduler that cannot be reached said so in one line."""
+    from compare.runner import RunError
+
+    try:
+        return run()
+    except OSError as exc:
+        if getattr(args, "scheduler", None) and ("connect" in str(exc).lower()
+                                                  or isinstance(exc, TimeoutError)):
+            raise RunError(f"cannot reach the dask scheduler at {args.scheduler} "
+                           f"({_one_line(exc)}): start it there with `dask scheduler` and "
+                           f"its workers with `dask worker` (compare sweep --help), or leave "
+                           f"out --scheduler to run on this machine") from None
+        raise
+
+
+def cmd_scenes(args) -> int:
+    for name in scene_names():
+        scene = load_scene(name)
+        p, g = scene.particles, scene.aggregates
+        print(f"{name:<14} N0={p.N0:<8} df={g.df:<5} gamma={g.gamma:<6} rule={g.rule:<12} "
+              f"dt={scene.run.dt} t_end={scene.run.t_end}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from compare import fields
+
+    scene = scene_with_overrides(args)
+    if args.toml:
+        print(fields.commented_toml(scene))
+        return 0
+    source = fields.scene_file(args.scene)
+    print(fields.describe(scene, given=fields.given_fields(args.scene),
+                          changed=set(parse_overrides(args.set or [])),
+                          source=str(source) if source else None))
+    return 0
+
+
+def parse_overrides(pairs: list[str]) -> dict:
+    """`section.field=value` strings, values parsed as TOML scalars."""
+    import tomllib
+
+    changes = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--set {pair!r} is not of the form section.field=value")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word: a string choice such as rule=erosion
+        changes[key.strip()] = value
+    return changes
+
+
+def scene_with_overrides(args):
+    scene = load_scene(args.scene)
+    if getattr(args, "set", None):
+        scene = scene.updated(parse_overrides(args.set))
+    return scene
+
+
+def note_defaults(args) -> None:
+    """Say which fields a user's scene file leaves at their defaults (the schema's, which are
+    the paper scene's), every one with its value as TOML, one line per section; the fields
+    that set the run's cost first."""
+    import dataclasses
+
+    from compare import fields
+    from compare.scene import SECTIONS, toml_value
+
+    if args.scene in scene_names():
+        return
+    given = fields.given_fields(args.scene)
+    if given is None:
+        return
+    given = given | set(parse_overrides(args.set or []))
+    scene = scene_with_overrides(args)
+
+    def shown(dotted: str) -> str:
+        section, _, key = dotted.partition(".")
+        value = getattr(getattr(scene, section), key)
+        return f"{dotted} = {'unset' if value is None else toml_value(value)}"
+
+    rows = [f"  name = {toml_value(scene.name)}"] if "name" not in given else []
+    cost = [f for f in COST_FIELDS if f not in given]
+    if cost:
+        rows.append("  " + ", ".join(shown(f) for f in cost) + "   (these set the run's cost)")
+    for key, cls in SECTIONS.items():
+        left = [f"{key}.{f.name}" for f in dataclasses.fields(cls)
+                if f"{key}.{f.name}" not in given and f"{key}.{f.name}" not in COST_FIELDS]
+        if left:
+            rows.append("  " + ", ".join(shown(f) for f in left))
+    if rows:
+        print(f"note: {args.scene} does not set these fields, which take the schema's "
+              f"defaults (the paper scene's; `compare show {args.scene}` marks them):\n"
+              + "\n".join(rows), flush=True)
+
+
+def cmd_run(args) -> int:
+    from compare import runner
+
+    scene = scene_with_overrides(args)
+    out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+    note_defaults(args)
+
+    def report(path: Path, computed: bool):
+        print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
+
+    paths = runner.run_models(scene, models=args.model, out_dir=out_dir,
+                              realizations=args.realizations, progress=not args.quiet,
+                              report=report)
+    for line in runner.answers(paths, scene):
+        print(line, flush=True)
+    return 0
+
+
+def _command(name: str, args, out_dir: Path) -> str:
+    """The command line that regenerates a page (for its provenance)."""
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    return f"compare {name} {args.scene}{sets} --out {out_dir}"
+
+
+def cmd_quick(args) -> int:
+    from reports.quick import scene_report
+
+    scene = scene_with_overrides(args)
+    note_defaults(args)
+    out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+    page = scene_report(scene, out_dir, progress=not args.quiet,
+                        realizations=args.realizations, command=_command("quick", args, out_dir))
+    print(f"wrote {page}")
+    return 0
+
+
+def cmd_decompose(args) -> int:
+    from compare import runner
+    from compare.decompose import decompose
+    from compare.scene import check_runnable
+
+    scene = scene_with_overrides(args)
+    note_defaults(args)
+    check_runnable(scene)
+    out_dir = runner.prepare_folder(Path(args.out) if args.out else OUT_ROOT / scene.name)
+
+    def report(path: Path, computed: bool):
+        print(f"wrote {path}" if computed else f"kept {path} (computed before)", flush=True)
+
+    runs = runner.run_particle(scene, realizations=args.realizations,
+                               progress=not args.quiet, out_dir=out_dir, report=report)
+    try:
+        (out_dir / "checkpoints").rmdir()
+    except OSError:
+        pass
+
+    def step(kernel, closure, previous):
+        if not args.quiet and kernel is not None:
+            print(f"mean field: kernel {kernel}, closure {closure}", file=sys.stderr,
+                  flush=True)
+
+    result = decompose(scene, runs, case_timeout=args.case_timeout, progress=step)
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    command = (f"compare decompose {args.scene}{sets} --out {out_dir}"
+               + (f" --realizations {args.realizations}" if args.realizations else ""))
+    try:
+        paths = result.write(out_dir, command=command)
+    except OSError as exc:
+        raise runner.RunError(runner.os_message(exc, f"writing into {out_dir}")) from None
+    print(result.table())
+    for path in paths.values():
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from compare import calibrate as cal
+
+    base = scene_with_overrides(args)
+    observations = cal.read_points(args.points)
+    every = args.holdout_every if (args.holdout_every or args.holdout) else 3
+    held = cal.holdout_mask(observations, every=every, where=args.holdout)
+    result = cal.calibrate(observations, base, parameters=_names(args.parameters),
+                           targets=_names(args.targets), closure=args.closure,
+                           held_out=held,
+                           progress=None if args.quiet else cal.print_progress())
+    out_dir = Path(args.out) if args.out else OUT_ROOT / "calibration"
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
+    command = (f"compare calibrate {args.points} --scene {args.scene}{sets}{rule}"
+               + (f" --closure {args.closure}" if args.closure else "")
+               + f" --out {out_dir}")
+    paths = result.write(out_dir, command=command)
+    print(result.table())
+    for path in paths.values():
+        print(f"wrote {path}")
+    return 0
+
+
+def _names(text: str) -> tuple:
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def cmd_sweep(args) -> int:
+    from compare import sweep
+
+    # the workers write the point files themselves: an absolute path, so that a worker on
+    # another machine (started in another folder) writes where this process reads
+    root = (Path(args.out) if args.out else sweep.DEFAULT_ROOT).resolve()
+    result = _cluster_errors(args, lambda: sweep.run_sweep(
+        args.name, scheduler=args.scheduler, workers=args.workers, out_dir=root,
+        progress=not args.quiet, scale=args.scale))
+    print(f"wrote {result}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    if args.name == "quick" and not args.scene:
+        args.name, args.scene = "scene", "quick"    # the same page as `compare quick`
+    if args.name == "scene":
+        if not args.scene:
+            raise UsageError("compare report scene needs a scene: compare report scene "
+                             "my.toml (a path or a named scene)")
+        from reports.quick import scene_report
+
+        scene = scene_with_overrides(args)
+        note_defaults(args)
+        out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
+        page = scene_report(scene, out_dir, progress=not args.quiet,
+                            command=_command("report scene", args, out_dir))
+        print(f"wrote {page}")
+        return 0
+    if args.scene or args.set:
+        raise UsageError(f"compare report {args.name} takes no scene: only `compare report "
+                         f"scene SCENE` does")
+    from reports import registry
+
+    page = _cluster_errors(args, lambda: registry.run_report(
+        args.name, out_dir=Path(args.out) if args.out else None, scheduler=args.scheduler,
+        scale=args.scale))
+    print(f"wrote {page}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from reports.benchmarks import run_all
+
+    run_all(only=args.only)
+    return 0

@@ -1,0 +1,112 @@
+"""The help texts of the `compare` command line: what each command writes, how it reuses,
+and examples (the epilogs of `compare COMMAND --help`)."""
+
+SCENE_HELP = ("a named scene (`compare scenes`: paper, quick) or the path of a .toml file "
+              "with any of the sections [particles] [aggregates] [flow] [run] [meanfield]; "
+              "fields it leaves out take the defaults `compare show` marks")
+
+
+RUN_EPILOG = """\
+files written into the output folder (created if missing):
+  particle_<key>_seed<S>.nc  one per realization, written as soon as it finishes
+  smoluchowski_<hash>.nc     the mean-field solve
+  checkpoints/               the unfinished realization (resumed by running again)
+A result already in the folder is kept, not computed again; <key> leaves out [meanfield],
+so a change of the mean-field options reruns only the mean field. Ctrl-C stops at the end
+of the current step and saves its checkpoint; the same command resumes.
+
+examples:
+  compare run quick --model both
+  compare run my_scene.toml --model smoluchowski --set meanfield.closure=formation
+  compare run paper --set particles.N0=20000 --realizations 2 --out /tmp/paper20k
+"""
+
+QUICK_EPILOG = """\
+`compare quick` runs the embedded quick scene (minutes on 2 cores) into reports/out/quick/;
+`compare quick my.toml` does the same for any scene into reports/out/<name>/. Results that
+`compare run` wrote into that folder are reused, not computed again (the same as
+`compare report scene`); the page is report.md there, with its figures and physics.md.
+"""
+
+DECOMPOSE_EPILOG = """\
+The mean field is solved four times: the scene's kernel and closure (theory) and those
+measured in the particle runs, crossed. Each cell gives alpha_inf, tau_inf and the TV
+distance of the steady distribution against the particles (the reference row, with its
+standard errors). The change from the theory row to the measured-kernel row is the
+kernel's share of the error, to the measured-closure row the closure's share; what is
+left with both measured is what no rate kernel and closure expresses.
+
+Particle realizations that `compare run` wrote into the output folder are reused, the
+missing ones run and written there. Written there: decomposition_<hash>.md (the table),
+.csv and .nc (the numbers with the scene); `compare report scene` and `compare quick` put
+the table on the agreement page.
+
+examples:
+  compare decompose quick
+  compare decompose my_scene.toml --realizations 5 --out /tmp/mine
+"""
+
+CALIBRATE_EPILOG = """\
+Each particle point (realizations pooled into a mean with its standard error) becomes a
+mean-field scene: the base scene with the point's rule, zeta_threshold, gamma, N0, df, dt,
+W1 and t_end. The factors start at the base scene's values (1: no correction) and are fitted
+in their logarithms; their standard errors come from the realization errors through the
+Jacobian. A fit solves the mean field with its sensitivities
+(smoluchowski_model.sensitivity) a few times per fitted point: seconds per solve on small
+scenes, longer at the paper's scale. Written: calibration.md (the fitted values, the
+held-out errors before and after, every point), calibration.png (particles, uncorrected and
+calibrated mean field, fitted and held-out points) and calibration.csv.
+
+examples:
+  compare calibrate
+  compare calibrate reports/paper/points.csv --holdout variant=uniform
+  compare calibrate mine.csv --scene mine.toml --holdout-every 2 --out /tmp/cal
+"""
+
+SWEEP_EPILOG = """\
+scales (compare/sweep.py):
+  full     the paper's own parameters (scene paper, 5 realizations): hours on 2 cores,
+           meant for a cluster
+  reduced  the quick scene's denser, weaker system, fewer values: about a minute per point
+  tiny     a few hundred primaries for a few tau_f: checks the machinery, numbers mean nothing
+
+Every point (scene, model, seed) is its own netCDF file under OUT/points/, named by the
+scene's content hash and written atomically: an interrupted sweep run again computes only
+the missing points. Without --scheduler a local cluster with one single-threaded worker
+per core (or --workers) runs them.
+
+on a dask cluster, step by step:
+  1. on the scheduler machine:  dask scheduler            (prints tcp://HOST:8786)
+  2. on each worker machine, with this project installed in its Python environment
+     (a clone of the same commit and `python -m pip install -e .` in it):
+       NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 dask worker tcp://HOST:8786 \\
+           --nworkers 16 --nthreads 1
+     (one single-threaded worker per core: the points are the parallelism)
+  3. choose an output folder on a filesystem every worker and this machine share (NFS or
+     similar, the same path everywhere): the workers write the point files themselves
+  4. here:  compare sweep gamma --scale full --scheduler tcp://HOST:8786 --out /shared/sweeps
+The summary sweep_<name>_<hash>.nc is written here into the same folder.
+
+examples:
+  compare sweep gamma --scale tiny --workers 2
+  compare sweep df --scale reduced --out /tmp/sweeps
+"""
+
+REPORT_EPILOG = """\
+names:
+  scene       the agreement page of any scene: compare report scene my.toml (reuses the
+              results `compare run my.toml` wrote into the same folder)
+  quick       the quick scene's page (the same as compare quick)
+  physics     the shared physics of the quick scene
+  paper       the paper's figures and findings (--scale reduced: about an hour; full: the
+              study kept as data in reports/paper/, see `python -m reports.study`)
+  fig2..fig9  one of the paper's figures at --scale
+  kernels     measured collision kernels and break-up rates of the three rules against
+              the mean field's (particle runs at --scale)
+  benchmarks  run time against error for both models (reuses reports/out/benchmarks/)
+  study       the paper's study at its own scale (same as paper --scale full)
+
+examples:
+  compare report scene my_scene.toml --set aggregates.gamma=5
+  compare report paper --scale reduced --scheduler tcp://HOST:8786
+"""
