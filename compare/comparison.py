@@ -94,9 +94,9 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
     if meanfield is None:
         return comp
     alpha_m = ob.Estimate(float(meanfield.attrs["alpha_inf"]), 0.0, 1,
-                          bool(meanfield.attrs.get("steady", True)))
+                          bool(meanfield.attrs.get("steady", True)), deterministic=True)
     tau_m = ob.Estimate(float(meanfield.attrs["tau_inf"]), 0.0, 1,
-                        bool(meanfield.attrs.get("steady", True)))
+                        bool(meanfield.attrs.get("steady", True)), deterministic=True)
     # per size on a discrete grid, per pivot (the whole section) on a sectional one
     _, dist_m = ob.distribution_by_radius(meanfield[names.STEADY_DISTRIBUTION].values,
                                           scene.particles.r1, scene.aggregates.df, edges,
@@ -112,8 +112,8 @@ def compare_scene(scene: Scene, particle_runs: list[xr.Dataset],
     if np.isfinite(dist_m).all() and dist_p.sum() > 0 and dist_m.sum() > 0:
         test = agr.compare_distributions(dist_p, dist_m, n_effective=n_eff, n_boot=n_boot,
                                          seed=scene.run.seed)
-        comp.verdicts.append(agr.distribution_verdict(name, test,
-                                                      min_aggregates=min_aggregates))
+        comp.verdicts.append(agr.distribution_verdict(
+            name, test, min_aggregates=min_aggregates, steady=all(w.steady for w in windows)))
     else:
         comp.verdicts.append(agr.Verdict(name, "", "", "", agr.UNDECIDED,
                                          "no steady mean-field distribution"))
