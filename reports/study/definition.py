@@ -13,7 +13,7 @@ CHECKPOINTS = OUT_ROOT / "study"
 CSV_NAME, NC_NAME, LOCK_NAME, PAGE_NAME = "points.csv", "summaries.nc", ".points.lock", \
     "report.md"
 GROUPS = ("base", "gamma", "df", "N0", "dt", "W1")
-CLOSURES = ("formation", "formation_renewal", "formation_crossing")
+CLOSURES = ("formation", "formation_renewal", "formation_crossing", "first_passage")
 SAMPLES = 200                       # <a>(t) is stored as block means on about this many times
 MEANFIELD_ERRORS = (RuntimeError, ValueError, ArithmeticError)  # solver failures: a NaN row
 
