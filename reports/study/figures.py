@@ -29,7 +29,7 @@ def study_figures(data: Data, out: Path) -> list[Path]:
 
     study = data.study
     variants = [v for v in study.variants]
-    styles = dict(zip(CLOSURES, (":", "-.", "--")))
+    styles = dict(zip(CLOSURES, (":", "-.", "--", "-")))
     primary = _primary(study)
     paths = []
 
