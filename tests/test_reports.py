@@ -260,3 +260,33 @@ def test_the_df_rise_is_read_from_the_paper_s_ends_or_extrapolated():
     numbers, verdict = rows((1.8, 2.0, 2.2), 100.0)      # no end in the sweep: the fit's
     assert verdict == "reproduced" and numbers.startswith("large_scale x100 (fit)")
     assert rows((1.8, 2.0, 2.2), 10.0)[1] == "not reproduced"
+
+
+@covers("dt_convergence")
+def test_dt_convergence_page_computes_only_missing_rows(tmp_path, monkeypatch):
+    from reports import dt_convergence as dc
+
+    calls = []
+
+    def fake(variant, closure, dt):
+        calls.append((variant, closure, dt))
+        alpha = 30.0 + 10.0 * dt**0.5 if closure == "first_passage" else 30.0 * (dt / 0.01)**0.1
+        return {"variant": variant, "closure": closure, "dt": dt, "alpha_inf": alpha,
+                "tau_inf": 150.0, "steady": 1, "wall_s": 0.1, "version": "v0"}
+
+    monkeypatch.setattr(dc, "_solve", fake)
+    page = dc.main(tmp_path).read_text()
+    planned = list(dc._planned())
+    assert len(calls) == len(planned) == 2 * (2 * len(dc.DTS) + 1)
+    # the crossing law falls by 2^-0.1 - 1 = -6.7 % per halving; first passage at dt = 0
+    assert "-6.7%, -6.7%" in page
+    fp_alpha = next(line for line in page.splitlines()
+                    if line.startswith(f"| first_passage | {30 + 10 * 0.02**0.5:.4g} |"))
+    assert fp_alpha.endswith("| 30 |")      # the continuous limit, dt = 0
+    calls.clear()
+    dc.main(tmp_path)
+    assert calls == []
+    (tmp_path / dc.CSV_NAME).write_text((tmp_path / dc.CSV_NAME).read_text().rsplit("\n", 2)[0]
+                                        + "\n")
+    dc.main(tmp_path)
+    assert calls == [planned[-1]]
