@@ -51,6 +51,7 @@ __all__ = ["ShearCells", "shear_cells", "ResolvedModel", "build_resolved", "cell
            "collisions", "collision_jacobian", "initial_cells", "TOP_TAIL", "SHEAR"]
 
 TOP_TAIL = 1e-13      # the cells reach the shear exceeded with this probability
+MAX_CHECK_INTERVAL = 0.1   # run.dt / tau_f up to which checks every dt are a shifted barrier
 _MIN_CUT = 0.1        # a cut cell narrower than this share of its cell joins its neighbour
 
 
@@ -249,6 +250,11 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
         law = shear_laws.shear_law(scene)
     tau_f = float(scene.flow.tau_f)
     dt = float(scene.run.dt if dt is None else dt)
+    if not 0.0 <= dt <= MAX_CHECK_INTERVAL * tau_f:
+        raise ValueError(f"run.dt = {dt!r} is out of range for meanfield.closure = "
+                         f"'first_passage': the shift of a barrier checked every dt "
+                         f"(compare.physics.passage.checked_level) holds for 0 <= dt <= "
+                         f"{MAX_CHECK_INTERVAL:g} flow.tau_f = {MAX_CHECK_INTERVAL * tau_f:g}")
     laws = agg_laws.AggregateLaws.from_scene(scene)
     x = grid.x
     K = grid.K

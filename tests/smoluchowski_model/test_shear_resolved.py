@@ -138,3 +138,9 @@ def test_initial_cells_spread_each_size_by_the_law_below_its_barrier(model):
 
 
 _ = (sp, spla)
+
+
+def test_a_check_interval_too_coarse_for_the_barrier_shift_is_one_clear_error():
+    with pytest.raises(ValueError, match=r"run.dt = 0.5 is out of range .*first_passage.* "
+                                         r"0 <= dt <= 0.1 flow.tau_f"):
+        sr.build_resolved(QUICK.updated({"run.dt": 0.5}), sectional_grid(100), n_cells=8)
