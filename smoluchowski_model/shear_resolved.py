@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from compare.jit import jit
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import passage
@@ -131,7 +132,7 @@ class ResolvedModel:
     state flattened cell-major, index i K + a); absorb [K, 2, 2]: per size the two
     (cell, coefficient) terms of its first-passage flux; pairs: (ip, jp, t, w_lo, w_hi,
     inside) of the pairs ip <= jp (weights 0 off the grid);
-    pair_rate: per kernel part [M, P] the rate coefficients (half on the diagonal, over
+    pair_rate [parts, M, P]: per kernel part the rate coefficients (half on the diagonal, over
     the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
     formation maps; x [K] pivots.
     """
@@ -144,7 +145,7 @@ class ResolvedModel:
     A: sp.csr_matrix
     absorb: np.ndarray
     pairs: tuple
-    pair_rate: tuple
+    pair_rate: np.ndarray
     maps: tuple
     scatter: sp.csr_matrix
     lose_i: sp.csr_matrix
@@ -315,38 +316,57 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     lose_i = sp.csr_matrix((np.ones(P), (np.arange(P), ip)), shape=(P, K))
     lose_j = sp.csr_matrix((np.ones(P), (np.arange(P), jp)), shape=(P, K))
     out_mass = np.where(inside, 0.0, x[ip] + x[jp])
+    pairs = (ip.astype(np.int64), jp.astype(np.int64), t.astype(np.int64), w_lo, w_hi,
+             inside)
     return ResolvedModel(grid=grid, cells=cells, barrier=barrier, last=last, Pa=Pa, A=A,
-                         absorb=absorb, pairs=(ip, jp, t, w_lo, w_hi, inside),
-                         pair_rate=tuple(pair_rate), maps=tuple(maps), scatter=scatter,
+                         absorb=absorb, pairs=pairs,
+                         pair_rate=np.ascontiguousarray(np.stack(pair_rate)),
+                         maps=tuple(maps), scatter=scatter,
                          lose_i=lose_i, lose_j=lose_j, out_mass=out_mass)
+
+
+@jit
+def _pair_rates(N, rates, ip, jp, t, w_lo, w_hi, out_mass, gain, loss):
+    """One pass over cells and pairs: gain before formation break-up per kernel part
+    [D, M, K], loss rate per aggregate [M, K]; returns the mass leaving the grid per time."""
+    D, M, P = rates.shape
+    K = N.shape[1]
+    lost = 0.0
+    for m in range(M):
+        for p in range(P):
+            a = N[m, ip[p]]
+            b = N[m, jp[p]]
+            ab = a * b
+            ctot = 0.0
+            hi = min(t[p] + 1, K - 1)
+            for d in range(D):
+                c = rates[d, m, p]
+                ctot += c
+                R = c * ab
+                gain[d, m, t[p]] += R * w_lo[p]
+                gain[d, m, hi] += R * w_hi[p]
+                lost += R * out_mass[p]
+            loss[m, ip[p]] += ctot * b
+            loss[m, jp[p]] += ctot * a
+    return lost
 
 
 def collisions(model: ResolvedModel, N: np.ndarray):
     """(gain [M, K], loss rate per aggregate [M, K], mass lost per time) of the collisions:
-    dN/dt = gain - loss * N, the gain after break-up at formation."""
+    dN/dt = gain - loss * N, the gain after break-up at formation. (The loss rate of size
+    ip counts its pairs with jp and vice versa; a pair ip = jp twice, its coefficient
+    carries the 1/2.)"""
     ip, jp, t, w_lo, w_hi, inside = model.pairs
     M, K = N.shape
-    base = (np.arange(M) * K)[:, None]
-    nj, ni = N[:, jp], N[:, ip]
-    prod = ni * nj
-    lo_idx = (base + t[None, :]).reshape(-1)
-    hi_idx = (base + np.minimum(t + 1, K - 1)[None, :]).reshape(-1)
+    rates = model.pair_rate
+    g = np.zeros((rates.shape[0], M, K))
+    loss = np.zeros((M, K))
+    lost = _pair_rates(np.ascontiguousarray(N), rates, ip, jp, t, w_lo, w_hi,
+                       model.out_mass, g, loss)
     gain = np.zeros((M, K))
-    lost = 0.0
-    for rate, Phi in zip(model.pair_rate, model.maps):
-        R = rate * prod
-        g = (np.bincount(lo_idx, weights=(R * w_lo).reshape(-1), minlength=M * K)
-             + np.bincount(hi_idx, weights=(R * w_hi).reshape(-1), minlength=M * K))
-        gain += np.einsum("ikl,il->ik", Phi, g.reshape(M, K))
-        lost += float(R.sum(0) @ model.out_mass)
-    # the loss rate of size ip from pairs with jp and of jp from pairs with ip (a pair
-    # ip = jp twice: its coefficient carries the 1/2)
-    c = sum(model.pair_rate)
-    loss = (np.bincount((base + ip[None, :]).reshape(-1), weights=(c * nj).reshape(-1),
-                        minlength=M * K)
-            + np.bincount((base + jp[None, :]).reshape(-1), weights=(c * ni).reshape(-1),
-                          minlength=M * K))
-    return gain, loss.reshape(M, K), lost
+    for d, Phi in enumerate(model.maps):
+        gain += np.einsum("ikl,il->ik", Phi, g[d])
+    return gain, loss, lost
 
 
 def collision_jacobian(model: ResolvedModel, N: np.ndarray) -> np.ndarray:
