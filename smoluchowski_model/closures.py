@@ -363,6 +363,11 @@ def build_closure(scene, grid: Grid, drivers, name=None, *, law=None) -> Closure
     if name == "measured":
         raise ValueError("closure 'measured' needs the tallies: pass "
                          "closure=MeasuredClosure(rate, daughters)")
+    if name == "first_passage":
+        raise ValueError("closure 'first_passage' is a balance in size x shear, not a rate "
+                         "per size: smoluchowski_model.solve runs it "
+                         "(smoluchowski_model.resolved_solve); steady_state, sensitivity and "
+                         "integrate take the size-only closures")
     if not scene.run.fragmentation or name == "none":
         return Closure("none", info={"closure": "none"})
     if law is None:

@@ -144,3 +144,10 @@ def test_a_check_interval_too_coarse_for_the_barrier_shift_is_one_clear_error():
     with pytest.raises(ValueError, match=r"run.dt = 0.5 is out of range .*first_passage.* "
                                          r"0 <= dt <= 0.1 flow.tau_f"):
         sr.build_resolved(QUICK.updated({"run.dt": 0.5}), sectional_grid(100), n_cells=8)
+
+
+def test_the_size_only_solvers_refuse_first_passage_instead_of_dropping_its_breakup():
+    from smoluchowski_model import steady_state
+
+    with pytest.raises(ValueError, match="'first_passage' is a balance in size x shear"):
+        steady_state(QUICK)
