@@ -338,3 +338,13 @@ def test_threads_benchmark_windows_give_the_same_bits_on_one_and_two_threads(tmp
     # the two wait settings differ only in the spin count
     assert threads.wait_env("spin")["GOMP_SPINCOUNT"] != "0"
     assert "GOMP_SPINCOUNT" not in threads.wait_env("sleep")
+
+
+def test_first_passage_benchmark_counts_only_the_closures_study_rows(tmp_path):
+    from reports.benchmarks.first_passage import study_rows
+
+    path = tmp_path / "points.csv"
+    path.write_text("key,closure,wall_s\na,first_passage,10\nb,formation_crossing,99\n"
+                    "c,first_passage,20.5\n")
+    assert study_rows(path) == (2, 30.5)
+    assert study_rows(tmp_path / "none.csv") == (0, 0.0)
