@@ -14,6 +14,7 @@ from compare.scene import SOLVERS
 from .closures import check_fragments, fragmentation_operator
 from .grid import Grid, discrete_grid
 from .kernels import kernel_parts
+from .lowrank import kernel_tolerance
 from .ndf import STATUS, ndf_solve
 from .operators import build_system
 
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVERS",
-           "DIFFRAX_SOLVERS", "mass_left_threshold"]
+           "DIFFRAX_SOLVERS", "mass_left_threshold", "kernel_rank"]
 
 DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")   # `reference` (diffrax imported there only)
 
@@ -151,7 +152,11 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
     atol = 1e-12 * float(n0.max()) if atol is None else float(atol)
     if atol <= 0:
         atol = 1e-300
-    parts = None if kernel is None else kernel_parts(kernel, grid.x)
+    # an array or callable kernel is compressed to separable factors (well within rtol) on
+    # the discrete grid, whose gain then takes O(r K log K); the sectional gain is a pair
+    # list whatever the rank, so there the kernel stays as given
+    tol = kernel_tolerance(rtol) if grid.is_discrete else None
+    parts = None if kernel is None else kernel_parts(kernel, grid.x, tol=tol)
     F = None
     if rate is not None or daughters is not None:
         if rate is None or daughters is None:
@@ -171,8 +176,18 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
     M0 = float(np.dot(grid.x, n0))
     checks = check_result(result, grid, M0, atol, strict=strict)
     attrs = {names.ATTR_MODEL: "smoluchowski", "grid": grid.kind, "rtol": float(rtol),
-             "atol": atol, **_stats_attrs(result, solver), **checks}
+             "atol": atol, "kernel_rank": kernel_rank(system), **_stats_attrs(result, solver),
+             **checks}
     return concentration_dataset(grid, t_eval, np.asarray(result.ys), attrs)
+
+
+def kernel_rank(system) -> int:
+    """The number of separable terms the system's aggregation runs on: 0 where its
+    kernel is dense (or there is no aggregation)."""
+    agg = system.agg
+    if agg is None or agg.sectional or agg.fft[0] is None:
+        return 0
+    return int(agg.fft[0][0].shape[0])
 
 
 def concentration_dataset(grid: Grid, t, ys, attrs) -> xr.Dataset:

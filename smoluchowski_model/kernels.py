@@ -56,21 +56,41 @@ class KernelParts:
     """A kernel on pivots: matrix [K, K] = sum of parts; optional separable factors.
 
     parts: tuple of (driver, matrix) with driver SHEAR or SETTLING; factors: tuple of
-    (a [K], b [K]) with matrix[i, j] = sum_r a_r[i] b_r[j], or None.
+    (a [K], b [K]) with matrix[i, j] = sum_r a_r[i] b_r[j], or None. A separable kernel of
+    one part may leave the matrices out (matrix None, parts ((driver, None),)): on grids
+    too large for a K x K matrix the solver's separable path needs only the factors.
     """
 
-    matrix: np.ndarray
+    matrix: np.ndarray | None
     parts: tuple
     factors: tuple | None = None
 
+    def __post_init__(self):
+        if self.matrix is None and (self.factors is None or len(self.parts) != 1):
+            raise ValueError("a kernel without its matrix needs separable factors and one part")
+
     @classmethod
     def single(cls, matrix, driver=SHEAR, factors=None) -> "KernelParts":
-        matrix = np.asarray(matrix, dtype=float)
+        matrix = None if matrix is None else np.asarray(matrix, dtype=float)
         return cls(matrix, ((driver, matrix),), factors)
+
+    @property
+    def size(self) -> int:
+        """K, the number of pivots."""
+        return int(self.matrix.shape[0] if self.matrix is not None else
+                   np.shape(self.factors[0][0])[0])
+
+    def dense(self) -> np.ndarray:
+        """The matrix [K, K], formed from the factors where it was left out."""
+        if self.matrix is not None:
+            return self.matrix
+        return sum(np.outer(a, b) for a, b in self.factors)
 
     def scaled(self, c: float) -> "KernelParts":
         f = None if self.factors is None else tuple((c * a, b) for a, b in self.factors)
-        return KernelParts(c * self.matrix, tuple((d, c * m) for d, m in self.parts), f)
+        m = None if self.matrix is None else c * self.matrix
+        return KernelParts(m, tuple((d, None if p is None else c * p) for d, p in self.parts),
+                           f)
 
 
 def _check_matrix(m, K):
@@ -84,13 +104,23 @@ def _check_matrix(m, K):
     return 0.5 * (m + m.T)
 
 
-def kernel_parts(kernel, x) -> KernelParts:
+def kernel_parts(kernel, x, *, tol=None) -> KernelParts:
     """KernelParts of a user kernel on pivots x: an array, a callable k(i, j), or an object
-    with `matrix(x)` (and optionally `factors(x)`) such as the analytic kernels here."""
+    with `matrix(x)` (and optionally `factors(x)`) such as the analytic kernels here.
+
+    tol: where given, a kernel without factors of its own (an array, a callable) is
+    compressed to separable factors with elementwise relative error at most tol
+    (`lowrank.compress`), so the solver takes its separable path; a kernel that does not
+    compress to a useful rank keeps its matrix only (the dense path).
+    """
     x = np.asarray(x, dtype=float)
     K = x.size
     if isinstance(kernel, KernelParts):
-        _check_matrix(kernel.matrix, K)
+        if kernel.matrix is None:
+            if kernel.size != K:
+                raise ValueError(f"kernel factors have {kernel.size} entries: must be {K}")
+        else:
+            _check_matrix(kernel.matrix, K)
         return kernel
     if hasattr(kernel, "matrix") and callable(kernel.matrix):
         m = _check_matrix(kernel.matrix(x), K)
@@ -98,8 +128,14 @@ def kernel_parts(kernel, x) -> KernelParts:
         return KernelParts.single(m, SHEAR, factors)
     if callable(kernel):
         m = _check_matrix(kernel(x[:, None], x[None, :]) * np.ones((K, K)), K)
-        return KernelParts.single(m)
-    return KernelParts.single(_check_matrix(kernel, K))
+    else:
+        m = _check_matrix(kernel, K)
+    factors = None
+    if tol is not None:
+        from .lowrank import compress
+
+        factors = compress(m, tol)
+    return KernelParts.single(m, SHEAR, factors)
 
 
 # ------------------------------------------------------------------------ analytic kernels

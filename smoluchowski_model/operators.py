@@ -59,9 +59,9 @@ class Aggregation(eqx.Module):
     """Aggregation operator on one grid (arrays as built by `build_aggregation`)."""
 
     x: jax.Array                 # [K] pivots
-    kmat: jax.Array              # [K, K] total kernel (loss)
-    kout: jax.Array              # [K, K] kernel of pairs leaving the grid
-    parts: tuple                 # [K, K] kernel of each part (gain)
+    kmat: jax.Array | None       # [K, K] total kernel (loss); None: from the factors
+    kout: jax.Array | None       # [K, K] kernel of pairs leaving the grid; None: likewise
+    parts: tuple                 # [K, K] kernel of each part (gain), or None (factors)
     maps: tuple                  # [K, K] formation map of each part, or None
     fft: tuple                   # per part: (a [R, K], b [R, K]) factors or None
     pairs: tuple | None          # sectional: (i, j, t, w_lo, w_hi, half) [P]
@@ -95,7 +95,17 @@ class Aggregation(eqx.Module):
         # conv[m] collects i + j = m (0-based), i.e. size m + 2
         return jnp.concatenate([jnp.zeros(1), 0.5 * conv])
 
-    def _gain_part_jac(self, c, n):
+    def _dense(self):
+        """(kmat, kout, parts) as matrices: kept, or formed from the separable factors
+        (a factored kernel keeps only them; the Jacobian, formed rarely, needs the matrix)."""
+        if self.kmat is not None:
+            return self.kmat, self.kout, self.parts
+        a, b = self.fft[0]
+        kmat = jnp.einsum("rk,rl->kl", a, b)
+        kout = jnp.where(self.x[:, None] + self.x[None, :] > self.x[-1], kmat, 0.0)
+        return kmat, kout, (kmat,)
+
+    def _gain_part_jac(self, c, n, part):
         K = n.shape[0]
         if self.sectional:
             i, j, t, w_lo, w_hi, half = self.pairs
@@ -107,7 +117,7 @@ class Aggregation(eqx.Module):
             G = G.at[t, i].add(w_lo * di).at[t1, i].add(w_hi * di)
             return G.at[t, j].add(w_lo * dj).at[t1, j].add(w_hi * dj)
         # G[a, b] = K[b, a-b-1] n[a-b-1] for a > b: rows of P = K * n (column-scaled)
-        P = self.parts[c] * n[None, :]
+        P = part * n[None, :]
         a = jnp.arange(K)[:, None]
         b = jnp.arange(K)[None, :]
         idx = a - b - 1
@@ -136,12 +146,13 @@ class Aggregation(eqx.Module):
 
     def jacobians(self, n):
         """(d(dn/dt)/dn [K, K], d(lost rate)/dn [K])."""
-        kn = self.kmat @ n
-        J = -jnp.diag(kn) - n[:, None] * self.kmat
-        for c in range(len(self.parts)):
-            G = self._gain_part_jac(c, n)
+        kmat, kout, parts = self._dense()
+        kn = kmat @ n
+        J = -jnp.diag(kn) - n[:, None] * kmat
+        for c in range(len(parts)):
+            G = self._gain_part_jac(c, n, parts[c])
             J = J + (G if self.maps[c] is None else self.maps[c] @ G)
-        dlost = self.x * (self.kout @ n) + (self.x * n) @ self.kout
+        dlost = self.x * (kout @ n) + (self.x * n) @ kout
         return J, dlost
 
 
@@ -155,23 +166,30 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
     """
     x = grid.x
     K = grid.K
-    kmat = np.asarray(kernel.matrix, dtype=float)
-    parts = [np.asarray(m, dtype=float) for _, m in kernel.parts]
-    if maps is None:
-        maps = [None] * len(parts)
-    if len(maps) != len(parts):
-        raise ValueError("one formation map (or None) is needed per kernel part")
-    merged = x[:, None] + x[None, :]
-    out_mask = merged > x[-1]
-    kout = np.where(out_mask, kmat, 0.0)
     sectional = not grid.is_discrete
     use_fft = (K >= _FFT_MIN_K) if fft is None else bool(fft)
-    fft_parts = [None] * len(parts)
-    if (not sectional and fft is not False and kernel.factors is not None
-            and len(parts) == 1):
+    n_parts = len(kernel.parts)
+    if maps is None:
+        maps = [None] * n_parts
+    if len(maps) != n_parts:
+        raise ValueError("one formation map (or None) is needed per kernel part")
+    fft_parts = [None] * n_parts
+    if not sectional and fft is not False and kernel.factors is not None and n_parts == 1:
+        # separable: the operator keeps the factors only (O(r K) memory; the Jacobian
+        # forms the matrix from them)
         a = np.stack([f[0] for f in kernel.factors])
         b = np.stack([f[1] for f in kernel.factors])
         fft_parts[0] = (jnp.asarray(a), jnp.asarray(b))
+        return Aggregation(
+            x=jnp.asarray(x), kmat=None, kout=None, parts=(None,),
+            maps=tuple(None if m is None else jnp.asarray(m) for m in maps),
+            fft=tuple(fft_parts), pairs=None, part_pairs=None, sectional=False,
+            use_fft=use_fft)
+    kmat = np.asarray(kernel.dense(), dtype=float)
+    parts = [kmat if m is None else np.asarray(m, dtype=float) for _, m in kernel.parts]
+    merged = x[:, None] + x[None, :]
+    out_mask = merged > x[-1]
+    kout = np.where(out_mask, kmat, 0.0)
     pairs = part_pairs = None
     if sectional:
         ii, jj = np.triu_indices(K)
