@@ -14,7 +14,7 @@ def test_the_environment_pins_every_library_and_keeps_the_rest():
     for key in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                 "MKL_NUM_THREADS"):
         assert env[key] == "1"
-    assert "intra_op_parallelism_threads=1" in env["XLA_FLAGS"]
+    assert env["XLA_FLAGS"] == "--xla_cpu_multi_thread_eigen=false"
 
 
 def test_pinning_keeps_what_the_user_set(monkeypatch):
@@ -64,3 +64,29 @@ def test_the_wait_settings_reach_openmp_before_it_starts():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out == ["True", "PASSIVE", "True"]
+
+
+_XLA_POOL = ("import os, sys, jax, jax.numpy as jnp; from compare.threads import pin_one_core; "
+             "core = pin_one_core() if sys.argv[1] == 'pin' else None; "
+             "jax.jit(lambda a: jnp.sin(a).sum())(jnp.ones((100, 100))).block_until_ready(); "
+             "print(sum(open(f'/proc/self/task/{t}/comm').read().strip() == 'tf_XLAEigen' "
+             "for t in os.listdir('/proc/self/task')), len(os.sched_getaffinity(0)))")
+
+
+def test_one_core_holds_xla_to_one_thread_where_the_variables_do_not():
+    """XLA's intra-op pool (the threads that run compiled loops) has a thread per core the
+    process may use, whatever XLA_FLAGS says; pinned to one core, it has one."""
+    import os
+
+    if not hasattr(os, "sched_setaffinity") or not os.path.isdir("/proc/self/task"):
+        import pytest
+
+        pytest.skip("needs Linux CPU affinity and /proc")
+    run = [sys.executable, "-c", _XLA_POOL]
+    pinned = subprocess.run(run + ["pin"], env=one_thread_env(), capture_output=True,
+                            text=True, check=True).stdout.split()
+    assert pinned == ["1", "1"]
+    if len(os.sched_getaffinity(0)) > 1:
+        free = subprocess.run(run + ["free"], env=one_thread_env(), capture_output=True,
+                              text=True, check=True).stdout.split()
+        assert int(free[0]) > 1

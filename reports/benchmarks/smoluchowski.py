@@ -27,8 +27,9 @@ Part 2, the `paper` scene (kernel shear, closure formation): time to alpha_inf a
   loses mass steadily and reaches no steady state).
 
 Both sides run on one thread: the module pins XLA, OpenBLAS, OpenMP and Numba to one
-thread before numpy and jax are loaded (run from a process that loaded them already, it
-runs itself again in a fresh one), and says so in its first line. Times are CPU seconds
+thread and the process to one core before numpy and jax are loaded (run from a process
+that loaded them already, it runs itself again in a fresh one), and says so in its first
+line. Times are CPU seconds
 (process time), medians of repeats after a first (compiling) call, our runs and scipy's
 interleaved; ratios are taken within the same run. The machine's load average is printed
 before and after: on a shared 2-core machine the absolute numbers move by factors of 2 to
@@ -40,19 +41,21 @@ from __future__ import annotations
 import os
 import sys
 
+from compare import threads as pins  # noqa: E402
 from compare.options import Parser, add_fast, add_out  # noqa: E402
-from compare.threads import ONE_THREAD, one_thread_env, thread_settings  # noqa: E402
 
 # One thread each for XLA, OpenBLAS, OpenMP, MKL and Numba, so the comparison is like for
-# like and stable on a shared machine. Effective only before numpy and jax are loaded: `main`
-# runs the module again in a fresh process where that is not so. Pinned only where this
-# module is the program: imported (by the tests, by another benchmark), it must not change
-# the thread settings of the process that imported it.
+# like and stable on a shared machine: the variables, and one core for the process (XLA's
+# thread pool has a thread per core it may use, whatever XLA_FLAGS says: compare.threads).
+# Effective only before numpy and jax are loaded: `main` runs the module again in a fresh
+# process where that is not so. Pinned only where this module is the program: imported (by
+# the tests, by another benchmark), it must not change the settings of the importer.
 _LOADED_BEFORE = [m for m in ("numpy", "jax", "scipy") if m in sys.modules]
-_UNPINNED = [k for k, v in ONE_THREAD.items() if os.environ.get(k) != v]
+_UNPINNED = [k for k, v in pins.ONE_THREAD.items() if os.environ.get(k) != v]
 if __name__ == "__main__":
     PINNED = not (_LOADED_BEFORE and _UNPINNED)   # one thread each, for sure
-    os.environ.update(ONE_THREAD)
+    os.environ.update(pins.ONE_THREAD)
+    pins.pin_one_core()
 else:
     PINNED = not _UNPINNED
 
@@ -86,7 +89,7 @@ def thread_line() -> str:
     state = ("set before numpy and jax were loaded: one thread each" if PINNED else
              f"NOT effective: {', '.join(_LOADED_BEFORE)} loaded before "
              f"{', '.join(_UNPINNED)} were set")
-    return f"threads: {thread_settings()} ({state})"
+    return f"threads: {pins.thread_settings()}, {pins.affinity()} ({state})"
 
 
 def _cpu_timed(fn):
@@ -95,10 +98,10 @@ def _cpu_timed(fn):
     return time.process_time() - t0, out
 
 
-def interleaved(fns: dict, repeats: int) -> dict:
+def interleaved(fns: dict, repeats: int, warm: bool = True) -> dict:
     """{name: (median CPU seconds, last result)} of the callables, run in turn `repeats`
-    times (after one call each that is not timed: compilation, caches)."""
-    for fn in fns.values():
+    times (after one call each that is not timed, where warm: compilation, caches)."""
+    for fn in fns.values() if warm else ():
         fn()
     times = {k: [] for k in fns}
     out = {}
@@ -111,11 +114,8 @@ def interleaved(fns: dict, repeats: int) -> dict:
 
 def _timed(fn, repeats):
     """(median CPU seconds, last result) of `repeats` calls."""
-    times, out = [], None
-    for _ in range(repeats):
-        t, out = _cpu_timed(fn)
-        times.append(t)
-    return statistics.median(times), out
+    timed = interleaved({"fn": fn}, repeats, warm=False)
+    return timed["fn"]
 
 
 def _max_rel_error(n, ref):
@@ -458,7 +458,7 @@ def _rerun_pinned(out_dir, fast):
     cmd += [] if out_dir is None else ["--out", str(out_dir)]
     print(f"{thread_line()}\nrunning again in a fresh process: {' '.join(cmd[1:])}",
           flush=True)
-    subprocess.run(cmd, check=True, env=one_thread_env())
+    subprocess.run(cmd, check=True, env=pins.one_thread_env())
 
 
 def main(out_dir=None, *, fast=False):
