@@ -133,12 +133,15 @@ def integrate(n0, kernel=None, *, rate=None, daughters=None, t_eval, rtol=1e-8, 
 
     n0[k-1]: concentration of size k, k = 1..K (or of pivot k of `grid`). kernel: a (K, K)
     array, a function k(i, j) of size arrays, an analytic kernel of `kernels`, or None (no
-    aggregation). rate[k-1]: break-up rate of size k; daughters[k-1, n-1]: expected
-    fragments of size k from one break-up of size n. t_eval: output times (from t = 0).
-    atol: absolute tolerance (default 1e-12 max(n0)). solver: "auto"/"ndf" (the NDF
-    integrator with analytic Jacobian and LU reuse), "kvaerno5" or "kencarp4" (diffrax).
-    strict: raise `GridOverflowError` when mass leaves the grid (aggregates beyond the
-    largest size) beyond atol level; otherwise the Dataset says so and a warning is given.
+    aggregation); an array or function is compressed on the discrete grid to separable
+    factors within 1e-2 rtol of every entry, where it has a low rank (`lowrank.compress`;
+    attrs kernel_rank, 0 where it stays dense). rate[k-1]: break-up rate of size k;
+    daughters[k-1, n-1]: expected fragments of size k from one break-up of size n.
+    t_eval: output times (from t = 0). atol: absolute tolerance (default 1e-12 max(n0)).
+    solver: "auto"/"ndf" (the NDF integrator with analytic Jacobian and LU reuse),
+    "kvaerno5" or "kencarp4" (diffrax). strict: raise `GridOverflowError` when mass leaves
+    the grid (aggregates beyond the largest size) beyond atol level; otherwise the Dataset
+    says so and a warning is given.
     """
     n0 = np.asarray(n0, dtype=float)
     if n0.ndim != 1 or n0.size < 1 or not np.all(np.isfinite(n0)) or np.any(n0 < 0):

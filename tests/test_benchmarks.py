@@ -294,7 +294,8 @@ def test_importing_a_benchmark_leaves_the_thread_settings_alone():
     keys = ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
             "NUMBA_NUM_THREADS")
     code = ("import os, json; before = {k: os.environ.get(k) for k in %r}; "
-            "import reports.benchmarks.smoluchowski, reports.benchmarks.smoluchowski_accuracy; "
+            "import reports.benchmarks.smoluchowski, reports.benchmarks.smoluchowski_accuracy, "
+            "reports.benchmarks.smoluchowski_lowrank; "
             "print(json.dumps([before, {k: os.environ.get(k) for k in %r}]))" % (keys, keys))
     env = {k: v for k, v in os.environ.items() if k not in keys}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -338,3 +339,15 @@ def test_threads_benchmark_windows_give_the_same_bits_on_one_and_two_threads(tmp
     # the two wait settings differ only in the spin count
     assert threads.wait_env("spin")["GOMP_SPINCOUNT"] != "0"
     assert "GOMP_SPINCOUNT" not in threads.wait_env("sleep")
+
+
+def test_lowrank_benchmark_measures_every_size_and_rank_and_fits_the_slopes():
+    from reports.benchmarks import smoluchowski_lowrank as lr
+
+    rows, fits = lr.bench_scaling(Ks=(256, 512), ranks=(1, 2))
+    assert [(q["K"], q["rank"]) for q in rows] == [(256, 1), (512, 1), (256, 2), (512, 2)]
+    assert all(q["us"] > 0 and q["ns_per_KrlogK"] > 0 for q in rows)
+    assert set(fits) == {"K, rank 1", "K log K, rank 1", "K, rank 2", "K log K, rank 2",
+                         "rank, K 256", "rank, K 512"}
+    text = lr.markdown([], None, rows, fits, None)
+    assert "| 512 | 2 |" in text and "fitted slopes: K, rank 1" in text

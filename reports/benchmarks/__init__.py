@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ("particle", "particle_run", "threads", "cluster_env", "smoluchowski")
+MODULES = ("particle", "particle_run", "threads", "cluster_env", "smoluchowski",
+           "smoluchowski_lowrank")
 
 
 def run_all(only: str | None = None, out_dir=None) -> None:
