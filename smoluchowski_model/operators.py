@@ -51,8 +51,23 @@ def _antidiagonal_sums(M):
     return B.reshape(K, 2 * K - 1).sum(0)
 
 
-def _next_pow2(n):
-    return 1 << (int(n) - 1).bit_length()
+def _fft_size(n):
+    """The least 2^a 3^b 5^c >= n: the FFT is as fast per point at these lengths as at
+    powers of 2, and a power of 2 can be 1.6x longer (measured: K = 10^4, 20 000 points
+    against 32 768, 2x faster; reports/benchmarks/README.md#array-kernels-on-the-fast-path)."""
+    n = int(n)
+    best = 1 << (n - 1).bit_length()
+    p2 = 1
+    while p2 < best:
+        p3 = p2
+        while p3 < best:
+            p5 = p3
+            while p5 < n:
+                p5 *= 5
+            best = min(best, p5)
+            p3 *= 3
+        p2 *= 2
+    return best
 
 
 class Aggregation(eqx.Module):
@@ -83,7 +98,7 @@ class Aggregation(eqx.Module):
             return g.at[jnp.minimum(t + 1, K - 1)].add(w_hi * rate)
         if self.fft[c] is not None and self.use_fft:
             a, b = self.fft[c]
-            nfft = _next_pow2(2 * K)
+            nfft = _fft_size(2 * K - 1)     # the linear convolution, no wrap-around
             fa = jnp.fft.rfft(a * n[None, :], nfft)
             fb = jnp.fft.rfft(b * n[None, :], nfft)
             conv = jnp.fft.irfft((fa * fb).sum(0), nfft)[: K - 1]

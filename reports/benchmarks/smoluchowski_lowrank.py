@@ -42,7 +42,9 @@ _CHILD = "--child-all-cores" in sys.argv
 if __name__ == "__main__":
     PINNED = not (_LOADED_BEFORE and _UNPINNED)
     os.environ.update(pins.ONE_THREAD)
-    if not _CHILD:
+    if _CHILD:   # every core of the machine (the parent's single core is inherited)
+        os.sched_setaffinity(0, range(os.cpu_count()))
+    else:
         pins.pin_one_core()
 else:
     PINNED = False
