@@ -51,17 +51,32 @@ def _antidiagonal_sums(M):
     return B.reshape(K, 2 * K - 1).sum(0)
 
 
-def _next_pow2(n):
-    return 1 << (int(n) - 1).bit_length()
+def _fft_size(n):
+    """The least 2^a 3^b 5^c >= n: the FFT is as fast per point at these lengths as at
+    powers of 2, and a power of 2 can be 1.6x longer (measured: K = 10^4, 20 000 points
+    against 32 768, 2x faster; reports/benchmarks/README.md#array-kernels-on-the-fast-path)."""
+    n = int(n)
+    best = 1 << (n - 1).bit_length()
+    p2 = 1
+    while p2 < best:
+        p3 = p2
+        while p3 < best:
+            p5 = p3
+            while p5 < n:
+                p5 *= 5
+            best = min(best, p5)
+            p3 *= 3
+        p2 *= 2
+    return best
 
 
 class Aggregation(eqx.Module):
     """Aggregation operator on one grid (arrays as built by `build_aggregation`)."""
 
     x: jax.Array                 # [K] pivots
-    kmat: jax.Array              # [K, K] total kernel (loss)
-    kout: jax.Array              # [K, K] kernel of pairs leaving the grid
-    parts: tuple                 # [K, K] kernel of each part (gain)
+    kmat: jax.Array | None       # [K, K] total kernel (loss); None: from the factors
+    kout: jax.Array | None       # [K, K] kernel of pairs leaving the grid; None: likewise
+    parts: tuple                 # [K, K] kernel of each part (gain), or None (factors)
     maps: tuple                  # [K, K] formation map of each part, or None
     fft: tuple                   # per part: (a [R, K], b [R, K]) factors or None
     pairs: tuple | None          # sectional: (i, j, t, w_lo, w_hi, half) [P]
@@ -83,7 +98,7 @@ class Aggregation(eqx.Module):
             return g.at[jnp.minimum(t + 1, K - 1)].add(w_hi * rate)
         if self.fft[c] is not None and self.use_fft:
             a, b = self.fft[c]
-            nfft = _next_pow2(2 * K)
+            nfft = _fft_size(2 * K - 1)     # the linear convolution, no wrap-around
             fa = jnp.fft.rfft(a * n[None, :], nfft)
             fb = jnp.fft.rfft(b * n[None, :], nfft)
             conv = jnp.fft.irfft((fa * fb).sum(0), nfft)[: K - 1]
@@ -95,7 +110,17 @@ class Aggregation(eqx.Module):
         # conv[m] collects i + j = m (0-based), i.e. size m + 2
         return jnp.concatenate([jnp.zeros(1), 0.5 * conv])
 
-    def _gain_part_jac(self, c, n):
+    def _dense(self):
+        """(kmat, kout, parts) as matrices: kept, or formed from the separable factors
+        (a factored kernel keeps only them; the Jacobian, formed rarely, needs the matrix)."""
+        if self.kmat is not None:
+            return self.kmat, self.kout, self.parts
+        a, b = self.fft[0]
+        kmat = jnp.einsum("rk,rl->kl", a, b)
+        kout = jnp.where(self.x[:, None] + self.x[None, :] > self.x[-1], kmat, 0.0)
+        return kmat, kout, (kmat,)
+
+    def _gain_part_jac(self, c, n, part):
         K = n.shape[0]
         if self.sectional:
             i, j, t, w_lo, w_hi, half = self.pairs
@@ -107,7 +132,7 @@ class Aggregation(eqx.Module):
             G = G.at[t, i].add(w_lo * di).at[t1, i].add(w_hi * di)
             return G.at[t, j].add(w_lo * dj).at[t1, j].add(w_hi * dj)
         # G[a, b] = K[b, a-b-1] n[a-b-1] for a > b: rows of P = K * n (column-scaled)
-        P = self.parts[c] * n[None, :]
+        P = part * n[None, :]
         a = jnp.arange(K)[:, None]
         b = jnp.arange(K)[None, :]
         idx = a - b - 1
@@ -136,12 +161,13 @@ class Aggregation(eqx.Module):
 
     def jacobians(self, n):
         """(d(dn/dt)/dn [K, K], d(lost rate)/dn [K])."""
-        kn = self.kmat @ n
-        J = -jnp.diag(kn) - n[:, None] * self.kmat
-        for c in range(len(self.parts)):
-            G = self._gain_part_jac(c, n)
+        kmat, kout, parts = self._dense()
+        kn = kmat @ n
+        J = -jnp.diag(kn) - n[:, None] * kmat
+        for c in range(len(parts)):
+            G = self._gain_part_jac(c, n, parts[c])
             J = J + (G if self.maps[c] is None else self.maps[c] @ G)
-        dlost = self.x * (self.kout @ n) + (self.x * n) @ self.kout
+        dlost = self.x * (kout @ n) + (self.x * n) @ kout
         return J, dlost
 
 
@@ -155,23 +181,30 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
     """
     x = grid.x
     K = grid.K
-    kmat = np.asarray(kernel.matrix, dtype=float)
-    parts = [np.asarray(m, dtype=float) for _, m in kernel.parts]
-    if maps is None:
-        maps = [None] * len(parts)
-    if len(maps) != len(parts):
-        raise ValueError("one formation map (or None) is needed per kernel part")
-    merged = x[:, None] + x[None, :]
-    out_mask = merged > x[-1]
-    kout = np.where(out_mask, kmat, 0.0)
     sectional = not grid.is_discrete
     use_fft = (K >= _FFT_MIN_K) if fft is None else bool(fft)
-    fft_parts = [None] * len(parts)
-    if (not sectional and fft is not False and kernel.factors is not None
-            and len(parts) == 1):
+    n_parts = len(kernel.parts)
+    if maps is None:
+        maps = [None] * n_parts
+    if len(maps) != n_parts:
+        raise ValueError("one formation map (or None) is needed per kernel part")
+    fft_parts = [None] * n_parts
+    if not sectional and fft is not False and kernel.factors is not None and n_parts == 1:
+        # separable: the operator keeps the factors only (O(r K) memory; the Jacobian
+        # forms the matrix from them)
         a = np.stack([f[0] for f in kernel.factors])
         b = np.stack([f[1] for f in kernel.factors])
         fft_parts[0] = (jnp.asarray(a), jnp.asarray(b))
+        return Aggregation(
+            x=jnp.asarray(x), kmat=None, kout=None, parts=(None,),
+            maps=tuple(None if m is None else jnp.asarray(m) for m in maps),
+            fft=tuple(fft_parts), pairs=None, part_pairs=None, sectional=False,
+            use_fft=use_fft)
+    kmat = np.asarray(kernel.dense(), dtype=float)
+    parts = [kmat if m is None else np.asarray(m, dtype=float) for _, m in kernel.parts]
+    merged = x[:, None] + x[None, :]
+    out_mask = merged > x[-1]
+    kout = np.where(out_mask, kmat, 0.0)
     pairs = part_pairs = None
     if sectional:
         ii, jj = np.triu_indices(K)
