@@ -15,17 +15,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1",
-              "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
-
+# every child: one thread per library (compare.threads.one_thread_env) and one core (XLA
+# sizes its pool by the CPU affinity, compare.threads.pin_one_core)
 WARM = """
+from compare.threads import pin_one_core
+pin_one_core()
 import json, statistics, time, warnings
 warnings.simplefilter("ignore")
 import smoluchowski_model as sm
@@ -46,6 +45,8 @@ print(json.dumps(out))
 """
 
 FIRST = """
+from compare.threads import pin_one_core
+pin_one_core()
 import json, warnings
 warnings.simplefilter("ignore")
 import smoluchowski_model as sm
@@ -56,8 +57,9 @@ print(json.dumps(dict(alpha=ds.attrs["alpha_inf"])))
 
 
 def _python(code: str) -> dict:
-    env = {**os.environ, **ONE_THREAD}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+    from compare.threads import one_thread_env
+
+    out = subprocess.run([sys.executable, "-c", code], env=one_thread_env(), capture_output=True,
                          text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
