@@ -26,6 +26,12 @@ from reports.study.definition import (
     Study,
 )
 from reports.study.figures import study_figures
+from reports.study.prediction import (
+    answer_lines,
+    dt_limit_lines,
+    point_label,
+    prediction_lines,
+)
 from reports.study.rows import ran_away
 
 
@@ -144,7 +150,7 @@ def _reading(data: Data) -> list[str]:
             if math.isfinite(v.alpha_meanfield.value):
                 da.append(v.alpha_meanfield.value / v.alpha_particle.value - 1)
                 dt_.append(v.tau_meanfield.value / v.tau_particle.value - 1)
-                where.append(_point_label(p))
+                where.append(point_label(p))
         if da:
             medians[c] = float(np.median(da))
             lo, hi = int(np.argmin(da)), int(np.argmax(da))
@@ -155,8 +161,8 @@ def _reading(data: Data) -> list[str]:
                          f"({where[hi]}), median {np.median(da):+.0%}; tau_inf "
                          f"{min(dt_):+.0%} to {max(dt_):+.0%} (median {np.median(dt_):+.0%}).")
     for c in study.closures:
-        lines += _prediction(data, c)
-    lines += _dt_limit(data)
+        lines += prediction_lines(data, c)
+    lines += dt_limit_lines(data)
     lines += (_closure_reason(medians) + _df_tau_reason(data, primary)
               + _primaries(data, primary) + _runaways(data))
     for group in ("dt", "W1"):
@@ -179,89 +185,6 @@ def _reading(data: Data) -> list[str]:
     return lines
 
 
-# the prediction targets: alpha_inf within 2 SE + 5 % at >= 90 % of the points and within
-# 15 % at every one, tau_inf within 10 % at every one
-ALPHA_TOL, ALPHA_SHARE, ALPHA_MAX, TAU_TOL = 0.05, 0.90, 0.15, 0.10
-
-
-def _prediction(data: Data, closure: str) -> list[str]:
-    """Whether the closure predicts the particles at every point whose particle
-    realizations are all steady (none ran away): alpha_inf within 2 SE + 5 % at 90 % of the
-    points and within 15 % at all, tau_inf within 10 % at all."""
-    near, within, tau_ok, n = 0, 0, 0, 0
-    worst_a, worst_t = (0.0, ""), (0.0, "")
-    for p in data.points:
-        v = data.view(p, closure)
-        if (v is None or v.alpha_particle is None or v.alpha_meanfield is None
-                or not v.alpha_particle.steady or v.runaway):
-            continue
-        n += 1
-        a, e = v.alpha_particle, v.alpha_meanfield
-        if not math.isfinite(e.value):
-            worst_a = (math.inf, _point_label(p))
-            continue
-        da = e.value / a.value - 1
-        dt_ = v.tau_meanfield.value / v.tau_particle.value - 1
-        near += abs(e.value - a.value) <= 2 * a.stderr + ALPHA_TOL * a.value
-        within += abs(da) <= ALPHA_MAX
-        tau_ok += abs(dt_) <= TAU_TOL
-        worst_a = max(worst_a, (abs(da), _point_label(p)))
-        worst_t = max(worst_t, (abs(dt_), _point_label(p)))
-    if not n:
-        return []
-
-    def met(ok):
-        return "met" if ok else "not met"
-
-    return [f"- prediction test, mean field {closure} ({n} points): alpha_inf within 2 SE + "
-            f"{ALPHA_TOL:.0%} of the particles at {near} ({near / n:.0%}; target "
-            f"{ALPHA_SHARE:.0%}: {met(near >= ALPHA_SHARE * n)}), within {ALPHA_MAX:.0%} at "
-            f"{within} (all: {met(within == n)}; worst {worst_a[0]:.1%}, {worst_a[1]}); "
-            f"tau_inf within {TAU_TOL:.0%} at {tau_ok} (all: {met(tau_ok == n)}; worst "
-            f"{worst_t[0]:.1%}, {worst_t[1]})."]
-
-
-def dt_fit(dts, values, errors):
-    """(limit, its standard error, slope) of value = limit + slope sqrt(dt), weighted least
-    squares (weights 1 / error^2; unit weights where every error is 0)."""
-    x = np.sqrt(np.asarray(dts, float))
-    y = np.asarray(values, float)
-    e = np.asarray(errors, float)
-    w = 1.0 / e**2 if np.all(e > 0) else np.ones_like(y)
-    X = np.stack([np.ones_like(x), x], 1)
-    cov = np.linalg.inv(X.T @ (w[:, None] * X))
-    beta = cov @ X.T @ (w * y)
-    if not np.all(e > 0):
-        r = y - X @ beta
-        cov = cov * (r @ r / max(y.size - 2, 1))
-    return float(beta[0]), float(np.sqrt(cov[0, 0])), float(beta[1])
-
-
-def _dt_limit(data: Data) -> list[str]:
-    """Both models' alpha_inf at every dt of the base point (large-scale) and their limit
-    dt -> 0 from a fit in sqrt(dt), the approach of a first passage checked every dt."""
-    values = next(v for g, _, v in data.study.groups if g == "dt")
-    out = []
-    for closure in [c for c in data.study.closures if c == "first_passage"] or [None]:
-        rows = [(dt, data.view(data.point("large_scale", dt=dt), closure or "formation"))
-                for dt in values]
-        rows = [(dt, v) for dt, v in rows if v is not None]
-        for m, who in (("particle", "particles"), ("meanfield", f"mean field ({closure})")):
-            pts = [(dt, getattr(v, f"alpha_{m}")) for dt, v in rows
-                   if closure or m == "particle"]
-            pts = [(dt, e) for dt, e in pts if e is not None and math.isfinite(e.value)]
-            if len(pts) < 3:
-                continue
-            lim, se, slope = dt_fit([d for d, _ in pts], [e.value for _, e in pts],
-                                    [e.stderr for _, e in pts])
-            seq = ", ".join(f"{e.value:.4g}" + (f" ± {e.stderr:.2g}" if e.stderr else "")
-                            + f" at {d:g}" for d, e in pts)
-            out.append(f"- dt -> 0, large-scale base point, {who}: alpha_inf {seq}; a fit in "
-                       f"sqrt(dt) gives {lim:.4g} ± {se:.2g} at dt = 0 (slope {slope:+.3g} "
-                       f"per sqrt(dt)).")
-    return out
-
-
 def _run_lengths(data: Data) -> list[str]:
     """Which points run longer than the base, and the superseded shorter runs' steadiness."""
     study = data.study
@@ -276,11 +199,6 @@ def _run_lengths(data: Data) -> list[str]:
             + (f" Their {len(stale)} earlier particle realizations at the base's t_end, "
                f"{unsteady} of them not steady, stay in the data as ignored rows."
                if stale else "")]
-
-
-def _point_label(p: Point) -> str:
-    g, value = p.groups[0]
-    return f"{p.variant.name}, " + ("base point" if g == "base" else f"{g} = {value:g}")
 
 
 def _closure_reason(medians: dict) -> list[str]:
@@ -328,7 +246,7 @@ def _runaways(data: Data) -> list[str]:
         rows = [r for r, _ in data.particle_rows(p)]
         away = [r for r in rows if ran_away(r)]
         if away:
-            hit.append(f"{_point_label(p)} ({len(away)} of {len(rows)}; {away[0]['note']})")
+            hit.append(f"{point_label(p)} ({len(away)} of {len(rows)}; {away[0]['note']})")
     if not hit:
         return []
     return ["- runaway growth stopped particle realizations at " + "; ".join(hit) + ". There "
@@ -414,6 +332,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
         + ". The reading *zeta in Eq. 17* uses `erosion`, the *zeta-free threshold* "
           "uses `erosion_zeta0`; large-scale and uniform have zeta = 0 and are the same "
           "under both.",
+        "", "## Answer", "", *answer_lines(data),
         "", "## Reading", "", *_reading(data),
         *_rewindow_section(data, out),
         *(["", "Which part of the mean field (kernel or closure) carries its distance from the "
