@@ -41,9 +41,13 @@ def _solve(variant: str, closure: str, dt: float) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         ds = solve_resolved(scene, dt=dt) if closure == "first_passage" else sm.solve(scene)
+    steady = int(ds.attrs["steady"])
+    # not steady by the solver's criterion: the values at its last time (100 t_end)
+    alpha = ds.attrs["alpha_inf"] if steady else ds.attrs["final_mean_size"]
+    tau = ds.attrs["tau_inf"] if steady else ds.attrs["final_tau"]
     return {"variant": variant, "closure": closure, "dt": dt,
-            "alpha_inf": float(ds.attrs["alpha_inf"]), "tau_inf": float(ds.attrs["tau_inf"]),
-            "steady": int(ds.attrs["steady"]), "wall_s": time.perf_counter() - start,
+            "alpha_inf": float(alpha), "tau_inf": float(tau),
+            "steady": steady, "wall_s": time.perf_counter() - start,
             "version": code_version()}
 
 
@@ -103,7 +107,8 @@ def render(out: Path, rows: dict) -> Path:
                 for dt in DTS + (0.0,):
                     r = rows.get((variant, closure, dt))
                     v = float(r[q]) if r else math.nan
-                    cells.append("-" if not math.isfinite(v) else f"{v:.4g}")
+                    mark = "*" if r and r["steady"] in ("0", 0) else ""
+                    cells.append("-" if not math.isfinite(v) else f"{v:.4g}{mark}")
                 lines.append(f"| {closure} | " + " | ".join(cells) + " |")
             lines.append("")
             for closure in CLOSURES_COMPARED:
@@ -112,6 +117,10 @@ def render(out: Path, rows: dict) -> Path:
                 steps = [f"{b / a - 1:+.1%}" for a, b in zip(vals, vals[1:])]
                 lines.append(f"- {closure}: change per halving of dt " + ", ".join(steps))
             lines.append("")
+    if any(r["steady"] in ("0", 0) for r in rows.values()):
+        lines += ["\\* not steady by the solver's criterion (the mean size still drifts by more "
+                  "than its tolerance over the last half of the run): the value at its last "
+                  "time, 100 t_end.", ""]
     versions = sorted({r["version"] for r in rows.values()})
     lines.append("Computed at " + ", ".join(f"`{v}`" for v in versions) + ".")
     path = out / PAGE_NAME

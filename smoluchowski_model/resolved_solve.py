@@ -63,7 +63,7 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
     n = M * K
     y0 = np.append(sr.initial_cells(model, n0).reshape(-1), 0.0)
     f, jac = resolved_rhs(model, x)
-    state = {"calls": 0, "steady": None, "near": False}
+    state = {"calls": 0, "steady": None, "near": False, "last": None}
 
     def steady(t, y):
         # positive until the check finds the state steady at t_s, then t_s - t: the root
@@ -80,7 +80,14 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
         da = ((x - a) @ d) / tot          # d<a>/dt
         level = max(abs(da) / a, abs(d.sum()) / tot) * max(t, 1.0)
         state["near"] = level < 1e3 * STEADY_RTOL
-        if level <= STEADY_RTOL:
+        # or: over the last half of the elapsed time neither moved by more than the
+        # integrator's tolerance (where the rate itself is below the solver's noise)
+        last = state["last"]
+        still = (last is not None and t - last[0] >= 0.5 * t
+                 and abs(a / last[1] - 1) <= rtol and abs(tot / last[2] - 1) <= rtol)
+        if last is None or t - last[0] >= 0.5 * t:
+            state["last"] = (t, a, tot)
+        if level <= STEADY_RTOL or (state["near"] and still):
             state["steady"] = t
             return 0.0
         return 1.0
