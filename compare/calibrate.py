@@ -30,12 +30,12 @@ import csv
 import math
 import sys
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from compare.calibration_solves import Solves
 from compare.io import atomic_open, write_text
 from compare.scene import CALIBRATED, Scene
 
@@ -357,61 +357,17 @@ class Calibration:
         return {"markdown": md, "figure": png, "table": rows}
 
 
-class _Model:
-    """The mean field at each point for factor values theta, with its derivatives
-    (`sensitivity`), remembered per theta (least_squares asks for residuals and Jacobian
-    at the same point separately)."""
-
-    def __init__(self, scenes, parameters, targets, progress):
-        self.scenes = scenes
-        self.parameters = tuple(parameters)
-        self.targets = tuple(targets)
-        self.progress = progress
-        self.cache: dict = {}
-        self.evaluations = 0
-        self.failures: list = []
-
-    def __call__(self, theta, which):
-        """(values [point, target], derivatives [point, target, parameter]) at theta for
-        the points `which` (indices)."""
-        from smoluchowski_model.sensitivity import sensitivity
-
-        theta = tuple(float(v) for v in theta)
-        vals = np.zeros((len(which), len(self.targets)))
-        ders = np.zeros((len(which), len(self.targets), len(self.parameters)))
-        for row, i in enumerate(which):
-            key = (theta, int(i))
-            if key not in self.cache:
-                scene = self.scenes[i].updated(dict(zip(self.parameters, theta)))
-                try:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", RuntimeWarning)
-                        ds = sensitivity(scene, list(self.parameters))
-                except (ValueError, RuntimeError) as exc:
-                    # no steady state at these factors (runaway growth): a trial step the
-                    # fit must reject
-                    self.failures.append(f"point {i} at factors {theta}: {exc}")
-                    nan = np.full(len(self.targets), np.nan)
-                    self.cache[key] = (nan, np.zeros((len(self.targets),
-                                                      len(self.parameters))))
-                else:
-                    self.cache[key] = (np.array([float(ds[t]) for t in self.targets]),
-                                       np.array([ds[f"d_{t}"].values for t in self.targets]))
-                self.evaluations += 1
-                if self.progress is not None:
-                    self.progress(int(i), theta, self.cache[key][0])
-            vals[row], ders[row] = self.cache[key]
-        return vals, ders
-
-
 def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGETS,
               closure: str | None = None, held_out=None, progress=None,
-              max_nfev: int = 30) -> Calibration:
+              max_nfev: int = 30, solves: Path | None = None) -> Calibration:
     """Fit `parameters` (dotted mean-field fields of `smoluchowski_model.SENSITIVITY_FIELDS`,
     positive; the base scene's values are the start) to the particle `targets` of the
     observations that are not `held_out` (bool per observation), by weighted least squares
     in the logarithms of the factors with exact Jacobians. closure: the mean-field closure
     (default: the base scene's). progress(point, theta, values): called after each solve.
+    solves: a file that keeps every solve as it finishes (`calibration_solves.Solves`): a
+    calibration run again with it after an interruption reads those instead of solving
+    again.
     """
     from scipy.optimize import least_squares
 
@@ -448,7 +404,7 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     obs = np.array([[o.value(t) for t in targets] for o in observations])
     err = np.array([[max(o.error(t), SE_FLOOR * abs(o.value(t))) for t in targets]
                     for o in observations])
-    model = _Model(scenes, parameters, targets, progress)
+    model = Solves(scenes, parameters, targets, progress, path=solves)
     t0 = time.perf_counter()
 
     def residuals(u):
@@ -483,6 +439,9 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     all_idx = np.arange(n)
     before, _ = model(start, all_idx)
     after, _ = model(theta, all_idx)
+    if model.reused:
+        notes.append(f"{model.reused} solves read from {solves}, where an interrupted run of "
+                     f"this calibration left them")
     if model.failures:
         notes.append(f"{len(model.failures)} trial solves reached no steady state and were "
                      f"rejected (first: {model.failures[0]})")

@@ -8,6 +8,7 @@ disk, and an atomic rename; `write_dataset` does the same for netCDF.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import uuid
 from collections.abc import Iterator
@@ -21,6 +22,50 @@ if TYPE_CHECKING:                                  # xarray loads only when a Da
 # and pages under OUT_ROOT (not committed); the paper study's committed data in PAPER_DATA
 OUT_ROOT = Path("reports") / "out"
 PAPER_DATA = Path("reports") / "paper"
+# what marks the root of this project's repository (a checkout, not an installed copy)
+ROOT_MARKS = (Path("compare") / "scenes", Path("reports") / "study")
+
+
+def _is_repository(folder: Path) -> bool:
+    return all((folder / mark).is_dir() for mark in ROOT_MARKS)
+
+
+def repository_places(start: str | Path | None = None) -> list[Path]:
+    """Where `find_in_repository` looks, in order: the repository root the folder `start`
+    (default: the current one) is inside (the first folder at or above it with compare/scenes
+    and reports/study), then the checkout this package was loaded from."""
+    root = repository_here(start)
+    places = [] if root is None else [root]
+    own = Path(__file__).resolve().parents[1]
+    if _is_repository(own) and own not in places:
+        places.append(own)
+    return places
+
+
+def repository_here(start: str | Path | None = None) -> Path | None:
+    """The root of the repository the folder `start` (default: the current one) is inside."""
+    here = Path.cwd() if start is None else Path(start).resolve()
+    return next((f for f in (here, *here.parents) if _is_repository(f)), None)
+
+
+def find_in_repository(relative: str | Path, start: str | Path | None = None) -> Path | None:
+    """A repository path such as reports/paper/points.csv, from any folder: as given where
+    it is absolute or exists from the current folder, else under the first of
+    `repository_places` that holds it; None where none does."""
+    rel = Path(relative)
+    if rel.is_absolute() or rel.exists():
+        return rel if rel.exists() else None
+    for root in repository_places(start):
+        if (root / rel).exists():
+            return root / rel
+    return None
+
+
+def looked_for(relative: str | Path, start: str | Path | None = None) -> str:
+    """Where `find_in_repository` looked, for a one-line message."""
+    here = Path.cwd() if start is None else Path(start).resolve()
+    places = [str(here)] + [str(p) for p in repository_places(start) if p != here]
+    return f"looked for {relative} in " + " and ".join(places)
 
 ENGINE = "h5netcdf"
 # variables of at least this many elements are stored gzip-compressed (with the byte shuffle):
@@ -99,3 +144,19 @@ def read_dataset(path: str | Path) -> xr.Dataset:
     import xarray as xr
     with xr.open_dataset(path, engine=ENGINE) as ds:
         return ds.load()
+
+
+# -- one-line messages for the operating system's refusals ------------------------------
+def os_message(exc: OSError, doing: str) -> str:
+    """`doing` (e.g. "writing X") failed: what happened and what to do, in one line."""
+    why = exc.strerror or str(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return (f"the disk is full ({why}) while {doing}: free some space or choose "
+                f"another folder with --out, then run the command again")
+    if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (f"permission denied ({why}) while {doing}: choose a folder you can write "
+                f"to with --out")
+    if exc.errno in (errno.ENOTDIR, errno.EEXIST):
+        return (f"a file is in the way ({why}: {exc.filename}) while {doing}: choose "
+                f"another folder with --out")
+    return f"{why} while {doing}" + (f" ({exc.filename})" if exc.filename else "")

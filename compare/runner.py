@@ -18,21 +18,28 @@ the cause and what to do; files are written atomically, so nothing is left half-
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import errno
 import os
 import signal
 import tempfile
 import threading
 import time
 import warnings
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from compare.io import read_dataset, write_dataset
+from compare import folder
+from compare.answers import (
+    alpha_of,
+    answers,  # noqa: F401  (runner.answers, as the README calls it)
+    realization_answer,
+)
+from compare.errors import RunError
+from compare.folder import read_result, write_result
+from compare.io import os_message
 from compare.scene import MODELS, MeanField, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
@@ -52,13 +59,6 @@ SNAPSHOTS = 500
 RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "aggregates.gamma), thin the suspension (lower particles.N0 or particles.r1) "
                   "or enlarge the box (flow.L)")
-
-
-class RunError(RuntimeError):
-    """A run that cannot go on for a reason the user can act on; the message is one line
-    that names the cause and what to do."""
-
-    exit_code = 1
 
 
 class RunawayGrowth(RunError):
@@ -115,22 +115,6 @@ def smoluchowski_path(out_dir: Path, scene: Scene) -> Path:
     return Path(out_dir) / f"smoluchowski_{scene.content_hash()}.nc"
 
 
-# -- one-line messages for the operating system's refusals ------------------------------
-def os_message(exc: OSError, doing: str) -> str:
-    """`doing` (e.g. "writing X") failed: what happened and what to do, in one line."""
-    why = exc.strerror or str(exc)
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        return (f"the disk is full ({why}) while {doing}: free some space or choose "
-                f"another folder with --out, then run the command again")
-    if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
-        return (f"permission denied ({why}) while {doing}: choose a folder you can write "
-                f"to with --out")
-    if exc.errno in (errno.ENOTDIR, errno.EEXIST):
-        return (f"a file is in the way ({why}: {exc.filename}) while {doing}: choose "
-                f"another folder with --out")
-    return f"{why} while {doing}" + (f" ({exc.filename})" if exc.filename else "")
-
-
 def prepare_folder(out_dir: Path) -> Path:
     """Create the output folder and check that a file can be written there (before any
     computing, so that an unwritable folder costs nothing)."""
@@ -145,29 +129,12 @@ def prepare_folder(out_dir: Path) -> Path:
     return out_dir
 
 
-def read_result(path: Path):
-    """A result written before; a damaged one is a one-line error saying what to do."""
-    try:
-        return read_dataset(path)
-    except Exception as exc:   # h5py, h5netcdf and xarray each raise their own kinds
-        raise RunError(f"result {path} cannot be read ({_one_line(exc)}): it is damaged; "
-                       f"delete it (rm '{path}') to compute it again") from None
-
-
-def write_result(ds, path: Path) -> Path:
-    """Write a result atomically; an OS error is a one-line RunError naming the path."""
-    try:
-        return write_dataset(ds, path)
-    except OSError as exc:
-        raise RunError(os_message(exc, f"writing {path}")) from None
-
-
 # -- Ctrl-C at a step boundary ----------------------------------------------------------
 class _StopFlag:
     requested = False
 
 
-@contextmanager
+@contextlib.contextmanager
 def _deferred_interrupt():
     """The first Ctrl-C asks the running realization to stop at the end of its step (its
     checkpoint is then written); a second one stops at once."""
@@ -347,30 +314,38 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                 ckpt = (Path(checkpoint_dir)
                         / f"particle_{run_scene.content_hash()}_seed{seed}.ckpt")
             path = None if out_dir is None else particle_path(out_dir, scene, seed)
-            if path is not None and path.exists():
-                ds = read_result(path)
-                if "alpha_inf" not in ds.attrs:     # a file written before they were kept
+            # another run into the same folder computing this realization: wait for its
+            # file rather than compute it a second time (compare.folder)
+            with (contextlib.nullcontext() if path is None
+                  else _lock_of(path, f"particle realization seed {seed}")):
+                if path is not None and path.exists():
+                    ds = read_result(path)
+                    if "alpha_inf" not in ds.attrs:   # a file written before they were kept
+                        ds.attrs.update(realization_answer(ds, run_scene))
+                    computed = False
+                else:
+                    try:
+                        ds = run_realization(run_scene, seed, checkpoint=ckpt,
+                                             progress=progress, stop=stop)
+                    except RunawayGrowth:
+                        if ckpt is not None:   # it would only run away again
+                            ckpt.unlink(missing_ok=True)
+                        raise
                     ds.attrs.update(realization_answer(ds, run_scene))
-                computed = False
-            else:
-                try:
-                    ds = run_realization(run_scene, seed, checkpoint=ckpt,
-                                         progress=progress, stop=stop)
-                except RunawayGrowth:
-                    if ckpt is not None:   # it would only run away again
-                        ckpt.unlink(missing_ok=True)
-                    raise
-                ds.attrs.update(realization_answer(ds, run_scene))
-                if path is not None:
-                    write_result(ds, path)
-                computed = True
+                    if path is not None:
+                        write_result(ds, path)
+                    computed = True
             if ckpt is not None and path is not None:
                 ckpt.unlink(missing_ok=True)   # its result is on disk
+            if path is not None:
+                folder.update_index(out_dir, [folder.index_entry(
+                    path, ds, scene_name=scene.name, key=particle_key(scene, seed),
+                    model="particle", seed=seed)])
             if report is not None and path is not None:
                 report(path, computed)
             out.append(ds)
             if target > 0:
-                alphas.append(_alpha(out[-1], scene))
+                alphas.append(alpha_of(out[-1], scene))
                 if i + 1 < n and realizations_needed(alphas, target) == i + 1:
                     if progress:
                         a = np.asarray(alphas)
@@ -385,58 +360,21 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
     return out
 
 
-def realization_answer(ds, scene: Scene) -> dict:
-    """The attributes a particle realization's file carries: its alpha_inf and tau_inf with
-    their errors (`compare.observables.relaxation`), its steady window and whether it found
-    one (a run without one warns, `NotSteadyWarning`)."""
-    from compare import names
-    from compare import observables as ob
+@contextlib.contextmanager
+def _lock_of(path: Path, what: str):
+    """The lock of a result file for the block; says so on stderr where it waits for
+    another run that holds it."""
+    import sys
 
-    a, a_se, tau, tau_se, win = ob.relaxation(ds[names.TIME].values,
-                                              ds[names.MEAN_SIZE].values,
-                                              window=scene.run.window)
-    return {"alpha_inf": float(a), "alpha_inf_se": float(a_se), "tau_inf": float(tau),
-            "tau_inf_se": float(tau_se), "steady_window_start": float(win.start),
-            "steady_window_end": float(win.end), "steady": int(win.steady)}
-
-
-def answers(paths, scene: Scene) -> list[str]:
-    """alpha_inf and tau_inf per model from the files `run_models` wrote or found, each
-    rounded to its standard error (across realizations; of one, its own time average)."""
-    from compare import names
-    from compare import observables as ob
-
-    runs = [read_result(p) for p in paths if Path(p).name.startswith("particle_")]
-    meanfield = [read_result(p) for p in paths if Path(p).name.startswith("smoluchowski_")]
-    lines = []
-    if runs:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ob.NotSteadyWarning)
-            stacked = ob.stack_realizations(runs)
-            a = ob.alpha_inf(stacked, window=scene.run.window)
-            tau = ob.tau_inf(stacked, window=scene.run.window)
-        unsteady = sum(not int(r.attrs.get("steady", 1)) for r in runs)
-        what = (f"not steady: {unsteady} of {len(runs)} realizations have no steady window "
-                f"(run longer)" if unsteady or not a.steady else "")
-        lines.append(f"particle model ({len(runs)} realization{'s' * (len(runs) > 1)}): "
-                     f"alpha_inf = {a}, tau_inf = {tau}" + (f"; {what}" if what else ""))
-    for ds in meanfield:
-        steady = bool(int(ds.attrs.get("steady", 1)))
-        if not steady:
-            lines.append("mean field: no steady state (alpha_inf and tau_inf are nan)")
-            continue
-        a = ob.Estimate(float(ds.attrs[names.ALPHA_INF]), 0.0, 1, deterministic=True)
-        tau = ob.Estimate(float(ds.attrs["tau_inf"]), 0.0, 1, deterministic=True)
-        lines.append(f"mean field: alpha_inf = {a}, tau_inf = {tau}")
-    return lines
-
-
-def _alpha(ds, scene: Scene) -> float:
-    from compare import observables as ob
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ob.NotSteadyWarning)
-        return ob.alpha_inf(ds, window=scene.run.window).value
+    lock = path.with_name(f".{path.name}.lock")
+    with folder.held(lock, wait=False) as mine:
+        if mine:
+            yield
+            return
+    print(f"waiting: another run is computing {what} into {path.parent}",
+          file=sys.stderr, flush=True)
+    with folder.held(lock):
+        yield
 
 
 # -- the mean field ---------------------------------------------------------------------
@@ -494,10 +432,48 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
             except OSError:
                 pass
     if models in ("smoluchowski", "both"):
-        path = smoluchowski_path(out_dir, scene)
-        computed = not path.exists()
-        if computed:
-            write_result(run_smoluchowski(scene, progress=progress and stderr_is_terminal()),
-                         path)
+        path, _, computed = meanfield_into(scene, out_dir, progress=progress)
         note(path, computed)
     return paths
+
+
+def reuse_plan(scene: Scene, out_dir: Path, *, models: str = "both",
+               realizations: int | None = None) -> str:
+    """What a run of `models` into out_dir will read and what it will compute, in words:
+    "reusing 2 realizations, computing 1 realization and the mean field"."""
+    def count(n: int, what: str) -> str:
+        return f"{n} {what}{'s' * (n != 1)}"
+
+    reuse, compute = [], []
+    if models in ("particle", "both"):
+        n = realizations or scene.run.realizations
+        have = sum(particle_path(out_dir, scene, scene.run.seed + i).exists()
+                   for i in range(n))
+        if have:
+            reuse.append(count(have, "realization"))
+        if have < n:
+            up_to = "up to " if scene.run.target_error > 0 else ""
+            compute.append(up_to + count(n - have, "realization"))
+    if models in ("smoluchowski", "both"):
+        (reuse if smoluchowski_path(out_dir, scene).exists() else compute).append(
+            "the mean field")
+    parts = ([f"reusing {' and '.join(reuse)} from {out_dir}"] if reuse else []) + (
+        [f"computing {' and '.join(compute)}"] if compute else [])
+    return ", ".join(parts)
+
+
+def meanfield_into(scene: Scene, out_dir: Path, *, progress: bool = False):
+    """(path, result, computed): the mean-field solve read from out_dir where it is there,
+    else solved (under its lock, `compare.folder`) and written there; the folder's index
+    updated. progress: the solve's progress line where stderr is a terminal."""
+    path = smoluchowski_path(out_dir, scene)
+    with _lock_of(path, "the mean field"):
+        computed = not path.exists()
+        if computed:
+            ds = run_smoluchowski(scene, progress=progress and stderr_is_terminal())
+            write_result(ds, path)
+        else:
+            ds = read_result(path)
+    folder.update_index(out_dir, [folder.index_entry(
+        path, ds, scene_name=scene.name, key=scene.content_hash(), model="smoluchowski")])
+    return path, ds, computed

@@ -34,6 +34,21 @@ def versions() -> dict[str, str]:
     return out
 
 
+def scene_argument(scene, out_dir: Path) -> str:
+    """The scene as the argument of a regenerate command: its name where it is a shipped
+    scene unchanged, else a copy written into out_dir (scene_<hash>.toml), so that the
+    command loads this very scene however it was made (a user's file, --set changes)."""
+    from compare.scene import SceneError, load_scene, scene_names
+
+    if scene.name in scene_names():
+        try:
+            if load_scene(scene.name) == scene:
+                return scene.name
+        except SceneError:
+            pass
+    return str(scene.save(Path(out_dir) / f"scene_{scene.content_hash()}.toml"))
+
+
 def provenance(scene=None, *, command: str, seeds=None) -> list[str]:
     """Lines naming the scene, seeds, versions and the command that regenerates the page."""
     lines = ["## Provenance", "", f"- regenerate: `{command}`",

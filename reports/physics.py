@@ -20,7 +20,7 @@ from compare.physics import aggregates as ag  # noqa: E402
 from compare.physics import fragments as fr  # noqa: E402
 from compare.physics import shear  # noqa: E402
 from compare.scene import Scene, load_scene  # noqa: E402
-from reports._page import provenance, write_page  # noqa: E402
+from reports._page import provenance, scene_argument, write_page  # noqa: E402
 
 
 def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:
@@ -124,7 +124,7 @@ def main(out_dir: str | Path, scene: Scene | None = None) -> Path:
     ]
     return write_page(out / "physics.md", f"Shared physics of scene '{scene.name}'",
                       body, provenance(scene, command="python -m reports.physics "
-                                       f"{scene.name} {out}"))
+                                       f"{scene_argument(scene, out)} {out}"))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from compare.io import OUT_ROOT  # noqa: E402
 from compare.runner import RunError, os_message  # noqa: E402
 from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
 from reports import physics, plots  # noqa: E402
-from reports._page import provenance, write_page  # noqa: E402
+from reports._page import provenance, scene_argument, write_page  # noqa: E402
 from reports.figures import save  # noqa: E402
 
 
@@ -65,23 +65,19 @@ def scene_report(scene: Scene, out_dir: Path, *, progress: bool = True,
     out_dir/report.md with the scene's physics page beside it."""
     check_runnable(scene)
     out_dir = runner.prepare_folder(out_dir)
+    print(f"scene {scene.name}: "
+          + runner.reuse_plan(scene, out_dir, realizations=realizations), flush=True)
     start = time.perf_counter()
     found: list[bool] = []
-    runs = runner.run_particle(scene, realizations=realizations, progress=progress, out_dir=out_dir,
-                        report=lambda path, computed: found.append(not computed))
+    runs = runner.run_particle(scene, realizations=realizations, progress=progress,
+                               out_dir=out_dir,
+                               report=lambda path, computed: found.append(not computed))
     try:
         (out_dir / "checkpoints").rmdir()
     except OSError:
         pass
-    path = runner.smoluchowski_path(out_dir, scene)
-    if path.exists():
-        meanfield = runner.read_result(path)
-        found.append(True)
-    else:
-        bar = progress and runner.stderr_is_terminal()
-        meanfield = runner.run_smoluchowski(scene, progress=bar)
-        runner.write_result(meanfield, path)
-        found.append(False)
+    _, meanfield, computed = runner.meanfield_into(scene, out_dir, progress=progress)
+    found.append(not computed)
     elapsed = time.perf_counter() - start
     comp = compare_scene(scene, runs, meanfield)
     try:
@@ -147,8 +143,10 @@ def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = Tr
          realizations: int | None = None) -> Path:
     """`compare report quick`: the page of the `quick` scene (or the one given)."""
     scene = scene or load_scene("quick")
+    runner.prepare_folder(Path(out_dir))
     return scene_report(scene, Path(out_dir), progress=progress, realizations=realizations,
-                        command=f"python -m reports.quick {scene.name} {out_dir}")
+                        command=f"python -m reports.quick {scene_argument(scene, out_dir)} "
+                                f"{out_dir}")
 
 
 if __name__ == "__main__":

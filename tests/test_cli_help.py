@@ -63,8 +63,10 @@ def test_run_says_which_costly_fields_a_partial_file_leaves_out(tmp_path, capsys
     args = cli.build_parser().parse_args(["run", "mine.toml", "--set", "run.dt=0.05"])
     cli.note_defaults(args)
     out = capsys.readouterr().out
-    cost = [ln for ln in out.splitlines() if "set the run's cost" in ln]
-    assert cost and "run.t_end = 500.0" in cost[0] and "run.realizations = 5" in cost[0]
+    # one line, the fields that set the cost first
+    assert out.count("\n") == 1
+    listed = out.split("marks them): ", 1)[1]
+    assert listed.startswith("name = \"custom\", run.t_end = 500.0, run.realizations = 5, ")
     assert "particles.N0" not in out and "run.dt " not in out
 
 

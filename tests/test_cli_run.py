@@ -76,14 +76,16 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, com
     scene = load_scene(tmp_path / "tiny.toml")
     expected = [runner.particle_path(out, scene, seed).name for seed in (0, 1)]
     assert _files(out) == sorted(expected)        # no checkpoint left once all are done
-    lines = proc.stdout.splitlines()
+    note, *lines = proc.stdout.splitlines()     # first the defaults the file leaves out
+    assert note.startswith("note: tiny.toml does not set ")
     assert [line.split()[0] for line in lines[:2]] == ["wrote", "wrote"]
     assert lines[2].startswith("particle model (2 realizations): alpha_inf = ")
     again = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out",
                       "deep/new/folder"], tmp_path)
     assert again.returncode == 0, again.stderr
-    assert [line.split()[0] for line in again.stdout.splitlines()[:2]] == ["kept", "kept"]
-    assert again.stdout.splitlines()[2] == lines[2]
+    assert again.stdout.splitlines()[0] == note
+    assert [line.split()[0] for line in again.stdout.splitlines()[1:3]] == ["kept", "kept"]
+    assert again.stdout.splitlines()[3] == lines[2]
 
 
 def test_run_ends_with_the_answers_and_each_file_carries_its_own(tmp_path, compare_cli):
@@ -285,14 +287,15 @@ def test_ctrl_c_keeps_finished_realizations_and_resumes(tmp_path, compare_cli, o
     assert proc.returncode == 130, stderr
     done = subprocess.CompletedProcess(args, proc.returncode, stdout, stderr)
     one_line_error(done, "interrupted", "again")
-    assert stdout.startswith("wrote ")               # the first realization was kept
+    assert stdout.startswith("note: tiny.toml does not set ")
+    assert stdout.splitlines()[1].startswith("wrote ")   # the first realization was kept
     _no_temporaries(out)
     seed0 = list(out.glob("particle_*_seed0.nc"))
     assert len(seed0) == 1
     again = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
                      tmp_path)
     assert again.returncode == 0, again.stderr
-    assert again.stdout.split()[0] == "kept" and "wrote" in again.stdout
+    assert again.stdout.splitlines()[1].split()[0] == "kept" and "wrote" in again.stdout
     assert not (out / "checkpoints").exists()
 
 
@@ -354,7 +357,8 @@ def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_pa
     again = compare_cli(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
                       "aggregates.gamma=5"], tmp_path)
     assert again.returncode == 0, again.stderr
-    lines = again.stdout.splitlines()
+    note, *lines = again.stdout.splitlines()
+    assert note.startswith("note: tiny.toml does not set ")
     assert [line.split()[0] for line in lines[:2]] == ["kept", "kept"]
     assert [line.split(":")[0] for line in lines[2:]] == ["particle model (1 realization)",
                                                           "mean field"]

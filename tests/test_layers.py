@@ -5,7 +5,7 @@
     models       particle_model.*, smoluchowski_model.* (neither imports the other)
     comparison   compare.observables, .agreement, .comparison, .measure, .measured_meanfield,
                  .decompose,
-                 .calibrate, .sweep, .runner
+                 .calibrate, .calibration_solves, .sweep, .runner, .folder, .answers
     reports      reports.*
     command line compare.cli, its package (the only one that knows every layer)
 
@@ -26,7 +26,8 @@ FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compar
          "compare.options", "compare.fields", "compare.names", "compare.physics", "compare"}
 COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
               "compare.measure", "compare.measured_meanfield", "compare.decompose",
-              "compare.calibrate", "compare.sweep", "compare.runner"}
+              "compare.calibrate", "compare.calibration_solves", "compare.sweep",
+              "compare.runner", "compare.folder", "compare.answers"}
 RANK = {"floor": 0, "particle_model": 1, "smoluchowski_model": 1, "comparison": 2,
         "reports": 3, "cli": 4}
 

@@ -101,13 +101,12 @@ def test_show_toml_comments_every_field_with_its_meaning(capsys):
 
 # -- the note of compare run -------------------------------------------------------------
 def _note_pairs(text: str) -> dict[str, str]:
-    body = text.split("marks them):", 1)[1]
+    assert text.count("\n") == 1, text          # one line
+    body = text.split("marks them): ", 1)[1].strip()
     pairs = {}
-    for line in body.strip().splitlines():
-        line = line.split("   (these set")[0].strip()
-        for item in line.split(", "):
-            dotted, _, value = item.partition(" = ")
-            pairs[dotted] = value
+    for item in body.split(", "):
+        dotted, _, value = item.partition(" = ")
+        pairs[dotted] = value
     return pairs
 
 

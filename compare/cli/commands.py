@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from compare.errors import UsageError
-from compare.io import OUT_ROOT
+from compare.io import OUT_ROOT, PAPER_DATA, find_in_repository, looked_for
 from compare.scene import load_scene, scene_names
 
 # the fields that set a run's cost: a scene file that leaves them out is told so
@@ -83,8 +83,8 @@ def scene_with_overrides(args):
 
 def note_defaults(args) -> None:
     """Say which fields a user's scene file leaves at their defaults (the schema's, which are
-    the paper scene's), every one with its value as TOML, one line per section; the fields
-    that set the run's cost first."""
+    the paper scene's), every one with its value as TOML, on one line: the fields that set
+    the run's cost first."""
     import dataclasses
 
     from compare import fields
@@ -103,19 +103,17 @@ def note_defaults(args) -> None:
         value = getattr(getattr(scene, section), key)
         return f"{dotted} = {'unset' if value is None else toml_value(value)}"
 
-    rows = [f"  name = {toml_value(scene.name)}"] if "name" not in given else []
-    cost = [f for f in COST_FIELDS if f not in given]
-    if cost:
-        rows.append("  " + ", ".join(shown(f) for f in cost) + "   (these set the run's cost)")
-    for key, cls in SECTIONS.items():
-        left = [f"{key}.{f.name}" for f in dataclasses.fields(cls)
-                if f"{key}.{f.name}" not in given and f"{key}.{f.name}" not in COST_FIELDS]
-        if left:
-            rows.append("  " + ", ".join(shown(f) for f in left))
-    if rows:
-        print(f"note: {args.scene} does not set these fields, which take the schema's "
-              f"defaults (the paper scene's; `compare show {args.scene}` marks them):\n"
-              + "\n".join(rows), flush=True)
+    left = [f"{key}.{f.name}" for key, cls in SECTIONS.items() for f in dataclasses.fields(cls)
+            if f"{key}.{f.name}" not in given]
+    left = [f for f in COST_FIELDS if f in left] + [f for f in left if f not in COST_FIELDS]
+    if "name" not in given:
+        left.insert(0, "name")
+    if left:
+        values = ", ".join(f"name = {toml_value(scene.name)}" if f == "name" else shown(f)
+                           for f in left)
+        print(f"note: {args.scene} does not set {len(left)} fields, which take the schema's "
+              f"defaults (the paper scene's; `compare show {args.scene}` marks them): "
+              f"{values}", flush=True)
 
 
 def cmd_run(args) -> int:
@@ -139,7 +137,8 @@ def cmd_run(args) -> int:
 def _command(name: str, args, out_dir: Path) -> str:
     """The command line that regenerates a page (for its provenance)."""
     sets = "".join(f" --set {pair}" for pair in args.set or [])
-    return f"compare {name} {args.scene}{sets} --out {out_dir}"
+    count = f" --realizations {args.realizations}" if args.realizations else ""
+    return f"compare {name} {args.scene}{sets}{count} --out {out_dir}"
 
 
 def cmd_quick(args) -> int:
@@ -195,22 +194,33 @@ def cmd_decompose(args) -> int:
 
 def cmd_calibrate(args) -> int:
     from compare import calibrate as cal
+    from compare import runner
+    from compare.calibration_solves import SOLVES_NAME
 
     base = scene_with_overrides(args)
+    if args.points is None:
+        args.points = find_in_repository(PAPER_DATA / "points.csv")
+        if args.points is None:
+            raise UsageError(f"no points table: {looked_for(PAPER_DATA / 'points.csv')}; "
+                             f"give its path: compare calibrate POINTS.csv")
     observations = cal.read_points(args.points)
     every = args.holdout_every if (args.holdout_every or args.holdout) else 3
     held = cal.holdout_mask(observations, every=every, where=args.holdout)
+    out_dir = runner.prepare_folder(Path(args.out) if args.out else OUT_ROOT / "calibration")
+    # every solve is kept there as it finishes: an interrupted calibration run again
+    # resumes from them; removed once the calibration is written
+    solves = out_dir / SOLVES_NAME
     result = cal.calibrate(observations, base, parameters=_names(args.parameters),
                            targets=_names(args.targets), closure=args.closure,
-                           held_out=held,
+                           held_out=held, solves=solves,
                            progress=None if args.quiet else cal.print_progress())
-    out_dir = Path(args.out) if args.out else OUT_ROOT / "calibration"
     sets = "".join(f" --set {pair}" for pair in args.set or [])
     rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
     command = (f"compare calibrate {args.points} --scene {args.scene}{sets}{rule}"
                + (f" --closure {args.closure}" if args.closure else "")
                + f" --out {out_dir}")
     paths = result.write(out_dir, command=command)
+    solves.unlink(missing_ok=True)
     print(result.table())
     for path in paths.values():
         print(f"wrote {path}")
@@ -247,12 +257,13 @@ def cmd_report(args) -> int:
         note_defaults(args)
         out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
         page = scene_report(scene, out_dir, progress=not args.quiet,
+                            realizations=args.realizations,
                             command=_command("report scene", args, out_dir))
         print(f"wrote {page}")
         return 0
-    if args.scene or args.set:
-        raise UsageError(f"compare report {args.name} takes no scene: only `compare report "
-                         f"scene SCENE` does")
+    if args.scene or args.set or args.realizations:
+        raise UsageError(f"compare report {args.name} takes no scene, --set or "
+                         f"--realizations: only `compare report scene SCENE` does")
     from reports import registry
 
     page = _cluster_errors(args, lambda: registry.run_report(

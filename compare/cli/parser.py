@@ -143,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="for `report scene` only, and needed there (no default): a named scene "
                         "or a .toml file")
     add_set(p, "for `report scene` only: " + SET_HELP)
+    add_realizations(p, "for `report scene` only: particle realizations, seeds run.seed .. "
+                        "run.seed + R - 1, as `compare run --realizations R` ran them "
+                        "(default: run.realizations of the scene)")
     p.add_argument("--scale", choices=SCALES, default="reduced",
                    help="full, reduced or tiny, for paper, fig2..fig9 and kernels (default: "
                         "reduced)")
@@ -162,9 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "least squares with exact gradients, and compare the "
                                    "calibrated mean field with the particles on held-out "
                                    "points.", epilog=CALIBRATE_EPILOG, formatter_class=fmt)
-    p.add_argument("points", nargs="?", default=str(PAPER_DATA / "points.csv"),
-                   help="points table with particle rows (default: reports/paper/points.csv, "
-                        "the paper study's; read only)")
+    p.add_argument("points", nargs="?", default=None,
+                   help="points table with particle rows (default: the paper study's "
+                        f"{PAPER_DATA / 'points.csv'} of the repository the current folder is "
+                        "inside, else of this package's checkout; read only)")
     p.add_argument("--scene", default="paper",
                    help="base scene the points' fields are set on (default: paper)")
     add_set(p)

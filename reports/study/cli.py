@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+from compare.io import find_in_repository, looked_for, repository_here
 from compare.options import Parser, add_cluster, add_out, add_quiet, positive_int
-from reports.study.definition import FOLDER, GROUPS, get_study
+from reports.study.definition import CSV_NAME, FOLDER, GROUPS, NC_NAME, Study, get_study
 from reports.study.fill import fill, status
 from reports.study.page import render
 from reports.study.store import (
@@ -16,13 +18,51 @@ from reports.study.store import (
 )
 
 
+# ------------------------------------------------------------------ where the data is
+def locate(study: Study, out: str | Path | None = None) -> tuple[Study, bool]:
+    """(the study with its data folder and checkpoints where they are, whether its data was
+    found). out: the folder given by --out (taken as it is). Else the study's own folder
+    (reports/paper for the full study) is looked for from the current folder: in the
+    repository it is inside, then in the checkout this package was loaded from
+    (`compare.io.find_in_repository`); where there is none, the repository's (or, outside
+    one, the current folder's) is where `fill` starts it. The checkpoints go with it."""
+    if out is not None:
+        folder = Path(out)
+        return replace(study, folder=folder), (folder / CSV_NAME).exists()
+    rel = Path(study.folder)
+    found = find_in_repository(rel / CSV_NAME)
+    if found is not None:
+        folder = found.parent
+    else:
+        root = repository_here()
+        folder = rel if root is None or rel.is_absolute() else root / rel
+    if rel.is_absolute() or folder == rel:
+        return replace(study, folder=folder), found is not None
+    root = folder
+    for _ in rel.parts:
+        root = root.parent
+    checkpoints = Path(study.checkpoints)
+    if not checkpoints.is_absolute():
+        checkpoints = root / checkpoints
+    return replace(study, folder=folder, checkpoints=checkpoints), found is not None
+
+
+def no_data(study: Study, out: str | Path | None) -> str:
+    """The one line that says where the study's data was looked for and not found."""
+    if out is not None:
+        return (f"no study data in {out} (no {CSV_NAME}): point --out to the folder that "
+                f"holds {CSV_NAME} and {NC_NAME}")
+    return (f"no study data found: {looked_for(Path(study.folder) / CSV_NAME)}; run from "
+            f"inside the repository, or point to the data with --out FOLDER")
+
+
 # ------------------------------------------------------------------ command line
 def main(out_dir: str | Path | None = None, *, study: str = "full", fill_first: bool = True,
          scheduler: str | None = None, workers: int | None = None, local: bool = False,
          progress: bool = True) -> Path:
     """Fill the missing rows (unless fill_first is false), then render the page."""
-    s = get_study(study)
-    folder = Path(out_dir) if out_dir else s.folder
+    s, _ = locate(get_study(study), out_dir)
+    folder = s.folder
     if fill_first:
         fill(s, folder=folder, scheduler=scheduler, workers=workers, local=local,
              progress=progress)
@@ -36,7 +76,8 @@ def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--study", default="full",
                         help="full or tiny (default: full)")
-    add_out(common, f"data folder (default: {FOLDER})")
+    add_out(common, f"data folder (default: {FOLDER} of the repository the current folder "
+                    f"is inside, else of this package's checkout)")
     f = sub.add_parser("fill", parents=[common], help="compute the missing rows")
     add_cluster(f, scheduler_help="address of a running dask scheduler (default: a local "
                                   "cluster)",
@@ -60,8 +101,11 @@ def _parser() -> argparse.ArgumentParser:
 def cli(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        study = get_study(args.study)
-        folder = Path(args.out) if args.out else study.folder
+        study, found = locate(get_study(args.study), args.out)
+        folder = study.folder
+        if not found and args.command in ("render", "rewindow"):
+            print(f"reports.study: error: {no_data(study, args.out)}", file=sys.stderr)
+            return 2
         if args.command == "fill":
             models = ("meanfield", "particle") if args.model == "both" else (args.model,)
             only = tuple(g for text in args.only for g in text.split(",") if g)
@@ -78,6 +122,10 @@ def cli(argv: list[str] | None = None) -> int:
             print(f"recomputed {len(changes)} particle rows; the changes are in "
                   f"{folder / REWINDOW_NAME}")
         elif args.command == "status":
+            if not found:
+                print(no_data(study, args.out))
+                return 1
+            print(f"data in {folder}")
             print("\n".join(status(study, folder)))
         else:
             print(f"added {Store(folder).merge(Path(args.other))} rows from {args.other}")
