@@ -300,6 +300,17 @@ class Calibration:
         return out
 
     def figure(self, path: Path) -> Path:
+        import matplotlib.pyplot as plt
+
+        fig = self.draw_figure()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return path
+
+    def draw_figure(self):
+        """One panel per target, one above the other, as wide as the points need (each
+        point's label upright beneath it); a target whose values span a decade or more on
+        a logarithmic axis."""
         import matplotlib
 
         matplotlib.use("agg")
@@ -309,10 +320,11 @@ class Calibration:
         order = np.concatenate([np.flatnonzero(~self.held_out), np.flatnonzero(self.held_out)])
         xs = np.arange(order.size)
         labels = self.short_labels()
-        fig, axes = plt.subplots(1, len(self.targets), figsize=(4.8 * len(self.targets), 4.2),
-                                 squeeze=False)
+        width = min(40.0, max(7.0, 0.22 * order.size + 2.0))
+        fig, axes = plt.subplots(len(self.targets), 1, figsize=(width, 4.2 * len(self.targets)
+                                                                + 1.6), squeeze=False)
         n_fit = int((~self.held_out).sum())
-        for j, (ax, t) in enumerate(zip(axes[0], self.targets)):
+        for j, (ax, t) in enumerate(zip(axes[:, 0], self.targets)):
             if 0 < n_fit < order.size:
                 ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
                            label="held out (not fitted)")
@@ -323,17 +335,18 @@ class Calibration:
             ax.plot(xs + 0.15, self.after[order, j], "o", color="tab:red",
                     label="mean field, calibrated")
             ax.set_xlim(-0.6, order.size - 0.4)
-            ax.set_xticks(xs, [labels[i] for i in order], rotation=30, ha="right",
-                          fontsize=8)
+            ax.set_xticks(xs, [labels[i] for i in order], rotation=90, fontsize=7)
+            values = np.concatenate([obs[:, j], self.before[:, j], self.after[:, j]])
+            values = values[np.isfinite(values) & (values > 0)]
+            if values.size >= 2 and values.max() >= 10.0 * values.min():
+                ax.set_yscale("log")
             ax.set_ylabel({"alpha_inf": "alpha_inf (primaries)",
                            "tau_inf": "tau_inf (tau_f)"}.get(t, t))
-            ax.set_title(t)
+            ax.set_title(t, fontsize=10)
         handles, names_ = axes[0][0].get_legend_handles_labels()
         fig.legend(handles, names_, loc="upper center", ncol=4, fontsize=8, frameon=False)
-        fig.tight_layout(rect=(0, 0, 1, 0.92))
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        return path
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / fig.get_figheight()))
+        return fig
 
     def write(self, out_dir: str | Path, *, command: str | None = None) -> dict:
         """calibration.md, calibration.png and calibration.csv in out_dir."""

@@ -39,10 +39,17 @@ def sweep_comparisons(which: str, scale: str, **run_kwargs) -> tuple[dict, objec
     return out, spec
 
 
+def finish(fig):
+    """The layout every saved figure gets: tight, and no tick labels that collide."""
+    fig.tight_layout()
+    plots.declutter_ticks(fig)
+    return fig
+
+
 def save(fig, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    finish(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -124,7 +131,9 @@ def draw_alpha_tau_sweep(by_rule: dict, which: str):
                 plots.log_axis(ax, "y", v.min() / 1.5, v.max() * 1.5)
         else:
             plots.log_if_decades(ax, "y", ys[q])
-    plots.legend(axes[0], fontsize=6)
+    # beside the panels, where it covers no point (both panels have the same entries)
+    plots.legend(axes[-1], fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                 borderaxespad=0.0)
     return fig
 
 
@@ -158,7 +167,9 @@ def draw_distributions_sweep(by_rule: dict, which: str):
             top = max(float(v.max()) for _, _, v in spans)
             plots.log_axis(ax, "y", floor, top * 2)
         ax.set_title(f"{rule} (solid: particles ± 1 s.e., dashed: mean field)", fontsize=8)
-        plots.legend(ax, fontsize=5.5)
+        # beneath the panel, where it covers no line
+        plots.legend(ax, fontsize=5.5, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                     ncol=2, borderaxespad=0.0)
     return fig
 
 

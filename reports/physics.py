@@ -24,12 +24,23 @@ from reports._page import provenance, scene_argument, write_page  # noqa: E402
 
 
 def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:
+    fig = draw_aggregate_figure(scene, amax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def draw_aggregate_figure(scene: Scene, amax: int = 10_000):
+    """r_a, St_a, W_a and S_crit(a) of the scene's aggregates, each with its unit; the
+    title names the rule, gamma and df that set them."""
     laws = ag.AggregateLaws.from_scene(scene)
     a = np.unique(np.geomspace(1, amax, 200).astype(int)).astype(float)
     fig, axes = plt.subplots(2, 2, figsize=(8, 6), sharex=True)
     panels = [(laws.radius(a), r"$r_a / l_f$", "radius (Eq. 7)"),
               (laws.stokes_number(a), r"$St_a$", "Stokes number (Eq. 11)"),
-              (laws.settling_velocity(a), r"$W_a$", "settling velocity (Eq. 12)"),
+              (laws.settling_velocity(a), r"$W_a \; / \; (l_f / \tau_f)$",
+               "settling velocity (Eq. 12)"),
               (laws.critical_shear(a), r"$S_{crit}(a)\,\tau_f$", "critical shear (Eq. 17)")]
     for ax, (y, label, title) in zip(axes.flat, panels):
         ax.loglog(a, y)
@@ -41,11 +52,10 @@ def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:
     axes[1, 1].legend()
     for ax in axes[1]:
         ax.set_xlabel("size a (primaries)")
-    fig.suptitle(f"aggregate laws, df = {scene.aggregates.df}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    g = scene.aggregates
+    fig.suptitle(f"aggregate laws of scene {scene.name}: rule {g.rule}, gamma = {g.gamma:g}, "
+                 f"df = {g.df:g} (zeta = {g.zeta_break:g} in Eq. 17)", fontsize=10)
+    return fig
 
 
 def fragment_figure(scene: Scene, path: Path, sizes=(10, 50, 400)) -> Path:

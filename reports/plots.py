@@ -94,6 +94,48 @@ def log_radius_axis(ax, edges=None, *values, floor: float = 0.0) -> None:
     log_axis(ax, "x", lo, hi)
 
 
+def _overlapping(boxes) -> bool:
+    boxes = sorted(boxes, key=lambda b: (b.x0, b.y0))
+    return any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
+def tick_label_boxes(fig, axis) -> list:
+    """The window extents of the axis' visible, non-empty tick labels (the figure drawn)."""
+    renderer = fig.canvas.get_renderer()
+    lo, hi = sorted(axis.get_view_interval())
+    out = []
+    for tick in axis.get_major_ticks():
+        label = tick.label1
+        if (label.get_visible() and label.get_text().strip()
+                and lo - 1e-12 * abs(hi - lo) <= tick.get_loc() <= hi + 1e-12 * abs(hi - lo)):
+            out.append(label.get_window_extent(renderer))
+    return out
+
+
+def declutter_ticks(fig, rounds: int = 4) -> None:
+    """Labels of no axis collide: where two major tick labels of an axis overlap, every
+    other label is left blank (by value, so the choice holds when the figure is drawn
+    again), up to `rounds` times; one drawing of the figure per round."""
+    for _ in range(rounds):
+        fig.canvas.draw()
+        crowded = [axis for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)
+                   if _overlapping(tick_label_boxes(fig, axis))]
+        if not crowded:
+            return
+        for axis in crowded:
+            lo, hi = sorted(axis.get_view_interval())
+            shown = [t.get_loc() for t in axis.get_major_ticks()
+                     if t.label1.get_text().strip() and lo <= t.get_loc() <= hi]
+            keep = set(shown[::2])
+            old = axis.get_major_formatter()
+
+            def fmt(v, pos, old=old, keep=keep):
+                return old(v, pos) if any(abs(v - k) <= 1e-12 * max(abs(k), 1e-300)
+                                          for k in keep) else ""
+
+            axis.set_major_formatter(ticker.FuncFormatter(fmt))
+
+
 def legend(ax, **kwargs) -> None:
     """A legend when there is something to label."""
     if ax.get_legend_handles_labels()[0]:
@@ -281,5 +323,6 @@ def fragments(ax, runs, *, label: str = "", offset: float = 0.0, width: float = 
     ax.set_yscale("log")
     ax.set_ylim(low, 150)
     readable_log_ticks(ax.yaxis, low, 150)
+    ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))   # counts: whole numbers
     ax.set_xlabel("fragments per break-up event")
     ax.set_ylabel("% of break-up events")

@@ -75,7 +75,8 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, com
     out = tmp_path / "deep" / "new" / "folder"
     scene = load_scene(tmp_path / "tiny.toml")
     expected = [runner.particle_path(out, scene, seed).name for seed in (0, 1)]
-    assert _files(out) == sorted(expected)        # no checkpoint left once all are done
+    # no checkpoint or lock left once all are done; the index names what is there
+    assert _files(out) == sorted([*expected, "index.csv"])
     note, *lines = proc.stdout.splitlines()     # first the defaults the file leaves out
     assert note.startswith("note: tiny.toml does not set ")
     assert [line.split()[0] for line in lines[:2]] == ["wrote", "wrote"]

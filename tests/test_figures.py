@@ -120,7 +120,10 @@ def test_alpha_tau_sweep_figures(sweeps, which, tmp_path):
         if which == "N0":
             check_log_axis(ax, "x")
     check_log_axis(alpha, "y")
-    texts = legend_texts(alpha)
+    texts = legend_texts(tau)              # beside the panels, covering neither
+    fig.canvas.draw()
+    box = tau.get_legend().get_window_extent(fig.canvas.get_renderer())
+    assert not any(box.overlaps(ax.get_window_extent()) for ax in (alpha, tau))
     for rule in RULES:
         if sweeps[which].get(rule):
             assert f"{rule}, particles (mean ± standard error)" in texts
@@ -153,6 +156,13 @@ def test_distribution_sweep_figures(sweeps, which, tmp_path):
             np.testing.assert_allclose(values, comp.dist_particle / np.diff(np.log(edges)))
             if comp.dist_meanfield is not None:
                 assert f"mean field, {tag} ({comp.scene.meanfield.closure})" in texts
+    # each legend beneath its panel: over no panel's data
+    figures.finish(fig)
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        if ax.get_legend() is not None:
+            box = ax.get_legend().get_window_extent(renderer)
+            assert not any(box.overlaps(other.get_window_extent()) for other in fig.axes)
     rendered(fig, tmp_path, f"distributions_{which}")
 
 

@@ -19,19 +19,32 @@ def _legend(ax, **kwargs) -> None:
 
 
 def study_figures(data: Data, out: Path) -> list[Path]:
+    """Every figure of the study's page, written into `out`."""
+    from reports.figures import save
+
+    return [save(fig, out / name) for name, fig in draw_study_figures(data).items()]
+
+
+def _outside_legend(ax, **kwargs) -> None:
+    """The legend beside the axes, to their right, where it covers no data."""
+    _legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kwargs)
+
+
+def draw_study_figures(data: Data) -> dict:
+    """{file name: Figure} of the study's page."""
     import matplotlib
 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
     from reports import plots
-    from reports.figures import SWEEP_LABELS, save
+    from reports.figures import SWEEP_LABELS
 
     study = data.study
     variants = [v for v in study.variants]
     styles = dict(zip(CLOSURES, (":", "-.", "--")))
     primary = _primary(study)
-    paths = []
+    figs = {}
 
     # Fig. 2: <a>(t) at the base point
     fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
@@ -53,7 +66,7 @@ def study_figures(data: Data, out: Path) -> list[Path]:
         ax.set_xlabel(r"$t / \tau_f$")
     np.atleast_1d(axes)[0].set_ylabel(r"$\langle a \rangle$ (block means)")
     _legend(np.atleast_1d(axes)[0], fontsize=7)
-    paths.append(save(fig, out / "fig2_mean_size.png"))
+    figs["fig2_mean_size.png"] = fig
 
     # Fig. 3: fragments per break-up event (particles)
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -62,14 +75,15 @@ def study_figures(data: Data, out: Path) -> list[Path]:
         v = data.view(data.point(var.name), primary)
         runs = v.particle if v else []
         if runs and any(r.sizes[names.FRAGMENTS] for r in runs):
-            plots.fragments(ax, runs, label=var.label, offset=(i - 1.5) * width, width=width)
+            plots.fragments(ax, runs, label=var.label, offset=(i - (len(variants) - 1) / 2)
+                            * width, width=width, colour=f"C{i}")
     ax.set_yscale("log")
     ax.set_xlim(1.5, 20.5)
     _legend(ax, fontsize=8)
     ax.set_title("fragments per break-up event, base point (particles)")
     ax.set_xlabel("fragments per break-up event")
     ax.set_ylabel("% of events")
-    paths.append(save(fig, out / "fig3_fragments.png"))
+    figs["fig3_fragments.png"] = fig
 
     # Figs. 4, 6, 8 (alpha and tau against a parameter) and 5, 7, 9 (distributions)
     for group, num in (("gamma", 4), ("N0", 6), ("df", 8)):
@@ -87,6 +101,15 @@ def study_figures(data: Data, out: Path) -> list[Path]:
                     ax.errorbar([x for x, _ in xp], [e.value for _, e in xp],
                                 yerr=[e.stderr for _, e in xp], fmt="o-", color="tab:blue",
                                 capsize=3, label="particles (mean ± se)")
+                # a point where realizations ran away: marked, with how many
+                away = [(x, v.runaway) for x, v in views if v is not None and v.runaway]
+                for k, (x, n) in enumerate(away):
+                    ax.axvline(x, color="0.35", ls=":", lw=1.0,
+                               label="runaway growth (realizations left out)" if k == 0
+                               else None)
+                    ax.annotate(f"{n} ran away", (x, 0.97), xycoords=("data", "axes fraction"),
+                                ha="center", va="top", fontsize=6, color="0.25",
+                                rotation=90)
                 for c in study.closures:
                     xm = [(x, data.meanfield_row(p, c)) for x, p in pts if p is not None]
                     xm = [(x, m[0][f"{q}_inf"]) for x, m in xm if m is not None]
@@ -103,8 +126,15 @@ def study_figures(data: Data, out: Path) -> list[Path]:
                     ax.set_xlabel(SWEEP_LABELS[group])
         axes[0, 0].set_ylabel(r"$\alpha_\infty$ (Eq. 25)")
         axes[1, 0].set_ylabel(r"$\tau_\infty / \tau_f$ (Eq. 24)")
-        _legend(axes[0, 0], fontsize=6)
-        paths.append(save(fig, out / f"fig{num}_{group}.png"))
+        # one legend for every panel, the union of their entries
+        handles = {}
+        for ax in axes.ravel():
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(lab, h)
+        if handles:
+            axes[0, -1].legend(handles.values(), handles.keys(), fontsize=6, loc="upper left",
+                               bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+        figs[f"fig{num}_{group}.png"] = fig
 
         fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
         cmap = plt.get_cmap("viridis")
@@ -120,14 +150,13 @@ def study_figures(data: Data, out: Path) -> list[Path]:
                               color=colour, label=f"particles, {group} = {x:g}")
                 if v.dist_meanfield is not None:
                     ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
-                              color=colour, ls="--", lw=0.9,
-                              label=f"mean field, {group} = {x:g}")
+                              color=colour, ls="--", lw=0.9)
             plots.log_radius_axis(ax)
             ax.set_yscale("log")
             ax.set_ylim(bottom=1e-2)
             ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
                          fontsize=8)
         np.atleast_1d(axes)[0].set_ylabel(plots.DENSITY_LABEL)
-        _legend(np.atleast_1d(axes)[0], fontsize=7)
-        paths.append(save(fig, out / f"fig{num + 1}_distributions_{group}.png"))
-    return paths
+        _outside_legend(np.atleast_1d(axes)[-1], fontsize=7)
+        figs[f"fig{num + 1}_distributions_{group}.png"] = fig
+    return figs
