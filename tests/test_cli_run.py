@@ -355,6 +355,8 @@ def test_report_scene_in_a_fresh_folder_leaves_results_compare_run_reuses(tmp_pa
                      "--set", "aggregates.gamma=5"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "o" / "report.md").exists()
+    # it says what it computes, before it does
+    assert "scene tiny: computing 1 realization and the mean field" in proc.stdout
     again = compare_cli(["run", "tiny.toml", "--quiet", "--out", "o", "--set",
                       "aggregates.gamma=5"], tmp_path)
     assert again.returncode == 0, again.stderr

@@ -11,8 +11,12 @@ files written into the output folder (created if missing):
   particle_<key>_seed<S>.nc  one per realization, written as soon as it finishes
   smoluchowski_<hash>.nc     the mean-field solve
   checkpoints/               the unfinished realization (resumed by running again)
+  index.csv                  every result there: scene, hash, seed, model, file,
+                             alpha_inf, tau_inf, steady (rewritten atomically)
 A result already in the folder is kept, not computed again; <key> leaves out [meanfield],
-so a change of the mean-field options reruns only the mean field. Ctrl-C stops at the end
+so a change of the mean-field options reruns only the mean field. Two runs into one folder
+share it: a realization the other run is computing is waited for and read, not computed
+twice. Ctrl-C stops at the end
 of the current step and saves its checkpoint; the same command resumes.
 
 examples:
@@ -25,7 +29,9 @@ QUICK_EPILOG = """\
 `compare quick` runs the embedded quick scene (minutes on 2 cores) into reports/out/quick/;
 `compare quick my.toml` does the same for any scene into reports/out/<name>/. Results that
 `compare run` wrote into that folder are reused, not computed again (the same as
-`compare report scene`); the page is report.md there, with its figures and physics.md.
+`compare report scene`), and the first line says which ("reusing 2 realizations from
+FOLDER, computing 1 realization and the mean field"); the page is report.md there, with its
+figures and physics.md.
 """
 
 DECOMPOSE_EPILOG = """\
