@@ -100,11 +100,12 @@ def _overlapping(boxes) -> bool:
 
 
 def tick_label_boxes(fig, axis) -> list:
-    """The window extents of the axis' visible, non-empty tick labels (the figure drawn)."""
+    """The window extents of the axis' visible, non-empty tick labels, major and minor (the
+    figure drawn)."""
     renderer = fig.canvas.get_renderer()
     lo, hi = sorted(axis.get_view_interval())
     out = []
-    for tick in axis.get_major_ticks():
+    for tick in [*axis.get_major_ticks(), *axis.get_minor_ticks()]:
         label = tick.label1
         if (label.get_visible() and label.get_text().strip()
                 and lo - 1e-12 * abs(hi - lo) <= tick.get_loc() <= hi + 1e-12 * abs(hi - lo)):
@@ -113,9 +114,9 @@ def tick_label_boxes(fig, axis) -> list:
 
 
 def declutter_ticks(fig, rounds: int = 4) -> None:
-    """Labels of no axis collide: where two major tick labels of an axis overlap, every
-    other label is left blank (by value, so the choice holds when the figure is drawn
-    again), up to `rounds` times; one drawing of the figure per round."""
+    """Labels of no axis collide: where two tick labels of an axis overlap, its minor
+    labels go, then every other major label is left blank (by value, so the choice holds
+    when the figure is drawn again), up to `rounds` times; one drawing per round."""
     for _ in range(rounds):
         fig.canvas.draw()
         crowded = [axis for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)
@@ -123,6 +124,9 @@ def declutter_ticks(fig, rounds: int = 4) -> None:
         if not crowded:
             return
         for axis in crowded:
+            if any(t.label1.get_text().strip() for t in axis.get_minor_ticks()):
+                axis.set_minor_formatter(ticker.NullFormatter())   # minor labels go first
+                continue
             lo, hi = sorted(axis.get_view_interval())
             shown = [t.get_loc() for t in axis.get_major_ticks()
                      if t.label1.get_text().strip() and lo <= t.get_loc() <= hi]

@@ -118,9 +118,18 @@ def draw_study_figures(data: Data) -> dict:
                                 ls=styles.get(c, "--"), color="tab:red", mfc="none",
                                 label=f"mean field, {c}")
                 if group == "N0":
-                    ax.set_xscale("log")
+                    plots.log_axis(ax, "x", min(values) / 1.2, max(values) * 1.2)
                 if q == "alpha":
-                    ax.set_yscale("log")
+                    # plain labels at 1, 2, 5 of each decade, none on the minor ticks
+                    ys = [e.value for _, e in xp] + [
+                        m[0]["alpha_inf"] for p in (p for _, p in pts if p is not None)
+                        for m in (data.meanfield_row(p, c) for c in study.closures)
+                        if m is not None]
+                    ys = [y for y in ys if np.isfinite(y) and y > 0]
+                    if ys:
+                        plots.log_axis(ax, "y", min(ys) / 1.3, max(ys) * 1.3)
+                    else:
+                        ax.set_yscale("log")
                     ax.set_title(var.label, fontsize=9)
                 else:
                     ax.set_xlabel(SWEEP_LABELS[group])
