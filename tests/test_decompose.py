@@ -152,7 +152,9 @@ def test_compare_decompose_reuses_the_runs_and_the_report_shows_it(folder, monke
     before = {p: p.stat().st_mtime_ns for p in out.glob("particle_*.nc")}
     assert cli.main(["decompose", str(path), "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert [line.split()[0] for line in printed.splitlines()[:2]] == ["kept", "kept"]
+    note, *lines = printed.splitlines()     # the file leaves the unset optional fields out
+    assert note.startswith(f"note: {path} does not set 2 fields")
+    assert [line.split()[0] for line in lines[:2]] == ["kept", "kept"]
     assert "| measured | measured |" in printed and "How to read it:" in printed
     assert {p: p.stat().st_mtime_ns for p in out.glob("particle_*.nc")} == before
     for p in decompose.decomposition_paths(out, TINY).values():

@@ -148,6 +148,7 @@ def draw_study_figures(data: Data) -> dict:
         fig, axes = plt.subplots(1, len(variants), figsize=(4.2 * len(variants), 3.6))
         cmap = plt.get_cmap("viridis")
         for ax, var in zip(np.atleast_1d(axes), variants):
+            drawn = []                    # (edges, dN/d ln r) of every line
             for k, x in enumerate(values):
                 v = data.view(data.point(var.name, **{group: x}), primary)
                 if v is None:
@@ -155,12 +156,20 @@ def draw_study_figures(data: Data) -> dict:
                 colour = cmap(k / max(1, len(values) - 1))
                 # dN/d ln r on the drawn bin edges (the bins' widths in ln r differ)
                 if v.dist_particle is not None:
-                    ax.stairs(plots.per_log_radius(v.dist_particle, v.edges), v.edges,
-                              color=colour, label=f"particles, {group} = {x:g}")
+                    drawn.append((v.edges, plots.per_log_radius(v.dist_particle, v.edges)))
+                    ax.stairs(drawn[-1][1], v.edges, color=colour,
+                              label=f"particles, {group} = {x:g}")
                 if v.dist_meanfield is not None:
-                    ax.stairs(plots.per_log_radius(v.dist_meanfield, v.edges), v.edges,
-                              color=colour, ls="--", lw=0.9)
-            plots.log_radius_axis(ax)
+                    drawn.append((v.edges, plots.per_log_radius(v.dist_meanfield, v.edges)))
+                    ax.stairs(drawn[-1][1], v.edges, color=colour, ls="--", lw=0.9)
+            # the radius axis over the bins where some line is above the density floor
+            spans = [(e[idx[0]], e[idx[-1] + 1]) for e, d in drawn
+                     for idx in [np.flatnonzero(np.nan_to_num(d) > 1e-2)] if idx.size]
+            ax.set_xlabel(plots.RADIUS_LABEL)
+            if spans:
+                plots.log_axis(ax, "x", min(a for a, _ in spans), max(b for _, b in spans))
+            else:
+                plots.log_radius_axis(ax)
             ax.set_yscale("log")
             ax.set_ylim(bottom=1e-2)
             ax.set_title(f"{var.label}\n(solid: particles, dashed: mean field {primary})",
