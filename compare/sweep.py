@@ -301,8 +301,34 @@ def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
     tasks = plan(spec, root)
     run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress, local=local,
               desc=f"sweep {spec.name}", point_fn=point_fn)
+    index_points(tasks)
     return write_dataset(summarise(spec, tasks),
                          root / f"sweep_{spec.name}_{spec.base.content_hash()}.nc")
+
+
+def index_points(tasks: list[Task]) -> None:
+    """The index of each points folder (`compare.folder`): a row per point file there, with
+    its realization's (or solve's) alpha_inf, tau_inf and steady flag."""
+    import warnings
+
+    from compare import folder
+    from compare.answers import realization_answer
+
+    by_folder: dict[Path, list[dict]] = {}
+    for t in tasks:
+        if not t.path.exists():
+            continue
+        ds = read_dataset(t.path)
+        if t.model == "particle" and "alpha_inf" not in ds.attrs:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ds.attrs.update(realization_answer(ds, t.scene))
+        without = ("meanfield",) if t.model == "particle" else ()
+        by_folder.setdefault(t.path.parent, []).append(folder.index_entry(
+            t.path, ds, scene_name=t.scene.name, key=t.scene.content_hash(without=without),
+            model=t.model, seed=t.seed))
+    for where, entries in by_folder.items():
+        folder.update_index(where, entries)
 
 
 def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:

@@ -4,7 +4,7 @@ import warnings
 
 import pytest
 
-from compare import sweep
+from compare import folder, sweep
 from compare.io import read_dataset
 
 CALLS = []
@@ -25,6 +25,12 @@ def test_two_point_sweep_on_a_local_cluster_with_two_workers(tmp_path):
     points = sorted(p.name for p in (tmp_path / "points").glob("*.nc"))
     assert len(points) == 2
     assert not list((tmp_path / "points").glob("*.tmp"))
+    # the points folder's index names each file with its answer
+    rows = folder.read_index(tmp_path / "points")
+    assert sorted(r["file"] for r in rows) == points
+    for r in rows:
+        assert r["model"] == "particle" and r["seed"] == "0"
+        assert float(r["alpha_inf"]) >= 1.0 and r["hash"] in r["file"]
 
 
 def _counting_point(scene_json, model, seed, path):
