@@ -30,12 +30,12 @@ import csv
 import math
 import sys
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from compare.calibration_solves import Solves
 from compare.io import atomic_open, write_text
 from compare.scene import CALIBRATED, Scene
 
@@ -300,6 +300,17 @@ class Calibration:
         return out
 
     def figure(self, path: Path) -> Path:
+        import matplotlib.pyplot as plt
+
+        fig = self.draw_figure()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return path
+
+    def draw_figure(self):
+        """One panel per target, one above the other, as wide as the points need (each
+        point's label upright beneath it); a target whose values span a decade or more on
+        a logarithmic axis."""
         import matplotlib
 
         matplotlib.use("agg")
@@ -309,10 +320,11 @@ class Calibration:
         order = np.concatenate([np.flatnonzero(~self.held_out), np.flatnonzero(self.held_out)])
         xs = np.arange(order.size)
         labels = self.short_labels()
-        fig, axes = plt.subplots(1, len(self.targets), figsize=(4.8 * len(self.targets), 4.2),
-                                 squeeze=False)
+        width = min(40.0, max(7.0, 0.22 * order.size + 2.0))
+        fig, axes = plt.subplots(len(self.targets), 1, figsize=(width, 4.2 * len(self.targets)
+                                                                + 1.6), squeeze=False)
         n_fit = int((~self.held_out).sum())
-        for j, (ax, t) in enumerate(zip(axes[0], self.targets)):
+        for j, (ax, t) in enumerate(zip(axes[:, 0], self.targets)):
             if 0 < n_fit < order.size:
                 ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
                            label="held out (not fitted)")
@@ -323,17 +335,18 @@ class Calibration:
             ax.plot(xs + 0.15, self.after[order, j], "o", color="tab:red",
                     label="mean field, calibrated")
             ax.set_xlim(-0.6, order.size - 0.4)
-            ax.set_xticks(xs, [labels[i] for i in order], rotation=30, ha="right",
-                          fontsize=8)
+            ax.set_xticks(xs, [labels[i] for i in order], rotation=90, fontsize=7)
+            values = np.concatenate([obs[:, j], self.before[:, j], self.after[:, j]])
+            values = values[np.isfinite(values) & (values > 0)]
+            if values.size >= 2 and values.max() >= 10.0 * values.min():
+                ax.set_yscale("log")
             ax.set_ylabel({"alpha_inf": "alpha_inf (primaries)",
                            "tau_inf": "tau_inf (tau_f)"}.get(t, t))
-            ax.set_title(t)
+            ax.set_title(t, fontsize=10)
         handles, names_ = axes[0][0].get_legend_handles_labels()
         fig.legend(handles, names_, loc="upper center", ncol=4, fontsize=8, frameon=False)
-        fig.tight_layout(rect=(0, 0, 1, 0.92))
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        return path
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / fig.get_figheight()))
+        return fig
 
     def write(self, out_dir: str | Path, *, command: str | None = None) -> dict:
         """calibration.md, calibration.png and calibration.csv in out_dir."""
@@ -357,61 +370,17 @@ class Calibration:
         return {"markdown": md, "figure": png, "table": rows}
 
 
-class _Model:
-    """The mean field at each point for factor values theta, with its derivatives
-    (`sensitivity`), remembered per theta (least_squares asks for residuals and Jacobian
-    at the same point separately)."""
-
-    def __init__(self, scenes, parameters, targets, progress):
-        self.scenes = scenes
-        self.parameters = tuple(parameters)
-        self.targets = tuple(targets)
-        self.progress = progress
-        self.cache: dict = {}
-        self.evaluations = 0
-        self.failures: list = []
-
-    def __call__(self, theta, which):
-        """(values [point, target], derivatives [point, target, parameter]) at theta for
-        the points `which` (indices)."""
-        from smoluchowski_model.sensitivity import sensitivity
-
-        theta = tuple(float(v) for v in theta)
-        vals = np.zeros((len(which), len(self.targets)))
-        ders = np.zeros((len(which), len(self.targets), len(self.parameters)))
-        for row, i in enumerate(which):
-            key = (theta, int(i))
-            if key not in self.cache:
-                scene = self.scenes[i].updated(dict(zip(self.parameters, theta)))
-                try:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", RuntimeWarning)
-                        ds = sensitivity(scene, list(self.parameters))
-                except (ValueError, RuntimeError) as exc:
-                    # no steady state at these factors (runaway growth): a trial step the
-                    # fit must reject
-                    self.failures.append(f"point {i} at factors {theta}: {exc}")
-                    nan = np.full(len(self.targets), np.nan)
-                    self.cache[key] = (nan, np.zeros((len(self.targets),
-                                                      len(self.parameters))))
-                else:
-                    self.cache[key] = (np.array([float(ds[t]) for t in self.targets]),
-                                       np.array([ds[f"d_{t}"].values for t in self.targets]))
-                self.evaluations += 1
-                if self.progress is not None:
-                    self.progress(int(i), theta, self.cache[key][0])
-            vals[row], ders[row] = self.cache[key]
-        return vals, ders
-
-
 def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGETS,
               closure: str | None = None, held_out=None, progress=None,
-              max_nfev: int = 30) -> Calibration:
+              max_nfev: int = 30, solves: Path | None = None) -> Calibration:
     """Fit `parameters` (dotted mean-field fields of `smoluchowski_model.SENSITIVITY_FIELDS`,
     positive; the base scene's values are the start) to the particle `targets` of the
     observations that are not `held_out` (bool per observation), by weighted least squares
     in the logarithms of the factors with exact Jacobians. closure: the mean-field closure
     (default: the base scene's). progress(point, theta, values): called after each solve.
+    solves: a file that keeps every solve as it finishes (`calibration_solves.Solves`): a
+    calibration run again with it after an interruption reads those instead of solving
+    again.
     """
     from scipy.optimize import least_squares
 
@@ -448,7 +417,7 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     obs = np.array([[o.value(t) for t in targets] for o in observations])
     err = np.array([[max(o.error(t), SE_FLOOR * abs(o.value(t))) for t in targets]
                     for o in observations])
-    model = _Model(scenes, parameters, targets, progress)
+    model = Solves(scenes, parameters, targets, progress, path=solves)
     t0 = time.perf_counter()
 
     def residuals(u):
@@ -483,6 +452,9 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     all_idx = np.arange(n)
     before, _ = model(start, all_idx)
     after, _ = model(theta, all_idx)
+    if model.reused:
+        notes.append(f"{model.reused} solves read from {solves}, where an interrupted run of "
+                     f"this calibration left them")
     if model.failures:
         notes.append(f"{len(model.failures)} trial solves reached no steady state and were "
                      f"rejected (first: {model.failures[0]})")
