@@ -308,6 +308,9 @@ def render(study: Study, folder: Path | None = None) -> Path:
     out = Path(folder or study.folder)
     start = time.perf_counter()
     data = Data(study, out)
+    # the code's version before the figures rewrite their files in the tree
+    prov = provenance(b := study.base, command=f"python -m reports.study render"
+                                               f"{_study_flag(study)}", seeds=study.seeds)
     figs = study_figures(data, out)
     primary = _primary(study)
     n_part = sum(r.model == "particle" for r in data.planned)
@@ -390,9 +393,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
              f"- the definition of the study: `reports/study/definition.py` (`{study.name}_study`)"]
     page = write_page(out / PAGE_NAME, f"The paper's study at scale `{study.name}`: both "
                       "models, both readings of Eq. 17", body,
-                      provenance(b, command=f"python -m reports.study render"
-                                            f"{_study_flag(study)}", seeds=study.seeds),
-                      scene=b)
+                      prov, scene=b)
     return page
 
 
