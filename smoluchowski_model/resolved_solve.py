@@ -102,14 +102,17 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
 
 
 def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=None,
-                   kernel=None, n_cells=None, snapshots=101, steady_limit=None, rtol=1e-6):
+                   kernel=None, n_cells=None, snapshots=101, steady_limit=None, rtol=1e-6,
+                   sweeping=False):
     """The first-passage mean field of `scene` (meanfield.closure = "first_passage").
 
     dt: the break-up check interval (default run.dt; 0: the continuous limit);
     n_cells: shear cells (default meanfield.shear_cells); kernel: `KernelParts` on the
-    grid's pivots (a measured kernel; default meanfield.kernel). The grid is `grid`, or the
-    automatic one of `solve`, made AUTO_GROWTH times longer while more than rtol of the
-    mass leaves it. Returns the Dataset of `solve` (alpha_inf, tau_inf, steady, ... in
+    grid's pivots (a measured kernel; default meanfield.kernel). sweeping: each size's S
+    decorrelates as along its settling path (`shear_resolved.build_resolved`; off by default:
+    as a time rescaling it overstates the effect at moderate sizes, docs/meanfield.md).
+    The grid is `grid`, or the automatic one of `solve`, made AUTO_GROWTH times longer
+    while more than rtol of the mass leaves it. Returns the Dataset of `solve` (alpha_inf, tau_inf, steady, ... in
     attrs), with the steady distribution over S per size as well
     (`steady_shear_distribution`).
     """
@@ -125,7 +128,7 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
     grids = [grid] if grid is not None else _auto_grids(scene, law)
     total = float(scene.particles.N0) / float(scene.flow.L) ** 3
     for k, g in enumerate(grids):
-        model = sr.build_resolved(scene, g, law=law, n_cells=n_cells, dt=dt,
+        model = sr.build_resolved(scene, g, law=law, n_cells=n_cells, dt=dt, sweeping=sweeping,
                                   kernel=mf.kernel if kernel is None else kernel)
         n0 = initial_state(scene, g)
         sol, steady = _integrate(scene, model, n0, limit, rtol)

@@ -240,12 +240,15 @@ def _bracket(centres, s):
 
 
 def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "ghost",
-                   n_cells: int = 48, dt: float | None = None) -> ResolvedModel:
+                   n_cells: int = 48, dt: float | None = None,
+                   sweeping: bool = False) -> ResolvedModel:
     """The size x shear model of `scene` on `grid`.
 
     dt: the break-up check interval (default run.dt; 0 for the continuous limit).
-    n_cells: shear cells on [0, s_top]. kernel: a scene kernel name, or `KernelParts` on
-    the grid's pivots (a SHEAR part scales with the cell's S, a SETTLING part does not).
+    n_cells: shear cells on [0, s_top]. sweeping: speed up each size's S process by
+    `passage.sweeping_time_factor` of its settling velocity (the strain along its path).
+    kernel: a scene kernel name, or `KernelParts` on the grid's pivots (a SHEAR part scales
+    with the cell's S, a SETTLING part does not).
     """
     if law is None:
         law = shear_laws.shear_law(scene)
@@ -266,6 +269,9 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     last, Pa, centre = _domains(cells, law, barrier)
     D_edge = passage.shear_diffusivity(law, cells.edges, tau_f)
     tau_scale = np.ones(K)
+    if sweeping:      # S seen along each size's settling path decorrelates faster
+        tau_scale = passage.sweeping_time_factor(shear_laws.flow_modes(scene),
+                                                 laws.settling_velocity(x), tau_f)
     r, c, v, absorb = _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale)
     # fragments of a first passage: one binary split at the parent's barrier, each fragment
     # shared between its two cells whose centres bracket that shear (linear weights, so

@@ -45,6 +45,7 @@ __all__ = [
     "shear_diffusivity",
     "checked_level",
     "mean_first_passage_time",
+    "sweeping_time_factor",
 ]
 
 # Siegmund's constant -zeta(1/2) / sqrt(2 pi), zeta(1/2) = -1.4603545088095868 (scipy's zeta
@@ -142,3 +143,21 @@ def _stationary_start_mean(law: ShearLaw, c: float, tau_f: float = 1.0) -> float
     return float(np.sum(wy * F * F / (shear_diffusivity(law, y, tau_f) * law.pdf(y)))
                  / law.cdf(c))
 
+
+
+def sweeping_time_factor(modes, W, tau_f: float = 1.0):
+    """tau_f / tau_W: how much faster the strain decorrelates along the path of an aggregate
+    settling at speed W through the frozen mode structure than at a fixed point.
+
+    Along x(t) = x0 - W t e_2 each mode's strain turns by the phase 2 pi k_2 W t / L, so its
+    correlation is exp(-t / tau_f) cos(2 pi k_2 W t / L) and its integral time
+    tau_f / (1 + (2 pi k_2 W tau_f / L)^2); tau_W is their mean weighted by each mode's share
+    of the strain variance (E(|k|) |k|^2). Advection by the flow itself is left out.
+    """
+    k = np.asarray(modes.k, dtype=float)
+    w = np.asarray(modes.E, dtype=float) * (k * k).sum(1)
+    w = w / w.sum()
+    W = np.atleast_1d(np.asarray(W, dtype=float))   # [n]: the result is [n]
+    om = 2.0 * math.pi * k[None, :, 1] * W[:, None] * tau_f / float(modes.L)
+    tau_w = (w[None, :] / (1.0 + om * om)).sum(1)
+    return 1.0 / tau_w

@@ -121,3 +121,21 @@ def test_mean_first_passage_time_from_a_point_is_eq_p2(law):
     ref = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(y)))
     assert ps.mean_first_passage_time(law, 0.7, c) == pytest.approx(ref, rel=1e-7)
     assert ps.mean_first_passage_time(law, 2.0, c) == 0.0
+
+
+def test_sweeping_factor_is_the_integral_time_of_the_strain_along_a_settling_path():
+    # reference: each mode's correlation along x0 - W t e_2, exp(-t) cos(2 pi k_2 W t / L),
+    # weighted by its strain variance and integrated in time by the trapezoid rule (the
+    # closed form tau / (1 + (omega tau)^2) is what the code sums)
+    from compare.physics.shear import flow_modes
+
+    modes = flow_modes(load_scene("paper"))
+    k = modes.k.astype(float)
+    w = modes.E * (k * k).sum(1)
+    t = np.linspace(0.0, 30.0, 300001)
+    for W in (0.0, 0.6, 3.0):
+        C = (w[:, None] * np.exp(-t[None, :])
+             * np.cos(2 * np.pi * k[:, 1:2] * W * t[None, :] / modes.L)).sum(0) / w.sum()
+        ref = 1.0 / float(np.sum(0.5 * (C[1:] + C[:-1]) * np.diff(t)))
+        assert ps.sweeping_time_factor(modes, [W])[0] == pytest.approx(ref, rel=1e-6)
+    assert ps.sweeping_time_factor(modes, [0.0])[0] == pytest.approx(1.0, rel=1e-12)
