@@ -108,13 +108,13 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
 
     dt: the break-up check interval (default run.dt; 0: the continuous limit);
     n_cells: shear cells (default meanfield.shear_cells); kernel: `KernelParts` on the
-    grid's pivots (a measured kernel; default meanfield.kernel). sweeping: each size's S
-    decorrelates as along its settling path (`shear_resolved.build_resolved`; off by default:
-    as a time rescaling it overstates the effect at moderate sizes, docs/meanfield.md).
-    The grid is `grid`, or the automatic one of `solve`, made AUTO_GROWTH times longer
-    while more than rtol of the mass leaves it. Returns the Dataset of `solve` (alpha_inf, tau_inf, steady, ... in
-    attrs), with the steady distribution over S per size as well
-    (`steady_shear_distribution`).
+    grid's pivots (a measured kernel; default meanfield.kernel); sweeping: each size's S
+    decorrelates as along its settling path (`shear_resolved.build_resolved`; off by
+    default: as a time rescaling it overstates the effect at moderate sizes,
+    docs/meanfield.md). The grid is `grid`, or the automatic one of `solve`, made
+    AUTO_GROWTH times longer while more than rtol of the mass leaves it. Returns the Dataset
+    of `solve` (alpha_inf, tau_inf, steady, ... in attrs), with the steady distribution over
+    S per size as well (`steady_shear_distribution`).
     """
     import xarray as xr
 
