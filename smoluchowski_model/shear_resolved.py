@@ -33,6 +33,7 @@ the steady states A N + G(N) = 0, and finishes the steady state by Newton's meth
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,6 +152,13 @@ class ResolvedModel:
     lose_i: sp.csr_matrix
     lose_j: sp.csr_matrix
     out_mass: np.ndarray
+
+    @functools.cached_property
+    def live_pairs(self):
+        """(ptr [M + 1], pairs): per cell the pairs whose rate is not zero there."""
+        live = np.any(self.pair_rate > 0, axis=0)                      # [M, P]
+        ptr = np.concatenate([[0], np.cumsum(live.sum(1))]).astype(np.int64)
+        return ptr, np.nonzero(live)[1].astype(np.int64)
 
     @property
     def K(self) -> int:
@@ -332,14 +340,16 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
 
 
 @jit
-def _pair_rates(N, rates, ip, jp, t, w_lo, w_hi, out_mass, gain, loss):
-    """One pass over cells and pairs: gain before formation break-up per kernel part
-    [D, M, K], loss rate per aggregate [M, K]; returns the mass leaving the grid per time."""
+def _pair_rates(N, rates, ip, jp, t, w_lo, w_hi, out_mass, ptr, active, gain, loss):
+    """One pass over cells and their live pairs (both sizes below their barriers there:
+    active[ptr[m]:ptr[m + 1]]): gain before formation break-up per kernel part [D, M, K],
+    loss rate per aggregate [M, K]; returns the mass leaving the grid per time."""
     D, M, P = rates.shape
     K = N.shape[1]
     lost = 0.0
     for m in range(M):
-        for p in range(P):
+        for q in range(ptr[m], ptr[m + 1]):
+            p = active[q]
             a = N[m, ip[p]]
             b = N[m, jp[p]]
             ab = a * b
@@ -367,8 +377,9 @@ def collisions(model: ResolvedModel, N: np.ndarray):
     rates = model.pair_rate
     g = np.zeros((rates.shape[0], M, K))
     loss = np.zeros((M, K))
+    ptr, active = model.live_pairs
     lost = _pair_rates(np.ascontiguousarray(N), rates, ip, jp, t, w_lo, w_hi,
-                       model.out_mass, g, loss)
+                       model.out_mass, ptr, active, g, loss)
     gain = np.zeros((M, K))
     for d, Phi in enumerate(model.maps):
         gain += np.einsum("ikl,il->ik", Phi, g[d])
