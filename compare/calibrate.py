@@ -10,8 +10,12 @@ out some points to show whether the fit predicts them.
 - Observations (`read_points`): the particle rows of a points table such as the paper
   study's `reports/paper/points.csv` (model "particle"), pooled per parameter point into
   the mean of the realizations with its standard error (their standard deviation over the
-  square root of their number; one realization: its own error). Rows without a steady window
-  (steady false) are left out.
+  square root of their number; one realization: its own error). `keys` restricts the table
+  to the rows a plan has (the study's: `reports.study.Study.rows`), so that superseded rows
+  (a point's earlier, shorter run) and points the plan dropped are not fitted. A point with
+  a realization without a steady window (steady false: not settled, or stopped by runaway
+  growth) is left out whole, as the study's page leaves it out: the survivors' mean would be
+  biased towards the realizations that did settle.
 - Residuals: (mean field - particles) / standard error for each target, the standard error
   floored at `SE_FLOOR` of the value (a point with one realization and no error would
   otherwise weigh without bound).
@@ -39,7 +43,7 @@ import numpy as np
 from compare.io import atomic_open, write_text
 from compare.scene import CALIBRATED, Scene
 
-__all__ = ["PARAMETERS", "TARGETS", "Observation", "Calibration", "read_points",
+__all__ = ["PARAMETERS", "TARGETS", "Observation", "Points", "Calibration", "read_points",
            "point_scene", "calibrate", "holdout_mask", "SE_FLOOR"]
 
 PARAMETERS = CALIBRATED
@@ -96,10 +100,21 @@ def _pooled(values, errors):
     return float(values[0]), float(errors[0])
 
 
-def read_points(path: str | Path) -> list[Observation]:
+@dataclass(frozen=True)
+class Points:
+    """The observations of a points table and the points left out of them, each as
+    "label: why"."""
+
+    observations: list
+    left_out: tuple = ()
+
+
+def read_points(path: str | Path, *, keys=None) -> Points:
     """The particle observations of a points table (columns: model, the point columns of
     `POINT_FIELDS` that it has, alpha_inf, alpha_inf_se, tau_inf, tau_inf_se, steady; an
-    optional variant names the point), one per parameter point, in the table's order."""
+    optional variant names the point; key where `keys` is given), one per parameter point,
+    in the table's order. keys: the row keys to read (None: every row). A point any of whose
+    realizations has no steady state is left out whole (`Points.left_out`)."""
     path = Path(path)
     try:
         with path.open(newline="") as fh:
@@ -108,27 +123,20 @@ def read_points(path: str | Path) -> list[Observation]:
         raise FileNotFoundError(f"points table {path} cannot be read: {exc}") from None
     if not rows:
         raise ValueError(f"points table {path} has no rows")
-    need = {"model", "alpha_inf", "tau_inf"}
+    need = {"model", "alpha_inf", "tau_inf"} | ({"key"} if keys is not None else set())
     missing = sorted(need - set(rows[0]))
     if missing:
         raise ValueError(f"points table {path} lacks the column {missing[0]!r}: it needs "
                          + ", ".join(sorted(need)))
+    keys = None if keys is None else set(keys)
     columns = [c for c in POINT_FIELDS if c in rows[0]]
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        if row["model"] != "particle":
-            continue
-        if row.get("steady", "true").strip().lower() == "false":
-            continue
-        try:
-            a, t = float(row["alpha_inf"]), float(row["tau_inf"])
-        except ValueError:
-            continue
-        if not (math.isfinite(a) and math.isfinite(t)):
+        if row["model"] != "particle" or (keys is not None and row["key"] not in keys):
             continue
         key = tuple(row[c] for c in columns) + (row.get("variant", ""),)
         groups.setdefault(key, []).append(row)
-    out = []
+    out, left_out = [], []
     for key, members in groups.items():
         cols = {c: _convert(c, v) for c, v in zip(columns, key)}
         changes = {POINT_FIELDS[c][0]: v for c, v in cols.items()}
@@ -136,6 +144,11 @@ def read_points(path: str | Path) -> list[Observation]:
         label = " ".join([variant or cols.get("rule", "")]
                          + [f"{c}={cols[c]:g}" for c in ("gamma", "N0", "df", "dt", "W1")
                             if c in cols])
+        unsteady = sum(not _steady(r) for r in members)
+        if unsteady:
+            left_out.append(f"{label}: {unsteady} of {len(members)} realizations without "
+                            f"a steady state")
+            continue
         errs = {t: [float(r.get(f"{t}_se") or 0.0) for r in members] for t in TARGETS}
         a, a_se = _pooled([float(r["alpha_inf"]) for r in members], errs["alpha_inf"])
         t, t_se = _pooled([float(r["tau_inf"]) for r in members], errs["tau_inf"])
@@ -145,9 +158,21 @@ def read_points(path: str | Path) -> list[Observation]:
                                alpha_inf=a, alpha_inf_se=a_se, tau_inf=t, tau_inf_se=t_se,
                                realizations=len(members)))
     if not out:
-        raise ValueError(f"points table {path} has no particle rows with alpha_inf and "
-                         f"tau_inf (model = 'particle', steady not false)")
-    return out
+        raise ValueError(f"points table {path} has no point whose particle rows all have "
+                         f"a steady alpha_inf and tau_inf (model = 'particle', steady not "
+                         f"false" + (", key among the plan's" if keys is not None else "")
+                         + ")")
+    return Points(out, tuple(left_out))
+
+
+def _steady(row: dict) -> bool:
+    """Whether a particle row has a steady state: steady not false, finite values."""
+    if row.get("steady", "true").strip().lower() == "false":
+        return False
+    try:
+        return math.isfinite(float(row["alpha_inf"])) and math.isfinite(float(row["tau_inf"]))
+    except ValueError:
+        return False
 
 
 def point_scene(base: Scene, obs: Observation, *, closure: str | None = None) -> Scene:
@@ -406,12 +431,14 @@ class _Model:
 
 def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGETS,
               closure: str | None = None, held_out=None, progress=None,
-              max_nfev: int = 30) -> Calibration:
+              max_nfev: int = 30, left_out=()) -> Calibration:
     """Fit `parameters` (dotted mean-field fields of `smoluchowski_model.SENSITIVITY_FIELDS`,
     positive; the base scene's values are the start) to the particle `targets` of the
     observations that are not `held_out` (bool per observation), by weighted least squares
     in the logarithms of the factors with exact Jacobians. closure: the mean-field closure
     (default: the base scene's). progress(point, theta, values): called after each solve.
+    left_out: the points the table left out ("label: why", `Points.left_out`), named in the
+    notes.
     """
     from scipy.optimize import least_squares
 
@@ -470,7 +497,7 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     J = jacobian(res.x)
     dof = max(J.shape[0] - J.shape[1], 1)
     chi2_red = float(np.sum(res.fun**2) / dof)
-    notes = []
+    notes = [f"left out: {why}" for why in left_out]
     try:
         cov_u = np.linalg.inv(J.T @ J)
         sigma = theta * np.sqrt(np.maximum(np.diag(cov_u), 0.0))

@@ -204,17 +204,26 @@ def _cmd_calibrate(args) -> int:
     from compare import calibrate as cal
 
     base = _scene_with_overrides(args)
-    observations = cal.read_points(args.points)
+    study = args.study or ("full" if Path(args.points).resolve()
+                           == (PAPER_DATA / "points.csv").resolve() else "none")
+    keys = None
+    if study != "none":
+        from reports.study.definition import get_study
+
+        keys = {r.key for r in get_study(study).rows(models=("particle",))}
+    points = cal.read_points(args.points, keys=keys)
+    observations = points.observations
     every = args.holdout_every if (args.holdout_every or args.holdout) else 3
     held = cal.holdout_mask(observations, every=every, where=args.holdout)
     result = cal.calibrate(observations, base, parameters=_names(args.parameters),
                            targets=_names(args.targets), closure=args.closure,
-                           held_out=held,
+                           held_out=held, left_out=points.left_out,
                            progress=None if args.quiet else cal.print_progress())
     out_dir = Path(args.out) if args.out else OUT_ROOT / "calibration"
     sets = "".join(f" --set {pair}" for pair in args.set or [])
     rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
-    command = (f"compare calibrate {args.points} --scene {args.scene}{sets}{rule}"
+    command = (f"compare calibrate {args.points} --scene {args.scene} --study {study}"
+               f"{sets}{rule}"
                + (f" --closure {args.closure}" if args.closure else "")
                + f" --out {out_dir}")
     paths = result.write(out_dir, command=command)
@@ -319,13 +328,15 @@ examples:
 CALIBRATE_EPILOG = """\
 Each particle point (realizations pooled into a mean with its standard error) becomes a
 mean-field scene: the base scene with the point's rule, zeta_threshold, gamma, N0, df, dt,
-W1 and t_end. The factors start at the base scene's values (1: no correction) and are fitted
-in their logarithms; their standard errors come from the realization errors through the
-Jacobian. A fit solves the mean field with its sensitivities
-(smoluchowski_model.sensitivity) a few times per fitted point: seconds per solve on small
-scenes, longer at the paper's scale. Written: calibration.md (the fitted values, the
-held-out errors before and after, every point), calibration.png (particles, uncorrected and
-calibrated mean field, fitted and held-out points) and calibration.csv.
+W1 and t_end; a point with a realization that has no steady state (not settled, or stopped
+by runaway growth) is left out, as the study's page leaves it out. The factors start at the
+base scene's values (1: no correction) and are fitted in their logarithms; their standard
+errors come from the realization errors through the Jacobian. A fit solves the mean field
+with its sensitivities (smoluchowski_model.sensitivity) a few times per fitted point:
+seconds per solve on small scenes, longer at the paper's scale. Written: calibration.md (the
+fitted values, the held-out errors before and after, every point), calibration.png
+(particles, uncorrected and calibrated mean field, fitted and held-out points) and
+calibration.csv.
 
 examples:
   compare calibrate
@@ -510,6 +521,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "the paper study's; read only)")
     p.add_argument("--scene", default="paper",
                    help="base scene the points' fields are set on (default: paper)")
+    p.add_argument("--study", default=None, metavar="NAME",
+                   help="read only the particle rows that this study's plan has (its points "
+                        "at their current t_end; the studies of reports/study/definition.py), "
+                        "or every row: none (default: full for reports/paper/points.csv, "
+                        "else none)")
     add_set(p)
     p.add_argument("--closure", default=None, choices=[c for c in THEORETICAL_CLOSURES],
                    help="mean-field closure (default: the scene's meanfield.closure)")

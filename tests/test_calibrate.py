@@ -26,14 +26,19 @@ def _base():
                                         "run.t_end": 50.0, "meanfield.rtol": 1e-10})
 
 
+UNSTEADY_GAMMA = 3.8              # one realization steady, the other ran away: left out
+
+
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
     """The synthetic table: per gamma two particle rows around the mean field with the TRUE
-    factors, a mean-field row and a particle row without a steady window (both ignored)."""
+    factors, a mean-field row (ignored) and a superseded particle row at another t_end whose
+    key the plan does not have; and a point with one realization without a steady state
+    (left out whole). `plain.csv`: the same without the superseded rows."""
     folder = tmp_path_factory.mktemp("calibrate")
     base = _base()
     base.save(folder / "tiny.toml")
-    rows, truth = [], {}
+    rows, superseded, truth = [], [], {}
     for g in GAMMAS:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -51,20 +56,31 @@ def table(tmp_path_factory):
         rows.append({**common, "key": f"m{g}", "model": "meanfield",
                      "closure": "formation_crossing", "seed": "", "steady": "true",
                      "alpha_inf": 1.0, "alpha_inf_se": 0.0, "tau_inf": 1.0, "tau_inf_se": 0})
-        rows.append({**common, "key": f"x{g}", "model": "particle", "closure": "", "seed": 9,
-                     "steady": "false", "alpha_inf": 1.0, "alpha_inf_se": 0.0,
-                     "tau_inf": 1.0, "tau_inf_se": 0.0})
-    path = folder / "points.csv"
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    return folder, path, truth
+        superseded.append({**common, "t_end": base.run.t_end / 2, "key": f"s{g}",
+                           "model": "particle", "closure": "", "seed": 0, "steady": "true",
+                           "alpha_inf": 1.0, "alpha_inf_se": 0.1, "tau_inf": 1.0,
+                           "tau_inf_se": 0.1})
+    away = {**common, "gamma": UNSTEADY_GAMMA, "model": "particle", "closure": ""}
+    rows += [{**away, "key": "u0", "seed": 0, "steady": "true", "alpha_inf": 1.0,
+              "alpha_inf_se": 0.1, "tau_inf": 1.0, "tau_inf_se": 0.1},
+             {**away, "key": "u1", "seed": 1, "steady": "false", "alpha_inf": "nan",
+              "alpha_inf_se": "nan", "tau_inf": "nan", "tau_inf_se": "nan"}]
+    for name, table_rows in (("points.csv", rows + superseded), ("plain.csv", rows)):
+        with (folder / name).open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=COLUMNS)
+            w.writeheader()
+            w.writerows(table_rows)
+    return folder, folder / "points.csv", truth
+
+
+# the rows the table's plan has: every row but the superseded ones
+PLAN = {f"p{g}_{s}" for g in GAMMAS for s in (0, 1)} | {f"m{g}" for g in GAMMAS} | {"u0", "u1"}
 
 
 def test_read_points_pools_realizations_into_mean_and_standard_error(table):
     _, path, truth = table
-    obs = cal.read_points(path)
+    points = cal.read_points(path, keys=PLAN)
+    obs = points.observations
     assert [o.changes["aggregates.gamma"] for o in obs] == list(GAMMAS)
     for o in obs:
         a, t = truth[o.changes["aggregates.gamma"]]
@@ -74,6 +90,53 @@ def test_read_points_pools_realizations_into_mean_and_standard_error(table):
         assert o.alpha_inf_se == pytest.approx(a * SPREAD["alpha_inf"], rel=1e-12)
         assert o.tau_inf_se == pytest.approx(t * SPREAD["tau_inf"], rel=1e-12)
         assert o.changes["aggregates.zeta_threshold"] == "rule"
+    # the point with a realization that ran away is left out whole, not fitted from the other
+    assert len(points.left_out) == 1
+    assert f"gamma={UNSTEADY_GAMMA:g}" in points.left_out[0]
+    assert "1 of 2 realizations" in points.left_out[0]
+
+
+def test_read_points_reads_only_the_plans_rows(table):
+    """Without the plan's keys a superseded run (another t_end) is a point of its own; with
+    them it is gone."""
+    _, path, _ = table
+    t_end = _base().run.t_end
+    every = cal.read_points(path).observations
+    assert sorted(o.changes["run.t_end"] for o in every) == [t_end / 2] * 3 + [t_end] * 3
+    planned = cal.read_points(path, keys=PLAN).observations
+    assert [o.changes["run.t_end"] for o in planned] == [t_end] * 3
+    with pytest.raises(ValueError, match="no point whose particle rows"):
+        cal.read_points(path, keys={"u0", "u1"})
+
+
+def test_calibrate_cli_reads_the_paper_studys_plan(monkeypatch):
+    """`compare calibrate` on the study's table reads each planned point once, at its
+    current t_end, and names the points it leaves out."""
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(observations, base, **kw):
+        seen["observations"], seen["left_out"] = observations, kw["left_out"]
+        raise Stop
+
+    monkeypatch.setattr(cal, "calibrate", capture)
+    with pytest.raises(Stop):
+        cli.main(["calibrate", "--quiet"])
+    from reports.study import full_study
+
+    points = full_study().points()
+    where = [tuple(sorted(o.changes.items())) for o in seen["observations"]]
+    assert len(where) == len(set(where))
+    assert len(seen["observations"]) + len(seen["left_out"]) == len(points)
+    planned = {(p.variant.rule, p.scene.aggregates.gamma, p.scene.particles.N0,
+                p.scene.aggregates.df, p.scene.run.dt, p.scene.particles.W1,
+                p.scene.run.t_end) for p in points}
+    for o in seen["observations"]:
+        c = o.changes
+        assert (c["aggregates.rule"], c["aggregates.gamma"], c["particles.N0"],
+                c["aggregates.df"], c["run.dt"], c["particles.W1"], c["run.t_end"]) in planned
 
 
 def test_holdout_rules():
@@ -91,7 +154,8 @@ def test_holdout_rules():
 def test_calibrate_cli_recovers_the_factors_and_predicts_the_held_out_point(table, capsys):
     folder, path, truth = table
     out = folder / "out"
-    code = cli.main(["calibrate", str(path), "--scene", str(folder / "tiny.toml"),
+    code = cli.main(["calibrate", str(folder / "plain.csv"), "--scene",
+                     str(folder / "tiny.toml"),
                      "--holdout-every", "3", "--out", str(out), "--quiet"])
     assert code == 0
     text = capsys.readouterr().out
@@ -113,7 +177,7 @@ def test_calibrate_cli_recovers_the_factors_and_predicts_the_held_out_point(tabl
 
 def test_calibrate_function_fitted_values_and_uncertainties(table):
     folder, path, truth = table
-    obs = cal.read_points(path)
+    obs = cal.read_points(path, keys=PLAN).observations
     base = load_scene(folder / "tiny.toml")
     held = cal.holdout_mask(obs, every=3)
     res = cal.calibrate(obs, base, held_out=held)
@@ -151,7 +215,7 @@ def test_calibrate_function_fitted_values_and_uncertainties(table):
 
 def test_bad_parameter_and_target_are_refused(table):
     folder, path, _ = table
-    obs = cal.read_points(path)
+    obs = cal.read_points(path, keys=PLAN).observations
     base = load_scene(folder / "tiny.toml")
     with pytest.raises(ValueError, match="parameter 'meanfield.rtol' cannot be fitted"):
         cal.calibrate(obs, base, parameters=["meanfield.rtol"])
