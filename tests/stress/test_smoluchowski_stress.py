@@ -236,7 +236,7 @@ def test_shear_kernel_spanning_1e14_reaches_a_true_steady_state(shear_case):
     assert ds[nm.MEAN_SIZE].values[-1] > 1e4
 
 
-def test_loose_tolerance_on_the_wide_kernel_is_right_or_flagged(shear_case):
+def test_loose_tolerance_on_the_wide_kernel_is_wrong_and_flagged(shear_case):
     g = shear_case["grid"]
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
@@ -247,15 +247,16 @@ def test_loose_tolerance_on_the_wide_kernel_is_right_or_flagged(shear_case):
     assert ds.attrs["mass_error"] < 1e-8       # measured 1.5e-11 (5e-9 with one output)
     # at rtol = 1e-5 the gelation front is stepped over with negative concentrations
     # (-0.7 % of the mass at x >= 2.8e4) whose huge kernel values cancel the loss of
-    # monomers: a spurious steady state (mean size 1.956 instead of 3.6e4) that must be
-    # flagged; the tight run holds 1.1e-6 of the mass in negative values
-    flagged = bool(_runtime_warnings(record))
-    assert not flagged or any("negative concentrations" in m
-                              for m in _runtime_warnings(record))
+    # monomers: a spurious steady state (mean size 1.956 instead of 3.6e4) ...
+    n = ds[nm.CONCENTRATION].values
+    negative = float(np.max(-(np.minimum(n, 0.0) @ g.x)))      # of the mass M = 1
     tight = float(shear_case["ds"][nm.MEAN_SIZE].values[-1])
-    right = abs(float(ds[nm.MEAN_SIZE].values[-1]) / tight - 1.0) < 1e-3
-    non_negative = ds[nm.CONCENTRATION].values.min() >= -1e-14
-    assert flagged or (right and non_negative)
+    off = abs(float(ds[nm.MEAN_SIZE].values[-1]) / tight - 1.0)
+    assert off > 0.5 and negative > 1e-3
+    # ... that must be flagged, by the warning that names its cause (negative concentrations
+    # beyond 1e-4 of the mass) and no other
+    warned = _runtime_warnings(record)
+    assert len(warned) == 1 and "negative concentrations" in warned[0], warned
 
 
 # ================================================================================ case 2
