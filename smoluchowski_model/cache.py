@@ -61,7 +61,7 @@ def enable_compilation_cache() -> str | None:
     return path
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=64)
 def source_hash(*modules: str) -> str:
     """Hash of the source files of the named modules (what a table was computed with)."""
     import importlib

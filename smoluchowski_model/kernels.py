@@ -23,6 +23,7 @@ Scene kernels (docs/meanfield.md#aggregation-kernels), with R = r_i + r_j from
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -233,9 +234,6 @@ def _mean_negative_part(mu, sigma):
     return sigma * np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) - mu * special.ndtr(-z)
 
 
-_GHOST_FACTORS: dict = {}     # in-process: (covariance bytes, n_nodes) -> F
-
-
 def ghost_flux_factor(cov4, n_nodes=481):
     """F(w) with flux(R, dW) = R^3 F(dW / R): the ghost-collision flux at unit radius.
 
@@ -249,11 +247,13 @@ def ghost_flux_factor(cov4, n_nodes=481):
     covariance and its node values on disk (`cache.table`).
     """
     cov4 = np.ascontiguousarray(cov4, dtype=float)
-    key = (cov4.tobytes(), int(n_nodes))
-    F = _GHOST_FACTORS.get(key)
-    if F is None:
-        F = _GHOST_FACTORS[key] = _ghost_flux_factor(cov4, int(n_nodes))
-    return F
+    return _ghost_flux_factor_of(cov4.tobytes(), cov4.shape, int(n_nodes))
+
+
+# in-process: (covariance bytes, n_nodes) -> F; a few flows per process at most
+@functools.lru_cache(maxsize=16)
+def _ghost_flux_factor_of(data: bytes, shape: tuple, n_nodes: int):
+    return _ghost_flux_factor(np.frombuffer(data).reshape(shape), n_nodes)
 
 
 def _ghost_flux_factor(cov4, n_nodes):

@@ -390,7 +390,7 @@ def _fragments_row(Q, lo, hi, a, p, nmax, tol):
     hi[a - 1] = last
 
 
-@functools.cache
+@functools.lru_cache(maxsize=1)
 def _fragments_row_compiled():
     """`_fragments_row` compiled on first use (so importing the laws does not load Numba)."""
     from compare.jit import jit
