@@ -566,11 +566,24 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+def configure(args) -> None:
+    """The process settings this entry point makes, before any work: how idle OpenMP threads
+    wait, and for commands that solve the mean field its (bounded) compilation cache."""
+    from compare.threads import set_wait_policy
+
+    set_wait_policy()
+    if args.command not in ("scenes", "show") and getattr(args, "model", "") != "particle":
+        from smoluchowski_model.cache import enable_compilation_cache
+
+        enable_compilation_cache()
+
+
 def main(argv: list[str] | None = None) -> int:
     from compare.runner import RunError, os_message
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure(args)
     shown = warnings.showwarning
     warnings.showwarning = show_warning
     try:

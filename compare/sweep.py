@@ -214,6 +214,14 @@ def _client(scheduler: str | None, workers: int | None):
 CAUGHT = (RuntimeError, ValueError, FloatingPointError)  # a point's own failure, reported
 
 
+def configure_worker() -> None:
+    """What an entry point sets, made on each dask worker before its first task: the mean
+    field's compilation cache (the workers' threads are pinned by their environment)."""
+    from smoluchowski_model.cache import enable_compilation_cache
+
+    enable_compilation_cache()
+
+
 def compute(fn, calls: list[tuple], *, keys: list[str] | None = None,
             scheduler: str | None = None, workers: int | None = None, local: bool = False,
             caught: tuple = CAUGHT):
@@ -234,6 +242,7 @@ def compute(fn, calls: list[tuple], *, keys: list[str] | None = None,
 
     client, cluster = _client(scheduler, workers)
     try:
+        client.run(configure_worker)
         futures = {client.submit(fn, *args, pure=False, priority=len(calls) - i,
                                  **({"key": keys[i]} if keys else {})): i
                    for i, args in enumerate(calls)}

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from compare.scene import RULES  # noqa: E402
-from compare.sweep import get_scale, get_sweep, rule_scenes  # noqa: E402
-from reports import plots  # noqa: E402
-from reports._data import comparisons  # noqa: E402
+from compare.scene import RULES
+from compare.sweep import get_scale, get_sweep, rule_scenes
+from reports import plots
+from reports._data import comparisons
 
 SWEEP_LABELS = {"gamma": r"aggregate strength $\gamma$", "N0": r"primaries $N_0$",
                 "df": r"fractal dimension $d_f$"}
@@ -54,7 +51,7 @@ def _rule_colours() -> dict:
 
 def draw_mean_size_by_rule(comps: dict):
     """Fig. 2: <a>(t) per rule, both models, each realization's steady window."""
-    fig, axes = plt.subplots(1, len(comps), figsize=(4.6 * len(comps), 4.2), sharey=False,
+    fig, axes = plots.subplots(1, len(comps), figsize=(4.6 * len(comps), 4.2), sharey=False,
                              squeeze=False)
     for ax, (rule, comp) in zip(axes[0], comps.items()):
         plots.mean_size(ax, comp)
@@ -70,7 +67,7 @@ def mean_size_by_rule(comps: dict, path: Path) -> Path:
 def draw_fragments_by_rule(comps: dict):
     """Fig. 3: % of break-up events with n fragments per rule: particle bars with error bars
     from the realizations, the mean field's expected share (shared cascade law) as markers."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plots.subplots(figsize=(7.5, 4.2))
     width = 0.8 / max(1, len(comps))
     colours = _rule_colours()
     for i, (rule, comp) in enumerate(comps.items()):
@@ -91,7 +88,7 @@ def fragments_by_rule(comps: dict, path: Path) -> Path:
 
 def draw_alpha_tau_sweep(by_rule: dict, which: str):
     """Figs. 4, 6, 8: alpha_inf and tau_inf against a parameter, both models per rule."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, axes = plots.subplots(1, 2, figsize=(10, 4.2))
     colours = _rule_colours()
     xs, ys = [], {"alpha": [], "tau": []}
     for k, rule in enumerate(RULES):
@@ -135,7 +132,7 @@ def alpha_tau_sweep(by_rule: dict, which: str, path: Path) -> Path:
 def draw_distributions_sweep(by_rule: dict, which: str):
     """Figs. 5, 7, 9: steady dN/d ln r for each value of a parameter, per rule: particles
     solid with a band of one standard error over the realizations, the mean field dashed."""
-    fig, axes = plt.subplots(1, len(RULES), figsize=(4.6 * len(RULES), 4.2), squeeze=False)
+    fig, axes = plots.subplots(1, len(RULES), figsize=(4.6 * len(RULES), 4.2), squeeze=False)
     for ax, rule in zip(axes[0], RULES):
         pts = by_rule.get(rule, [])
         if not pts:

@@ -18,8 +18,7 @@ from compare import measure, names
 from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import shear as shear_laws
-from reports import figures
-from reports.figures import plt
+from reports import figures, plots
 
 THEORY_STYLE = {"shear": dict(color="k", ls="--"), "ghost": dict(color="k", ls="-")}
 
@@ -62,7 +61,7 @@ def _pooled_rate(mb: measure.MeasuredBreakup, edges):
 def figure(comps: dict, path: Path) -> Path:
     from smoluchowski_model.kernels import scene_kernel
 
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = plots.subplots(1, 3, figsize=(14, 4.2))
     base = next(iter(comps.values())).scene
     S = max(_tally_size(c.particle) for c in comps.values())
     x = np.arange(1.0, S + 1.0)

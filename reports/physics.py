@@ -8,25 +8,23 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from scipy import stats
 
-matplotlib.use("agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy import stats  # noqa: E402
-
-from compare.io import OUT_ROOT  # noqa: E402
-from compare.physics import aggregates as ag  # noqa: E402
-from compare.physics import fragments as fr  # noqa: E402
-from compare.physics import shear  # noqa: E402
-from compare.scene import Scene, load_scene  # noqa: E402
-from reports._page import provenance, write_page  # noqa: E402
+from compare.io import OUT_ROOT
+from compare.physics import aggregates as ag
+from compare.physics import fragments as fr
+from compare.physics import shear
+from compare.scene import Scene, load_scene
+from reports import plots
+from reports._page import provenance, write_page
 
 
 def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:
     laws = ag.AggregateLaws.from_scene(scene)
     a = np.unique(np.geomspace(1, amax, 200).astype(int)).astype(float)
-    fig, axes = plt.subplots(2, 2, figsize=(8, 6), sharex=True)
+    fig, axes = plots.subplots(2, 2, figsize=(8, 6), sharex=True)
     panels = [(laws.radius(a), r"$r_a / l_f$", "radius (Eq. 7)"),
               (laws.stokes_number(a), r"$St_a$", "Stokes number (Eq. 11)"),
               (laws.settling_velocity(a), r"$W_a$", "settling velocity (Eq. 12)"),
@@ -50,7 +48,7 @@ def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:
 
 def fragment_figure(scene: Scene, path: Path, sizes=(10, 50, 400)) -> Path:
     g = scene.aggregates
-    fig, axes = plt.subplots(1, len(sizes), figsize=(4 * len(sizes), 3.4))
+    fig, axes = plots.subplots(1, len(sizes), figsize=(4 * len(sizes), 3.4))
     for ax, a in zip(axes, sizes):
         j = np.arange(1, a)
         for rule in ("large_scale", "erosion", "uniform"):
@@ -74,7 +72,7 @@ def shear_figure(scene: Scene, path: Path) -> tuple[Path, object]:
     s = np.linspace(1e-3, 4.0 * law.mean, 400)
     # chi_5 with the same mean square: S^2 = (<S^2>/5) chi^2_5
     chi5 = stats.chi(5, scale=np.sqrt(law.mean_square / 5.0))
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig, axes = plots.subplots(1, 2, figsize=(9, 3.6))
     axes[0].plot(s, law.pdf(s), label="mode set (exact)")
     axes[0].plot(s, chi5.pdf(s), "--", label=r"$\chi_5$, same $\langle S^2\rangle$")
     axes[0].plot(s, law.collision_weighted.pdf(s), ":", label="seen at shear collisions")

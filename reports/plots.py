@@ -14,14 +14,12 @@
 from __future__ import annotations
 
 import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib import ticker
 
-matplotlib.use("agg")
-import matplotlib.pyplot as plt  # noqa: E402,F401
-import numpy as np  # noqa: E402
-from matplotlib import ticker  # noqa: E402
-
-from compare import names  # noqa: E402
-from compare import observables as ob  # noqa: E402
+from compare import names
+from compare import observables as ob
 
 PARTICLE_COLOUR = "tab:blue"
 MEANFIELD_COLOUR = "tab:red"
@@ -29,6 +27,13 @@ PARTICLE = dict(color=PARTICLE_COLOUR)
 MEANFIELD = dict(color=MEANFIELD_COLOUR, ls="--")
 DENSITY_LABEL = r"$dN / d\ln r$ (aggregates per box)"
 RADIUS_LABEL = r"radius $r / l_f$"
+
+
+def subplots(*args, **kwargs):
+    """`plt.subplots` on the agg backend: the pages write files and open no window. The
+    backend is chosen here, where a figure is made, not when a module is imported."""
+    matplotlib.use("agg")
+    return plt.subplots(*args, **kwargs)
 
 
 # ----------------------------------------------------------------------------- axes

@@ -13,20 +13,15 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from compare import runner  # noqa: E402
-from compare.comparison import compare_scene  # noqa: E402
-from compare.decompose import Decomposition, decomposition_paths  # noqa: E402
-from compare.io import OUT_ROOT  # noqa: E402
-from compare.runner import RunError, os_message  # noqa: E402
-from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
-from reports import physics, plots  # noqa: E402
-from reports._page import provenance, write_page  # noqa: E402
-from reports.figures import save  # noqa: E402
+from compare import runner
+from compare.comparison import compare_scene
+from compare.decompose import Decomposition, decomposition_paths
+from compare.io import OUT_ROOT
+from compare.runner import RunError, os_message
+from compare.scene import Scene, check_runnable, load_scene
+from reports import physics, plots
+from reports._page import provenance, write_page
+from reports.figures import save
 
 
 def draw_figures(comp) -> dict:
@@ -45,7 +40,7 @@ def draw_figures(comp) -> dict:
     ]
     figs = {}
     for name, draw, title in panels:
-        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+        fig, ax = plots.subplots(figsize=(6.4, 4.4))
         draw(ax)
         ax.set_title(title, fontsize=8)
         plots.legend(ax)

@@ -1,7 +1,10 @@
 """On-disk caches that let a new process start fast.
 
-- JAX's persistent compilation cache (`enable_compilation_cache`, switched on when the
-  package is imported): a new process loads the compiled solver instead of compiling it.
+- JAX's persistent compilation cache (`enable_compilation_cache`, switched on by the entry
+  points: the `compare` command, the paper study, the benchmarks, the test suite; a library
+  user calls it once): a new process loads the compiled solver instead of compiling it. The
+  cache is bounded (`COMPILATION_CACHE_BYTES`): switching it on removes the entries used
+  longest ago beyond the bound.
 - `table`: arrays that depend on the flow only and cost seconds to compute (the ghost
   kernel's flux factor, the crossing probability's table), stored by a hash of what they
   depend on and of the source of the code that computes them, so an edit of that code
@@ -26,9 +29,13 @@ import numpy as np
 
 from compare.io import atomic_open
 
-__all__ = ["ENV", "cache_root", "enable_compilation_cache", "table", "source_hash"]
+__all__ = ["COMPILATION_CACHE_BYTES", "ENV", "cache_root", "enable_compilation_cache",
+           "prune", "table", "source_hash"]
 
 ENV = "AGGFRAG_CACHE_DIR"
+# the compilation cache's bound: the solver's dozen compilations per grid shape take about
+# 10 kB each (11 MB for the paper study's every shape), so this keeps thousands of shapes
+COMPILATION_CACHE_BYTES = 512 * 2**20
 _OFF = {"off", "0", "none", "false", "no"}
 
 
@@ -43,9 +50,11 @@ def cache_root() -> Path | None:
     return Path(base) / "aggfrag-compare"
 
 
-def enable_compilation_cache() -> str | None:
+def enable_compilation_cache(max_bytes: int = COMPILATION_CACHE_BYTES) -> str | None:
     """Point JAX's persistent compilation cache at <root>/jax (every compilation cached,
-    however short: the solver is a dozen compilations of ~0.3 s). Returns the directory."""
+    however short: the solver is a dozen compilations of ~0.3 s), after `prune`-ing it to
+    max_bytes. Returns the directory (None: switched off). Once per process, in an entry
+    point: it changes JAX's configuration for the whole process."""
     import jax
 
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
@@ -56,9 +65,38 @@ def enable_compilation_cache() -> str | None:
             return None
         path = str(root / "jax")
         jax.config.update("jax_compilation_cache_dir", path)
+    prune(Path(path), max_bytes)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return path
+
+
+def prune(folder: Path, max_bytes: int) -> int:
+    """Remove the files of `folder` used longest ago (the later of their access and
+    modification times) until the rest hold at most max_bytes; returns the bytes removed.
+    A file another process removed first, or one that cannot be removed, is passed over."""
+    entries = []
+    try:
+        for f in Path(folder).iterdir():
+            try:
+                st = f.stat()
+            except OSError:
+                continue
+            if f.is_file():
+                entries.append((max(st.st_atime, st.st_mtime), st.st_size, f))
+    except OSError:
+        return 0
+    total = sum(size for _, size, _ in entries)
+    removed = 0
+    for _, size, f in sorted(entries, key=lambda e: e[0]):
+        if total - removed <= max_bytes:
+            break
+        try:
+            f.unlink()
+        except OSError:
+            continue
+        removed += size
+    return removed
 
 
 @lru_cache(maxsize=64)

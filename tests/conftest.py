@@ -10,10 +10,22 @@ import sys
 import pytest
 from hypothesis import settings
 
-from compare.threads import one_thread_env
+from compare.threads import one_thread_env, set_wait_policy
 
 settings.register_profile("fixed", derandomize=True)
 settings.load_profile("fixed")
+
+
+def pytest_configure(config):
+    """The test suite is an entry point: it sets how idle OpenMP threads wait before a test
+    module loads Numba."""
+    set_wait_policy()
+
+
+def pytest_collection_finish(session):
+    """... and, where the collected tests loaded the mean field, its compilation cache."""
+    if "smoluchowski_model" in sys.modules:
+        sys.modules["smoluchowski_model"].enable_compilation_cache()
 
 
 @pytest.fixture

@@ -32,7 +32,7 @@ def test_a_child_with_the_environment_runs_numba_on_one_thread():
 
 
 def test_threads_spin_briefly_only_where_each_has_a_free_core():
-    from compare.jit import SPIN_IDLE, wait_policy
+    from compare.threads import SPIN_IDLE, wait_policy
 
     spin = {"OMP_WAIT_POLICY": "PASSIVE", "GOMP_SPINCOUNT": str(SPIN_IDLE)}
     sleep = {"OMP_WAIT_POLICY": "PASSIVE"}
@@ -50,17 +50,46 @@ def test_threads_spin_briefly_only_where_each_has_a_free_core():
     assert wait_policy({"GOMP_SPINCOUNT": "10"}, cores=2, others=unasked) == {}
 
 
-def test_the_wait_settings_reach_openmp_before_it_starts():
-    """compare.jit sets them at import, before numba loads; the user's are left alone."""
-    code = ("import os, compare.jit as j; print(j.WAIT == {k: os.environ[k] for k in j.WAIT}, "
-            "os.environ['OMP_WAIT_POLICY'], 'numba' in j.__dict__)")
-    env = {**one_thread_env(), "OMP_WAIT_POLICY": "ACTIVE"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True).stdout.split()
-    assert out == ["True", "ACTIVE", "True"]
+def test_importing_the_engine_sets_no_wait_setting_and_the_entry_point_does():
+    """Importing compare.jit (Numba) or the engine leaves the environment alone; the entry
+    point's set_wait_policy writes the choice where the user has set nothing, keeps the
+    user's, and a child's one-thread environment leaves this process's choice out."""
     env = one_thread_env()
     env.pop("OMP_WAIT_POLICY", None)
     env.pop("GOMP_SPINCOUNT", None)     # this process's own choice, when it spins
+    code = ("import os, compare.jit, particle_model; "
+            "print([k for k in ('OMP_WAIT_POLICY', 'GOMP_SPINCOUNT') if k in os.environ]); "
+            "from compare import threads; chosen = threads.set_wait_policy(); "
+            "print(chosen == {k: os.environ[k] for k in chosen}, os.environ['OMP_WAIT_POLICY'],"
+            " 'OMP_WAIT_POLICY' in threads.one_thread_env())")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True).stdout.split()
-    assert out == ["True", "PASSIVE", "True"]
+                         text=True, check=True).stdout.split("\n")
+    assert out[0] == "[]"
+    assert out[1].split() == ["True", "PASSIVE", "False"]
+    env["OMP_WAIT_POLICY"] = "ACTIVE"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout.split("\n")
+    assert out[0] == "['OMP_WAIT_POLICY']"
+    assert out[1].split() == ["True", "ACTIVE", "True"]
+
+
+def test_importing_the_library_changes_no_setting():
+    """Importing the models, the comparison, the command line and the report modules writes
+    nothing into the environment, picks no matplotlib backend and leaves JAX's compilation
+    cache off (JAX's 64-bit mode is the one setting made at import: smoluchowski_model)."""
+    modules = ("compare.jit", "compare.cli", "compare.runner", "compare.calibrate",
+               "compare.sweep", "particle_model", "smoluchowski_model", "reports.plots",
+               "reports.figures", "reports.physics", "reports.quick", "reports.kernels",
+               "reports.study", "reports.benchmarks.smoluchowski")
+    # the libraries' own import-time settings (jax sets TF_CPP_MIN_LOG_LEVEL) come first
+    code = ("import os, jax, matplotlib, numba, numpy; before = dict(os.environ); "
+            f"[__import__(m) for m in {modules!r}]; "
+            "print(sorted(set(os.environ.items()) ^ set(before.items()))); "
+            "print(matplotlib.rcParams._get_backend_or_none()); "
+            "print(jax.config.jax_compilation_cache_dir)")
+    env = {k: v for k, v in one_thread_env().items()
+           if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "MPLBACKEND")
+           and not k.startswith("JAX_")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout.split("\n")
+    assert out[:3] == ["[]", "None", "None"]

@@ -7,6 +7,19 @@ import importlib
 MODULES = ("particle", "particle_run", "threads", "cluster_env", "smoluchowski")
 
 
+def configure(*, meanfield: bool = True) -> None:
+    """The settings a benchmark's entry point makes before any work (importing a benchmark
+    makes none): how idle OpenMP threads wait, and the mean field's bounded compilation
+    cache."""
+    from compare.threads import set_wait_policy
+
+    set_wait_policy()
+    if meanfield:
+        from smoluchowski_model.cache import enable_compilation_cache
+
+        enable_compilation_cache()
+
+
 def run_all(only: str | None = None, out_dir=None) -> None:
     for name in MODULES:
         if only and name != only:

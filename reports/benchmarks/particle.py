@@ -142,4 +142,7 @@ def main(out_dir=None, *, sizes=SIZES, steps=None, repeats=5):
 
 
 if __name__ == "__main__":
+    from reports.benchmarks import configure
+
+    configure(meanfield=False)
     main()

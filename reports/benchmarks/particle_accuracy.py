@@ -479,6 +479,9 @@ def _cli(argv=None):
     parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
                         help="worker processes (default 2)")
     args = parser.parse_args(argv)
+    from reports.benchmarks import configure
+
+    configure(meanfield=False)
     main(args.out, fast=args.fast, workers=args.workers, reuse=args.reuse)
 
 

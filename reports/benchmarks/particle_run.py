@@ -215,4 +215,7 @@ if __name__ == "__main__":
     p.add_argument("--t-end", type=float, default=500.0)
     p.add_argument("--skip-paper", action="store_true", help="leave out the paper run")
     a = p.parse_args()
+    from reports.benchmarks import configure
+
+    configure(meanfield=False)
     main(t_end=a.t_end, paper=not a.skip_paper)

@@ -314,6 +314,9 @@ def _cli(argv=None):
     p.add_argument("--slow", action="store_true", help="include the slow stress tests")
     p.add_argument("--out", type=Path, default=None, help=f"output folder ({OUT})")
     a = p.parse_args(argv)
+    from reports.benchmarks import configure
+
+    configure()
     print(f"wrote {main(a.out, fast=a.fast, rerun=a.rerun, slow=a.slow)}")
 
 

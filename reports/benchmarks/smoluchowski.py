@@ -495,4 +495,7 @@ if __name__ == "__main__":
     add_fast(p, "K = 300 and the sectional runs only (no factor-reuse study)")
     add_out(p, "folder for smoluchowski.md and .json (default: print only)")
     a = p.parse_args()
+    from reports.benchmarks import configure
+
+    configure()
     main(a.out, fast=a.fast)

@@ -394,6 +394,9 @@ def _cli(argv=None):
     p.add_argument("--repeats", type=positive_int, default=3, metavar="N",
                    help="timed calls per setting (default 3)")
     a = p.parse_args(argv)
+    from reports.benchmarks import configure
+
+    configure()
     main(a.out, fast=a.fast, scene=a.scene, reuse=a.reuse, repeats=a.repeats)
 
 

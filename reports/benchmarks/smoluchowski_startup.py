@@ -35,6 +35,7 @@ import time, json
 t0, c0 = time.perf_counter(), time.process_time()
 import smoluchowski_model as sm
 from compare.scene import load_scene
+sm.enable_compilation_cache()
 t1, c1 = time.perf_counter(), time.process_time()
 ds = sm.solve(load_scene("paper"))
 t2, c2 = time.perf_counter(), time.process_time()
@@ -46,6 +47,7 @@ WARM = """
 import time, json, warnings
 import smoluchowski_model as sm
 from compare.scene import load_scene
+sm.enable_compilation_cache()
 base = load_scene("paper")
 sm.solve(base)
 out = {}

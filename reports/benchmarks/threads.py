@@ -1,6 +1,7 @@
 """Two Numba threads against one on a `paper` run, with idle OpenMP threads sleeping at once
 (OMP_WAIT_POLICY=PASSIVE) and spinning about a millisecond first (GOMP_SPINCOUNT =
-`compare.jit.SPIN_IDLE`, what `compare.jit` picks where every thread has a free core).
+`compare.threads.SPIN_IDLE`, what `compare.threads.set_wait_policy` picks where every thread
+has a free core).
 
 Windows of the run from saved states (seed 0; t = 50, dense, and t = 300, steady: made once
 under reports/out/bench/threads/), each wait setting in a fresh process (OpenMP reads it at
@@ -88,7 +89,7 @@ def _medians(rows: dict, part: int) -> dict:
 
 
 def wait_env(wait: str) -> dict:
-    from compare.jit import SPIN_IDLE
+    from compare.threads import SPIN_IDLE
 
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     env.update(NUMBA_NUM_THREADS="2", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
@@ -99,7 +100,7 @@ def wait_env(wait: str) -> dict:
 
 
 def main(out_dir=None, *, repeats: int = 3, busy: int = 0) -> str:
-    from compare.jit import runnable_others
+    from compare.threads import runnable_others
 
     make_states()
     others = runnable_others()

@@ -54,7 +54,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def cli(argv: list[str] | None = None) -> int:
+    from compare.threads import set_wait_policy
+
     args = _parser().parse_args(argv)
+    set_wait_policy()                 # this entry point's settings, before any work
+    if args.command == "fill":
+        from smoluchowski_model.cache import enable_compilation_cache
+
+        enable_compilation_cache()
     try:
         study = get_study(args.study)
         folder = Path(args.out) if args.out else study.folder

@@ -52,16 +52,45 @@ def test_tables_are_computed_once_and_keyed_by_content(monkeypatch, tmp_path):
     assert len(calls) == 3
 
 
-def test_the_compilation_cache_is_on_in_the_user_cache():
-    import jax
+def _fresh(code: str, **env) -> list[str]:
+    """The lines `code` prints in a fresh process, with JAX's own settings and the cache
+    location unset, and the given environment variables."""
+    base = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")
+            and k not in (cache.ENV, "XDG_CACHE_HOME")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True, env={**base, **env}).stdout
+    return out.strip().splitlines()
 
-    expected = os.environ.get("JAX_COMPILATION_CACHE_DIR")
-    if not expected:
-        root = cache.cache_root()
-        expected = None if root is None else str(root / "jax")
-    assert jax.config.jax_compilation_cache_dir == expected
-    if expected is not None:
-        assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.0
+
+def test_importing_the_package_leaves_the_compilation_cache_off(tmp_path):
+    code = "import jax, smoluchowski_model; print(jax.config.jax_compilation_cache_dir)"
+    assert _fresh(code, AGGFRAG_CACHE_DIR=str(tmp_path)) == ["None"]
+
+
+def test_the_entry_points_call_switches_the_compilation_cache_on_where_told(tmp_path):
+    code = ("import jax, smoluchowski_model as sm; print(sm.enable_compilation_cache()); "
+            "print(jax.config.jax_compilation_cache_dir); "
+            "print(jax.config.jax_persistent_cache_min_compile_time_secs)")
+    assert _fresh(code, AGGFRAG_CACHE_DIR=str(tmp_path)) == [str(tmp_path / "jax")] * 2 + ["0.0"]
+    assert _fresh(code, AGGFRAG_CACHE_DIR="off") == ["None", "None", "1.0"]
+    home = tmp_path / "home"
+    where = str(home / ".cache" / "aggfrag-compare" / "jax")
+    assert _fresh(code, HOME=str(home)) == [where, where, "0.0"]
+
+
+def test_the_compilation_cache_is_pruned_to_its_bound_oldest_use_first(tmp_path):
+    folder = tmp_path / "jax"
+    folder.mkdir()
+    for k, age in enumerate((50, 10, 40, 20, 30)):        # minutes since last use
+        f = folder / f"entry{k}-cache"
+        f.write_bytes(b"x" * 1000)
+        stamp = 1.7e9 - 60 * age
+        os.utime(f, (stamp, stamp))
+    assert cache.prune(folder, 5000) == 0
+    # 2500 bytes allowed: the three used longest ago (50, 40, 30 minutes) go
+    assert cache.prune(folder, 2500) == 3000
+    assert sorted(f.name for f in folder.iterdir()) == ["entry1-cache", "entry3-cache"]
+    assert cache.prune(tmp_path / "absent", 0) == 0
 
 
 # ------------------------------------------------------------------------ flow-only tables
