@@ -3,7 +3,9 @@ from particle runs (`compare.measure`), beside the theoretical kernels and closu
 solve compared with the particles' steady distribution, alpha_inf and tau_inf.
 
 Each solve runs in its own process with a time limit (`solve_with_timeout`), so one stiff
-case cannot hold up the table; a case over its limit is a row with its note.
+case cannot hold up the table; a case over its limit, or one the solver gives up on
+(`SolverError`, `GridOverflowError`), is a row with its note; any other failure is a fault
+of the code and is raised (`SolveFault`, with the child's traceback).
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from compare.measure import (
 )
 from compare.scene import THEORETICAL_CLOSURES, Scene
 
-__all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "solve_with_timeout",
-           "THEORETICAL_CLOSURES"]
+__all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "SolveFault",
+           "solve_with_timeout", "THEORETICAL_CLOSURES"]
 
 
 
@@ -104,24 +106,25 @@ def _note(message: str) -> str:
 
 def _solve_one(scene_json, kernel, closure, limit) -> dict:
     """One mean-field solve: its attrs, steady counts, <a>(t_end) and the RuntimeWarnings,
-    or the error (reported as the row's note)."""
-    try:
-        import smoluchowski_model as sm
+    or the solver's own failure (`SolverError`, `GridOverflowError`: reported as the row's
+    note). Any other exception is a fault of the code and propagates."""
+    import smoluchowski_model as sm
 
-        scene = Scene.from_json(scene_json)
-        if isinstance(closure, tuple):
-            closure = sm.MeasuredClosure(*closure)
+    scene = Scene.from_json(scene_json)
+    if isinstance(closure, tuple):
+        closure = sm.MeasuredClosure(*closure)
+    try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             ds = sm.solve(scene, kernel=kernel, closure=closure, steady_limit=limit)
-        notes = sorted({_note(str(w.message)) for w in caught
-                        if issubclass(w.category, RuntimeWarning)})
-        keep = ("alpha_inf", "tau_inf", "steady", "mass_left_grid")
-        return {"attrs": {k: float(ds.attrs.get(k, 0)) for k in keep},
-                "steady_counts": ds[names.STEADY_DISTRIBUTION].values,
-                "mean_size_end": float(ds[names.MEAN_SIZE].values[-1]), "notes": notes}
-    except Exception as exc:
+    except (sm.SolverError, sm.GridOverflowError) as exc:
         return {"error": f"{type(exc).__name__}: {exc}"[:120]}
+    notes = sorted({_note(str(w.message)) for w in caught
+                    if issubclass(w.category, RuntimeWarning)})
+    keep = ("alpha_inf", "tau_inf", "steady", "mass_left_grid")
+    return {"attrs": {k: float(ds.attrs.get(k, 0)) for k in keep},
+            "steady_counts": ds[names.STEADY_DISTRIBUTION].values,
+            "mean_size_end": float(ds[names.MEAN_SIZE].values[-1]), "notes": notes}
 
 
 def _die_with_parent() -> None:
@@ -137,9 +140,22 @@ def _die_with_parent() -> None:
 
 
 def _solve_case(scene_json, kernel, closure, limit, queue):
-    """`_solve_one` in a child process, its result put on `queue`."""
+    """`_solve_one` in a child process, its result put on `queue`; a fault of the code is
+    put there as its traceback ("fault"), for the parent to raise."""
+    import traceback
+
     _die_with_parent()
-    queue.put(_solve_one(scene_json, kernel, closure, limit))
+    try:
+        out = _solve_one(scene_json, kernel, closure, limit)
+    except BaseException:
+        out = {"fault": traceback.format_exc()}
+    queue.put(out)
+
+
+class SolveFault(RuntimeError):
+    """A mean-field solve in its own process failed by a fault of the code (not the
+    solver's own failure, which is a row's note); the message holds the child's
+    traceback."""
 
 
 def solve_with_timeout(scene, kernel, closure, limit, timeout):
@@ -165,6 +181,9 @@ def solve_with_timeout(scene, kernel, closure, limit, timeout):
         if proc.is_alive():
             proc.terminate()
         proc.join()
+    if "fault" in out:
+        raise SolveFault(f"the mean-field solve of scene {scene.name!r} in its own process "
+                         f"failed:\n{out['fault']}")
     return out
 
 

@@ -50,10 +50,12 @@ def test_the_table_has_four_cells_and_the_particles_as_reference(result):
     assert result.alpha_particle.n == 2 and result.seeds == [0, 1]
     assert result.steady_limit == LIMIT
     assert 0.0 <= result.tv_noise <= 1.0
-    for cell in result.cells.values():
-        assert math.isfinite(cell.mean_size_end) or cell.note
-        if cell.steady:
-            assert math.isfinite(cell.alpha_inf) and 0.0 <= cell.tv_distance <= 1.0
+    # every cell's solve ends in a steady state (by t ~ 70, within the limit of 400): a cell
+    # that failed, whatever its note says, fails here
+    for key, cell in result.cells.items():
+        assert cell.steady and math.isfinite(cell.mean_size_end), (key, cell.note)
+        assert math.isfinite(cell.alpha_inf) and math.isfinite(cell.tau_inf), key
+        assert 0.0 <= cell.tv_distance <= 1.0, key
     text = result.table()
     lines = text.splitlines()
     assert lines[2].startswith("| particles | (reference) |")

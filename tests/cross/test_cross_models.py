@@ -288,10 +288,18 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
     row either has a result or says why not, and the measured kernel with the particle
     model's own mechanism (F1 at formation, F3 at the checks) reproduces alpha_inf."""
     table = decisive_table
+    # the measured kernel with each closure, and the theoretical ones with the scene's
+    # closure, are solved (the rows the decisive comparison reads)
+    for kernel in ("measured", table.scene.meanfield.kernel):
+        for closure in ("measured", "formation_crossing"):
+            assert math.isfinite(table.row(kernel, closure).mean_size_end), (kernel, closure)
     assert len(table.rows) == 1 + 1 + 1 + 2 * len(mmf.THEORETICAL_CLOSURES)
     assert table.alpha_particle.n == 2 and table.alpha_particle.stderr > 0
     for row in table.rows:
-        assert math.isfinite(row.mean_size_end) or row.note, row
+        # a row without a result says why: its solve ran past the time limit or the solver
+        # gave up (a fault of the code is raised, not noted)
+        assert math.isfinite(row.mean_size_end) or row.note.startswith(
+            ("no result in", "SolverError:", "GridOverflowError:")), row
         if row.steady:
             assert math.isfinite(row.alpha) and 0.0 <= row.tv <= 1.0, row
     a = table.alpha_particle.value
