@@ -50,9 +50,10 @@ from jax import lax
 
 from .linalg import lu_factor, lu_solve
 
-__all__ = ["NDFResult", "ndf_solve", "STATUS"]
+__all__ = ["LU_REUSE", "NDFResult", "ndf_solve", "STATUS"]
 
 MAX_ORDER = 5
+LU_REUSE = 1.5      # the default reuse window of the LU factors (reports/benchmarks/README.md)
 NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -468,7 +469,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
 
 def ndf_solve(system, y0, t_out, *, rtol=1e-8, atol=1e-12, t0=0.0, t_end=None, t_obs=None,
               observe: Callable | None = None, steady_mask=None, max_steps=1_000_000,
-              first_step=None, lu_reuse=1.5, mixed: bool | None = None,
+              first_step=None, lu_reuse=LU_REUSE, mixed: bool | None = None,
               progress: Callable | None = None) -> NDFResult:
     """Integrate dy/dt = system.rhs(y) from y0 at t0 to t_end (default: last of t_out).
 

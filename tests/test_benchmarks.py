@@ -187,15 +187,25 @@ def test_study_scores_against_the_reference_and_resumes(tiny, tmp_path, monkeypa
     assert calls == [] and again["reference"]["alpha"] == ref["alpha"]
 
 
-def test_skip_savings_change_nothing_beyond_round_off(tiny):
+def test_skip_savings_change_nothing_beyond_their_stated_accuracy(tiny):
+    """Each skip against its own accuracy: the direct steady state and the reused LU
+    factors change the answer by no more than the integrator's tolerance allows (10 rtol);
+    the crossing table is within the 2e-5 it is built for (README, skip 5); the sectional
+    grid's change is a discretisation error, not round-off: on this 200-size scene (51
+    pivots) it is 3.3e-7, bounded here at 1e-5."""
+    rtol = tiny.meanfield.rtol
+    bound = {"steady": 10 * rtol, "sectional": 1e-5, "LU": 10 * rtol, "crossing": 2e-5}
     rows = sa.skip_savings(tiny, repeats=1)
     kinds = [r["skip"].split()[0] for r in rows]
     assert kinds == ["steady", "sectional", "LU", "LU", "crossing"], kinds
-    for r in rows:
+    for kind, r in zip(kinds, rows):
         assert r["with_s"] > 0 and r["without_s"] > 0
         assert r["saving"] == pytest.approx(r["without_s"] / r["with_s"])
-        rel = float(r["change"].split()[1].rstrip(","))
-        assert rel < 1e-4, r
+        assert 0.0 <= r["relative_change"] <= bound[kind], r
+    # the LU rows run the solver's default window, and say which
+    from smoluchowski_model.ndf import LU_REUSE
+
+    assert all(f"within a factor {LU_REUSE:g} " in r["skip"] for r in rows[2:4])
 
 
 JUNIT = textwrap.dedent("""\

@@ -213,12 +213,14 @@ def pareto(rows, what):
 
 # ------------------------------------------------------------------------------ mean-field skips
 def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
-    """What the solver's skips save on the base scene (each timed after a first call)."""
+    """What the solver's skips save on the base scene (each timed after a first call), and
+    what each changes (`relative_change`, the largest relative change of what it reports in
+    `change`)."""
     import jax
 
     from smoluchowski_model import closures as cl
     from smoluchowski_model.model import build_model
-    from smoluchowski_model.ndf import ndf_solve
+    from smoluchowski_model.ndf import LU_REUSE, ndf_solve
 
     def timed(fn):
         fn()
@@ -232,19 +234,18 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
     rows = []
     t_solve, ds = timed(lambda: _call(base, "solve"))
     t_steady, ss = timed(lambda: _call(base, "steady_state"))
+    change = abs(ss.attrs["alpha_inf"] / ds.attrs["alpha_inf"] - 1)
     rows.append(dict(skip="steady state solved directly instead of time-marched",
-                     without_s=t_solve, with_s=t_steady,
-                     change=f"alpha_inf "
-                            f"{abs(ss.attrs['alpha_inf'] / ds.attrs['alpha_inf'] - 1):.1e}"
-                            " relative"))
+                     without_s=t_solve, with_s=t_steady, relative_change=change,
+                     change=f"alpha_inf {change:.1e} relative"))
     disc = base.updated({"meanfield.grid": "discrete"})
     t_disc, dd = timed(lambda: _call(disc, "solve"))
+    ea = abs(ds.attrs["alpha_inf"] / dd.attrs["alpha_inf"] - 1)
+    et = abs(ds.attrs["tau_inf"] / dd.attrs["tau_inf"] - 1)
     rows.append(dict(skip=f"sectional grid ({ds.sizes[nm.SIZE]} pivots) instead of every size "
                           f"(K = {dd.sizes[nm.SIZE]})", without_s=t_disc, with_s=t_solve,
-                     change=f"alpha_inf "
-                            f"{abs(ds.attrs['alpha_inf'] / dd.attrs['alpha_inf'] - 1):.1e}, "
-                            f"tau_inf {abs(ds.attrs['tau_inf'] / dd.attrs['tau_inf'] - 1):.1e} "
-                            "relative"))
+                     relative_change=max(ea, et),
+                     change=f"alpha_inf {ea:.1e}, tau_inf {et:.1e} relative"))
     # LU reuse: the same NDF run, refactorising whenever the step or order changes
     T = float(ds.attrs["steady_time"])
     mf = base.meanfield
@@ -256,25 +257,27 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
         model = build_model(sc, track_mean=False)
         y0 = np.concatenate([model.n0, [0.0]])
         res = {}
-        for reuse in (1.0, 2.0):
+        for reuse in (1.0, LU_REUSE):
             def once(reuse=reuse, model=model, y0=y0):
                 r = ndf_solve(model.system, y0, [T], rtol=mf.rtol, atol=mf.atol,
                               lu_reuse=reuse)
                 jax.block_until_ready(r.y)
                 return r
             res[reuse] = timed(once)
-        (t_no, r_no), (t_yes, r_yes) = res[1.0], res[2.0]
+        (t_no, r_no), (t_yes, r_yes) = res[1.0], res[LU_REUSE]
         n_no, n_yes = np.asarray(r_no.y)[:-1], np.asarray(r_yes.y)[:-1]
         a_no, a_yes = (float(model.grid.x @ n / n.sum()) for n in (n_no, n_yes))
+        change = abs(a_yes / a_no - 1)
         rows.append(dict(
-            skip=f"LU factors reused within a factor 2 of the step, {label} "
+            skip=f"LU factors reused within a factor {LU_REUSE:g} of their c, {label} "
                  f"({int(r_yes.stats['n_lu'])} factorisations and {int(r_yes.stats['n_rhs'])} "
                  f"rhs calls instead of {int(r_no.stats['n_lu'])} and "
                  f"{int(r_no.stats['n_rhs'])}; integration to t = {T:.0f} only)",
-            without_s=t_no, with_s=t_yes,
-            change=f"<a>(T) {abs(a_yes / a_no - 1):.1e} relative (rtol {mf.rtol:g})"))
+            without_s=t_no, with_s=t_yes, relative_change=change,
+            change=f"<a>(T) {change:.1e} relative (rtol {mf.rtol:g})"))
     model = build_model(base, track_mean=False)
-    # crossing closure: 40-node spline of log P instead of every threshold exactly
+    # crossing closure: the flow's spline table of log P (`closures.crossing_rates`) instead
+    # of every threshold exactly
     if "crossing" in mf.closure:
         from compare.physics import aggregates as agg_laws
         from compare.physics import shear as shear_laws
@@ -293,10 +296,11 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
         t_spline, P_s = timed(spline)
         t_exact, P_e = timed(lambda: cl.crossing_rates(s_crit, dt, rho, law=law))
         m = P_e > 1e-300
-        rows.append(dict(skip=f"crossing rates from a 40-node spline "
+        change = float(np.max(np.abs(P_s[m] / P_e[m] - 1)))
+        rows.append(dict(skip=f"crossing rates from the flow's spline table "
                               f"({int(np.isfinite(s_crit).sum())} thresholds)",
-                         without_s=t_exact, with_s=t_spline,
-                         change=f"rates {np.max(np.abs(P_s[m] / P_e[m] - 1)):.1e} relative"))
+                         without_s=t_exact, with_s=t_spline, relative_change=change,
+                         change=f"rates {change:.1e} relative"))
     for r in rows:
         r["saving"] = r["without_s"] / r["with_s"]
     return rows
