@@ -265,10 +265,10 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=sim.plan.n_steps, initial=sim.step, unit="step",
+        bar = tqdm(total=sim.time_grid.n_steps, initial=sim.step, unit="step",
                    desc=f"particle {scene.name} seed {seed}")
     last_save = [time.monotonic()]
-    stride = max(1, sim.plan.output_stride)
+    stride = max(1, sim.time_grid.output_stride)
     big = RUNAWAY_RADIUS * sim.L
 
     def on_step(s):
@@ -286,7 +286,7 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
             if path is not None:
                 save(s)
                 where = f"its progress is saved in {path}"
-            raise Interrupted(f"interrupted at t = {s.time:.4g} of {s.plan.t_end:g} tau_f in "
+            raise Interrupted(f"interrupted at t = {s.time:.4g} of {s.time_grid.t_end:g} tau_f in "
                               f"particle realization seed {seed}: {where}; run the same "
                               f"command again to resume")
 

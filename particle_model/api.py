@@ -23,7 +23,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
     t_end: run length in tau_f (default scene.run.t_end; a whole number of steps run.dt);
     progress: show a tqdm progress bar;
     checkpoint: path of a checkpoint file: resumed from when it exists (and belongs to this
-        scene, seed and plan; `CheckpointError` otherwise), written every `checkpoint_every`
+        scene, seed and time grid; `CheckpointError` otherwise), written every `checkpoint_every`
         seconds of wall time and at the end; the result is identical to an uninterrupted run;
     average_from: start of the window of the time-averaged size distribution (default
         t_end / 2); snapshot_interval: spacing of the size snapshots (default about t_end/20,
@@ -40,12 +40,12 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=sim.plan.n_steps, initial=sim.step, unit="step",
+        bar = tqdm(total=sim.time_grid.n_steps, initial=sim.step, unit="step",
                    desc=f"particle {scene.name}")
     last_save = [time.monotonic()]
 
     def on_step(s):
-        if bar is not None and s.step % max(1, s.plan.output_stride) == 0:
+        if bar is not None and s.step % max(1, s.time_grid.output_stride) == 0:
             bar.set_postfix(N=s.n, mean_size=f"{s.N0 / s.n:.3g}", refresh=False)
         if path is not None and time.monotonic() - last_save[0] >= checkpoint_every:
             ckpt.save(s, path)

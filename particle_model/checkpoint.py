@@ -4,7 +4,7 @@ The file holds the state at a step boundary (x, v, a for every slot, the OU ampl
 contact-search state (candidate list and drifts since its build), the step index and every
 tally; the per-step random streams are re-derived
 from (seed, step), so a resumed run continues bit for bit. A format tag and version, the
-scene hash, the seed, the run plan and a SHA-256 digest of the arrays guard against
+scene hash, the seed, the time grid and a SHA-256 digest of the arrays guard against
 resuming from a corrupt file or from another run's.
 """
 
@@ -44,9 +44,10 @@ class CheckpointError(RuntimeError):
     """A checkpoint file is corrupt, of another format, or of another run."""
 
 
-def _plan_dict(plan) -> dict:
-    return dict(h=plan.h, n_steps=plan.n_steps, output_stride=plan.output_stride,
-                snapshot_stride=plan.snapshot_stride, average_from=plan.average_from)
+def _time_grid_dict(tg) -> dict:
+    """The time grid as stored (under the key \"plan\", the name of earlier versions)."""
+    return dict(h=tg.h, n_steps=tg.n_steps, output_stride=tg.output_stride,
+                snapshot_stride=tg.snapshot_stride, average_from=tg.average_from)
 
 
 def content_digest(arrays: dict) -> str:
@@ -106,7 +107,7 @@ def save(sim, path) -> Path:
         for name in Tallies.SIZED:
             arrays["window_" + name] = tal.window[name][:K].copy()
     meta = dict(format=FORMAT, version=FORMAT_VERSION, scene_hash=sim.scene.content_hash(),
-                scene=sim.scene.to_json(), seed=sim.seed, plan=_plan_dict(sim.plan),
+                scene=sim.scene.to_json(), seed=sim.seed, plan=_time_grid_dict(sim.time_grid),
                 step=sim.step, done=sim.done, n=n, n_live=sim.n_live, n_dyn=sim.n_dyn,
                 a_max=tal.a_max, fam_next=sim.fam_next,
                 counters=sim.counters,
@@ -121,7 +122,7 @@ def save(sim, path) -> Path:
 
 
 def load(path, sim) -> None:
-    """Restore `sim` (a fresh Simulation of the same scene, seed and plan) from path."""
+    """Restore `sim` (a fresh Simulation of the same scene, seed and time grid) from path."""
     path = Path(path)
     try:
         loaded = np.load(path, allow_pickle=False)
@@ -155,10 +156,10 @@ def load(path, sim) -> None:
     if meta["seed"] != sim.seed:
         raise CheckpointError(f"checkpoint {path} belongs to seed {meta['seed']}, not "
                               f"{sim.seed}")
-    if meta["plan"] != _plan_dict(sim.plan):
-        raise CheckpointError(f"checkpoint {path} was written for another run plan "
-                              f"{meta['plan']} (this run {_plan_dict(sim.plan)}): t_end, "
-                              f"average_from and snapshot_interval must match")
+    if meta["plan"] != _time_grid_dict(sim.time_grid):
+        raise CheckpointError(f"checkpoint {path} was written for another time grid "
+                              f"{meta['plan']} (this run {_time_grid_dict(sim.time_grid)}): "
+                              f"t_end, average_from and snapshot_interval must match")
     n, K = int(meta["n"]), int(meta["a_max"]) + 1
     sim.n = n
     sim.n_live = int(meta["n_live"])

@@ -36,7 +36,7 @@ from compare.jit import jit, pjit, prange
 from . import collide, flow, fragment, motion, neighbours
 from .tallies import Tallies
 
-__all__ = ["Plan", "Simulation", "Skips", "StepTooLong", "DYNAMIC_FRACTION", "INITIAL_STATES",
+__all__ = ["TimeGrid", "Simulation", "Skips", "StepTooLong", "DYNAMIC_FRACTION", "INITIAL_STATES",
            "SIBLING_WINDOW"]
 
 INITIAL_STATES = ("uniform", "separated")
@@ -104,7 +104,7 @@ COUNTERS = ("steps", "builds", "shear_points", "breakup_passes", "breakup_passes
 
 
 @dataclass(frozen=True)
-class Plan:
+class TimeGrid:
     """The run's time grid, in steps of h = run.dt."""
 
     h: float
@@ -219,7 +219,8 @@ def _separate(x, dmin, L, rng) -> None:
 
 
 class Simulation:
-    """A particle run of one scene and seed; `advance` moves it on, `dataset` reports it."""
+    """A particle run of one scene and seed; `advance` moves it on, `output.to_dataset(sim)`
+    reports it."""
 
     def __init__(self, scene, *, seed=None, t_end=None, average_from=None,
                  snapshot_interval=None, skips: Skips = Skips(), initial="uniform"):
@@ -229,14 +230,14 @@ class Simulation:
         fluid velocity). Counters of what each skip did are in `counters`."""
         self.scene = scene
         self.seed = int(scene.run.seed if seed is None else seed)
-        self.plan = Plan.from_scene(scene, t_end=t_end, average_from=average_from,
+        self.time_grid = TimeGrid.from_scene(scene, t_end=t_end, average_from=average_from,
                                     snapshot_interval=snapshot_interval)
         p = scene.particles
         self.N0 = p.N0
         self.L = scene.flow.L
         self.modes = flow.modes_from_scene(scene)
         self.skips = skips
-        self.tables = motion.SizeTables.build(scene, self.plan.h, self.N0,
+        self.tables = motion.SizeTables.build(scene, self.time_grid.h, self.N0,
                                               inertialess=skips.inertialess)
         self.fragment_law = fragment.scene_law(scene)
         # -S_crit(a) from a = 2 on, rising: the break-up pass's search table
@@ -328,7 +329,7 @@ class Simulation:
     # -- the loop --------------------------------------------------------------------
     @property
     def time(self) -> float:
-        return self.step * self.plan.h
+        return self.step * self.time_grid.h
 
     def advance(self, to_step=None, *, progress=None, on_step=None,
                 on_break_up=None) -> None:
@@ -340,7 +341,8 @@ class Simulation:
         is the flow's projected modes, bound the box-wide bound of S the pass uses (inf
         with the shear-bound skip off) and run() performs the pass (the audit must call it
         once; what it checks around the call is its own)."""
-        end = self.plan.n_steps if to_step is None else min(int(to_step), self.plan.n_steps)
+        last = self.time_grid.n_steps
+        end = last if to_step is None else min(int(to_step), last)
         while self.step < end:
             self._step(audit=on_break_up)
             if progress is not None:
@@ -354,8 +356,8 @@ class Simulation:
     def _step(self, final: bool = False, audit=None) -> None:
         clock = time.perf_counter
         T = self.timers
-        plan, tal = self.plan, self.tallies
-        h, t, n = plan.h, self.time, self.n
+        tg, tal = self.time_grid, self.tallies
+        h, t, n = tg.h, self.time, self.n
         t0 = clock()
         u_hat = flow.projected(self.modes, self.v_hat)
         flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=0, hi=n)
@@ -373,11 +375,11 @@ class Simulation:
         t2 = clock()
         T["fragmentation"] += t2 - t1
         s = self.step
-        if s % plan.output_stride == 0:
+        if s % tg.output_stride == 0:
             tal.record(s, self.n_live)
-        if s % plan.snapshot_stride == 0 or s == plan.n_steps:
+        if s % tg.snapshot_stride == 0 or s == tg.n_steps:
             tal.snapshot(s)
-        if s == plan.average_from:
+        if s == tg.average_from:
             tal.exposure_from = tal.closed_exposure(t)
             tal.open_window()
         t3 = clock()
@@ -506,7 +508,7 @@ class Simulation:
         c["dynamic_slot_steps"] += self.n_dyn
         ai, aj, self.n_dyn = collide.resolve(
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
-            self.dyn_list, self.n_dyn, drift, t, self.plan.h, tal.count, tal.exposure,
+            self.dyn_list, self.n_dyn, drift, t, self.time_grid.h, tal.count, tal.exposure,
             tal.last, slots=self._slots)
         c["listed_pairs_tested"] += nb.tested
         if len(ai):
@@ -523,7 +525,7 @@ class Simulation:
         # once the averaging window has started only events inside it, so that no window
         # tally is corrected for an event it did not count (an earlier event's re-merge is a
         # plain contact there)
-        since = self.plan.average_from + 1 if self.step >= self.plan.average_from else 0
+        since = self.time_grid.average_from + 1 if self.step >= self.time_grid.average_from else 0
         _sibling_merges(self._slots, m, self.fam, self.step, SIBLING_WINDOW, since, same)
         if same.any():
             self.tallies.add_sibling_merges(self.fam[2, self._slots[0, :m][same]], ai[same],

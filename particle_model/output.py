@@ -24,8 +24,8 @@ PAIR_SIZE_CAP = 1024
 
 def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
     """The Dataset of a finished (or partly run) `engine.Simulation`."""
-    tal, plan, scene = sim.tallies, sim.plan, sim.scene
-    h = plan.h
+    tal, tg, scene = sim.tallies, sim.time_grid, sim.scene
+    h = tg.h
     K = int(tal.a_max)
     sizes = np.arange(1, K + 1)
     t_rec = np.asarray(tal.record_steps, dtype=float) * h
@@ -38,7 +38,7 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
 
     t_now = sim.time
     exposure = tal.closed_exposure(t_now)[1:K + 1]
-    t_from = plan.average_from * h
+    t_from = tg.average_from * h
     if tal.exposure_from is not None and t_now > t_from:
         steady = (exposure - tal.exposure_from[1:K + 1]) / (t_now - t_from)
     else:
@@ -100,7 +100,7 @@ def to_dataset(sim, *, pair_size_cap: int = PAIR_SIZE_CAP) -> xr.Dataset:
         nm.ATTR_SCENE: scene.to_json(),
         nm.ATTR_SCENE_HASH: scene.content_hash(),
         nm.ATTR_SEED: sim.seed,
-        "t_end": plan.t_end,
+        "t_end": tg.t_end,
         "dt": h,
         "average_from": t_from,
         "box_volume": sim.L ** 3,

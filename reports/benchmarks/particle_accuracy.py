@@ -135,7 +135,7 @@ def _run_one(scene_json: str, seed: int) -> dict:
     scene = Scene.from_json(scene_json)
     wall, cpu = time.perf_counter(), time.process_time()
     sim = Simulation(scene, seed=seed)
-    sim.advance(sim.plan.average_from)
+    sim.advance(sim.time_grid.average_from)
     tal = sim.tallies
     c0, b0 = tal.collisions.total, int(tal.breakups.sum())
     f0 = tal.fragments_per_event.copy()
@@ -144,10 +144,10 @@ def _run_one(scene_json: str, seed: int) -> dict:
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     t = ds[nm.TIME].values
     n = ds[nm.N_AGGREGATES].values
-    t0 = sim.plan.average_from * sim.plan.h
+    t0 = sim.time_grid.average_from * sim.time_grid.h
     return dict(seed=seed, cpu=cpu, wall=wall, load=os.getloadavg()[0], t=t,
                 mean_size=ds[nm.MEAN_SIZE].values, steady=ds[nm.STEADY_DISTRIBUTION].values,
-                n_window=float(n[t >= t0].mean()), window=float(sim.plan.t_end - t0),
+                n_window=float(n[t >= t0].mean()), window=float(sim.time_grid.t_end - t0),
                 collisions=tal.collisions.total - c0, breakups=int(tal.breakups.sum()) - b0,
                 fragments=int((np.arange(f0.size) * (sim.tallies.fragments_per_event - f0))
                               .sum()), timers=dict(sim.timers))

@@ -40,7 +40,7 @@ def skip_run(variant: str, scene_json: str, seed: int) -> dict:
     sim.advance(on_step=(histogram if variant == "base" else
                          lambda s: live.append(s.n_live)))
     cpu = time.process_time() - cpu - tally_cost[0]
-    steps = sim.plan.n_steps
+    steps = sim.time_grid.n_steps
     return dict(variant=variant + ("@" + tag if tag else ""), cpu=cpu,
                 timers=dict(sim.timers), steps=steps,
                 shear_points=sim.counters["shear_points"], builds=sim.counters["builds"],

@@ -145,7 +145,7 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
     monkeypatch.setattr(collide, "candidate_events", checked)
     sim = Simulation(scene, seed=3)
     sim.advance()
-    assert seen["steps"] == sim.plan.n_steps
+    assert seen["steps"] == sim.time_grid.n_steps
     assert seen["contacts"] > 100
     assert seen["reused"] >= 10  # steps served by a list built at an earlier step
     # ... and most listed pairs were skipped by the drift bound, not tested

@@ -40,7 +40,7 @@ def test_primaries_conserved_and_tallies_consistent_every_step():
 
     sim.advance(on_step=check)
     tal = sim.tallies
-    assert len(seen) == sim.plan.n_steps
+    assert len(seen) == sim.time_grid.n_steps
     assert tal.collisions.total > 100 and tal.breakups.sum() > 10
     # every primary is somewhere at every time: sum_a a E_a = N0 t_end
     sizes = np.arange(tal.count.shape[0])
@@ -224,7 +224,7 @@ def test_corrupt_or_foreign_checkpoints_are_refused(tmp_path):
         particle_model.run(_scene(**{"aggregates.gamma": 5.0}), seed=7, checkpoint=good)
     with pytest.raises(particle_model.CheckpointError, match="seed"):
         particle_model.run(scene, seed=8, checkpoint=good)
-    with pytest.raises(particle_model.CheckpointError, match="plan"):
+    with pytest.raises(particle_model.CheckpointError, match="another time grid"):
         particle_model.run(scene, seed=7, t_end=1.0, checkpoint=good)
     # a tampered array is caught by the digest
     with np.load(good) as f:

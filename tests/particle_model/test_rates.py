@@ -68,7 +68,7 @@ def measure_early_rate(seeds, *, N0=20000, r1=0.025, dt=0.02, T=0.5, points=256)
         rng = np.random.default_rng([seed, 99])
         sim = Simulation(scene, seed=seed, initial=dict(x=_non_overlapping(rng, N0, L, R),
                                                         a=np.ones(N0, np.int64)))
-        for step in range(sim.plan.n_steps):
+        for step in range(sim.time_grid.n_steps):
             N1 = float(sim.tallies.count[1])
             u_hat = flow.projected(sim.modes, sim.v_hat)
             _, G = flow.velocity_gradient(sim.modes, u_hat, sim.x[rng.integers(0, sim.n,

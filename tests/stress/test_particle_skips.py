@@ -148,7 +148,7 @@ def test_list_reuse_equals_a_rebuild_every_step():
     reuse, ds_reuse = _run(scene, 6)
     fresh, ds_fresh = _run(scene, 6, list_reuse=False)
     n_reuse, n_fresh = reuse.counters["builds"], fresh.counters["builds"]
-    assert n_reuse < 0.5 * n_fresh and n_fresh == fresh.plan.n_steps
+    assert n_reuse < 0.5 * n_fresh and n_fresh == fresh.time_grid.n_steps
     for name in ("n_aggregates", "collisions", "size_snapshots"):
         assert np.array_equal(ds_reuse[name].values, ds_fresh[name].values), name
     _same_data(ds_reuse, ds_fresh, rtol=1e-12)
@@ -180,7 +180,7 @@ def test_reused_list_finds_the_brute_force_contacts_every_step(monkeypatch, chan
 
     monkeypatch.setattr(collide, "candidate_events", checked)
     sim, _ = _run(scene, 7)
-    assert seen["steps"] == sim.plan.n_steps and seen["contacts"] > 100
+    assert seen["steps"] == sim.time_grid.n_steps and seen["contacts"] > 100
     assert seen["reused"] > 0.3 * seen["steps"]
 
 
@@ -200,24 +200,24 @@ def test_event_closed_exposure_equals_the_per_step_histogram():
     boundary, at most h per count change."""
     scene = _scene(aggregates__gamma=2.0)
     sim = Simulation(scene, seed=8)
-    plan, tal = sim.plan, sim.tallies
-    sim.advance(plan.average_from)
+    tg, tal = sim.time_grid, sim.tallies
+    sim.advance(tg.average_from)
     changes = _count_changes(tal)
-    riemann = plan.h * tal.count.astype(float)
+    riemann = tg.h * tal.count.astype(float)
 
     def add(s):
-        if s.step < plan.n_steps:
-            riemann[:] += plan.h * s.tallies.count
+        if s.step < tg.n_steps:
+            riemann[:] += tg.h * s.tallies.count
 
     sim.advance(on_step=add)
     ds = to_dataset(sim)
     changes = _count_changes(sim.tallies) - changes
-    window = plan.t_end - plan.average_from * plan.h
+    window = tg.t_end - tg.average_from * tg.h
     exact = ds.steady_distribution.values * window
     K = exact.size
     assert changes > 1000
     gap = np.abs(exact - riemann[1:K + 1]).sum() + riemann[K + 1:].sum()
-    assert gap <= changes * plan.h
+    assert gap <= changes * tg.h
     assert gap > 0.0  # events do fall inside steps
     assert math.isclose(exact @ np.arange(1, K + 1), sim.N0 * window, rel_tol=1e-12)
 

@@ -83,7 +83,7 @@ def _run_checked(scene, seed=0, *, every_step=True, audit=None):
     sim.advance(on_step=_check_state if every_step else None, on_break_up=audit)
     _check_state(sim)
     ds = to_dataset(sim)
-    _check_dataset(ds, scene.particles.N0, sim.plan.t_end)
+    _check_dataset(ds, scene.particles.N0, sim.time_grid.t_end)
     return sim, ds
 
 
@@ -156,7 +156,7 @@ def test_motion_is_the_exact_update_at_every_stiffness(St1, dt):
     lag = St * -math.expm1(-ratio) if St > 0 else 0.0
     sim = Simulation(scene, seed=1)
     n = sim.n
-    while sim.step < sim.plan.n_steps:
+    while sim.step < sim.time_grid.n_steps:
         x0, v0 = sim.x[:n].copy(), sim.v[:n].copy()
         sim.advance(sim.step + 1)
         w = sim.u[:n].copy()
@@ -279,7 +279,7 @@ def test_fractal_dimension_range(df, checked_breakups):
     for w in caught:  # a huge open aggregate (df = 1.2) is announced, not silent
         assert "exceeds L/4" in str(w.message)
     assert int(ds[nm.COLLISIONS].sum()) + ds[nm.COLLISIONS].attrs["not_listed"] > 100
-    assert checked_breakups["passes"] == sim.plan.n_steps  # every step after the first + final
+    assert checked_breakups["passes"] == sim.time_grid.n_steps  # every step after the first + final
     assert checked_breakups["events"] > 10
 
 
@@ -346,7 +346,7 @@ def test_nothing_can_break():
                    run__t_end=3.0)
     sim, ds = _run_checked(scene, seed=9)
     assert int(ds[nm.BREAKUPS].sum()) == 0 and sim.counters["shear_points"] == 0
-    assert sim.counters["breakup_passes_skipped"] == sim.plan.n_steps  # steps 1.. and t_end
+    assert sim.counters["breakup_passes_skipped"] == sim.time_grid.n_steps  # steps 1.. and t_end
     assert int(ds[nm.COLLISIONS].sum()) > 300
     assert (np.diff(ds[nm.N_AGGREGATES].values) <= 0).all()
 
@@ -423,9 +423,9 @@ def test_resume_from_any_step_is_bit_for_bit(tmp_path, where):
     scene = _scene(particles__N0=1500, particles__r1=0.05, run__t_end=2.0)
     whole = particle_model.run(scene, seed=13)
     sim = Simulation(scene, seed=13)
-    plan = sim.plan
-    to = dict(start=0, first=1, output=plan.output_stride, average_from=plan.average_from,
-              last=plan.n_steps, done=None)[where]
+    tg = sim.time_grid
+    to = dict(start=0, first=1, output=tg.output_stride, average_from=tg.average_from,
+              last=tg.n_steps, done=None)[where]
     sim.advance(to)
     path = ckpt.save(sim, tmp_path / "run.ckpt")
     assert particle_model.run(scene, seed=13, checkpoint=path).identical(whole)
