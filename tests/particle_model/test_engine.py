@@ -1,9 +1,11 @@
 """The engine as a whole: invariants every step, determinism (reruns, thread counts,
 checkpoint and resume), the Dataset's contents, the process switches."""
 
+import functools
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -12,8 +14,11 @@ import pytest
 import particle_model
 from compare import names as nm
 from compare.scene import Scene, load_scene
+from compare.threads import one_thread_env
 from particle_model import checkpoint as ckpt
 from particle_model.engine import Simulation
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _scene(**changes):
@@ -88,7 +93,22 @@ def test_same_seed_gives_identical_output_and_another_seed_does_not():
     assert not np.array_equal(one[nm.N_AGGREGATES].values, three[nm.N_AGGREGATES].values)
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
+def on_two_threads(test):
+    """Run the test here where Numba has two threads or more, else in a child pytest with
+    NUMBA_NUM_THREADS = 2 (its failure is this test's): never skipped."""
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        if numba.config.NUMBA_NUM_THREADS >= 2:
+            return test(*args, **kwargs)
+        env = {**one_thread_env(), "NUMBA_NUM_THREADS": "2"}
+        node = f"{Path(__file__).relative_to(ROOT)}::{test.__name__}"
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                               node], cwd=ROOT, env=env, capture_output=True, text=True)
+        assert proc.returncode == 0 and " passed" in proc.stdout, proc.stdout[-4000:]
+    return run
+
+
+@on_two_threads
 def test_result_does_not_depend_on_the_number_of_threads():
     scene = _scene()
     before = numba.get_num_threads()
@@ -102,7 +122,7 @@ def test_result_does_not_depend_on_the_number_of_threads():
     assert one.identical(two)
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
+@on_two_threads
 def test_the_contact_search_in_chunks_on_two_threads_finds_what_one_chunk_finds(monkeypatch):
     """`collide.step_events` in EVENT_CHUNKS chunks on two threads (forced on every step by
     PARALLEL_WORK = 0, with its per-chunk buffers overflowing and retried in this dense
