@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.errors import MassBeyondGrid, NotSteady, UsageError
 from compare.io import atomic_open, write_text
 from compare.scene import CALIBRATED, Scene
 
@@ -122,11 +123,11 @@ def read_points(path: str | Path, *, keys=None) -> Points:
     except OSError as exc:
         raise FileNotFoundError(f"points table {path} cannot be read: {exc}") from None
     if not rows:
-        raise ValueError(f"points table {path} has no rows")
+        raise UsageError(f"points table {path} has no rows")
     need = {"model", "alpha_inf", "tau_inf"} | ({"key"} if keys is not None else set())
     missing = sorted(need - set(rows[0]))
     if missing:
-        raise ValueError(f"points table {path} lacks the column {missing[0]!r}: it needs "
+        raise UsageError(f"points table {path} lacks the column {missing[0]!r}: it needs "
                          + ", ".join(sorted(need)))
     keys = None if keys is None else set(keys)
     columns = [c for c in POINT_FIELDS if c in rows[0]]
@@ -158,7 +159,7 @@ def read_points(path: str | Path, *, keys=None) -> Points:
                                alpha_inf=a, alpha_inf_se=a_se, tau_inf=t, tau_inf_se=t_se,
                                realizations=len(members)))
     if not out:
-        raise ValueError(f"points table {path} has no point whose particle rows all have "
+        raise UsageError(f"points table {path} has no point whose particle rows all have "
                          f"a steady alpha_inf and tau_inf (model = 'particle', steady not "
                          f"false" + (", key among the plan's" if keys is not None else "")
                          + ")")
@@ -191,10 +192,10 @@ def holdout_mask(observations, *, every: int | None = None,
     "variant=uniform" or "gamma=4"); neither: none."""
     n = len(observations)
     if every is not None and where is not None:
-        raise ValueError("hold out by one rule: every k-th point or column=value, not both")
+        raise UsageError("hold out by one rule: every k-th point or column=value, not both")
     if every is not None:
         if int(every) < 2:
-            raise ValueError(f"holdout every = {every!r} is out of range: must be an "
+            raise UsageError(f"holdout every = {every!r} is out of range: must be an "
                              f"integer >= 2 (every k-th point held out)")
         return (np.arange(n) % int(every)) == int(every) - 1
     if where is not None:
@@ -202,7 +203,7 @@ def holdout_mask(observations, *, every: int | None = None,
         column, value = column.strip(), value.strip()
         known = sorted(set().union(*(o.columns for o in observations)))
         if not sep or column not in known:
-            raise ValueError(f"holdout {where!r} is not column=value with a column among "
+            raise UsageError(f"holdout {where!r} is not column=value with a column among "
                              + ", ".join(known))
 
         def same(text):
@@ -399,6 +400,7 @@ class _Model:
     def __call__(self, theta, which):
         """(values [point, target], derivatives [point, target, parameter]) at theta for
         the points `which` (indices)."""
+        from smoluchowski_model import SolverError
         from smoluchowski_model.sensitivity import sensitivity
 
         theta = tuple(float(v) for v in theta)
@@ -412,9 +414,9 @@ class _Model:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)
                         ds = sensitivity(scene, list(self.parameters))
-                except (ValueError, RuntimeError) as exc:
-                    # no steady state at these factors (runaway growth): a trial step the
-                    # fit must reject
+                except (NotSteady, MassBeyondGrid, SolverError) as exc:
+                    # no steady state at these factors (runaway growth, mass past the
+                    # grid, a solve that gave up): a trial step the fit must reject
                     self.failures.append(f"point {i} at factors {theta}: {exc}")
                     nan = np.full(len(self.targets), np.nan)
                     self.cache[key] = (nan, np.zeros((len(self.targets),
@@ -449,24 +451,24 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     fittable = [f for f in SENSITIVITY_FIELDS if f != "particles.N0"]
     for p in parameters:
         if p not in fittable:
-            raise ValueError(f"parameter {p!r} cannot be fitted: must be one of "
+            raise UsageError(f"parameter {p!r} cannot be fitted: must be one of "
                              + ", ".join(repr(f) for f in fittable))
     if not parameters or len(set(parameters)) != len(parameters):
-        raise ValueError(f"parameters {list(parameters)}: give one or more, each once")
+        raise UsageError(f"parameters {list(parameters)}: give one or more, each once")
     bad = sorted(set(targets) - set(TARGETS))
     if bad or not targets:
-        raise ValueError(f"target {bad[0] if bad else None!r} is unknown: must be among "
+        raise UsageError(f"target {bad[0] if bad else None!r} is unknown: must be among "
                          + ", ".join(repr(t) for t in TARGETS))
     observations = list(observations)
     n = len(observations)
     held = np.zeros(n, dtype=bool) if held_out is None else np.asarray(held_out, dtype=bool)
     if held.shape != (n,):
-        raise ValueError(f"held_out has {held.size} entries for {n} observations")
+        raise UsageError(f"held_out has {held.size} entries for {n} observations")
     fit_idx = np.flatnonzero(~held)
     if fit_idx.size == 0:
-        raise ValueError("every point is held out: keep at least one to fit")
+        raise UsageError("every point is held out: keep at least one to fit")
     if fit_idx.size * len(targets) < len(parameters):
-        raise ValueError(f"{fit_idx.size} fitted points x {len(targets)} targets cannot "
+        raise UsageError(f"{fit_idx.size} fitted points x {len(targets)} targets cannot "
                          f"determine {len(parameters)} parameters")
     closure = base.meanfield.closure if closure is None else closure
     scenes = [point_scene(base, o, closure=closure) for o in observations]

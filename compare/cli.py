@@ -12,7 +12,9 @@
 
 Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
 run that cannot go on (runaway growth, a corrupt checkpoint, a full disk, Ctrl-C) is one line
-naming the cause and what to do, exit status 1 (130 for Ctrl-C).
+naming the cause and what to do, exit status 1 (130 for Ctrl-C). Each is a
+`compare.errors.ProjectError`, told apart by its type. Any other exception is a fault of the
+code: one line, exit status 70, and its traceback with `compare --debug ...`.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from compare.errors import UsageError
+from compare.errors import ProjectError, UsageError
 from compare.io import OUT_ROOT, PAPER_DATA
 from compare.options import (
     SET_HELP,
@@ -397,6 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = Parser(prog="compare", description=__doc__.split("\n\n")[0] + "\n\n"
                      + __doc__.split("\n\n")[1], formatter_class=fmt)
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error (default: one line)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=Parser)
 
@@ -579,7 +583,7 @@ def configure(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from compare.runner import RunError, os_message
+    from compare.runner import os_message
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -595,10 +599,10 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
-    except (UsageError, FileNotFoundError, ValueError) as exc:
+    except FileNotFoundError as exc:
         print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except RunError as exc:
+    except ProjectError as exc:        # UsageError 2, RunError and the others 1, Ctrl-C 130
         print(f"compare: error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except OSError as exc:
@@ -609,6 +613,12 @@ def main(argv: list[str] | None = None) -> int:
         print("compare: interrupted: results finished so far are kept; run the same command "
               "again to go on", file=sys.stderr)
         return 130
+    except Exception as exc:           # a fault of the code: its traceback with --debug
+        if args.debug:
+            raise
+        print(f"compare: internal error: {type(exc).__name__}: {_one_line(exc)} (run again "
+              f"with --debug for the traceback)", file=sys.stderr)
+        return 70
     finally:
         warnings.showwarning = shown
 

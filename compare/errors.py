@@ -1,11 +1,45 @@
-"""The error a user's own input raises: a scene value, a name (report, sweep, scale) or a
-command-line form that is not allowed. The message names what was given and what is
-allowed; the command line prints it without a traceback."""
+"""The project's expected failures, one type per cause, all `ProjectError`s: the command line
+shows one as a single line (its message names what was given and what to change) and exits
+with its `exit_code`; any other exception is a fault of the code and shows a traceback.
+
+- `UsageError`: the user asked for something not allowed (a scene value, a name, a
+  command-line form); exit status 2.
+- `NotSteady`: no steady state was reached where the answer needs one.
+- `MassBeyondGrid`: the mean field's mass passes its grid's end (`meanfield.max_size`).
+- `RunawayGrowth`: aggregates grow about as large as the box.
+- `DamagedResult`: a stored result or checkpoint cannot be read.
+"""
 
 from __future__ import annotations
 
-__all__ = ["UsageError"]
+__all__ = ["DamagedResult", "MassBeyondGrid", "NotSteady", "ProjectError", "RunawayGrowth",
+           "UsageError"]
 
 
-class UsageError(ValueError):
+class ProjectError(Exception):
+    """An expected failure whose type says its cause and whose message says what to do."""
+
+    exit_code = 1
+
+
+class UsageError(ProjectError, ValueError):
     """The user asked for something that is not allowed; the message says what is."""
+
+    exit_code = 2
+
+
+class NotSteady(ProjectError, ValueError):
+    """No steady state within the run: alpha_inf, tau_inf and what depends on them are not
+    defined."""
+
+
+class MassBeyondGrid(ProjectError, RuntimeError):
+    """Mass of the mean field passes the end of its size grid (meanfield.max_size)."""
+
+
+class RunawayGrowth(ProjectError, RuntimeError):
+    """The aggregates outgrow the periodic box: most of the mass in box-sized aggregates."""
+
+
+class DamagedResult(ProjectError, RuntimeError):
+    """A stored result or checkpoint that cannot be read; the message says which file."""

@@ -32,6 +32,8 @@ from typing import Callable
 
 import numpy as np
 
+from compare import errors
+from compare.errors import ProjectError
 from compare.io import read_dataset, write_dataset
 from compare.scene import MODELS, MeanField, Scene, check_runnable
 
@@ -54,15 +56,23 @@ RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "or enlarge the box (flow.L)")
 
 
-class RunError(RuntimeError):
+class RunError(ProjectError, RuntimeError):
     """A run that cannot go on for a reason the user can act on; the message is one line
     that names the cause and what to do."""
 
     exit_code = 1
 
 
-class RunawayGrowth(RunError):
+class RunawayGrowth(RunError, errors.RunawayGrowth):
     """Most of the mass has gone into aggregates about as large as the box."""
+
+
+class DamagedResult(RunError, errors.DamagedResult):
+    """A result file or checkpoint that cannot be read: delete it to compute it again."""
+
+
+class MassBeyondGrid(RunError, errors.MassBeyondGrid):
+    """The mean field's mass passes its grid's end."""
 
 
 class Interrupted(RunError):
@@ -141,9 +151,14 @@ def read_result(path: Path):
     """A result written before; a damaged one is a one-line error saying what to do."""
     try:
         return read_dataset(path)
-    except Exception as exc:   # h5py, h5netcdf and xarray each raise their own kinds
-        raise RunError(f"result {path} cannot be read ({_one_line(exc)}): it is damaged; "
-                       f"delete it (rm '{path}') to compute it again") from None
+    except OSError as exc:
+        if exc.errno is not None:          # the system's refusal, not the file's content
+            raise RunError(os_message(exc, f"reading {path}")) from None
+        damage = exc                       # h5py: no HDF5 file, or a cut one
+    except (ValueError, KeyError) as exc:  # h5netcdf / xarray: HDF5 but no sound netCDF
+        damage = exc
+    raise DamagedResult(f"result {path} cannot be read ({_one_line(damage)}): it is "
+                        f"damaged; delete it (rm '{path}') to compute it again") from None
 
 
 def write_result(ds, path: Path) -> Path:
@@ -212,13 +227,6 @@ def _one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
-def _stale(exc) -> bool:
-    """A checkpoint of another engine version, scene, seed or plan: to be replaced, not a
-    corrupt file."""
-    text = str(exc)
-    return any(s in text for s in ("format version", "belongs to", "run plan"))
-
-
 def snapshot_interval(scene: Scene) -> float:
     """About t_end / SNAPSHOTS, a whole number of output intervals."""
     out = scene.run.output_interval
@@ -241,14 +249,14 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
     if path is not None and path.exists():
         try:
             ck.load(path, sim)
-        except ck.CheckpointError as exc:
-            if not _stale(exc):
-                raise RunError(f"{exc}; delete it (rm '{path}') to run realization seed "
-                               f"{seed} from the start") from None
+        except ck.StaleCheckpoint as exc:
             warnings.warn(f"{exc}: replaced by a fresh run", RuntimeWarning, stacklevel=2)
             path.unlink(missing_ok=True)
             sim = particle_model.Simulation(scene, seed=seed,
                                             snapshot_interval=snapshot_interval(scene))
+        except ck.CheckpointError as exc:
+            raise DamagedResult(f"{exc}; delete it (rm '{path}') to run realization seed "
+                                f"{seed} from the start") from None
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -292,17 +300,13 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
 
     try:
         sim.advance(progress=bar, on_step=on_step)
-    except RunError:
-        raise
-    except RuntimeError as exc:
-        _, largest, radius = _big_aggregates(sim, 0.0)
-        if runaway_stop(largest, radius, sim.N0, sim.L):
+    except particle_model.StepTooLong as exc:
+        if runaway_stop(exc.largest, exc.radius, sim.N0, sim.L):
             # the engine's "aggregates move more than L/8 in one step" is here the settling
             # of aggregates near the box size, not a too long step
-            extra = (", settling more than L/8 in one step" if "in one step" in str(exc)
-                     else f" ({_one_line(exc)})")
             raise RunawayGrowth(_runaway_message(
-                sim, seed, RUNAWAY_RADIUS_AT_STOP * sim.L, extra=extra)) from None
+                sim, seed, RUNAWAY_RADIUS_AT_STOP * sim.L,
+                extra=", settling more than L/8 in one step")) from None
         raise RunError(f"particle realization seed {seed} stopped at t = {sim.time:.4g} "
                        f"tau_f: {exc}") from None
     finally:
@@ -397,12 +401,14 @@ def run_smoluchowski(scene: Scene, *, progress: bool = False):
 
     try:
         return smoluchowski_model.solve(scene, progress=progress)
-    except RuntimeError as exc:
-        advice = ("raise meanfield.max_size or set it to \"auto\""
-                  if "max_size" in str(exc) or "grid" in str(exc)
-                  else "try meanfield.solver = \"kvaerno5\" or a looser meanfield.rtol")
+    except errors.MassBeyondGrid as exc:
+        raise MassBeyondGrid(f"the mean-field solve of scene {scene.name!r} failed: "
+                             f"{_one_line(exc)}; raise meanfield.max_size or set it to "
+                             f"\"auto\"") from None
+    except smoluchowski_model.SolverError as exc:
         raise RunError(f"the mean-field solve of scene {scene.name!r} failed: "
-                       f"{' '.join(str(exc).split())}; {advice}") from None
+                       f"{_one_line(exc)}; try meanfield.solver = \"kvaerno5\" or a looser "
+                       f"meanfield.rtol") from None
 
 
 def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | None = None,

@@ -22,7 +22,7 @@ from compare.io import atomic_open
 from . import cells, neighbours
 from .tallies import PairTally, Tallies
 
-__all__ = ["CheckpointError", "save", "load", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["CheckpointError", "StaleCheckpoint", "save", "load", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "particle_model.checkpoint"
 FORMAT_VERSION = 5  # bump with every change of the array layout below
@@ -42,6 +42,11 @@ PAIRS = Tallies.PAIRS
 
 class CheckpointError(RuntimeError):
     """A checkpoint file is corrupt, of another format, or of another run."""
+
+
+class StaleCheckpoint(CheckpointError):
+    """A sound checkpoint of another engine version, scene, seed or time grid: to be
+    replaced by a fresh run, not a damaged file."""
 
 
 def _time_grid_dict(tg) -> dict:
@@ -140,7 +145,7 @@ def load(path, sim) -> None:
     version = meta.get("version")
     reads = (FORMAT_VERSION, *OLDER_READ)
     if version not in reads:
-        raise CheckpointError(f"checkpoint {path} has format version {version}; this engine "
+        raise StaleCheckpoint(f"checkpoint {path} has format version {version}; this engine "
                               f"reads versions {', '.join(map(str, reads))}")
     needed = set(KEYS) | {k for k, since in SINCE.items() if version >= since}
     missing = sorted(needed - set(arrays))
@@ -151,13 +156,13 @@ def load(path, sim) -> None:
         raise CheckpointError(f"checkpoint {path} is corrupt: its arrays do not match "
                               f"their digest")
     if meta["scene_hash"] != sim.scene.content_hash():
-        raise CheckpointError(f"checkpoint {path} belongs to another scene (hash "
+        raise StaleCheckpoint(f"checkpoint {path} belongs to another scene (hash "
                               f"{meta['scene_hash']}, this run {sim.scene.content_hash()})")
     if meta["seed"] != sim.seed:
-        raise CheckpointError(f"checkpoint {path} belongs to seed {meta['seed']}, not "
+        raise StaleCheckpoint(f"checkpoint {path} belongs to seed {meta['seed']}, not "
                               f"{sim.seed}")
     if meta["plan"] != _time_grid_dict(sim.time_grid):
-        raise CheckpointError(f"checkpoint {path} was written for another time grid "
+        raise StaleCheckpoint(f"checkpoint {path} was written for another time grid "
                               f"{meta['plan']} (this run {_time_grid_dict(sim.time_grid)}): "
                               f"t_end, average_from and snapshot_interval must match")
     n, K = int(meta["n"]), int(meta["a_max"]) + 1

@@ -9,6 +9,7 @@ import jax
 import numpy as np
 
 from compare import names
+from compare.errors import MassBeyondGrid, ProjectError
 from compare.scene import SOLVERS
 
 from .closures import check_fragments, fragmentation_operator
@@ -26,12 +27,13 @@ __all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVE
 DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")   # `reference` (diffrax imported there only)
 
 
-class GridOverflowError(RuntimeError):
+class GridOverflowError(MassBeyondGrid):
     """Mass left the grid beyond the tolerance and strict=True was asked for."""
 
 
-class SolverError(RuntimeError):
-    """The time integration stopped before the end time."""
+class SolverError(ProjectError, RuntimeError):
+    """The time integration stopped before the end time, or its answer is not to be
+    trusted (the message says what to change: the solver or its tolerance)."""
 
 
 NEGATIVE_MASS = 1e-4   # fraction of the mass in negative concentrations that is flagged

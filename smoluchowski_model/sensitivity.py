@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from compare import names
+from compare.errors import NotSteady
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws
@@ -330,7 +331,8 @@ def sensitivity(scene, fields, *, kernel=None, closure=None) -> xr.Dataset:
     per l_f^3), field_value (the scene's values). kernel / closure as in `solve`; a kernel
     or closure given as arrays does not depend on scene fields (only collision_efficiency,
     breakup_rate_factor and N0 then move it). The grid is the one `solve` used, held fixed.
-    Raises ValueError for an unknown field and when the scene has no steady state.
+    Raises ValueError for an unknown field and `NotSteady` when the scene has no steady
+    state.
     """
     fields = [fields] if isinstance(fields, str) else list(fields)
     if not fields:
@@ -346,7 +348,7 @@ def sensitivity(scene, fields, *, kernel=None, closure=None) -> xr.Dataset:
         warnings.simplefilter("ignore", RuntimeWarning)
         ds = solve(scene, kernel=kernel, closure=closure, snapshots=2)
     if not ds.attrs["steady"]:
-        raise ValueError(f"scene {scene.name!r} reaches no steady state: alpha_inf and "
+        raise NotSteady(f"scene {scene.name!r} reaches no steady state: alpha_inf and "
                          f"tau_inf have no derivatives")
     law = shear_laws.shear_law(scene)
     model = build_model(scene, kernel=kernel, closure=closure,
@@ -426,7 +428,7 @@ def _tau_sensitivity(scene, model, system, tables, tangents, scales, dlog_mass):
     res = ndf_solve(fwd, Y0, np.zeros(1), rtol=mf.rtol, atol=mf.atol, t_end=t_end,
                     steady_mask=mask)
     if int(res.status) != 2:
-        raise ValueError(f"scene {scene.name!r}: the forward sensitivities reach no steady "
+        raise NotSteady(f"scene {scene.name!r}: the forward sensitivities reach no steady "
                          f"state by t = {float(res.t):.6g} (status {int(res.status)})")
     Y = np.asarray(res.y)
     yT = Y[:n_state]

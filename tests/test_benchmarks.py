@@ -130,13 +130,13 @@ def tiny():
 
 
 def _tiny_plan(base, *, fast=False):
-    ref = sa.Setting("reference", "reference",
+    ref = sa.SolveSetting("reference", "reference",
                      {"meanfield.grid": "discrete", **sa.tolerances(1e-10)})
-    checks = [sa.Setting("check: same as reference", "check",
+    checks = [sa.SolveSetting("check: same as reference", "check",
                          {"meanfield.grid": "discrete", **sa.tolerances(1e-10)})]
-    settings = [sa.Setting("rtol=1e-3", "rtol", sa.tolerances(1e-3)),
-                sa.Setting("ratio=1.2", "grid_ratio", {"meanfield.grid_ratio": 1.2}),
-                sa.Setting("steady_state", "steady_state", {}, "steady_state")]
+    settings = [sa.SolveSetting("rtol=1e-3", "rtol", sa.tolerances(1e-3)),
+                sa.SolveSetting("ratio=1.2", "grid_ratio", {"meanfield.grid_ratio": 1.2}),
+                sa.SolveSetting("steady_state", "steady_state", {}, "steady_state")]
     return ref, checks, settings
 
 

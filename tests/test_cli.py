@@ -4,6 +4,7 @@
 import pytest
 
 from compare import cli
+from compare.errors import NotSteady, UsageError
 
 
 def test_scenes_lists_the_named_scenes(capsys):
@@ -60,3 +61,35 @@ def test_bad_arguments_are_one_line_errors(args, needle, tmp_path, compare_cli,
     assert proc.returncode == 2
     one_line_error(proc, needle)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("error, code, prefix", [
+    (UsageError("calibrate: holdout every = 1 is out of range"), 2, "compare: error: "),
+    (NotSteady("scene x reaches no steady state"), 1, "compare: error: "),
+    (ValueError("not a usage error: a fault of the code"), 70, "compare: internal error: "),
+    (ImportError("No module named 'h5netcdf'"), 70, "compare: internal error: "),
+])
+def test_errors_are_told_apart_by_type(monkeypatch, capsys, error, code, prefix):
+    """A ProjectError is one line with its exit status; any other exception (a bare
+    ValueError included) is a fault of the code: one line naming its type and --debug, exit
+    status 70, and with --debug its traceback."""
+    def fail(args):
+        raise error
+
+    real = cli.build_parser
+
+    def parser():
+        p = real()
+        sub = next(a for a in p._actions if a.dest == "command")
+        sub.choices["show"].set_defaults(func=fail)
+        return p
+
+    monkeypatch.setattr(cli, "build_parser", parser)
+    assert cli.main(["show", "paper"]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(prefix), err
+    assert str(error) in err[0]
+    if code == 70:
+        assert type(error).__name__ in err[0] and "--debug" in err[0]
+        with pytest.raises(type(error)):
+            cli.main(["--debug", "show", "paper"])

@@ -1,10 +1,13 @@
 """Every report module runs at tiny size, and none is left without a test."""
 
+import functools
+import importlib
 import pkgutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
 import reports
 from compare.scene import load_scene
@@ -13,10 +16,81 @@ TESTED: set[str] = set()
 
 
 def covers(name):
+    """Mark the test that runs report module `name`; the test fails unless it calls
+    reports.<name>.main."""
     def mark(fn):
         TESTED.add(name)
-        return fn
+
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            module = importlib.import_module(f"reports.{name}")
+            real, calls = module.main, []
+
+            def spy(*a, **k):
+                calls.append(1)
+                return real(*a, **k)
+
+            module.main = spy
+            try:
+                out = fn(*args, **kwargs)
+            finally:
+                module.main = real
+            assert calls, f"the test of report {name} does not run reports.{name}.main"
+            return out
+        return run
     return mark
+
+
+def empty_axes(fig) -> list[str]:
+    """The axes of a figure that show no data: no line with a finite point, no filled or
+    marker collection, no patch, no image (axes turned off and colour bars aside)."""
+    out = []
+    for ax in fig.axes:
+        if not (ax.get_visible() and ax.axison) or ax.get_label() == "<colorbar>":
+            continue
+        lines = any(np.isfinite(line.get_xydata()).all(axis=1).any()
+                    for line in ax.lines if line.get_visible() and len(line.get_xydata()))
+        collections = any(len(c.get_paths()) or len(c.get_offsets())
+                          for c in ax.collections if c.get_visible())
+        patches = any(p.get_visible() for p in ax.patches)
+        if not (lines or collections or patches or ax.images):
+            out.append(ax.get_title() or ax.get_ylabel() or f"axes {fig.axes.index(ax)}")
+    return out
+
+
+# Fig. 3 at the tiny scale: its base sees no break-up within its few tau_f and its mean
+# field no steady state, so the panel is empty (tests/test_figures.py draws it from a tiny
+# scene that does both)
+EMPTY_AT_TINY_SCALE = {"fig3_fragments.png"}
+
+
+@pytest.fixture(autouse=True)
+def figures_show_data(monkeypatch):
+    """Every figure a report saves here shows data in every axes: an empty panel (a curve
+    of NaN, a sweep with no points) fails the test that made it."""
+    real = Figure.savefig
+
+    def checked(fig, *args, **kwargs):
+        name = Path(str(args[0])).name if args else ""
+        empty = empty_axes(fig)
+        assert name in EMPTY_AT_TINY_SCALE or not empty, \
+            f"figure {name} has axes without data: {empty}"
+        return real(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", checked)
+
+
+def assert_figure(path: Path, *, width: int = 300, height: int = 200) -> None:
+    """A PNG that decodes, at least width x height pixels, with data drawn in colour (the
+    frames and text are grey: at least 1e-3 of the pixels saturated), Fig. 3 at the tiny
+    scale aside (EMPTY_AT_TINY_SCALE)."""
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(path)[..., :3]
+    assert img.shape[0] >= height and img.shape[1] >= width, (path, img.shape)
+    if Path(path).name not in EMPTY_AT_TINY_SCALE:
+        coloured = float((img.max(axis=-1) - img.min(axis=-1) > 0.25).mean())
+        assert coloured > 1e-3, (path, coloured)
 
 
 def tiny_scene():
@@ -30,7 +104,7 @@ def test_physics_page(tmp_path):
     page = physics.main(tmp_path, tiny_scene())
     text = page.read_text()
     for fig in ("aggregate_laws.png", "fragment_laws.png", "shear_law.png"):
-        assert (tmp_path / fig).stat().st_size > 10_000
+        assert_figure(tmp_path / fig)
         assert fig in text
     assert "regenerate:" in text and "hash" in text
 
@@ -55,8 +129,8 @@ def test_paper_figures_at_tiny_scale(name, cache, tmp_path):
 
     module = importlib.import_module(f"reports.{name}")
     path = module.main(tmp_path, root=cache, **TINY)
-    assert path.exists() and path.stat().st_size > 10_000
     assert path.name == f"{name}.png"
+    assert_figure(path)
 
 
 @covers("paper")
@@ -71,6 +145,19 @@ def test_paper_report_at_tiny_scale(cache, tmp_path):
     verdicts = [r.rsplit("|", 2)[-2].strip() for r in rows]
     assert len(verdicts) >= 6
     assert set(verdicts) <= {"**reproduced**", "**not reproduced**"}
+    # the ordering rows' verdicts agree with the alpha_inf values they print (rounded to 3
+    # digits: an order strict in print is strict, and a true order is at least weak in print)
+    ordering = [r for r in rows if r.startswith(
+        ("| alpha_inf: large-scale > uniform > erosion (particles) |",
+         "| alpha_inf: large-scale > uniform > erosion (mean field) |"))]
+    assert len(ordering) == 2, ordering
+    for row in ordering:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        a = {rule: float(v) for rule, v in (part.split() for part in cells[1].split(", "))}
+        strict = a["large_scale"] > a["uniform"] > a["erosion"]
+        weak = a["large_scale"] >= a["uniform"] >= a["erosion"]
+        assert ((cells[2] == "**reproduced**" and weak)
+                or (cells[2] == "**not reproduced**" and not strict)), row
     assert "seeds:" in page and "versions:" in page
     for fig in FIGURES:
         assert f"{fig}.png" in page
@@ -81,11 +168,13 @@ def test_quick_report_at_tiny_scale(tmp_path):
     from compare.sweep import get_scale
     from reports import quick
 
-    scene = get_scale("tiny").base_scene()
+    # weaker aggregates than the tiny base: break-ups, so that every panel has data
+    scene = get_scale("tiny").base_scene().updated({"aggregates.gamma": 2.0})
     page = quick.main(tmp_path, scene, progress=False).read_text()
     assert "## Agreement" in page and "alpha_inf" in page and "tau_inf" in page
-    for fig in ("mean_size.png", "distribution.png", "fragments.png", "physics.md"):
-        assert (tmp_path / fig).exists()
+    for fig in ("mean_size.png", "distribution.png", "fragments.png"):
+        assert_figure(tmp_path / fig)
+    assert (tmp_path / "physics.md").is_file()
 
 
 # modules of reports/ that are not a report: the registry and the drawing code the figures
@@ -103,20 +192,13 @@ def test_every_report_module_has_a_test():
     assert not missing, f"report modules without a test: {sorted(missing)}"
 
 
-@pytest.mark.parametrize("name", report_modules())
-def test_report_modules_have_main(name):
-    import importlib
-
-    module = importlib.import_module(f"reports.{name}")
-    assert callable(getattr(module, "main", None))
-
-
 @covers("kernels")
 def test_kernel_figure_at_tiny_scale(cache, tmp_path):
     from reports import kernels
 
     path = kernels.main(tmp_path, root=cache, **TINY)
-    assert path.name == "kernels.png" and path.stat().st_size > 10_000
+    assert path.name == "kernels.png"
+    assert_figure(path)
 
 
 @covers("measured_paper")

@@ -67,7 +67,7 @@ def _volume_fraction_r1(N0: int) -> float:
 
 
 @dataclass(frozen=True)
-class Setting(accuracy.Setting):
+class RunSetting(accuracy.Setting):
     """A setting and the realizations it is run for: seeds first_seed, first_seed + 1, ..."""
     runs: int
     first_seed: int = 0
@@ -75,7 +75,7 @@ class Setting(accuracy.Setting):
 
 @dataclass(frozen=True)
 class Plan:
-    reference: Setting
+    reference: RunSetting
     settings: tuple
     skip_t_end: float
     skip_seed: int = 0
@@ -85,15 +85,15 @@ class Plan:
 
 
 def _dt(dt, runs):
-    return Setting(f"dt={dt:g}", "dt", {"run.dt": dt}, runs)
+    return RunSetting(f"dt={dt:g}", "dt", {"run.dt": dt}, runs)
 
 
 def _knob(knob, value, runs, **changes):
-    return Setting(f"{knob}={value:g}", knob, {"run.dt": BASE_DT, **changes}, runs)
+    return RunSetting(f"{knob}={value:g}", knob, {"run.dt": BASE_DT, **changes}, runs)
 
 
 FULL = Plan(
-    reference=Setting("reference", "reference", {"run.dt": 0.000625}, 12, first_seed=1000),
+    reference=RunSetting("reference", "reference", {"run.dt": 0.000625}, 12, first_seed=1000),
     settings=(_dt(0.1, 8), _dt(0.05, 8), _dt(0.02, 8), _dt(0.01, 8), _dt(0.005, 8),
               _dt(0.0025, 8), _dt(0.00125, 8),
               _knob("kmax2", 1, 4, **{"flow.kmax2": 1}),
@@ -106,7 +106,7 @@ FULL = Plan(
     skip_t_end=30.0)
 
 FAST = Plan(
-    reference=Setting("reference", "reference", {"run.dt": 0.005}, 4, first_seed=1000),
+    reference=RunSetting("reference", "reference", {"run.dt": 0.005}, 4, first_seed=1000),
     settings=(_dt(0.05, 3), _dt(0.02, 3), _dt(0.01, 3),
               _knob("kmax2", 2, 2, **{"flow.kmax2": 2}),
               _knob("N0", 2500, 2, **{"particles.N0": 2500,
@@ -214,7 +214,7 @@ def _estimates(setting, scene, runs, edges, window, subsets=True):
     return out
 
 
-def _score(est, ref, ref_split_tv):
+def _score(est, ref):
     est.e_alpha = abs(est.alpha - ref.alpha) / ref.alpha
     est.s_alpha = math.hypot(est.alpha_se, ref.alpha_se) / ref.alpha
     est.e_tau = abs(est.tau - ref.tau) / abs(ref.tau)
@@ -347,7 +347,7 @@ def _analyse(plan, base, results):
     for s in plan.settings:
         ests = _estimates(s, s.scene(base), results[s.name], edges, window)
         for est in ests:
-            _score(est, ref, split_tv)
+            _score(est, ref)
         points.extend(ests)
         whole[s.name] = ests[-1]
     whole[ref.setting] = ref

@@ -65,7 +65,7 @@ WHATS = accuracy.WHATS
 
 
 @dataclass(frozen=True)
-class Setting(accuracy.Setting):
+class SolveSetting(accuracy.Setting):
     """A setting and the call that measures it."""
     method: str = "solve"          # or "steady_state"
 
@@ -75,16 +75,18 @@ def tolerances(rtol: float) -> dict:
     return {"meanfield.rtol": rtol, "meanfield.atol": 1e-6 * rtol}
 
 
-def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], list[Setting]]:
+def plan(base: Scene, *, fast: bool = False
+         ) -> tuple[SolveSetting, list[SolveSetting], list[SolveSetting]]:
     """(reference, checks of the reference, settings) for the base scene."""
     M = base.meanfield.max_size
-    ref = Setting("reference", "reference", {"meanfield.grid": "discrete", **tolerances(1e-11)})
+    ref = SolveSetting("reference", "reference",
+                       {"meanfield.grid": "discrete", **tolerances(1e-11)})
     fine = {"meanfield.grid": "sectional", "meanfield.grid_ratio": 1.01,
             "meanfield.discrete_below": 64}
-    checks = [Setting("check: kvaerno5, ratio 1.01", "check",
+    checks = [SolveSetting("check: kvaerno5, ratio 1.01", "check",
                       {**fine, "meanfield.solver": "kvaerno5", **tolerances(1e-10)}),
-              Setting("check: ndf, ratio 1.01", "check", {**fine, **tolerances(1e-11)}),
-              Setting("check: steady_state, discrete", "check",
+              SolveSetting("check: ndf, ratio 1.01", "check", {**fine, **tolerances(1e-11)}),
+              SolveSetting("check: steady_state, discrete", "check",
                       {"meanfield.grid": "discrete", **tolerances(1e-10)}, "steady_state")]
     rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
     ratios = (1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0)
@@ -96,21 +98,21 @@ def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], li
         rtols, ratios, belows = (1e-4, 1e-6, 1e-8), (1.05, 1.1, 1.5), (8, 32)
         sizes, Ks = tuple(s for s in (200, M) if s <= M), (min(300, M),)
         corner = [(1.5, 1e-5, 8)]
-    out = [Setting(f"rtol={t:g}", "rtol", tolerances(t)) for t in rtols]
-    out += [Setting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
+    out = [SolveSetting(f"rtol={t:g}", "rtol", tolerances(t)) for t in rtols]
+    out += [SolveSetting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
             for a in ((1e-6, 1e-9, 1e-12) if not fast else (1e-9,))]
-    out += [Setting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
-    out += [Setting(f"discrete_below={d}", "discrete_below", {"meanfield.discrete_below": d})
+    out += [SolveSetting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
+    out += [SolveSetting(f"discrete_below={d}", "discrete_below", {"meanfield.discrete_below": d})
             for d in belows]
-    out += [Setting(f"max_size={s}", "max_size", {"meanfield.max_size": s}) for s in sizes]
-    out += [Setting(f"discrete K={k}", "discrete",
+    out += [SolveSetting(f"max_size={s}", "max_size", {"meanfield.max_size": s}) for s in sizes]
+    out += [SolveSetting(f"discrete K={k}", "discrete",
                     {"meanfield.grid": "discrete", "meanfield.max_size": k}) for k in Ks]
-    out += [Setting(f"solver={s}", "solver", {"meanfield.solver": s})
+    out += [SolveSetting(f"solver={s}", "solver", {"meanfield.solver": s})
             for s in (("kvaerno5", "kencarp4") if not fast else ("kvaerno5",))]
-    out += [Setting("steady_state", "steady_state", {}, "steady_state"),
-            Setting("steady_state, ratio=1.5", "steady_state",
+    out += [SolveSetting("steady_state", "steady_state", {}, "steady_state"),
+            SolveSetting("steady_state, ratio=1.5", "steady_state",
                     {"meanfield.grid_ratio": 1.5}, "steady_state")]
-    out += [Setting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
+    out += [SolveSetting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
                     {"meanfield.grid_ratio": r, "meanfield.discrete_below": d, **tolerances(t)})
             for r, t, d in corner]
     return ref, checks, out
@@ -134,7 +136,7 @@ def _call(scene: Scene, method: str):
         return sm.solve(scene, snapshots=2)
 
 
-def measure(setting: Setting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
+def measure(setting: SolveSetting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
     """Run one setting: first call, then up to `repeats` timed calls (fewer when one call
     takes longer than budget_s / repeats). Returns a JSON-able row."""
     scene = setting.scene(base)

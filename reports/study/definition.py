@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from compare.errors import UsageError
 from compare.io import OUT_ROOT, PAPER_DATA
 from compare.scene import Scene, load_scene
 
@@ -211,6 +212,6 @@ STUDIES = {"full": full_study, "tiny": tiny_study}
 
 def get_study(name: str) -> Study:
     if name not in STUDIES:
-        raise ValueError(f"study {name!r} is unknown: must be one of " + ", ".join(STUDIES))
+        raise UsageError(f"study {name!r} is unknown: must be one of " + ", ".join(STUDIES))
     return STUDIES[name]()
 
