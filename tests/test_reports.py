@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.collections import PathCollection
 from matplotlib.figure import Figure
 
 import reports
@@ -41,18 +42,28 @@ def covers(name):
     return mark
 
 
+def _finite_points(vertices) -> int:
+    v = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    return int(np.isfinite(v).all(axis=1).sum())
+
+
 def empty_axes(fig) -> list[str]:
-    """The axes of a figure that show no data: no line with a finite point, no filled or
-    marker collection, no patch, no image (axes turned off and colour bars aside)."""
+    """The axes of a figure that show no data: no line with a finite point, no collection
+    with finite vertices or offsets, no patch (stairs, bars) with finite corners, no image
+    (axes turned off and colour bars aside)."""
     out = []
     for ax in fig.axes:
         if not (ax.get_visible() and ax.axison) or ax.get_label() == "<colorbar>":
             continue
-        lines = any(np.isfinite(line.get_xydata()).all(axis=1).any()
-                    for line in ax.lines if line.get_visible() and len(line.get_xydata()))
-        collections = any(len(c.get_paths()) or len(c.get_offsets())
-                          for c in ax.collections if c.get_visible())
-        patches = any(p.get_visible() for p in ax.patches)
+        lines = any(_finite_points(line.get_xydata()) for line in ax.lines
+                    if line.get_visible() and len(line.get_xydata()))
+        # markers (scatter) are offsets of one path; bands and error bars are paths
+        collections = any(
+            _finite_points(c.get_offsets()) if isinstance(c, PathCollection) else
+            any(_finite_points(path.vertices) >= 2 for path in c.get_paths())
+            for c in ax.collections if c.get_visible())
+        patches = any(_finite_points(p.get_patch_transform().transform_path(
+            p.get_path()).vertices) >= 2 for p in ax.patches if p.get_visible())
         if not (lines or collections or patches or ax.images):
             out.append(ax.get_title() or ax.get_ylabel() or f"axes {fig.axes.index(ax)}")
     return out
