@@ -152,7 +152,7 @@ def _command(name: str, args, out_dir: Path) -> str:
 
 
 def _cmd_quick(args) -> int:
-    from reports.quick import scene_report
+    from reports.scene_page import scene_report
 
     scene = _scene_with_overrides(args)
     note_defaults(args)
@@ -259,7 +259,7 @@ def _cmd_report(args) -> int:
         if not args.scene:
             raise UsageError("compare report scene needs a scene: compare report scene "
                              "my.toml (a path or a named scene)")
-        from reports.quick import scene_report
+        from reports.scene_page import scene_report
 
         scene = _scene_with_overrides(args)
         note_defaults(args)

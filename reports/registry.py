@@ -10,7 +10,7 @@ from compare.io import OUT_ROOT
 
 REPORTS = {
     "paper": "reports.paper",
-    "quick": "reports.quick",
+    "quick": "reports.scene_page",      # the quick scene's page
     "physics": "reports.physics",
     "fig2": "reports.fig2_mean_size",
     "fig3": "reports.fig3_fragments",

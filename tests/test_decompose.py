@@ -13,7 +13,7 @@ from compare import cli, decompose, runner
 from compare import measured_meanfield as mmf
 from compare.comparison import compare_scene
 from compare.scene import Scene
-from reports import quick
+from reports import scene_page
 
 # weak aggregates (gamma = 2) in a dense suspension: the mean field is steady by t ~ 70
 TINY = Scene(name="tiny_decompose").updated({
@@ -157,6 +157,6 @@ def test_compare_decompose_reuses_the_runs_and_the_report_shows_it(folder, monke
     assert {p: p.stat().st_mtime_ns for p in out.glob("particle_*.nc")} == before
     for p in decompose.decomposition_paths(out, TINY).values():
         assert p.exists() and f"wrote {p}" in printed
-    page = quick.scene_report(TINY, out, progress=False).read_text()
+    page = scene_page.scene_report(TINY, out, progress=False).read_text()
     section = page.split("## Which part of the mean field carries the error")[1]
     assert "| measured | measured |" in section and "2 particle realizations" in section

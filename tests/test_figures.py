@@ -8,7 +8,7 @@ from matplotlib.patches import StepPatch
 
 from compare.scene import RULES
 from compare.sweep import get_scale
-from reports import figures, plots, quick
+from reports import figures, plots, scene_page
 from reports._data import comparisons
 
 TINY = dict(local=True, progress=False)
@@ -157,7 +157,7 @@ def test_distribution_sweep_figures(sweeps, which, tmp_path):
 
 
 def test_quick_scene_figures(steady, tmp_path):
-    figs = quick.draw_figures(steady)
+    figs = scene_page.draw_figures(steady)
     assert list(figs) == ["mean_size.png", "distribution.png", "fragments.png"]
     (ms,) = figs["mean_size.png"].axes
     assert "mean field <a>(t)" in legend_texts(ms) and "steady window" in ms.get_title()

@@ -174,14 +174,14 @@ def test_paper_report_at_tiny_scale(cache, tmp_path):
         assert f"{fig}.png" in page
 
 
-@covers("quick")
-def test_quick_report_at_tiny_scale(tmp_path):
+@covers("scene_page")
+def test_scene_page_at_tiny_scale(tmp_path):
     from compare.sweep import get_scale
-    from reports import quick
+    from reports import scene_page
 
     # weaker aggregates than the tiny base: break-ups, so that every panel has data
     scene = get_scale("tiny").base_scene().updated({"aggregates.gamma": 2.0})
-    page = quick.main(tmp_path, scene, progress=False).read_text()
+    page = scene_page.main(tmp_path, scene, progress=False).read_text()
     assert "## Agreement" in page and "alpha_inf" in page and "tau_inf" in page
     for fig in ("mean_size.png", "distribution.png", "fragments.png"):
         assert_figure(tmp_path / fig)

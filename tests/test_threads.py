@@ -79,7 +79,7 @@ def test_importing_the_library_changes_no_setting():
     cache off (JAX's 64-bit mode is the one setting made at import: smoluchowski_model)."""
     modules = ("compare.jit", "compare.cli", "compare.runner", "compare.calibrate",
                "compare.sweep", "particle_model", "smoluchowski_model", "reports.plots",
-               "reports.figures", "reports.physics", "reports.quick", "reports.kernels",
+               "reports.figures", "reports.physics", "reports.scene_page", "reports.kernels",
                "reports.study", "reports.benchmarks.smoluchowski")
     # the libraries' own import-time settings (jax sets TF_CPP_MIN_LOG_LEVEL) come first
     code = ("import os, jax, matplotlib, numba, numpy; before = dict(os.environ); "

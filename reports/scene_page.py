@@ -1,7 +1,7 @@
 """The main job: one scene through both models, the agreement table and the figures.
 
     compare quick [SCENE]                            (make quick: the `quick` scene)
-    python -m reports.quick [SCENE] [OUT_DIR]
+    python -m reports.scene_page [SCENE] [OUT_DIR]
 
 `scene_report` writes the page of any scene; the results it needs are read from the folder
 where `compare run` wrote them, and only the missing ones are computed (and written there).
@@ -143,7 +143,7 @@ def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = Tr
     """`compare report quick`: the page of the `quick` scene (or the one given)."""
     scene = scene or load_scene("quick")
     return scene_report(scene, Path(out_dir), progress=progress, realizations=realizations,
-                        command=f"python -m reports.quick {scene.name} {out_dir}")
+                        command=f"python -m reports.scene_page {scene.name} {out_dir}")
 
 
 if __name__ == "__main__":
