@@ -314,15 +314,30 @@ class Calibration:
         return "\n".join(out) + "\n"
 
     def short_labels(self) -> list[str]:
-        """Point labels naming only the columns that differ between the points."""
-        cols = ["variant", *POINT_FIELDS]
-        varying = [c for c in cols
-                   if len({o.columns.get(c, "") for o in self.observations}) > 1]
+        """Point labels: the variant (which names the rule and its reading of Eq. 17) and
+        the columns where the point differs from the value most points share (the base)."""
+        obs = self.observations
+        named = any(o.columns.get("variant") for o in obs)
+        cols = [c for c in POINT_FIELDS
+                if not (named and c in ("rule", "zeta_threshold"))
+                and len({o.columns.get(c, "") for o in obs}) > 1]
+        common = {}
+        for c in cols:
+            values = [o.columns.get(c, "") for o in obs]
+            common[c] = max(set(values), key=values.count)
+
+        def text(value: str) -> str:
+            try:
+                return f"{float(value):g}"
+            except ValueError:
+                return value
+
         out = []
-        for o in self.observations:
-            parts = [o.columns.get("variant", "") if c == "variant" else
-                     f"{c}={o.columns.get(c, '')}" for c in varying]
-            out.append(" ".join(parts) or o.label)
+        for o in obs:
+            parts = [o.columns.get("variant", "")] if named else []
+            parts += [f"{c}={text(o.columns.get(c, ''))}" for c in cols
+                      if o.columns.get(c, "") != common[c]]
+            out.append(" ".join(p for p in parts if p) or o.label)
         return out
 
     def figure(self, path: Path) -> Path:
@@ -335,28 +350,33 @@ class Calibration:
         order = np.concatenate([np.flatnonzero(~self.held_out), np.flatnonzero(self.held_out)])
         xs = np.arange(order.size)
         labels = self.short_labels()
-        fig, axes = plt.subplots(1, len(self.targets), figsize=(4.8 * len(self.targets), 4.2),
-                                 squeeze=False)
+        # one panel per target, stacked over the points, which get 0.2 in each: a label
+        # per point stays legible however many points there are
+        width = max(6.0, 0.2 * order.size + 2.0)
+        fig, axes = plt.subplots(len(self.targets), 1, figsize=(width, 1.5 + 3.2 * len(
+            self.targets)), squeeze=False, sharex=True)
         n_fit = int((~self.held_out).sum())
-        for j, (ax, t) in enumerate(zip(axes[0], self.targets)):
+        for j, (ax, t) in enumerate(zip(axes[:, 0], self.targets)):
             if 0 < n_fit < order.size:
                 ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
                            label="held out (not fitted)")
-            ax.errorbar(xs - 0.15, obs[order, j], yerr=err[order, j], fmt="s", color="black",
-                        capsize=3, label="particles (mean +- s.e.)")
-            ax.plot(xs, self.before[order, j], "o", mfc="none", color="tab:gray",
+            ax.errorbar(xs - 0.15, obs[order, j], yerr=err[order, j], fmt="s", ms=4,
+                        color="black", capsize=2, label="particles (mean +- s.e.)")
+            ax.plot(xs, self.before[order, j], "o", ms=4, mfc="none", color="tab:gray",
                     label="mean field, uncorrected")
-            ax.plot(xs + 0.15, self.after[order, j], "o", color="tab:red",
+            ax.plot(xs + 0.15, self.after[order, j], "o", ms=4, color="tab:red",
                     label="mean field, calibrated")
             ax.set_xlim(-0.6, order.size - 0.4)
-            ax.set_xticks(xs, [labels[i] for i in order], rotation=30, ha="right",
-                          fontsize=8)
+            values = obs[:, j][obs[:, j] > 0]
+            if values.size and values.max() > 30 * values.min():
+                ax.set_yscale("log")
             ax.set_ylabel({"alpha_inf": "alpha_inf (primaries)",
                            "tau_inf": "tau_inf (tau_f)"}.get(t, t))
             ax.set_title(t)
-        handles, names_ = axes[0][0].get_legend_handles_labels()
+        axes[-1, 0].set_xticks(xs, [labels[i] for i in order], rotation=90, fontsize=7)
+        handles, names_ = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, names_, loc="upper center", ncol=4, fontsize=8, frameon=False)
-        fig.tight_layout(rect=(0, 0, 1, 0.92))
+        fig.tight_layout(rect=(0, 0, 1, 0.95))
         fig.savefig(path, dpi=120)
         plt.close(fig)
         return path
