@@ -123,7 +123,7 @@ def test_calibrate_cli_reads_the_paper_studys_plan(monkeypatch):
 
     monkeypatch.setattr(cal, "calibrate", capture)
     with pytest.raises(Stop):
-        cli.main(["calibrate", "--quiet"])
+        cli.main(["--debug", "calibrate", "--quiet"])   # --debug: Stop reaches here
     from reports.study import full_study
 
     points = full_study().points()
