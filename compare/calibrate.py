@@ -10,8 +10,12 @@ out some points to show whether the fit predicts them.
 - Observations (`read_points`): the particle rows of a points table such as the paper
   study's `reports/paper/points.csv` (model "particle"), pooled per parameter point into
   the mean of the realizations with its standard error (their standard deviation over the
-  square root of their number; one realization: its own error). Rows without a steady window
-  (steady false) are left out.
+  square root of their number; one realization: its own error). `keys` restricts the table
+  to the rows a plan has (the study's: `reports.study.Study.rows`), so that superseded rows
+  (a point's earlier, shorter run) and points the plan dropped are not fitted. A point with
+  a realization without a steady window (steady false: not settled, or stopped by runaway
+  growth) is left out whole, as the study's page leaves it out: the survivors' mean would be
+  biased towards the realizations that did settle.
 - Residuals: (mean field - particles) / standard error for each target, the standard error
   floored at `SE_FLOOR` of the value (a point with one realization and no error would
   otherwise weigh without bound).
@@ -36,10 +40,11 @@ from pathlib import Path
 import numpy as np
 
 from compare.calibration_solves import Solves
+from compare.errors import UsageError
 from compare.io import atomic_open, write_text
 from compare.scene import CALIBRATED, Scene
 
-__all__ = ["PARAMETERS", "TARGETS", "Observation", "Calibration", "read_points",
+__all__ = ["PARAMETERS", "TARGETS", "Observation", "Points", "Calibration", "read_points",
            "point_scene", "calibrate", "holdout_mask", "SE_FLOOR"]
 
 PARAMETERS = CALIBRATED
@@ -96,10 +101,21 @@ def _pooled(values, errors):
     return float(values[0]), float(errors[0])
 
 
-def read_points(path: str | Path) -> list[Observation]:
+@dataclass(frozen=True)
+class Points:
+    """The observations of a points table and the points left out of them, each as
+    "label: why"."""
+
+    observations: list
+    left_out: tuple = ()
+
+
+def read_points(path: str | Path, *, keys=None) -> Points:
     """The particle observations of a points table (columns: model, the point columns of
     `POINT_FIELDS` that it has, alpha_inf, alpha_inf_se, tau_inf, tau_inf_se, steady; an
-    optional variant names the point), one per parameter point, in the table's order."""
+    optional variant names the point; key where `keys` is given), one per parameter point,
+    in the table's order. keys: the row keys to read (None: every row). A point any of whose
+    realizations has no steady state is left out whole (`Points.left_out`)."""
     path = Path(path)
     try:
         with path.open(newline="") as fh:
@@ -107,28 +123,21 @@ def read_points(path: str | Path) -> list[Observation]:
     except OSError as exc:
         raise FileNotFoundError(f"points table {path} cannot be read: {exc}") from None
     if not rows:
-        raise ValueError(f"points table {path} has no rows")
-    need = {"model", "alpha_inf", "tau_inf"}
+        raise UsageError(f"points table {path} has no rows")
+    need = {"model", "alpha_inf", "tau_inf"} | ({"key"} if keys is not None else set())
     missing = sorted(need - set(rows[0]))
     if missing:
-        raise ValueError(f"points table {path} lacks the column {missing[0]!r}: it needs "
+        raise UsageError(f"points table {path} lacks the column {missing[0]!r}: it needs "
                          + ", ".join(sorted(need)))
+    keys = None if keys is None else set(keys)
     columns = [c for c in POINT_FIELDS if c in rows[0]]
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        if row["model"] != "particle":
-            continue
-        if row.get("steady", "true").strip().lower() == "false":
-            continue
-        try:
-            a, t = float(row["alpha_inf"]), float(row["tau_inf"])
-        except ValueError:
-            continue
-        if not (math.isfinite(a) and math.isfinite(t)):
+        if row["model"] != "particle" or (keys is not None and row["key"] not in keys):
             continue
         key = tuple(row[c] for c in columns) + (row.get("variant", ""),)
         groups.setdefault(key, []).append(row)
-    out = []
+    out, left_out = [], []
     for key, members in groups.items():
         cols = {c: _convert(c, v) for c, v in zip(columns, key)}
         changes = {POINT_FIELDS[c][0]: v for c, v in cols.items()}
@@ -136,6 +145,11 @@ def read_points(path: str | Path) -> list[Observation]:
         label = " ".join([variant or cols.get("rule", "")]
                          + [f"{c}={cols[c]:g}" for c in ("gamma", "N0", "df", "dt", "W1")
                             if c in cols])
+        unsteady = sum(not _steady(r) for r in members)
+        if unsteady:
+            left_out.append(f"{label}: {unsteady} of {len(members)} realizations without "
+                            f"a steady state")
+            continue
         errs = {t: [float(r.get(f"{t}_se") or 0.0) for r in members] for t in TARGETS}
         a, a_se = _pooled([float(r["alpha_inf"]) for r in members], errs["alpha_inf"])
         t, t_se = _pooled([float(r["tau_inf"]) for r in members], errs["tau_inf"])
@@ -145,9 +159,21 @@ def read_points(path: str | Path) -> list[Observation]:
                                alpha_inf=a, alpha_inf_se=a_se, tau_inf=t, tau_inf_se=t_se,
                                realizations=len(members)))
     if not out:
-        raise ValueError(f"points table {path} has no particle rows with alpha_inf and "
-                         f"tau_inf (model = 'particle', steady not false)")
-    return out
+        raise UsageError(f"points table {path} has no point whose particle rows all have "
+                         f"a steady alpha_inf and tau_inf (model = 'particle', steady not "
+                         f"false" + (", key among the plan's" if keys is not None else "")
+                         + ")")
+    return Points(out, tuple(left_out))
+
+
+def _steady(row: dict) -> bool:
+    """Whether a particle row has a steady state: steady not false, finite values."""
+    if row.get("steady", "true").strip().lower() == "false":
+        return False
+    try:
+        return math.isfinite(float(row["alpha_inf"])) and math.isfinite(float(row["tau_inf"]))
+    except ValueError:
+        return False
 
 
 def point_scene(base: Scene, obs: Observation, *, closure: str | None = None) -> Scene:
@@ -166,10 +192,10 @@ def holdout_mask(observations, *, every: int | None = None,
     "variant=uniform" or "gamma=4"); neither: none."""
     n = len(observations)
     if every is not None and where is not None:
-        raise ValueError("hold out by one rule: every k-th point or column=value, not both")
+        raise UsageError("hold out by one rule: every k-th point or column=value, not both")
     if every is not None:
         if int(every) < 2:
-            raise ValueError(f"holdout every = {every!r} is out of range: must be an "
+            raise UsageError(f"holdout every = {every!r} is out of range: must be an "
                              f"integer >= 2 (every k-th point held out)")
         return (np.arange(n) % int(every)) == int(every) - 1
     if where is not None:
@@ -177,7 +203,7 @@ def holdout_mask(observations, *, every: int | None = None,
         column, value = column.strip(), value.strip()
         known = sorted(set().union(*(o.columns for o in observations)))
         if not sep or column not in known:
-            raise ValueError(f"holdout {where!r} is not column=value with a column among "
+            raise UsageError(f"holdout {where!r} is not column=value with a column among "
                              + ", ".join(known))
 
         def same(text):
@@ -288,15 +314,30 @@ class Calibration:
         return "\n".join(out) + "\n"
 
     def short_labels(self) -> list[str]:
-        """Point labels naming only the columns that differ between the points."""
-        cols = ["variant", *POINT_FIELDS]
-        varying = [c for c in cols
-                   if len({o.columns.get(c, "") for o in self.observations}) > 1]
+        """Point labels: the variant (which names the rule and its reading of Eq. 17) and
+        the columns where the point differs from the value most points share (the base)."""
+        obs = self.observations
+        named = any(o.columns.get("variant") for o in obs)
+        cols = [c for c in POINT_FIELDS
+                if not (named and c in ("rule", "zeta_threshold"))
+                and len({o.columns.get(c, "") for o in obs}) > 1]
+        common = {}
+        for c in cols:
+            values = [o.columns.get(c, "") for o in obs]
+            common[c] = max(set(values), key=values.count)
+
+        def text(value: str) -> str:
+            try:
+                return f"{float(value):g}"
+            except ValueError:
+                return value
+
         out = []
-        for o in self.observations:
-            parts = [o.columns.get("variant", "") if c == "variant" else
-                     f"{c}={o.columns.get(c, '')}" for c in varying]
-            out.append(" ".join(parts) or o.label)
+        for o in obs:
+            parts = [o.columns.get("variant", "")] if named else []
+            parts += [f"{c}={text(o.columns.get(c, ''))}" for c in cols
+                      if o.columns.get(c, "") != common[c]]
+            out.append(" ".join(p for p in parts if p) or o.label)
         return out
 
     def figure(self, path: Path) -> Path:
@@ -328,11 +369,11 @@ class Calibration:
             if 0 < n_fit < order.size:
                 ax.axvspan(n_fit - 0.5, order.size - 0.5, color="tab:blue", alpha=0.08,
                            label="held out (not fitted)")
-            ax.errorbar(xs - 0.15, obs[order, j], yerr=err[order, j], fmt="s", color="black",
-                        capsize=3, label="particles (mean +- s.e.)")
-            ax.plot(xs, self.before[order, j], "o", mfc="none", color="tab:gray",
+            ax.errorbar(xs - 0.15, obs[order, j], yerr=err[order, j], fmt="s", ms=4,
+                        color="black", capsize=2, label="particles (mean +- s.e.)")
+            ax.plot(xs, self.before[order, j], "o", ms=4, mfc="none", color="tab:gray",
                     label="mean field, uncorrected")
-            ax.plot(xs + 0.15, self.after[order, j], "o", color="tab:red",
+            ax.plot(xs + 0.15, self.after[order, j], "o", ms=4, color="tab:red",
                     label="mean field, calibrated")
             ax.set_xlim(-0.6, order.size - 0.4)
             ax.set_xticks(xs, [labels[i] for i in order], rotation=90, fontsize=7)
@@ -372,7 +413,8 @@ class Calibration:
 
 def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGETS,
               closure: str | None = None, held_out=None, progress=None,
-              max_nfev: int = 30, solves: Path | None = None) -> Calibration:
+              max_nfev: int = 30, solves: Path | None = None,
+              left_out=()) -> Calibration:
     """Fit `parameters` (dotted mean-field fields of `smoluchowski_model.SENSITIVITY_FIELDS`,
     positive; the base scene's values are the start) to the particle `targets` of the
     observations that are not `held_out` (bool per observation), by weighted least squares
@@ -381,6 +423,8 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     solves: a file that keeps every solve as it finishes (`calibration_solves.Solves`): a
     calibration run again with it after an interruption reads those instead of solving
     again.
+    left_out: the points the table left out ("label: why", `Points.left_out`), named in the
+    notes.
     """
     from scipy.optimize import least_squares
 
@@ -391,24 +435,24 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     fittable = [f for f in SENSITIVITY_FIELDS if f != "particles.N0"]
     for p in parameters:
         if p not in fittable:
-            raise ValueError(f"parameter {p!r} cannot be fitted: must be one of "
+            raise UsageError(f"parameter {p!r} cannot be fitted: must be one of "
                              + ", ".join(repr(f) for f in fittable))
     if not parameters or len(set(parameters)) != len(parameters):
-        raise ValueError(f"parameters {list(parameters)}: give one or more, each once")
+        raise UsageError(f"parameters {list(parameters)}: give one or more, each once")
     bad = sorted(set(targets) - set(TARGETS))
     if bad or not targets:
-        raise ValueError(f"target {bad[0] if bad else None!r} is unknown: must be among "
+        raise UsageError(f"target {bad[0] if bad else None!r} is unknown: must be among "
                          + ", ".join(repr(t) for t in TARGETS))
     observations = list(observations)
     n = len(observations)
     held = np.zeros(n, dtype=bool) if held_out is None else np.asarray(held_out, dtype=bool)
     if held.shape != (n,):
-        raise ValueError(f"held_out has {held.size} entries for {n} observations")
+        raise UsageError(f"held_out has {held.size} entries for {n} observations")
     fit_idx = np.flatnonzero(~held)
     if fit_idx.size == 0:
-        raise ValueError("every point is held out: keep at least one to fit")
+        raise UsageError("every point is held out: keep at least one to fit")
     if fit_idx.size * len(targets) < len(parameters):
-        raise ValueError(f"{fit_idx.size} fitted points x {len(targets)} targets cannot "
+        raise UsageError(f"{fit_idx.size} fitted points x {len(targets)} targets cannot "
                          f"determine {len(parameters)} parameters")
     closure = base.meanfield.closure if closure is None else closure
     scenes = [point_scene(base, o, closure=closure) for o in observations]
@@ -439,7 +483,7 @@ def calibrate(observations, base: Scene, *, parameters=PARAMETERS, targets=TARGE
     J = jacobian(res.x)
     dof = max(J.shape[0] - J.shape[1], 1)
     chi2_red = float(np.sum(res.fun**2) / dof)
-    notes = []
+    notes = [f"left out: {why}" for why in left_out]
     try:
         cov_u = np.linalg.inv(J.T @ J)
         sigma = theta * np.sqrt(np.maximum(np.diag(cov_u), 0.0))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.errors import RunError
+from compare.errors import MassBeyondGrid, NotSteady, RunError
 from compare.io import os_message, write_text
 
 SOLVES_NAME = "calibration_solves.json"
@@ -45,6 +45,7 @@ class Solves:
     def __call__(self, theta, which):
         """(values [point, target], derivatives [point, target, parameter]) at theta for
         the points `which` (indices)."""
+        from smoluchowski_model import SolverError
         from smoluchowski_model.sensitivity import sensitivity
 
         theta = tuple(float(v) for v in theta)
@@ -66,9 +67,9 @@ class Solves:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)
                         ds = sensitivity(scene, list(self.parameters))
-                except (ValueError, RuntimeError) as exc:
-                    # no steady state at these factors (runaway growth): a trial step the
-                    # fit must reject
+                except (NotSteady, MassBeyondGrid, SolverError) as exc:
+                    # no steady state at these factors (runaway growth, mass past the
+                    # grid, a solve that gave up): a trial step the fit must reject
                     self.failures.append(f"point {i} at factors {theta}: {exc}")
                     nan = np.full(len(self.targets), np.nan)
                     self.cache[key] = (nan, np.zeros((len(self.targets),

@@ -23,6 +23,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from compare import errors
 from compare.errors import RunError
 from compare.io import atomic_open, os_message, read_dataset, write_dataset
 
@@ -65,14 +66,25 @@ def held(path: Path, *, wait: bool = True) -> Iterator[bool]:
             os.close(fd)
 
 
+class DamagedResult(RunError, errors.DamagedResult):
+    """A result file or checkpoint that cannot be read: delete it to compute it again."""
+
+
 def read_result(path: Path):
-    """A result written before; a damaged one is a one-line error saying what to do."""
+    """A result written before; a damaged one is a one-line `DamagedResult` saying what to
+    do, the system's refusal (no permission, a missing file) a `RunError` naming it, and
+    anything else (an ImportError) is let through."""
     try:
         return read_dataset(path)
-    except Exception as exc:   # h5py, h5netcdf and xarray each raise their own kinds
-        why = " ".join(str(exc).split())
-        raise RunError(f"result {path} cannot be read ({why}): it is damaged; delete it "
-                       f"(rm '{path}') to compute it again") from None
+    except OSError as exc:
+        if exc.errno is not None:          # the system's refusal, not the file's content
+            raise RunError(os_message(exc, f"reading {path}")) from None
+        damage = exc                       # h5py: no HDF5 file, or a cut one
+    except (ValueError, KeyError) as exc:  # h5netcdf / xarray: HDF5 but no sound netCDF
+        damage = exc
+    why = " ".join(str(damage).split())
+    raise DamagedResult(f"result {path} cannot be read ({why}): it is damaged; delete it "
+                        f"(rm '{path}') to compute it again") from None
 
 
 def write_result(ds, path: Path) -> Path:
@@ -121,5 +133,5 @@ def update_index(out_dir: Path, entries: list[dict]) -> Path:
     return path
 
 
-__all__ = ["read_result", "write_result", "INDEX_NAME", "INDEX_COLUMNS", "held", "read_index",
-           "index_entry", "update_index"]
+__all__ = ["DamagedResult", "read_result", "write_result", "INDEX_NAME", "INDEX_COLUMNS",
+           "held", "read_index", "index_entry", "update_index"]

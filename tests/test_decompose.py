@@ -14,7 +14,7 @@ from compare import measured_meanfield as mmf
 from compare import observables as ob
 from compare.comparison import compare_scene
 from compare.scene import Scene
-from reports import quick
+from reports import scene_page
 
 # weak aggregates (gamma = 2) in a dense suspension: the mean field is steady by t ~ 70
 TINY = Scene(name="tiny_decompose").updated({
@@ -51,10 +51,12 @@ def test_the_table_has_four_cells_and_the_particles_as_reference(result):
     assert result.alpha_particle.n == 2 and result.seeds == [0, 1]
     assert result.steady_limit == LIMIT
     assert 0.0 <= result.tv_noise <= 1.0
-    for cell in result.cells.values():
-        assert math.isfinite(cell.mean_size_end) or cell.note
-        if cell.steady:
-            assert math.isfinite(cell.alpha_inf) and 0.0 <= cell.tv_distance <= 1.0
+    # every cell's solve ends in a steady state (by t ~ 70, within the limit of 400): a cell
+    # that failed, whatever its note says, fails here
+    for key, cell in result.cells.items():
+        assert cell.steady and math.isfinite(cell.mean_size_end), (key, cell.note)
+        assert math.isfinite(cell.alpha_inf) and math.isfinite(cell.tau_inf), key
+        assert 0.0 <= cell.tv_distance <= 1.0, key
     text = result.table()
     lines = text.splitlines()
     assert lines[2].startswith("| particles | (reference) |")
@@ -159,6 +161,6 @@ def test_compare_decompose_reuses_the_runs_and_the_report_shows_it(folder, monke
     assert {p: p.stat().st_mtime_ns for p in out.glob("particle_*.nc")} == before
     for p in decompose.decomposition_paths(out, TINY).values():
         assert p.exists() and f"wrote {p}" in printed
-    page = quick.scene_report(TINY, out, progress=False).read_text()
+    page = scene_page.scene_report(TINY, out, progress=False).read_text()
     section = page.split("## Which part of the mean field carries the error")[1]
     assert "| measured | measured |" in section and "2 particle realizations" in section

@@ -37,6 +37,8 @@ SCALES = ("full", "reduced", "tiny")
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = Parser(prog="compare", description=_usage(), formatter_class=fmt)
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error (default: one line)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=Parser)
 
@@ -171,6 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "inside, else of this package's checkout; read only)")
     p.add_argument("--scene", default="paper",
                    help="base scene the points' fields are set on (default: paper)")
+    p.add_argument("--study", default=None, metavar="NAME",
+                   help="read only the particle rows that this study's plan has (its points "
+                        "at their current t_end; the studies of reports/study/definition.py), "
+                        "or every row: none (default: full for reports/paper/points.csv, "
+                        "else none)")
     add_set(p)
     p.add_argument("--closure", default=None, choices=[c for c in THEORETICAL_CLOSURES],
                    help="mean-field closure (default: the scene's meanfield.closure)")

@@ -55,13 +55,15 @@ examples:
 CALIBRATE_EPILOG = """\
 Each particle point (realizations pooled into a mean with its standard error) becomes a
 mean-field scene: the base scene with the point's rule, zeta_threshold, gamma, N0, df, dt,
-W1 and t_end. The factors start at the base scene's values (1: no correction) and are fitted
-in their logarithms; their standard errors come from the realization errors through the
-Jacobian. A fit solves the mean field with its sensitivities
-(smoluchowski_model.sensitivity) a few times per fitted point: seconds per solve on small
-scenes, longer at the paper's scale. Written: calibration.md (the fitted values, the
-held-out errors before and after, every point), calibration.png (particles, uncorrected and
-calibrated mean field, fitted and held-out points) and calibration.csv.
+W1 and t_end; a point with a realization that has no steady state (not settled, or stopped
+by runaway growth) is left out, as the study's page leaves it out. The factors start at the
+base scene's values (1: no correction) and are fitted in their logarithms; their standard
+errors come from the realization errors through the Jacobian. A fit solves the mean field
+with its sensitivities (smoluchowski_model.sensitivity) a few times per fitted point:
+seconds per solve on small scenes, longer at the paper's scale. Written: calibration.md (the
+fitted values, the held-out errors before and after, every point), calibration.png
+(particles, uncorrected and calibrated mean field, fitted and held-out points) and
+calibration.csv.
 
 examples:
   compare calibrate

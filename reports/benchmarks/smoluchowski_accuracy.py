@@ -65,7 +65,7 @@ WHATS = accuracy.WHATS
 
 
 @dataclass(frozen=True)
-class Setting(accuracy.Setting):
+class SolveSetting(accuracy.Setting):
     """A setting and the call that measures it."""
     method: str = "solve"          # or "steady_state"
 
@@ -75,16 +75,18 @@ def tolerances(rtol: float) -> dict:
     return {"meanfield.rtol": rtol, "meanfield.atol": 1e-6 * rtol}
 
 
-def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], list[Setting]]:
+def plan(base: Scene, *, fast: bool = False
+         ) -> tuple[SolveSetting, list[SolveSetting], list[SolveSetting]]:
     """(reference, checks of the reference, settings) for the base scene."""
     M = base.meanfield.max_size
-    ref = Setting("reference", "reference", {"meanfield.grid": "discrete", **tolerances(1e-11)})
+    ref = SolveSetting("reference", "reference",
+                       {"meanfield.grid": "discrete", **tolerances(1e-11)})
     fine = {"meanfield.grid": "sectional", "meanfield.grid_ratio": 1.01,
             "meanfield.discrete_below": 64}
-    checks = [Setting("check: kvaerno5, ratio 1.01", "check",
+    checks = [SolveSetting("check: kvaerno5, ratio 1.01", "check",
                       {**fine, "meanfield.solver": "kvaerno5", **tolerances(1e-10)}),
-              Setting("check: ndf, ratio 1.01", "check", {**fine, **tolerances(1e-11)}),
-              Setting("check: steady_state, discrete", "check",
+              SolveSetting("check: ndf, ratio 1.01", "check", {**fine, **tolerances(1e-11)}),
+              SolveSetting("check: steady_state, discrete", "check",
                       {"meanfield.grid": "discrete", **tolerances(1e-10)}, "steady_state")]
     rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
     ratios = (1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0)
@@ -96,21 +98,21 @@ def plan(base: Scene, *, fast: bool = False) -> tuple[Setting, list[Setting], li
         rtols, ratios, belows = (1e-4, 1e-6, 1e-8), (1.05, 1.1, 1.5), (8, 32)
         sizes, Ks = tuple(s for s in (200, M) if s <= M), (min(300, M),)
         corner = [(1.5, 1e-5, 8)]
-    out = [Setting(f"rtol={t:g}", "rtol", tolerances(t)) for t in rtols]
-    out += [Setting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
+    out = [SolveSetting(f"rtol={t:g}", "rtol", tolerances(t)) for t in rtols]
+    out += [SolveSetting(f"atol={a:g}", "atol", {"meanfield.rtol": 1e-6, "meanfield.atol": a})
             for a in ((1e-6, 1e-9, 1e-12) if not fast else (1e-9,))]
-    out += [Setting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
-    out += [Setting(f"discrete_below={d}", "discrete_below", {"meanfield.discrete_below": d})
+    out += [SolveSetting(f"ratio={r:g}", "grid_ratio", {"meanfield.grid_ratio": r}) for r in ratios]
+    out += [SolveSetting(f"discrete_below={d}", "discrete_below", {"meanfield.discrete_below": d})
             for d in belows]
-    out += [Setting(f"max_size={s}", "max_size", {"meanfield.max_size": s}) for s in sizes]
-    out += [Setting(f"discrete K={k}", "discrete",
+    out += [SolveSetting(f"max_size={s}", "max_size", {"meanfield.max_size": s}) for s in sizes]
+    out += [SolveSetting(f"discrete K={k}", "discrete",
                     {"meanfield.grid": "discrete", "meanfield.max_size": k}) for k in Ks]
-    out += [Setting(f"solver={s}", "solver", {"meanfield.solver": s})
+    out += [SolveSetting(f"solver={s}", "solver", {"meanfield.solver": s})
             for s in (("kvaerno5", "kencarp4") if not fast else ("kvaerno5",))]
-    out += [Setting("steady_state", "steady_state", {}, "steady_state"),
-            Setting("steady_state, ratio=1.5", "steady_state",
+    out += [SolveSetting("steady_state", "steady_state", {}, "steady_state"),
+            SolveSetting("steady_state, ratio=1.5", "steady_state",
                     {"meanfield.grid_ratio": 1.5}, "steady_state")]
-    out += [Setting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
+    out += [SolveSetting(f"ratio={r:g}, rtol={t:g}, below={d}", "corner",
                     {"meanfield.grid_ratio": r, "meanfield.discrete_below": d, **tolerances(t)})
             for r, t, d in corner]
     return ref, checks, out
@@ -134,7 +136,7 @@ def _call(scene: Scene, method: str):
         return sm.solve(scene, snapshots=2)
 
 
-def measure(setting: Setting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
+def measure(setting: SolveSetting, base: Scene, *, repeats: int, budget_s: float = 20.0) -> dict:
     """Run one setting: first call, then up to `repeats` timed calls (fewer when one call
     takes longer than budget_s / repeats). Returns a JSON-able row."""
     scene = setting.scene(base)
@@ -213,12 +215,14 @@ def pareto(rows, what):
 
 # ------------------------------------------------------------------------------ mean-field skips
 def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
-    """What the solver's skips save on the base scene (each timed after a first call)."""
+    """What the solver's skips save on the base scene (each timed after a first call), and
+    what each changes (`relative_change`, the largest relative change of what it reports in
+    `change`)."""
     import jax
 
     from smoluchowski_model import closures as cl
     from smoluchowski_model.model import build_model
-    from smoluchowski_model.ndf import ndf_solve
+    from smoluchowski_model.ndf import LU_REUSE, ndf_solve
 
     def timed(fn):
         fn()
@@ -232,19 +236,18 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
     rows = []
     t_solve, ds = timed(lambda: _call(base, "solve"))
     t_steady, ss = timed(lambda: _call(base, "steady_state"))
+    change = abs(ss.attrs["alpha_inf"] / ds.attrs["alpha_inf"] - 1)
     rows.append(dict(skip="steady state solved directly instead of time-marched",
-                     without_s=t_solve, with_s=t_steady,
-                     change=f"alpha_inf "
-                            f"{abs(ss.attrs['alpha_inf'] / ds.attrs['alpha_inf'] - 1):.1e}"
-                            " relative"))
+                     without_s=t_solve, with_s=t_steady, relative_change=change,
+                     change=f"alpha_inf {change:.1e} relative"))
     disc = base.updated({"meanfield.grid": "discrete"})
     t_disc, dd = timed(lambda: _call(disc, "solve"))
+    ea = abs(ds.attrs["alpha_inf"] / dd.attrs["alpha_inf"] - 1)
+    et = abs(ds.attrs["tau_inf"] / dd.attrs["tau_inf"] - 1)
     rows.append(dict(skip=f"sectional grid ({ds.sizes[nm.SIZE]} pivots) instead of every size "
                           f"(K = {dd.sizes[nm.SIZE]})", without_s=t_disc, with_s=t_solve,
-                     change=f"alpha_inf "
-                            f"{abs(ds.attrs['alpha_inf'] / dd.attrs['alpha_inf'] - 1):.1e}, "
-                            f"tau_inf {abs(ds.attrs['tau_inf'] / dd.attrs['tau_inf'] - 1):.1e} "
-                            "relative"))
+                     relative_change=max(ea, et),
+                     change=f"alpha_inf {ea:.1e}, tau_inf {et:.1e} relative"))
     # LU reuse: the same NDF run, refactorising whenever the step or order changes
     T = float(ds.attrs["steady_time"])
     mf = base.meanfield
@@ -256,25 +259,27 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
         model = build_model(sc, track_mean=False)
         y0 = np.concatenate([model.n0, [0.0]])
         res = {}
-        for reuse in (1.0, 2.0):
+        for reuse in (1.0, LU_REUSE):
             def once(reuse=reuse, model=model, y0=y0):
                 r = ndf_solve(model.system, y0, [T], rtol=mf.rtol, atol=mf.atol,
                               lu_reuse=reuse)
                 jax.block_until_ready(r.y)
                 return r
             res[reuse] = timed(once)
-        (t_no, r_no), (t_yes, r_yes) = res[1.0], res[2.0]
+        (t_no, r_no), (t_yes, r_yes) = res[1.0], res[LU_REUSE]
         n_no, n_yes = np.asarray(r_no.y)[:-1], np.asarray(r_yes.y)[:-1]
         a_no, a_yes = (float(model.grid.x @ n / n.sum()) for n in (n_no, n_yes))
+        change = abs(a_yes / a_no - 1)
         rows.append(dict(
-            skip=f"LU factors reused within a factor 2 of the step, {label} "
+            skip=f"LU factors reused within a factor {LU_REUSE:g} of their c, {label} "
                  f"({int(r_yes.stats['n_lu'])} factorisations and {int(r_yes.stats['n_rhs'])} "
                  f"rhs calls instead of {int(r_no.stats['n_lu'])} and "
                  f"{int(r_no.stats['n_rhs'])}; integration to t = {T:.0f} only)",
-            without_s=t_no, with_s=t_yes,
-            change=f"<a>(T) {abs(a_yes / a_no - 1):.1e} relative (rtol {mf.rtol:g})"))
+            without_s=t_no, with_s=t_yes, relative_change=change,
+            change=f"<a>(T) {change:.1e} relative (rtol {mf.rtol:g})"))
     model = build_model(base, track_mean=False)
-    # crossing closure: 40-node spline of log P instead of every threshold exactly
+    # crossing closure: the flow's spline table of log P (`closures.crossing_rates`) instead
+    # of every threshold exactly
     if "crossing" in mf.closure:
         from compare.physics import aggregates as agg_laws
         from compare.physics import shear as shear_laws
@@ -293,10 +298,11 @@ def skip_savings(base: Scene, repeats: int = 3) -> list[dict]:
         t_spline, P_s = timed(spline)
         t_exact, P_e = timed(lambda: cl.crossing_rates(s_crit, dt, rho, law=law))
         m = P_e > 1e-300
-        rows.append(dict(skip=f"crossing rates from a 40-node spline "
+        change = float(np.max(np.abs(P_s[m] / P_e[m] - 1)))
+        rows.append(dict(skip=f"crossing rates from the flow's spline table "
                               f"({int(np.isfinite(s_crit).sum())} thresholds)",
-                         without_s=t_exact, with_s=t_spline,
-                         change=f"rates {np.max(np.abs(P_s[m] / P_e[m] - 1)):.1e} relative"))
+                         without_s=t_exact, with_s=t_spline, relative_change=change,
+                         change=f"rates {change:.1e} relative"))
     for r in rows:
         r["saving"] = r["without_s"] / r["with_s"]
     return rows
@@ -394,6 +400,9 @@ def _cli(argv=None):
     p.add_argument("--repeats", type=positive_int, default=3, metavar="N",
                    help="timed calls per setting (default 3)")
     a = p.parse_args(argv)
+    from reports.benchmarks import configure
+
+    configure()
     main(a.out, fast=a.fast, scene=a.scene, reuse=a.reuse, repeats=a.repeats)
 
 

@@ -1,7 +1,7 @@
 """The main job: one scene through both models, the agreement table and the figures.
 
     compare quick [SCENE]                            (make quick: the `quick` scene)
-    python -m reports.quick [SCENE] [OUT_DIR]
+    python -m reports.scene_page [SCENE] [OUT_DIR]
 
 `scene_report` writes the page of any scene; the results it needs are read from the folder
 where `compare run` wrote them, and only the missing ones are computed (and written there).
@@ -13,20 +13,15 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from compare import runner  # noqa: E402
-from compare.comparison import compare_scene  # noqa: E402
-from compare.decompose import Decomposition, decomposition_paths  # noqa: E402
-from compare.io import OUT_ROOT  # noqa: E402
-from compare.runner import RunError, os_message  # noqa: E402
-from compare.scene import Scene, check_runnable, load_scene  # noqa: E402
-from reports import physics, plots  # noqa: E402
-from reports._page import provenance, scene_argument, write_page  # noqa: E402
-from reports.figures import save  # noqa: E402
+from compare import runner
+from compare.comparison import compare_scene
+from compare.decompose import Decomposition, decomposition_paths
+from compare.errors import RunError
+from compare.io import OUT_ROOT, os_message
+from compare.scene import Scene, check_runnable, load_scene
+from reports import physics, plots
+from reports._page import provenance, scene_argument, write_page
+from reports.figures import save
 
 
 def draw_figures(comp) -> dict:
@@ -45,7 +40,7 @@ def draw_figures(comp) -> dict:
     ]
     figs = {}
     for name, draw, title in panels:
-        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+        fig, ax = plots.subplots(figsize=(6.4, 4.4))
         draw(ax)
         ax.set_title(title, fontsize=8)
         plots.legend(ax)
@@ -145,7 +140,7 @@ def main(out_dir: str | Path, scene: Scene | None = None, *, progress: bool = Tr
     scene = scene or load_scene("quick")
     runner.prepare_folder(Path(out_dir))
     return scene_report(scene, Path(out_dir), progress=progress, realizations=realizations,
-                        command=f"python -m reports.quick {scene_argument(scene, out_dir)} "
+                        command=f"python -m reports.scene_page {scene_argument(scene, out_dir)} "
                                 f"{out_dir}")
 
 
