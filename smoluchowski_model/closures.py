@@ -46,6 +46,7 @@ import numpy as np
 import scipy.linalg
 from scipy.interpolate import CubicSpline
 
+from compare.errors import UsageError
 from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import fragments as frag_laws
@@ -364,7 +365,7 @@ def build_closure(scene, grid: Grid, drivers, name=None, *, law=None) -> Closure
         raise ValueError("closure 'measured' needs the tallies: pass "
                          "closure=MeasuredClosure(rate, daughters)")
     if name == "first_passage":
-        raise ValueError("closure 'first_passage' is a balance in size x shear, not a rate "
+        raise UsageError("closure 'first_passage' is a balance in size x shear, not a rate "
                          "per size: smoluchowski_model.solve runs it "
                          "(smoluchowski_model.resolved_solve); steady_state, sensitivity and "
                          "integrate take the size-only closures")

@@ -25,7 +25,7 @@ from compare.physics import shear as shear_laws
 
 from . import shear_resolved as sr
 from .grid import AUTO_GROWTH, Grid, auto_grid, auto_max_size, max_size_cap
-from .integrate import size_coords
+from .integrate import SolverError, size_coords
 from .model import initial_state
 
 __all__ = ["solve_resolved", "resolved_rhs", "measured_parts"]
@@ -97,7 +97,7 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
     sol = solve_ivp(f, (0.0, limit), y0, method="BDF", jac=jac, rtol=rtol, atol=atol,
                     events=steady, dense_output=True)
     if sol.status < 0:
-        raise RuntimeError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")
+        raise SolverError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")
     return sol, state["steady"] is not None
 
 

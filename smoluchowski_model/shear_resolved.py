@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from compare.errors import UsageError
 from compare.jit import jit
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
@@ -252,7 +253,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     tau_f = float(scene.flow.tau_f)
     dt = float(scene.run.dt if dt is None else dt)
     if not 0.0 <= dt <= MAX_CHECK_INTERVAL * tau_f:
-        raise ValueError(f"run.dt = {dt!r} is out of range for meanfield.closure = "
+        raise UsageError(f"run.dt = {dt!r} is out of range for meanfield.closure = "
                          f"'first_passage': the shift of a barrier checked every dt "
                          f"(compare.physics.passage.checked_level) holds for 0 <= dt <= "
                          f"{MAX_CHECK_INTERVAL:g} flow.tau_f = {MAX_CHECK_INTERVAL * tau_f:g}")

@@ -11,6 +11,7 @@ import pytest
 from compare import calibrate as cal
 from compare import cli
 from compare import io as cio
+from compare.errors import UsageError
 from reports.study.definition import get_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,7 +67,9 @@ def test_calibrate_reads_the_repositorys_points_from_a_subfolder(monkeypatch, ca
 
     def stop(path, *args, **kwargs):
         read.append(Path(path))
-        raise ValueError("stopped after finding the table")
+        # the repository's table: the full study's plan rows only (--study's default)
+        assert kwargs.get("keys"), kwargs
+        raise UsageError("stopped after finding the table")
 
     monkeypatch.setattr(cal, "read_points", stop)
     monkeypatch.chdir(ROOT / "docs")
