@@ -70,6 +70,9 @@ FIELDS: dict[str, tuple[str, str]] = {
     "meanfield.discrete_below": ("primaries", "the sectional grid keeps every size below this"),
     "meanfield.renewal_time": ("tau_f", "the renewal closure's (F2) rate P(S > S_crit) / "
                                "renewal_time"),
+    "meanfield.shear_cells": ("1 (cells)", "the first_passage closure (F4) only: cells of the "
+                              "shear rate S on [0, s_top] per size in the size x shear "
+                              "balance"),
     "meanfield.solver": ("-", "the time integrator of the Smoluchowski equation"),
     "meanfield.rtol": ("1", "the relative tolerance of the time integration and of the "
                        "steady solve"),
@@ -119,6 +122,8 @@ CHOICES: dict[str, dict[str, str]] = {
         "formation_renewal": "F1 for new aggregates, F2 for the others",
         "formation_crossing": "F1 for new aggregates, F3 for the others: the particle "
                               "model's own mechanism",
+        "first_passage": "F4: size x shear balance, break-up when S first passes "
+                         "S_crit(a) (checks every run.dt; meanfield.shear_cells cells of S)",
         "measured": "rates and fragments tallied in particle runs (compare.measure; not "
                     "from a scene file)",
     },
