@@ -98,7 +98,7 @@ def test_an_interrupted_calibration_resumes_from_the_solves_on_disk(points, tmp_
 
 def test_the_fit_recovers_the_factors_of_the_closed_form(points, monkeypatch):
     monkeypatch.setattr(sens, "sensitivity", FakeSensitivity())
-    obs = cal.read_points(points)
+    obs = cal.read_points(points).observations
     result = cal.calibrate(obs, load_scene("quick"), held_out=cal.holdout_mask(obs, every=4))
     np.testing.assert_allclose(result.fitted, TRUE, rtol=1e-6)
 

@@ -208,11 +208,13 @@ def cmd_calibrate(args) -> int:
         paper = find_in_repository(PAPER_DATA / "points.csv")
         study = ("full" if paper is not None
                  and Path(args.points).resolve() == Path(paper).resolve() else "none")
-    keys = None
+    keys, unrun = None, ()
     if study != "none":
         from reports.study.definition import get_study
 
-        keys = {r.key for r in get_study(study).rows(models=("particle",))}
+        planned = get_study(study).rows(models=("particle",))
+        keys = {r.key for r in planned}
+        unrun = _not_in_table(args.points, planned)
     points = cal.read_points(args.points, keys=keys)
     observations = points.observations
     every = args.holdout_every if (args.holdout_every or args.holdout) else 3
@@ -223,7 +225,7 @@ def cmd_calibrate(args) -> int:
     solves = out_dir / SOLVES_NAME
     result = cal.calibrate(observations, base, parameters=_names(args.parameters),
                            targets=_names(args.targets), closure=args.closure,
-                           held_out=held, left_out=points.left_out, solves=solves,
+                           held_out=held, left_out=(*points.left_out, *unrun), solves=solves,
                            progress=None if args.quiet else cal.print_progress())
     sets = "".join(f" --set {pair}" for pair in args.set or [])
     rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
@@ -237,6 +239,23 @@ def cmd_calibrate(args) -> int:
     for path in paths.values():
         print(f"wrote {path}")
     return 0
+
+
+def _not_in_table(path, planned) -> tuple:
+    """The planned points none of whose particle rows the table has (not run yet), each as
+    "scene: why", so that the calibration names them among the points it leaves out."""
+    import csv
+
+    try:
+        with open(path, newline="") as fh:
+            present = {row.get("key") for row in csv.DictReader(fh)}
+    except OSError:
+        return ()       # read_points says why the table cannot be read
+    rows: dict = {}
+    for r in planned:
+        rows.setdefault(r.point.key, (r.point.scene.name, []))[1].append(r.key in present)
+    return tuple(f"{name}: none of its {len(found)} planned realizations in the table (not "
+                 f"run yet)" for name, found in rows.values() if not any(found))
 
 
 def _names(text: str) -> tuple:
