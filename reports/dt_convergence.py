@@ -137,4 +137,10 @@ def main(out_dir: str | Path = "reports/paper") -> Path:
 if __name__ == "__main__":
     p = argparse.ArgumentParser(prog="python -m reports.dt_convergence", description=__doc__)
     p.add_argument("--out", default="reports/paper", help="folder (default: reports/paper)")
-    print(f"wrote {main(p.parse_args().out)}")
+    out = p.parse_args().out
+    from compare.threads import set_wait_policy
+    from smoluchowski_model.cache import enable_compilation_cache
+
+    set_wait_policy()                 # this entry point's settings, before any work
+    enable_compilation_cache()
+    print(f"wrote {main(out)}")

@@ -98,4 +98,8 @@ if __name__ == "__main__":
     p = argparse.ArgumentParser(prog="python -m reports.benchmarks.first_passage",
                                 description=__doc__)
     p.add_argument("--repeats", type=int, default=3)
-    main(repeats=p.parse_args().repeats)
+    repeats = p.parse_args().repeats
+    from reports.benchmarks import configure
+
+    configure()
+    main(repeats=repeats)

@@ -309,4 +309,7 @@ if __name__ == "__main__":
     add_fast(p, "K = 300, K up to 4000, ranks 1 and 4, no all-cores child")
     add_out(p, "folder for smoluchowski_lowrank.md and .json (default: print only)")
     a = p.parse_args()
+    from reports.benchmarks import configure
+
+    configure()
     main(a.out, fast=a.fast)
