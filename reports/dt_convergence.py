@@ -18,7 +18,7 @@ from pathlib import Path
 
 from compare.scene import load_scene
 
-__all__ = ["main", "DTS", "VARIANTS", "CLOSURES_COMPARED"]
+__all__ = ["main", "DTS", "VARIANTS", "CLOSURES_COMPARED", "planned_rows", "solve_row"]
 
 DTS = (0.02, 0.01, 0.005, 0.0025, 0.00125, 0.000625)
 VARIANTS = {"large_scale": {"aggregates.rule": "large_scale"},
@@ -28,7 +28,7 @@ FIELDS = ("variant", "closure", "dt", "alpha_inf", "tau_inf", "steady", "wall_s"
 CSV_NAME, PAGE_NAME = "dt_convergence.csv", "dt_convergence.md"
 
 
-def _solve(variant: str, closure: str, dt: float) -> dict:
+def solve_row(variant: str, closure: str, dt: float) -> dict:
     import time
 
     import smoluchowski_model as sm
@@ -51,7 +51,7 @@ def _solve(variant: str, closure: str, dt: float) -> dict:
             "version": code_version()}
 
 
-def _planned():
+def planned_rows():
     for variant in VARIANTS:
         for closure in CLOSURES_COMPARED:
             for dt in DTS + ((0.0,) if closure == "first_passage" else ()):
@@ -71,7 +71,7 @@ def _write(path: Path, rows: dict) -> None:
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, FIELDS)
         w.writeheader()
-        for key in _planned():
+        for key in planned_rows():
             if key in rows:
                 w.writerow({k: rows[key][k] for k in FIELDS})
     os.replace(tmp, path)
@@ -81,10 +81,10 @@ def fill(out: Path, progress=print) -> dict:
     """Compute the missing rows (each written as soon as it is done)."""
     path = out / CSV_NAME
     rows = _read(path)
-    for key in _planned():
+    for key in planned_rows():
         if key in rows:
             continue
-        rows[key] = {k: str(v) for k, v in _solve(*key).items()}
+        rows[key] = {k: str(v) for k, v in solve_row(*key).items()}
         _write(path, rows)
         progress(f"{key[0]}, {key[1]}, dt = {key[2]:g}: alpha_inf "
                  f"{float(rows[key]['alpha_inf']):.4g}")

@@ -367,9 +367,9 @@ def test_dt_convergence_page_computes_only_missing_rows(tmp_path, monkeypatch):
         return {"variant": variant, "closure": closure, "dt": dt, "alpha_inf": alpha,
                 "tau_inf": 150.0, "steady": 1, "wall_s": 0.1, "version": "v0"}
 
-    monkeypatch.setattr(dc, "_solve", fake)
+    monkeypatch.setattr(dc, "solve_row", fake)
     page = dc.main(tmp_path).read_text()
-    planned = list(dc._planned())
+    planned = list(dc.planned_rows())
     assert len(calls) == len(planned) == 2 * (2 * len(dc.DTS) + 1)
     # the crossing law falls by 2^-0.1 - 1 = -6.7 % per halving; first passage at dt = 0
     assert "-6.7%, -6.7%" in page

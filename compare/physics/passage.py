@@ -45,6 +45,7 @@ __all__ = [
     "shear_diffusivity",
     "checked_level",
     "mean_first_passage_time",
+    "stationary_start_mean",
 ]
 
 # Siegmund's constant -zeta(1/2) / sqrt(2 pi), zeta(1/2) = -1.4603545088095868 (scipy's zeta
@@ -130,7 +131,7 @@ def mean_first_passage_time(law: ShearLaw, s0, c: float, tau_f: float = 1.0, n: 
     return out.reshape(s0.shape) if s0.ndim else float(out[0])
 
 
-def _stationary_start_mean(law: ShearLaw, c: float, tau_f: float = 1.0) -> float:
+def stationary_start_mean(law: ShearLaw, c: float, tau_f: float = 1.0) -> float:
     """E[T(S_0; c) | S_0 < c] for S_0 from the stationary law (for tests and reports):
     int_0^c F(y)^2 / (D p) dy / F(c) (Eq. P2 integrated against p on [0, c])."""
     x, w = _GL64

@@ -84,7 +84,7 @@ def test_mean_first_passage_of_a_radial_ou_process_is_exact(iso, q):
     for dt in (0.01, 0.0025):
         T = _first_passage_mc(iso, c, dt, 6000, rng)
         level = ps.checked_level(iso, c, dt)
-        ref = ps._stationary_start_mean(iso, level)
+        ref = ps.stationary_start_mean(iso, level)
         se = T.std() / math.sqrt(T.size)
         assert abs(T.mean() - ref) < 4 * se + 0.005 * ref, (dt, T.mean(), ref, se)
 
@@ -96,15 +96,15 @@ def test_mean_first_passage_of_the_paper_flow_within_the_projection_error(law):
     c = float(law.isf(0.1))
     for dt in (0.01, 0.0025):
         T = _first_passage_mc(law, c, dt, 6000, rng)
-        ref = ps._stationary_start_mean(law, ps.checked_level(law, c, dt))
+        ref = ps.stationary_start_mean(law, ps.checked_level(law, c, dt))
         se = T.std() / math.sqrt(T.size)
         assert abs(T.mean() - ref) < 4 * se + 0.03 * ref, (dt, T.mean(), ref, se)
 
 
 def test_the_continuous_limit_lies_below_every_checked_passage(law):
     c = float(law.isf(0.05))
-    T0 = ps._stationary_start_mean(law, c)
-    Ts = [ps._stationary_start_mean(law, ps.checked_level(law, c, dt))
+    T0 = ps.stationary_start_mean(law, c)
+    Ts = [ps.stationary_start_mean(law, ps.checked_level(law, c, dt))
           for dt in (0.01, 0.005, 0.0025)]
     assert T0 < Ts[2] < Ts[1] < Ts[0]
     # the shift is beta sigma sqrt(dt): halving dt twice halves it
