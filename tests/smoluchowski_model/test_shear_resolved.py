@@ -13,6 +13,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from compare.errors import UsageError
 from compare.physics import passage as ps
 from compare.physics import shear as sh
 from compare.scene import load_scene
@@ -141,7 +142,7 @@ _ = (sp, spla)
 
 
 def test_a_check_interval_too_coarse_for_the_barrier_shift_is_one_clear_error():
-    with pytest.raises(ValueError, match=r"run.dt = 0.5 is out of range .*first_passage.* "
+    with pytest.raises(UsageError, match=r"run.dt = 0.5 is out of range .*first_passage.* "
                                          r"0 <= dt <= 0.1 flow.tau_f"):
         sr.build_resolved(QUICK.updated({"run.dt": 0.5}), sectional_grid(100), n_cells=8)
 
@@ -149,5 +150,5 @@ def test_a_check_interval_too_coarse_for_the_barrier_shift_is_one_clear_error():
 def test_the_size_only_solvers_refuse_first_passage_instead_of_dropping_its_breakup():
     from smoluchowski_model import steady_state
 
-    with pytest.raises(ValueError, match="'first_passage' is a balance in size x shear"):
+    with pytest.raises(UsageError, match="'first_passage' is a balance in size x shear"):
         steady_state(QUICK)
