@@ -31,14 +31,14 @@ from typing import Callable
 
 import numpy as np
 
-from compare import folder
+from compare import errors, folder
 from compare.answers import (
     alpha_of,
     answers,  # noqa: F401  (runner.answers, as the README calls it)
     realization_answer,
 )
 from compare.errors import RunError
-from compare.folder import read_result, write_result
+from compare.folder import DamagedResult, read_result, write_result
 from compare.io import os_message
 from compare.scene import MODELS, MeanField, Scene, check_runnable
 
@@ -61,8 +61,12 @@ RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "or enlarge the box (flow.L)")
 
 
-class RunawayGrowth(RunError):
+class RunawayGrowth(RunError, errors.RunawayGrowth):
     """Most of the mass has gone into aggregates about as large as the box."""
+
+
+class MassBeyondGrid(RunError, errors.MassBeyondGrid):
+    """The mean field's mass passes its grid's end."""
 
 
 class Interrupted(RunError):
@@ -187,13 +191,6 @@ def _one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
-def _stale(exc) -> bool:
-    """A checkpoint of another engine version, scene, seed or plan: to be replaced, not a
-    corrupt file."""
-    text = str(exc)
-    return any(s in text for s in ("format version", "belongs to", "run plan"))
-
-
 def snapshot_interval(scene: Scene) -> float:
     """About t_end / SNAPSHOTS, a whole number of output intervals."""
     out = scene.run.output_interval
@@ -216,14 +213,14 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
     if path is not None and path.exists():
         try:
             ck.load(path, sim)
-        except ck.CheckpointError as exc:
-            if not _stale(exc):
-                raise RunError(f"{exc}; delete it (rm '{path}') to run realization seed "
-                               f"{seed} from the start") from None
+        except ck.StaleCheckpoint as exc:
             warnings.warn(f"{exc}: replaced by a fresh run", RuntimeWarning, stacklevel=2)
             path.unlink(missing_ok=True)
             sim = particle_model.Simulation(scene, seed=seed,
                                             snapshot_interval=snapshot_interval(scene))
+        except ck.CheckpointError as exc:
+            raise DamagedResult(f"{exc}; delete it (rm '{path}') to run realization seed "
+                                f"{seed} from the start") from None
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,10 +237,10 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=sim.plan.n_steps, initial=sim.step, unit="step",
+        bar = tqdm(total=sim.time_grid.n_steps, initial=sim.step, unit="step",
                    desc=f"particle {scene.name} seed {seed}")
     last_save = [time.monotonic()]
-    stride = max(1, sim.plan.output_stride)
+    stride = max(1, sim.time_grid.output_stride)
     big = RUNAWAY_RADIUS * sim.L
 
     def on_step(s):
@@ -261,23 +258,19 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
             if path is not None:
                 save(s)
                 where = f"its progress is saved in {path}"
-            raise Interrupted(f"interrupted at t = {s.time:.4g} of {s.plan.t_end:g} tau_f in "
+            raise Interrupted(f"interrupted at t = {s.time:.4g} of {s.time_grid.t_end:g} tau_f in "
                               f"particle realization seed {seed}: {where}; run the same "
                               f"command again to resume")
 
     try:
         sim.advance(progress=bar, on_step=on_step)
-    except RunError:
-        raise
-    except RuntimeError as exc:
-        _, largest, radius = _big_aggregates(sim, 0.0)
-        if runaway_stop(largest, radius, sim.N0, sim.L):
+    except particle_model.StepTooLong as exc:
+        if runaway_stop(exc.largest, exc.radius, sim.N0, sim.L):
             # the engine's "aggregates move more than L/8 in one step" is here the settling
             # of aggregates near the box size, not a too long step
-            extra = (", settling more than L/8 in one step" if "in one step" in str(exc)
-                     else f" ({_one_line(exc)})")
             raise RunawayGrowth(_runaway_message(
-                sim, seed, RUNAWAY_RADIUS_AT_STOP * sim.L, extra=extra)) from None
+                sim, seed, RUNAWAY_RADIUS_AT_STOP * sim.L,
+                extra=", settling more than L/8 in one step")) from None
         raise RunError(f"particle realization seed {seed} stopped at t = {sim.time:.4g} "
                        f"tau_f: {exc}") from None
     finally:
@@ -395,12 +388,14 @@ def run_smoluchowski(scene: Scene, *, progress: bool = False):
 
     try:
         return smoluchowski_model.solve(scene, progress=progress)
-    except RuntimeError as exc:
-        advice = ("raise meanfield.max_size or set it to \"auto\""
-                  if "max_size" in str(exc) or "grid" in str(exc)
-                  else "try meanfield.solver = \"kvaerno5\" or a looser meanfield.rtol")
+    except errors.MassBeyondGrid as exc:
+        raise MassBeyondGrid(f"the mean-field solve of scene {scene.name!r} failed: "
+                             f"{_one_line(exc)}; raise meanfield.max_size or set it to "
+                             f"\"auto\"") from None
+    except smoluchowski_model.SolverError as exc:
         raise RunError(f"the mean-field solve of scene {scene.name!r} failed: "
-                       f"{' '.join(str(exc).split())}; {advice}") from None
+                       f"{_one_line(exc)}; try meanfield.solver = \"kvaerno5\" or a looser "
+                       f"meanfield.rtol") from None
 
 
 def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | None = None,

@@ -142,7 +142,7 @@ def _command(name: str, args, out_dir: Path) -> str:
 
 
 def cmd_quick(args) -> int:
-    from reports.quick import scene_report
+    from reports.scene_page import scene_report
 
     scene = scene_with_overrides(args)
     note_defaults(args)
@@ -203,7 +203,20 @@ def cmd_calibrate(args) -> int:
         if args.points is None:
             raise UsageError(f"no points table: {looked_for(PAPER_DATA / 'points.csv')}; "
                              f"give its path: compare calibrate POINTS.csv")
-    observations = cal.read_points(args.points)
+    study = args.study
+    if study is None:
+        paper = find_in_repository(PAPER_DATA / "points.csv")
+        study = ("full" if paper is not None
+                 and Path(args.points).resolve() == Path(paper).resolve() else "none")
+    keys, unrun = None, ()
+    if study != "none":
+        from reports.study.definition import get_study
+
+        planned = get_study(study).rows(models=("particle",))
+        keys = {r.key for r in planned}
+        unrun = _not_in_table(args.points, planned)
+    points = cal.read_points(args.points, keys=keys)
+    observations = points.observations
     every = args.holdout_every if (args.holdout_every or args.holdout) else 3
     held = cal.holdout_mask(observations, every=every, where=args.holdout)
     out_dir = runner.prepare_folder(Path(args.out) if args.out else OUT_ROOT / "calibration")
@@ -212,11 +225,12 @@ def cmd_calibrate(args) -> int:
     solves = out_dir / SOLVES_NAME
     result = cal.calibrate(observations, base, parameters=_names(args.parameters),
                            targets=_names(args.targets), closure=args.closure,
-                           held_out=held, solves=solves,
+                           held_out=held, left_out=(*points.left_out, *unrun), solves=solves,
                            progress=None if args.quiet else cal.print_progress())
     sets = "".join(f" --set {pair}" for pair in args.set or [])
     rule = f" --holdout {args.holdout}" if args.holdout else f" --holdout-every {every}"
-    command = (f"compare calibrate {args.points} --scene {args.scene}{sets}{rule}"
+    command = (f"compare calibrate {args.points} --scene {args.scene} --study {study}"
+               f"{sets}{rule}"
                + (f" --closure {args.closure}" if args.closure else "")
                + f" --out {out_dir}")
     paths = result.write(out_dir, command=command)
@@ -225,6 +239,23 @@ def cmd_calibrate(args) -> int:
     for path in paths.values():
         print(f"wrote {path}")
     return 0
+
+
+def _not_in_table(path, planned) -> tuple:
+    """The planned points none of whose particle rows the table has (not run yet), each as
+    "scene: why", so that the calibration names them among the points it leaves out."""
+    import csv
+
+    try:
+        with open(path, newline="") as fh:
+            present = {row.get("key") for row in csv.DictReader(fh)}
+    except OSError:
+        return ()       # read_points says why the table cannot be read
+    rows: dict = {}
+    for r in planned:
+        rows.setdefault(r.point.key, (r.point.scene.name, []))[1].append(r.key in present)
+    return tuple(f"{name}: none of its {len(found)} planned realizations in the table (not "
+                 f"run yet)" for name, found in rows.values() if not any(found))
 
 
 def _names(text: str) -> tuple:
@@ -251,7 +282,7 @@ def cmd_report(args) -> int:
         if not args.scene:
             raise UsageError("compare report scene needs a scene: compare report scene "
                              "my.toml (a path or a named scene)")
-        from reports.quick import scene_report
+        from reports.scene_page import scene_report
 
         scene = scene_with_overrides(args)
         note_defaults(args)
