@@ -17,12 +17,12 @@ import xarray as xr
 
 from compare import names
 from compare.measure import (
-    breakup_on_grid,
     kernel_on_grid,
     measured_breakup,
     measured_kernel,
     tallies_used,
 )
+from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
 from compare.scene import THEORETICAL_CLOSURES, Scene
 
 __all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "solve_with_timeout",
@@ -180,7 +180,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     same with each theoretical kernel x closure, all against the particles' steady state.
 
     The measured kernel and closure (`kernel_on_grid` with the `shape` kernel inside each
-    class, `breakup_on_grid`) go to `smoluchowski_model.solve` on the scene's discrete grid.
+    class; `breakup_on_grid` continued past the tallies by the theory closure,
+    `compare.measured_closure`) go to `smoluchowski_model.solve` on the discrete grid.
     The measured kernel is also paired with each closure in `hybrids`, and the measured
     closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
     runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
@@ -197,7 +198,6 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     from compare import observables as ob
     from compare.agreement import compare_distributions
     from compare.comparison import compare_scene, particle_steady_counts
-    from compare.physics import fragments as frag_laws
     from smoluchowski_model.kernels import scene_kernel
 
     if scene.meanfield.grid != "discrete":
@@ -224,9 +224,12 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     kinfo["sibling_merges_removed"] = int(sum(
         r[names.SIBLING_MERGES if u == "net" else names.STEADY_SIBLING_MERGES].values.sum()
         for r, u in zip(runs, used) if u != "all"))
-    binary = frag_laws.daughter_matrix(S, **frag_laws.law_kwargs_from_scene(scene))
-    rate, D, binfo = breakup_on_grid(mb, binary)
-    measured_closure = (rate, D)       # a MeasuredClosure in the solving process
+    # the tallies' closure, continued past its last dense size class by the theory's
+    # (`compare.measured_closure`): a kernel that grows aggregates the runs never had
+    # finds them breaking as the theory says, not at the last class's rate
+    rate, D, Phi, binfo = measured_closure_on_grid(mb, theory_breakup(scene, S),
+                                                   formations(mk))
+    measured_closure = (rate, D, Phi)  # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]
     cases += [("measured", c, K_meas, c) for c in hybrids]
@@ -277,6 +280,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     if progress is not None:
         progress(None, None, rows[-1] if rows else None)
     return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p,
-                          measured={"kernel": K_meas, "rate": rate, "daughters": D},
+                          measured={"kernel": K_meas, "rate": rate, "daughters": D,
+                                    "formation": Phi},
                           dist_particle=dist_p, edges=edges,
                           n_effective=float(comp.n_effective), steady_limit=limit)

@@ -28,6 +28,7 @@ VARIANTS = {
     "large_scale": {},
     "uniform": {"aggregates.rule": "uniform"},
     "erosion_zeta0": {"aggregates.rule": "erosion", "aggregates.zeta_threshold": 0.0},
+    "erosion": {"aggregates.rule": "erosion"},
 }
 OUT = OUT_ROOT / "measured_paper"
 PAGE = PAPER_DATA / "measured.md"

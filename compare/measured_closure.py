@@ -1,0 +1,134 @@
+"""The measured break-up closure on the mean-field grid, continued by the theory's closure
+where the particle tallies end.
+
+`compare.measure.breakup_on_grid` gives every size the rate and fragments the particle runs
+tallied, pooled on logarithmic size classes. Past the largest class with dense tallies the
+runs say nothing, and a closure held there at its last measured level lets a mean field
+whose kernel grows bigger aggregates than the particles have (the theory kernel with the
+measured closure) carry mass into sizes that break too slowly: it never reaches a steady
+state (docs/meanfield.md, "The measured closure past the tallies"). Here the sizes past the
+last dense class take the theory's closure (`formation_crossing`: F1's formation map for
+every aggregate formed there, F3's crossing rate with one binary split), its rate scaled by
+the ratio of the events the runs tallied to those the theory predicts for the same runs in
+the last dense classes:
+
+    T_k = r3_k E_k + p1_k F_k,    ratio = sum B_k / sum T_k   (k in the last dense classes)
+
+with E_k the exposure, F_k the aggregates of size k formed by collisions (the net collision
+tallies), r3_k F3's rate and p1_k the theory's probability that an aggregate formed at size
+k breaks at once (1 - Phi_kk). The formation map is scaled by min(ratio, 1) (a probability
+of breaking cannot exceed 1; the columns stay convex mixtures of the identity and F1's
+cascade, so each still carries its parent's mass). Below the last dense class the closure
+is `breakup_on_grid`'s, unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from compare.measure import (
+    MeasuredBreakup,
+    MeasuredKernel,
+    _class_of,
+    breakup_on_grid,
+    size_classes,
+)
+from compare.scene import Scene
+
+__all__ = ["TheoryBreakup", "theory_breakup", "formations", "measured_closure_on_grid"]
+
+MIN_CLASS_EVENTS = 20     # break-up events that make a size class dense
+TAIL_CLASSES = 2          # dense classes whose events set the ratio to the theory
+
+
+@dataclass(frozen=True)
+class TheoryBreakup:
+    """The theory's closure on the discrete grid 1..S: F3's rate [S], F1's formation map
+    Phi [S, S] (what an aggregate formed at size n turns into) and the binary split [S, S]
+    of a crossing."""
+
+    rate: np.ndarray
+    formation: np.ndarray
+    binary: np.ndarray
+
+    @property
+    def formation_break(self) -> np.ndarray:
+        """p1 [S]: the probability that an aggregate formed at size k breaks at once."""
+        return np.clip(1.0 - np.diag(self.formation), 0.0, 1.0)
+
+
+def theory_breakup(scene: Scene, max_size: int) -> TheoryBreakup:
+    """`formation_crossing` of `scene` on the discrete grid 1..max_size
+    (`smoluchowski_model.closures.build_closure`; F1 with the collision-weighted law of S,
+    as for shear-driven collisions)."""
+    from compare.physics import fragments as frag_laws
+    from smoluchowski_model.closures import build_closure, daughters_on_grid
+    from smoluchowski_model.grid import discrete_grid
+    from smoluchowski_model.kernels import SHEAR
+
+    grid = discrete_grid(int(max_size))
+    scene = scene.updated({"run.fragmentation": True})
+    c = build_closure(scene, grid, (SHEAR,), "formation_crossing")
+    binary = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
+    return TheoryBreakup(np.asarray(c.rate, float), np.asarray(c.maps[SHEAR], float), binary)
+
+
+def formations(mk: MeasuredKernel) -> np.ndarray:
+    """F [S]: aggregates of size k = i + j <= S formed by the tallied collisions C_ij."""
+    C = np.asarray(mk.collisions, float)
+    S = C.shape[0]
+    i, j = np.triu_indices(S)                   # each unordered pair once
+    k = i + j + 2                               # sizes i + 1 and j + 1
+    keep = k <= S
+    return np.bincount(k[keep] - 1, C[i[keep], j[keep]], S)
+
+
+def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
+                             formed: np.ndarray, *, edges=None, min_events: int = 5,
+                             min_class_events: int = MIN_CLASS_EVENTS,
+                             tail_classes: int = TAIL_CLASSES):
+    """(rate [S], daughters [S, S], formation map [S, S], info): the measured closure on
+    the grid of `theory` (S at least the tallies' size), continued past the last dense
+    class by the theory's, scaled (module docstring)."""
+    S = theory.rate.size
+    m = mb.rate.size
+    if m > S:
+        raise ValueError(f"the theory's grid ({S}) is shorter than the tallies ({m})")
+    pad = S - m
+
+    def grow(v):
+        return np.pad(np.asarray(v, float), (0, pad))
+
+    full = MeasuredBreakup(grow(mb.rate), grow(mb.rate_stderr),
+                           np.pad(np.asarray(mb.daughters, float), ((0, pad), (0, pad))),
+                           grow(mb.events), grow(mb.exposure))
+    edges = size_classes(S) if edges is None else edges
+    rate, D, info = breakup_on_grid(full, theory.binary, edges=edges, min_events=min_events)
+    cls = _class_of(S, edges)
+    n = edges.size - 1
+    sB = np.bincount(cls, full.events, n)
+    dense = np.flatnonzero(sB >= min_class_events)
+    Phi = np.eye(S)
+    if dense.size == 0:               # nothing measured well: the theory's closure whole
+        ratio, top = 1.0, 0
+    else:
+        last = dense[-1]
+        # the largest size of the last dense class, or the largest the runs saw if less
+        top = int(min(edges[last + 1] - 1, np.flatnonzero(full.exposure > 0)[-1] + 1))
+        tail = np.isin(cls, dense[-tail_classes:])
+        F = np.zeros(S)
+        F[: min(S, np.size(formed))] = np.asarray(formed, float)[:S]
+        T = theory.rate * full.exposure + theory.formation_break * F
+        expected = T[tail].sum()
+        ratio = float(full.events[tail].sum() / expected) if expected > 0 else 1.0
+    beyond = np.arange(S) >= top
+    rate = np.where(beyond, ratio * theory.rate, rate)
+    rate[0] = 0.0
+    D[:, beyond] = theory.binary[:, beyond]
+    w = min(ratio, 1.0)
+    Phi[:, beyond] = (1.0 - w) * Phi[:, beyond] + w * theory.formation[:, beyond]
+    info = dict(info, theory_beyond_size=int(top), ratio_to_theory=float(ratio),
+                dense_classes=int(dense.size))
+    return rate, D, Phi, info

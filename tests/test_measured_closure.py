@@ -1,0 +1,147 @@
+"""The measured closure past the tallies (`compare.measured_closure`): synthetic tallies made
+from the theory closure's own rates, which the continuation must give back, and a mean field
+with the theory kernel that ran away with the last class's rate held past the tallies."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from compare import names
+from compare.measure import MeasuredBreakup, MeasuredKernel, breakup_on_grid
+from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
+from compare.scene import load_scene
+
+S = 240
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return load_scene("quick").updated({"meanfield.grid": "discrete", "meanfield.max_size": S})
+
+
+@pytest.fixture(scope="module")
+def theory(quick):
+    return theory_breakup(quick, S)
+
+
+def tallies(theory, N, K, V, *, T=1000.0, factor=1.0, upto=S):
+    """Tallies of a population N [S] held for a time T with kernel K [S, S]: collisions
+    K N_i N_j T / V, and factor x the events the theory predicts for them (F3 on the
+    exposure, F1 on every aggregate formed), with the theory's fragments; nothing of the
+    sizes above `upto` (the runs never reached them). Returns (MeasuredBreakup,
+    MeasuredKernel)."""
+    C = K * np.outer(N, N) * T / V
+    C[np.diag_indices(S)] = np.diag(K) * N * N / 2 * T / V
+    mk = MeasuredKernel(K, K, C, np.outer(N, N) * T, "constant", V)
+    F = formations(mk)
+    E = N * T
+    B3 = factor * theory.rate * E
+    B1 = factor * theory.formation_break * F
+    B = B3 + B1
+    cascade = theory.formation - np.diag(np.diag(theory.formation))   # F1's pieces
+    with np.errstate(invalid="ignore", divide="ignore"):
+        D = np.where(B > 0, (theory.binary * B3 + cascade * factor * F) / B, 0.0)
+    cut = np.arange(S) >= upto
+    B, E, F = np.where(cut, 0.0, B), np.where(cut, 0.0, E), np.where(cut, 0.0, F)
+    D[:, cut] = 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(E > 0, B / np.where(E > 0, E, 1.0), 0.0)
+    return MeasuredBreakup(rate, np.sqrt(B) / np.maximum(E, 1e-300), D, B, E), F
+
+
+def test_formations_count_each_pair_once_at_its_sum():
+    C = np.zeros((4, 4))
+    C[0, 0] = 3.0                    # 1 + 1 -> 2
+    C[0, 1] = C[1, 0] = 5.0          # 1 + 2 -> 3
+    C[1, 1] = 7.0                    # 2 + 2 -> 4
+    C[0, 2] = C[2, 0] = 11.0         # 1 + 3 -> 4
+    C[1, 2] = C[2, 1] = 13.0         # 2 + 3 -> 5: off the grid
+    mk = MeasuredKernel(C, C, C, C, "x", 1.0)
+    np.testing.assert_array_equal(formations(mk), [0.0, 3.0, 5.0, 18.0])
+
+
+def _population(quick):
+    from smoluchowski_model.kernels import scene_kernel
+
+    x = np.arange(1, S + 1.0)
+    N = 2e4 * x ** -2.5
+    return N, scene_kernel("ghost", quick, x).matrix, quick.flow.L ** 3
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_past_the_tallies_the_theory_closure_at_the_measured_ratio(quick, theory, factor):
+    N, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, factor=factor, upto=30)
+    rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
+    top = info["theory_beyond_size"]
+    assert 10 < top <= 30
+    assert info["ratio_to_theory"] == pytest.approx(factor, rel=1e-9)
+    np.testing.assert_allclose(rate[top:], factor * theory.rate[top:], rtol=1e-12)
+    np.testing.assert_allclose(D[:, top:], theory.binary[:, top:], rtol=1e-12)
+    w = min(factor, 1.0)
+    expect = (1 - w) * np.eye(S)[:, top:] + w * theory.formation[:, top:]
+    np.testing.assert_allclose(Phi[:, top:], expect, rtol=1e-12, atol=1e-15)
+
+
+def test_where_the_tallies_are_dense_the_closure_is_unchanged(quick, theory):
+    N, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, upto=60)
+    rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
+    top = info["theory_beyond_size"]
+    r_old, D_old, _ = breakup_on_grid(mb, theory.binary)
+    assert top > 30
+    np.testing.assert_array_equal(rate[:top], r_old[:top])
+    np.testing.assert_array_equal(D[:, :top], D_old[:, :top])
+    np.testing.assert_array_equal(Phi[:, :top], np.eye(S)[:, :top])
+    # the dense sizes' rates are their own tallies: the theory's own events, F1 included
+    own = mb.events >= 5
+    np.testing.assert_allclose(rate[own], mb.events[own] / mb.exposure[own], rtol=1e-12)
+
+
+def test_fragments_and_formation_map_carry_the_parents_mass(quick, theory):
+    N, K, V = _population(quick)
+    x = np.arange(1, S + 1.0)
+    for factor in (0.3, 1.0, 3.0):
+        mb, F = tallies(theory, N, K, V, factor=factor, upto=25)
+        rate, D, Phi, _ = measured_closure_on_grid(mb, theory, F)
+        breaks = rate > 0
+        assert breaks[30:].all()                 # every size past the tallies breaks
+        np.testing.assert_allclose((x @ D)[breaks], x[breaks], rtol=1e-10)
+        np.testing.assert_allclose(x @ Phi, x, rtol=1e-10)
+        assert (D >= 0).all() and (Phi >= -1e-15).all()
+
+
+def test_a_short_theory_grid_is_refused(theory):
+    m = S + 1
+    mb = MeasuredBreakup(np.zeros(m), np.zeros(m), np.zeros((m, m)), np.zeros(m), np.zeros(m))
+    with pytest.raises(ValueError, match="shorter than the tallies"):
+        measured_closure_on_grid(mb, theory, np.zeros(m))
+
+
+def test_unmeasured_large_sizes_no_longer_run_away(quick, theory):
+    """Tallies of the theory's own steady state, up to size 25 only. With the last class's
+    rate held past them (what `breakup_on_grid` alone gives) the theory kernel carries the
+    mass off the grid; continued by the theory's closure the mean field is steady at the
+    theory's alpha_inf (within what F1 read as a per-size rate moves it, 2 % here)."""
+    import smoluchowski_model as sm
+
+    def run(closure, until=10.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return sm.solve(quick, closure=closure, steady_limit=until * quick.run.t_end)
+
+    tt = run(None)
+    assert tt.attrs["steady"] == 1
+    N = tt[names.STEADY_DISTRIBUTION].values
+    mass = float(np.arange(1, S + 1) @ N)
+    _, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, upto=25)
+    r_old, D_old, _ = breakup_on_grid(mb, theory.binary)
+    old = run(sm.MeasuredClosure(r_old, D_old), until=2.0)
+    assert old.attrs["steady"] == 0 and old.attrs["mass_lost"] > 1e-3 * mass
+    rate, D, Phi, _ = measured_closure_on_grid(mb, theory, F)
+    new = run(sm.MeasuredClosure(rate, D, Phi))
+    assert new.attrs["steady"] == 1 and new.attrs["mass_lost"] < 1e-6 * mass
+    assert new.attrs["alpha_inf"] == pytest.approx(tt.attrs["alpha_inf"], rel=0.05)
+    assert new.attrs["tau_inf"] == pytest.approx(tt.attrs["tau_inf"], rel=0.1)
