@@ -19,7 +19,8 @@ tallies), r3_k F3's rate and p1_k the theory's probability that an aggregate for
 k breaks at once (1 - Phi_kk). The formation map is scaled by min(ratio, 1) (a probability
 of breaking cannot exceed 1; the columns stay convex mixtures of the identity and F1's
 cascade, so each still carries its parent's mass). Below the last dense class the closure
-is `breakup_on_grid`'s, unchanged.
+is `breakup_on_grid`'s, unchanged, but for parents whose fragments the runs did not tally in
+full (beyond their pair size cap), which split as the theory's binary law.
 """
 
 from __future__ import annotations
@@ -88,10 +89,12 @@ def formations(mk: MeasuredKernel) -> np.ndarray:
 def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
                              formed: np.ndarray, *, edges=None, min_events: int = 5,
                              min_class_events: int = MIN_CLASS_EVENTS,
-                             tail_classes: int = TAIL_CLASSES):
+                             tail_classes: int = TAIL_CLASSES, tallied_upto: int | None = None):
     """(rate [S], daughters [S, S], formation map [S, S], info): the measured closure on
     the grid of `theory` (S at least the tallies' size), continued past the last dense
-    class by the theory's, scaled (module docstring)."""
+    class by the theory's, scaled (module docstring). tallied_upto: the largest size whose
+    formations and fragments the runs tallied in full (a run's pair size cap + 1); the
+    theory's closure takes over past it too."""
     S = theory.rate.size
     m = mb.rate.size
     if m > S:
@@ -116,7 +119,8 @@ def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
     else:
         last = dense[-1]
         # the largest size of the last dense class, or the largest the runs saw if less
-        top = int(min(edges[last + 1] - 1, np.flatnonzero(full.exposure > 0)[-1] + 1))
+        top = int(min(edges[last + 1] - 1, np.flatnonzero(full.exposure > 0)[-1] + 1,
+                      S if tallied_upto is None else tallied_upto))
         tail = np.isin(cls, dense[-tail_classes:])
         F = np.zeros(S)
         F[: min(S, np.size(formed))] = np.asarray(formed, float)[:S]
@@ -126,9 +130,14 @@ def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
     beyond = np.arange(S) >= top
     rate = np.where(beyond, ratio * theory.rate, rate)
     rate[0] = 0.0
-    D[:, beyond] = theory.binary[:, beyond]
+    # the theory's fragments past the tallies, and where a parent's fragments were not
+    # tallied in full (parents beyond the runs' pair size cap)
+    x = np.arange(1, S + 1.0)
+    short = (rate > 0) & ~np.isclose(x @ D, x, rtol=1e-9, atol=0.0)
+    D[:, beyond | short] = theory.binary[:, beyond | short]
     w = min(ratio, 1.0)
     Phi[:, beyond] = (1.0 - w) * Phi[:, beyond] + w * theory.formation[:, beyond]
     info = dict(info, theory_beyond_size=int(top), ratio_to_theory=float(ratio),
-                dense_classes=int(dense.size))
+                dense_classes=int(dense.size),
+                sizes_with_untallied_fragments=int((short & ~beyond).sum()))
     return rate, D, Phi, info

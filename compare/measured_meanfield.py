@@ -8,6 +8,7 @@ case cannot hold up the table; a case over its limit is a row with its note.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -216,7 +217,17 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}
     mk = measured_kernel(runs, scene, max_size=S, tallies=tallies)
     mb = measured_breakup(runs, max_size=S, tallies=tallies)
+    # pairs beyond the runs' pair size cap have exposure but no tallies: they take the
+    # theory's kernel at the measured overall level (and the closure the theory's, past it)
+    cap = min(int(r.attrs.get("pair_size_cap", S)) for r in runs)
+    if cap < S:
+        out = np.zeros((S, S), bool)
+        out[cap:, :] = out[:, cap:] = True
+        mk = dataclasses.replace(mk, exposure=np.where(out, 0.0, mk.exposure))
     K_meas, kinfo = kernel_on_grid(mk, theory[shape])
+    if cap < S:
+        K_meas = np.where(out, theory[shape] * kinfo["overall_ratio"], K_meas)
+        kinfo["pair_size_cap"] = cap
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)    # warned once when measured
         used = [tallies_used(r, tallies) for r in runs]
@@ -228,7 +239,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     # (`compare.measured_closure`): a kernel that grows aggregates the runs never had
     # finds them breaking as the theory says, not at the last class's rate
     rate, D, Phi, binfo = measured_closure_on_grid(mb, theory_breakup(scene, S),
-                                                   formations(mk))
+                                                   formations(mk), tallied_upto=cap + 1)
     measured_closure = (rate, D, Phi)  # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]

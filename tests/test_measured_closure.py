@@ -112,6 +112,23 @@ def test_fragments_and_formation_map_carry_the_parents_mass(quick, theory):
         assert (D >= 0).all() and (Phi >= -1e-15).all()
 
 
+def test_parents_without_their_fragment_tally_split_as_the_theory(quick, theory):
+    """A parent that broke but whose fragments were not tallied (beyond a run's pair size
+    cap) gets the theory's binary split, so that its column still carries its mass."""
+    N, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, upto=60)
+    D = mb.daughters.copy()
+    D[:, 40:] = 0.0
+    mb = MeasuredBreakup(mb.rate, mb.rate_stderr, D, mb.events, mb.exposure)
+    rate, Dg, _, info = measured_closure_on_grid(mb, theory, F)
+    top = info["theory_beyond_size"]
+    assert top > 41 and info["sizes_with_untallied_fragments"] == top - 40
+    np.testing.assert_allclose(Dg[:, 40:top], theory.binary[:, 40:top])
+    np.testing.assert_array_equal(Dg[:, :40], D[:, :40])
+    x = np.arange(1, S + 1.0)
+    np.testing.assert_allclose((x @ Dg)[rate > 0], x[rate > 0], rtol=1e-10)
+
+
 def test_a_short_theory_grid_is_refused(theory):
     m = S + 1
     mb = MeasuredBreakup(np.zeros(m), np.zeros(m), np.zeros((m, m)), np.zeros(m), np.zeros(m))
