@@ -26,8 +26,12 @@ from compare.measure import (
 from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
 from compare.scene import THEORETICAL_CLOSURES, Scene
 
-__all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "solve_with_timeout",
-           "THEORETICAL_CLOSURES"]
+# the longest discrete grid solved: the implicit solver factors a dense K x K Jacobian
+# (K = 4096: 134 MB, ~2e10 flops a factorization); mass past it is booked and noted
+MAX_DISCRETE = 4096
+
+__all__ = ["MAX_DISCRETE", "MeanFieldRow", "MeanFieldTable", "measured_meanfield",
+           "solve_with_timeout", "THEORETICAL_CLOSURES"]
 
 
 
@@ -206,12 +210,14 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     if scene.meanfield.max_size == "auto":
         # the tallies are per size: every case runs on the automatic grid's first end, or at
         # twice the largest aggregate the runs saw if that is less (the measured kernel is 0
-        # beyond the pairs they saw; a theoretical case that passes it says so in its note)
+        # beyond the pairs they saw; a theoretical case that passes it says so in its note),
+        # at most MAX_DISCRETE
         from smoluchowski_model.grid import auto_max_size
 
         seen = max(_largest_seen(r) for r in runs)
         scene = scene.updated({"meanfield.max_size": int(min(auto_max_size(scene),
-                                                             max(2 * seen, 64)))})
+                                                             max(2 * seen, 64),
+                                                             MAX_DISCRETE))})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}

@@ -1,13 +1,14 @@
 """The measured mean field at the paper's base point: the 2 x 2 decomposition of each rule.
 
-For each variant of the base point (scene `paper`: large-scale, uniform, and erosion with the
-zeta-free threshold; erosion with zeta in Eq. 17 grows aggregates of ~10^4 primaries, whose
-per-size measured tallies need a discrete grid too large to solve here) the particle
+For each variant of the base point (scene `paper`: large-scale, uniform, erosion with the
+zeta-free threshold, and erosion with zeta in Eq. 17, whose aggregates reach ~5000
+primaries: its discrete grid ends at `compare.measured_meanfield.MAX_DISCRETE`) the particle
 realizations are run (or read) through `compare.runner.run_particle` into
 reports/out/measured_paper/<variant>/, and `compare.decompose.decompose` solves the mean
 field with kernel {theory, measured} x closure {theory, measured}, the measured ones net of
-sibling re-merges (`compare.measure`, tallies="net"). The page reports/paper/measured.md
-holds the three tables; the decompositions' own files are in the variants' folders.
+sibling re-merges (`compare.measure`, tallies="net"), the measured closure continued past
+the tallies by the theory's (`compare.measured_closure`). The page reports/paper/measured.md
+holds the four tables; the decompositions' own files are in the variants' folders.
 
     python -m reports.measured_paper [--realizations 2] [--only VARIANT]
 """
