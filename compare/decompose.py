@@ -185,7 +185,16 @@ class Decomposition:
             f"{_num(self.kernel_info.get('overall_ratio', float('nan')), '.3f')}); measured "
             f"closure: {_num(self.breakup_info.get('events', float('nan')), '.0f')} break-up "
             f"events, {self.breakup_info.get('sizes_with_own_rate', '?')} sizes with their "
-            f"own rate. Seeds {', '.join(str(s) for s in self.seeds)}.")
+            f"own rate{self._continued()}. Seeds {', '.join(str(s) for s in self.seeds)}.")
+
+    def _continued(self) -> str:
+        """Where the measured closure is continued by the theory's, and at what level."""
+        b = self.breakup_info
+        if "theory_beyond_size" not in b:
+            return ""
+        return (f", continued past size {b['theory_beyond_size']} by the theory closure "
+                f"at {_num(b.get('ratio_to_theory', float('nan')), '.3f')} x its events in "
+                f"the last dense classes")
 
     # -------------------------------------------------------------------- files
     def to_dataset(self):

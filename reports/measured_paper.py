@@ -67,8 +67,10 @@ def main(argv=None) -> int:
              "Scene `paper` (gamma 8, N0 100000, df 2, dt 0.01, W1 0.1, t_end 500), "
              f"{args.realizations} particle realizations per variant (seeds 0 ..), mean field "
              "on the discrete grid, kernel `ghost` and closure `formation_crossing` as theory, "
-             "the measured ones from the runs' tallies net of sibling re-merges. "
-             "Regenerate: `python -m reports.measured_paper`.", ""]
+             "the measured ones from the runs' tallies net of sibling re-merges, the "
+             "measured closure continued past its last dense size class by the theory's at "
+             "the tallies' level (docs/meanfield.md, \"The measured closure past the "
+             "tallies\"). Regenerate: `python -m reports.measured_paper`.", ""]
     for name in names:
         parts += [f"## {name}", "", variant_table(name, args.realizations), ""]
     parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",

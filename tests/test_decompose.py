@@ -41,6 +41,23 @@ def result(folder):
                                steady_limit=LIMIT)
 
 
+def test_the_measured_closure_is_continued_past_its_tallies(result):
+    """The measured closure fed to the cells: past its last dense class the theory's, whose
+    rates reach every size, with every fragment column and the formation map carrying the
+    parent's mass; the page says where it is continued and at what level."""
+    info = result.breakup_info
+    top = info["theory_beyond_size"]
+    m = result.measured
+    x = np.arange(1, m["rate"].size + 1.0)
+    assert 1 <= top < x.size and info["ratio_to_theory"] > 0
+    assert (m["rate"][top:] > 0).all()
+    breaks = m["rate"] > 0
+    np.testing.assert_allclose((x @ m["daughters"])[breaks], x[breaks], rtol=1e-9)
+    np.testing.assert_allclose(x @ m["formation"], x, rtol=1e-9)
+    np.testing.assert_array_equal(m["formation"][:, :top], np.eye(x.size)[:, :top])
+    assert f"continued past size {top} by the theory closure" in result.table()
+
+
 def test_the_table_has_four_cells_and_the_particles_as_reference(result):
     assert set(result.cells) == set(CELLS)
     assert result.kernel == "ghost" and result.closure == "formation_crossing"
@@ -84,13 +101,15 @@ def test_shares_are_differences_of_the_cells(result):
 def test_each_cell_is_the_solve_it_names(result, folder):
     """theory x theory is `smoluchowski_model.solve` of the (discrete) scene, with its TV
     distance that of the agreement page for that solve; the measured cells are the solve
-    with the measured kernel / closure `compare.measure` builds."""
+    with the measured kernel / closure `compare.measure` and `compare.measured_closure`
+    build."""
     import smoluchowski_model as sm
 
     _, runs = folder
     scene = result.scene
     K = result.measured["kernel"]
-    closure = sm.MeasuredClosure(result.measured["rate"], result.measured["daughters"])
+    closure = sm.MeasuredClosure(result.measured["rate"], result.measured["daughters"],
+                                 result.measured["formation"])
     steady_checked = False
     cases = {("theory", "theory"): {},
              ("measured", "theory"): {"kernel": K},

@@ -143,6 +143,19 @@ def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monke
     assert "elsewhere" not in page and "python -m reports.measured_paper" in page
 
 
+def test_measured_paper_has_erosion_with_zeta_in_the_threshold():
+    """Every rule of the base point, erosion with zeta in Eq. 17 (the rule's 0.6) as well as
+    with the zeta-free threshold."""
+    from compare.scene import load_scene
+    from reports import measured_paper as mp
+
+    breaks = {name: load_scene("paper").updated(c).aggregates for name, c in
+              mp.VARIANTS.items()}
+    assert {a.rule for a in breaks.values()} == {"large_scale", "uniform", "erosion"}
+    assert breaks["erosion"].rule == "erosion" and breaks["erosion"].zeta_break == 0.6
+    assert breaks["erosion_zeta0"].zeta_break == 0.0
+
+
 def _sweep_point(alpha, tau):
     from types import SimpleNamespace
 
