@@ -16,11 +16,16 @@ the last dense classes:
 
 with E_k the exposure, F_k the aggregates of size k formed by collisions (the net collision
 tallies), r3_k F3's rate and p1_k the theory's probability that an aggregate formed at size
-k breaks at once (1 - Phi_kk). The formation map is scaled by min(ratio, 1) (a probability
-of breaking cannot exceed 1; the columns stay convex mixtures of the identity and F1's
-cascade, so each still carries its parent's mass). Below the last dense class the closure
-is `breakup_on_grid`'s, unchanged, but for parents whose fragments the runs did not tally in
-full (beyond their pair size cap), which split as the theory's binary law.
+k breaks at once (1 - Phi_kk). F3's rate is scaled by the ratio, F1 in its integrated
+hazard, -ln(1 - p1) -> ratio x -ln(1 - p1): a size formed where the theory breaks it
+surely (p1 -> 1, the largest sizes) still breaks surely, and where p1 is small its
+probability is scaled as F3's rate. The column of a size formed there is
+(1 - w) e_n + w Phi[:, n], w = (1 - (1 - p1)^ratio) / p1: its diagonal (1 - p1)^ratio,
+its pieces F1's cascade times w, so it still carries its parent's mass.
+
+Below the last dense class the closure is `breakup_on_grid`'s, unchanged, but for parents
+whose fragments the runs did not tally in full (beyond their pair size cap), which split
+as the theory's binary law.
 """
 
 from __future__ import annotations
@@ -135,8 +140,13 @@ def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
     x = np.arange(1, S + 1.0)
     short = (rate > 0) & ~np.isclose(x @ D, x, rtol=1e-9, atol=0.0)
     D[:, beyond | short] = theory.binary[:, beyond | short]
-    w = min(ratio, 1.0)
-    Phi[:, beyond] = (1.0 - w) * Phi[:, beyond] + w * theory.formation[:, beyond]
+    # F1 at the same level: its integrated hazard -ln(1 - p1) times the ratio, so that a
+    # size formed where the theory breaks it surely (p1 -> 1) still breaks surely
+    p1 = theory.formation_break
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(p1 > 0, -np.expm1(ratio * np.log1p(-np.minimum(p1, 1.0))) / p1, ratio)
+    w = np.where(beyond, w, 0.0)
+    Phi = (1.0 - w)[None, :] * Phi + w[None, :] * theory.formation
     info = dict(info, theory_beyond_size=int(top), ratio_to_theory=float(ratio),
                 dense_classes=int(dense.size),
                 sizes_with_untallied_fragments=int((short & ~beyond).sum()))

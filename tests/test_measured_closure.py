@@ -79,9 +79,15 @@ def test_past_the_tallies_the_theory_closure_at_the_measured_ratio(quick, theory
     assert info["ratio_to_theory"] == pytest.approx(factor, rel=1e-9)
     np.testing.assert_allclose(rate[top:], factor * theory.rate[top:], rtol=1e-12)
     np.testing.assert_allclose(D[:, top:], theory.binary[:, top:], rtol=1e-12)
-    w = min(factor, 1.0)
-    expect = (1 - w) * np.eye(S)[:, top:] + w * theory.formation[:, top:]
-    np.testing.assert_allclose(Phi[:, top:], expect, rtol=1e-12, atol=1e-15)
+    # F1 at the same level in its integrated hazard: stable (1 - p1)^factor, and what
+    # breaks, F1's own cascade in its own proportions
+    p1 = 1.0 - np.diag(theory.formation)[top:]
+    np.testing.assert_allclose(np.diag(Phi)[top:], (1.0 - p1) ** factor, rtol=1e-10)
+    cascade = theory.formation[:, top:] - np.diag(np.diag(theory.formation))[:, top:]
+    got = Phi[:, top:] - np.diag(np.diag(Phi))[:, top:]
+    ok = p1 > 1e-6
+    np.testing.assert_allclose(got[:, ok] * p1[ok], cascade[:, ok] * (1 - (1 - p1[ok]) ** factor),
+                               rtol=1e-9, atol=1e-14)
 
 
 def test_where_the_tallies_are_dense_the_closure_is_unchanged(quick, theory):
