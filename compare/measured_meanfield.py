@@ -10,6 +10,7 @@ of the code and is raised (`SolveFault`, with the child's traceback).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -19,15 +20,19 @@ import xarray as xr
 
 from compare import names
 from compare.measure import (
-    breakup_on_grid,
     kernel_on_grid,
     measured_breakup,
     measured_kernel,
     tallies_used,
 )
+from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
 from compare.scene import THEORETICAL_CLOSURES, Scene
 
-__all__ = ["MeanFieldRow", "MeanFieldTable", "measured_meanfield", "SolveFault",
+# the longest discrete grid solved: the implicit solver factors a dense K x K Jacobian
+# (K = 4096: 134 MB, ~2e10 flops a factorization); mass past it is booked and noted
+MAX_DISCRETE = 4096
+
+__all__ = ["MAX_DISCRETE", "MeanFieldRow", "MeanFieldTable", "measured_meanfield", "SolveFault",
            "solve_with_timeout", "THEORETICAL_CLOSURES"]
 
 
@@ -199,7 +204,8 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     same with each theoretical kernel x closure, all against the particles' steady state.
 
     The measured kernel and closure (`kernel_on_grid` with the `shape` kernel inside each
-    class, `breakup_on_grid`) go to `smoluchowski_model.solve` on the scene's discrete grid.
+    class; `breakup_on_grid` continued past the tallies by the theory closure,
+    `compare.measured_closure`) go to `smoluchowski_model.solve` on the discrete grid.
     The measured kernel is also paired with each closure in `hybrids`, and the measured
     closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
     runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
@@ -216,7 +222,6 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     from compare import observables as ob
     from compare.agreement import compare_distributions
     from compare.comparison import compare_scene, particle_steady_counts
-    from compare.physics import fragments as frag_laws
     from smoluchowski_model.kernels import scene_kernel
 
     if scene.meanfield.grid != "discrete":
@@ -224,18 +229,30 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     if scene.meanfield.max_size == "auto":
         # the tallies are per size: every case runs on the automatic grid's first end, or at
         # twice the largest aggregate the runs saw if that is less (the measured kernel is 0
-        # beyond the pairs they saw; a theoretical case that passes it says so in its note)
+        # beyond the pairs they saw; a theoretical case that passes it says so in its note),
+        # at most MAX_DISCRETE
         from smoluchowski_model.grid import auto_max_size
 
         seen = max(_largest_seen(r) for r in runs)
         scene = scene.updated({"meanfield.max_size": int(min(auto_max_size(scene),
-                                                             max(2 * seen, 64)))})
+                                                             max(2 * seen, 64),
+                                                             MAX_DISCRETE))})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}
     mk = measured_kernel(runs, scene, max_size=S, tallies=tallies)
     mb = measured_breakup(runs, max_size=S, tallies=tallies)
+    # pairs beyond the runs' pair size cap have exposure but no tallies: they take the
+    # theory's kernel at the measured overall level (and the closure the theory's, past it)
+    cap = min(int(r.attrs.get("pair_size_cap", S)) for r in runs)
+    if cap < S:
+        out = np.zeros((S, S), bool)
+        out[cap:, :] = out[:, cap:] = True
+        mk = dataclasses.replace(mk, exposure=np.where(out, 0.0, mk.exposure))
     K_meas, kinfo = kernel_on_grid(mk, theory[shape])
+    if cap < S:
+        K_meas = np.where(out, theory[shape] * kinfo["overall_ratio"], K_meas)
+        kinfo["pair_size_cap"] = cap
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)    # warned once when measured
         used = [tallies_used(r, tallies) for r in runs]
@@ -243,9 +260,12 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     kinfo["sibling_merges_removed"] = int(sum(
         r[names.SIBLING_MERGES if u == "net" else names.STEADY_SIBLING_MERGES].values.sum()
         for r, u in zip(runs, used) if u != "all"))
-    binary = frag_laws.daughter_matrix(S, **frag_laws.law_kwargs_from_scene(scene))
-    rate, D, binfo = breakup_on_grid(mb, binary)
-    measured_closure = (rate, D)       # a MeasuredClosure in the solving process
+    # the tallies' closure, continued past its last dense size class by the theory's
+    # (`compare.measured_closure`): a kernel that grows aggregates the runs never had
+    # finds them breaking as the theory says, not at the last class's rate
+    rate, D, Phi, binfo = measured_closure_on_grid(mb, theory_breakup(scene, S),
+                                                   formations(mk), tallied_upto=cap + 1)
+    measured_closure = (rate, D, Phi)  # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]
     cases += [("measured", c, K_meas, c) for c in hybrids]
@@ -296,6 +316,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     if progress is not None:
         progress(None, None, rows[-1] if rows else None)
     return MeanFieldTable(scene, alpha_p, tau_p, rows, kinfo, binfo, a_end_p,
-                          measured={"kernel": K_meas, "rate": rate, "daughters": D},
+                          measured={"kernel": K_meas, "rate": rate, "daughters": D,
+                                    "formation": Phi},
                           dist_particle=dist_p, edges=edges,
                           n_effective=float(comp.n_effective), steady_limit=limit)

@@ -1,13 +1,14 @@
 """The measured mean field at the paper's base point: the 2 x 2 decomposition of each rule.
 
-For each variant of the base point (scene `paper`: large-scale, uniform, and erosion with the
-zeta-free threshold; erosion with zeta in Eq. 17 grows aggregates of ~10^4 primaries, whose
-per-size measured tallies need a discrete grid too large to solve here) the particle
+For each variant of the base point (scene `paper`: large-scale, uniform, erosion with the
+zeta-free threshold, and erosion with zeta in Eq. 17, whose aggregates reach ~5000
+primaries: its discrete grid ends at `compare.measured_meanfield.MAX_DISCRETE`) the particle
 realizations are run (or read) through `compare.runner.run_particle` into
 reports/out/measured_paper/<variant>/, and `compare.decompose.decompose` solves the mean
 field with kernel {theory, measured} x closure {theory, measured}, the measured ones net of
-sibling re-merges (`compare.measure`, tallies="net"). The page reports/paper/measured.md
-holds the three tables; the decompositions' own files are in the variants' folders.
+sibling re-merges (`compare.measure`, tallies="net"), the measured closure continued past
+the tallies by the theory's (`compare.measured_closure`). The page reports/paper/measured.md
+holds the four tables; the decompositions' own files are in the variants' folders.
 
     python -m reports.measured_paper [--realizations 2] [--only VARIANT]
 """
@@ -28,6 +29,7 @@ VARIANTS = {
     "large_scale": {},
     "uniform": {"aggregates.rule": "uniform"},
     "erosion_zeta0": {"aggregates.rule": "erosion", "aggregates.zeta_threshold": 0.0},
+    "erosion": {"aggregates.rule": "erosion"},
 }
 OUT = OUT_ROOT / "measured_paper"
 PAGE = PAPER_DATA / "measured.md"
@@ -65,8 +67,10 @@ def main(argv=None) -> int:
              "Scene `paper` (gamma 8, N0 100000, df 2, dt 0.01, W1 0.1, t_end 500), "
              f"{args.realizations} particle realizations per variant (seeds 0 ..), mean field "
              "on the discrete grid, kernel `ghost` and closure `formation_crossing` as theory, "
-             "the measured ones from the runs' tallies net of sibling re-merges. "
-             "Regenerate: `python -m reports.measured_paper`.", ""]
+             "the measured ones from the runs' tallies net of sibling re-merges, the "
+             "measured closure continued past its last dense size class by the theory's at "
+             "the tallies' level (docs/meanfield.md, \"The measured closure past the "
+             "tallies\"). Regenerate: `python -m reports.measured_paper`.", ""]
     for name in names:
         parts += [f"## {name}", "", variant_table(name, args.realizations), ""]
     parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",
