@@ -3,7 +3,8 @@
     floor        compare.scene, .errors, .io, .jit, .threads, .options, .fields, .names,
                  compare.physics.*
     models       particle_model.*, smoluchowski_model.* (neither imports the other)
-    comparison   compare.observables, .agreement, .comparison, .measure, .measured_meanfield,
+    comparison   compare.observables, .agreement, .comparison, .measure, .measured_closure,
+                 .measured_meanfield,
                  .decompose,
                  .calibrate, .calibration_solves, .sweep, .runner, .folder, .answers
     reports      reports.*
@@ -25,7 +26,8 @@ PACKAGES = ("compare", "particle_model", "smoluchowski_model", "reports")
 FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compare.threads",
          "compare.options", "compare.fields", "compare.names", "compare.physics", "compare"}
 COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
-              "compare.measure", "compare.measured_meanfield", "compare.decompose",
+              "compare.measure", "compare.measured_closure", "compare.measured_meanfield",
+              "compare.decompose",
               "compare.calibrate", "compare.calibration_solves", "compare.sweep",
               "compare.runner", "compare.folder", "compare.answers"}
 RANK = {"floor": 0, "particle_model": 1, "smoluchowski_model": 1, "comparison": 2,
