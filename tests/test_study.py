@@ -22,8 +22,13 @@ def test_the_full_study_plan():
     assert (b.aggregates.gamma, b.particles.N0, b.aggregates.df, b.run.dt, b.particles.W1,
             b.run.t_end, b.meanfield.kernel) == (8.0, 100_000, 2.0, 0.01, 0.1, 500.0, "ghost")
     points = s.points()
-    # 1 base + 4 + 5 + 3 + 2 + 1 other values, each for the four variants: shared points once
-    assert len(points) == 4 * 16 == len({p.key for p in points})
+    # 1 base + 4 + 5 + 3 + 2 + 1 other values, each for the four variants: shared points once;
+    # and dt = 0.00125 for large-scale alone (the particles' own dt -> 0 limit)
+    P = 4 * 16 + 1
+    assert len(points) == P == len({p.key for p in points})
+    fine = [p for p in points if p.scene.run.dt == 0.00125]
+    assert [p.variant.name for p in fine] == ["large_scale"]
+    assert fine[0].groups == (("dt", 0.00125),)
     base = points[:4]
     assert [p.variant.name for p in base] == ["large_scale", "uniform", "erosion",
                                               "erosion_zeta0"]
@@ -37,23 +42,24 @@ def test_the_full_study_plan():
     assert all(p.scene.run.t_end == 500.0 for p in points
                if p.groups[0] in (("N0", 200_000), ("df", 1.7), ("gamma", 4.0)))
     rows = s.rows()
-    assert len(rows) == 64 * 3 + 64 * 5 == len({r.key for r in rows})
-    # the mean-field solves first, the base point's 12 leading, then gamma's ...
-    assert [r.model for r in rows] == ["meanfield"] * 192 + ["particle"] * 320
-    assert {r.point.key for r in rows[:12]} == {p.key for p in base}
-    assert rows[12].point.groups[0][0] == "gamma"
+    C = len(st.CLOSURES)
+    assert len(rows) == P * C + P * 5 == len({r.key for r in rows})
+    # the mean-field solves first, the base point's 4 C leading, then gamma's ...
+    assert [r.model for r in rows] == ["meanfield"] * (P * C) + ["particle"] * (P * 5)
+    assert {r.point.key for r in rows[:4 * C]} == {p.key for p in base}
+    assert rows[4 * C].point.groups[0][0] == "gamma"
     # ... then the realizations seed by seed, each seed over every point (base first, W1
     # last), so that every sweep has one realization before any has two
-    particle = rows[192:]
-    assert [r.seed for r in particle] == [s for s in range(5) for _ in range(64)]
-    assert all({r.point.key for r in particle[64 * s: 64 * (s + 1)]} == {p.key for p in points}
+    particle = rows[P * C:]
+    assert [r.seed for r in particle] == [s for s in range(5) for _ in range(P)]
+    assert all({r.point.key for r in particle[P * s: P * (s + 1)]} == {p.key for p in points}
                for s in range(5))
     assert {r.point.key for r in particle[:4]} == {p.key for p in base}
-    assert particle[63].point.groups[0][0] == "W1"
+    assert particle[P - 1].point.groups[0][0] == "W1"
     assert {r.closure for r in rows if r.model == "meanfield"} == set(st.CLOSURES)
     # an asked group includes the shared base point
     gamma = s.rows(only=("gamma",))
-    assert len(gamma) == 4 * 5 * (3 + 5)
+    assert len(gamma) == 4 * 5 * (C + 5)
 
 
 def test_every_point_is_found_by_its_group_value(tmp_path):

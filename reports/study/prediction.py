@@ -77,7 +77,8 @@ def prediction_lines(data: Data, closure: str) -> list[str]:
 def answer_lines(data: Data) -> list[str]:
     """Five lines: which closure agrees, by how much, over which points, where not, and
     the dt caveat."""
-    stats = {c: s for c in data.study.closures if (s := prediction_stats(data, c))}
+    stats = {c: s for c in data.study.closures
+             if (s := prediction_stats(data, c)) and s["da"]}   # some finite alpha_inf
     if not stats:
         return ["- no point has both models yet."]
     best = max(stats, key=lambda c: (stats[c]["near"], -np.median(np.abs(stats[c]["da"]))))
@@ -95,14 +96,15 @@ def answer_lines(data: Data) -> list[str]:
              "4. Where not (alpha_inf beyond 15 % or tau_inf beyond 10 %): "
              + ("; ".join(b["outside"]) if b["outside"] else "none") + "."]
     values = next(v for g, _, v in data.study.groups if g == "dt")
+    later = values[min(2, len(values) - 1)]     # 0.0025 in the full study: all variants
     ends = [data.view(data.point("large_scale", dt=d), c) for d, c in
-            ((values[0], "formation_crossing"), (values[2], "formation_crossing"),
-             (values[0], best), (values[2], best))]
+            ((values[0], "formation_crossing"), (later, "formation_crossing"),
+             (values[0], best), (later, best))]
     if all(v is not None and v.alpha_meanfield is not None for v in ends):
         f3 = ends[1].alpha_meanfield.value / ends[0].alpha_meanfield.value - 1
         bb = ends[3].alpha_meanfield.value / ends[2].alpha_meanfield.value - 1
         pp = _rel(ends[0].alpha_particle, ends[1].alpha_particle)
-        lines.append(f"5. The dt caveat: from run.dt = {values[0]:g} to {values[2]:g} "
+        lines.append(f"5. The dt caveat: from run.dt = {values[0]:g} to {later:g} "
                      f"(large-scale base point) the particles' alpha_inf moves {pp}, "
                      f"`{best}`'s {bb:+.1%}, `formation_crossing`'s {f3:+.1%} (it counts every "
                      f"crossing of a rough S and has no dt -> 0 limit: its agreement at "
