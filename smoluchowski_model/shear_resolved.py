@@ -136,7 +136,8 @@ class ResolvedModel:
     inside) of the pairs ip <= jp (weights 0 off the grid);
     pair_rate [parts, M, P]: per kernel part the rate coefficients (half on the diagonal, over
     the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
-    formation maps; x [K] pivots.
+    formation maps; out_mass [P]: the mass of a pair whose product leaves the grid (0 on
+    it); x [K] pivots.
     """
 
     grid: Grid
@@ -149,9 +150,6 @@ class ResolvedModel:
     pairs: tuple
     pair_rate: np.ndarray
     maps: tuple
-    scatter: sp.csr_matrix
-    lose_i: sp.csr_matrix
-    lose_j: sp.csr_matrix
     out_mass: np.ndarray
 
     @functools.cached_property
@@ -321,23 +319,13 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
         pair_rate.append(fac[:, None] * (half * m[ip, jp])[None, :] * inv)
         base = law.collision_weighted if driver == SHEAR else law
         maps.append(cell_formation_maps(B, base, cells.edges, s_crit))
-    P = ip.size
-    tt = np.minimum(t + 1, K - 1)
-    keep = inside
-    scatter = sp.csr_matrix(
-        (np.concatenate([w_lo[keep], w_hi[keep]]),
-         (np.concatenate([np.flatnonzero(keep)] * 2), np.concatenate([t[keep], tt[keep]]))),
-        shape=(P, K))
-    lose_i = sp.csr_matrix((np.ones(P), (np.arange(P), ip)), shape=(P, K))
-    lose_j = sp.csr_matrix((np.ones(P), (np.arange(P), jp)), shape=(P, K))
     out_mass = np.where(inside, 0.0, x[ip] + x[jp])
     pairs = (ip.astype(np.int64), jp.astype(np.int64), t.astype(np.int64), w_lo, w_hi,
              inside)
     return ResolvedModel(grid=grid, cells=cells, barrier=barrier, last=last, Pa=Pa, A=A,
                          absorb=absorb, pairs=pairs,
                          pair_rate=np.ascontiguousarray(np.stack(pair_rate)),
-                         maps=tuple(maps), scatter=scatter,
-                         lose_i=lose_i, lose_j=lose_j, out_mass=out_mass)
+                         maps=tuple(maps), out_mass=out_mass)
 
 
 @jit
