@@ -24,9 +24,10 @@ from compare import names
 from compare.physics import shear as shear_laws
 
 from . import shear_resolved as sr
-from .grid import AUTO_GROWTH, Grid, auto_grid, auto_max_size, max_size_cap
+from .grid import Grid, grid_from_scene, is_auto
 from .integrate import SolverError, size_coords
-from .model import initial_state
+from .kernels import SETTLING, KernelParts, kernel_parts, scene_kernel
+from .model import auto_grids, given_size, initial_state
 
 __all__ = ["solve_resolved", "resolved_rhs", "measured_parts"]
 
@@ -210,10 +211,6 @@ def measured_parts(scene, kernel, *, law=None):
     settling in the proportion of the scene's theoretical kernel (meanfield.kernel, its
     settling part if it is "measured"), since a tally per size pair does not say at which S
     the collisions happened."""
-    from .grid import grid_from_scene
-    from .kernels import SETTLING, KernelParts, kernel_parts, scene_kernel
-    from .model import given_size
-
     size = given_size(kernel)
     grid = grid_from_scene(scene.updated({"meanfield.grid": "discrete"}), size)
     total = kernel_parts(kernel, grid.x).matrix
@@ -226,18 +223,8 @@ def measured_parts(scene, kernel, *, law=None):
 
 
 def _auto_grids(scene, law):
-    """The automatic grids of `solve`: from `auto_max_size`, AUTO_GROWTH times longer each,
-    up to `max_size_cap`; an integer meanfield.max_size gives that grid only."""
-    from .grid import grid_from_scene, is_auto
-
+    """The grids of `solve`: `model.auto_grids` for meanfield.max_size = "auto", else the
+    scene's one grid."""
     if not is_auto(scene):
         return [grid_from_scene(scene)]
-    cap = max_size_cap(scene)
-    size = auto_max_size(scene, law)
-    out = []
-    while True:
-        g = auto_grid(scene, size)
-        out.append(g)
-        if g.max_size >= cap:
-            return out
-        size = min(AUTO_GROWTH * g.max_size, cap)
+    return list(auto_grids(scene, law=law))
