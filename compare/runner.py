@@ -235,10 +235,10 @@ def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
 
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        from compare.progress import bar as progress_bar
 
-        bar = tqdm(total=sim.time_grid.n_steps, initial=sim.step, unit="step",
-                   desc=f"particle {scene.name} seed {seed}")
+        bar = progress_bar(sim.time_grid.n_steps, initial=sim.step, unit="step",
+                           desc=f"particle {scene.name} seed {seed}")
     last_save = [time.monotonic()]
     stride = max(1, sim.time_grid.output_stride)
     big = RUNAWAY_RADIUS * sim.L

@@ -1,53 +1,151 @@
-"""Parameter sweeps over gamma, N0 and d_f, for the three rules, with both models, on dask.
+"""Parameter sweeps: any scene field over a list of values, or the paper's gamma, N0 and d_f
+sweeps for the three rules; either model or both; in this process's workers on dask.
 
-Every point (scene, model, seed) is stored as its own netCDF file named by the scene's
-content hash, written atomically; a repeated or interrupted sweep skips the points whose file
-exists. By default a `LocalCluster` with one single-threaded worker per core runs the points;
-`scheduler=ADDRESS` sends the same work to an existing cluster.
-
-    compare sweep gamma --scale reduced --workers 2
+    compare sweep aggregates.gamma 4 6 8 --scene quick --model both
+    compare sweep dt 0.02 0.01 0.005 --scene my.toml --model smoluchowski
+    compare sweep gamma --scale reduced --workers 2          (the paper's Figs. 4-5)
     compare sweep df --scheduler tcp://scheduler-host:8786
+
+Every point is the runner's (`compare.runner`): a particle realization is the file
+`particle_<key>_seed<S>.nc` and a mean-field solve `smoluchowski_<hash>.nc`, named by the
+same key as `compare run` names them, checkpointed, locked and indexed as there, so a
+realization that one command computed is read by the other from the same folder. A repeated
+or interrupted sweep computes only what is missing. By default a `LocalCluster` with one
+single-threaded worker per core runs the points; `scheduler=ADDRESS` sends the same work to
+an existing cluster. A worker's warnings come back with its point and are said once each,
+with the number of points that gave them.
 """
 
 from __future__ import annotations
 
-import os
+import dataclasses
+import hashlib
+import json
+import re
+import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from compare.cluster import compute
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, read_dataset, write_dataset
-from compare.scene import RULES, Scene, load_scene
-from compare.threads import ONE_THREAD
+from compare.observables import NotSteadyWarning
+from compare.scene import RULES, SECTIONS, Scene, SceneError, load_scene
 
-DEFAULT_ROOT = OUT_ROOT / "cache"   # one cache of points for sweeps and reports
+DEFAULT_ROOT = OUT_ROOT / "cache"   # one cache of points for the paper's sweeps and reports
+MODEL_CHOICES = {"particle": ("particle",), "smoluchowski": ("smoluchowski",),
+                 "both": ("particle", "smoluchowski")}
+
+
+def value_tag(value) -> str:
+    """A value as a piece of a scene name (a file-name-safe word)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):g}"
+    return re.sub(r"[^A-Za-z0-9_+-]+", "-", str(value)).strip("-") or "value"
 
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A one-parameter sweep: `parameter` over `values`, for each rule and realization."""
+    """A one-parameter sweep: `parameter` (a dotted scene field) over `values`, for each
+    rule of `rules` (None: the base scene's own rule, left as it is) and realization."""
 
     name: str
     base: Scene
     parameter: str
     values: tuple
-    rules: tuple = RULES
+    rules: tuple | None = RULES
     models: tuple = ("particle", "smoluchowski")
     realizations: int | None = None        # None: the base scene's run.realizations
 
     def scenes(self) -> list[tuple[str, object, Scene]]:
         """(rule, value, scene) for every point of the sweep."""
         out = []
-        for rule in self.rules:
+        field_tag = self.parameter.rsplit(".", 1)[-1]
+        for rule in (self.rules or (None,)):
             for value in self.values:
-                scene = self.base.updated({"aggregates.rule": rule, self.parameter: value,
-                                           "name": f"{self.base.name}_{self.name}_{rule}_"
-                                                   f"{value:g}"})
-                out.append((rule, value, scene))
+                changes = {} if rule is None else {"aggregates.rule": rule}
+                changes[self.parameter] = value
+                tag = "_".join([self.base.name, field_tag] + ([rule] if rule else [])
+                               + [value_tag(value)])
+                scene = self.base.updated({**changes, "name": tag[:100]})
+                out.append((scene.aggregates.rule, value, scene))
         return out
+
+    def key(self) -> str:
+        """The sweep's own hash: its base scene, field, values, rules and models."""
+        text = json.dumps([self.base.content_hash(), self.parameter, list(map(str, self.values)),
+                           list(self.rules or ()), list(self.models), self.realizations])
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def scene_fields() -> list[str]:
+    """Every dotted field of a scene, section by section."""
+    return [f"{key}.{f.name}" for key, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+
+
+def resolve_field(name: str) -> str:
+    """The dotted scene field a sweep's FIELD names: a dotted path, one of the paper sweeps'
+    short names (gamma, N0, df), or a bare field name that one section alone has (dt: run.dt).
+    An unknown or ambiguous name is a `UsageError` that lists the candidates."""
+    if name in SWEEP_PARAMETERS:
+        return SWEEP_PARAMETERS[name]
+    every = scene_fields()
+    if "." in name:
+        if name in every:
+            return name
+        section = name.partition(".")[0]
+        if section in SECTIONS:
+            allowed = ", ".join(f.partition(".")[2] for f in every
+                                if f.startswith(section + "."))
+            raise UsageError(f"sweep field {name!r} is unknown: [{section}] has {allowed}")
+        raise UsageError(f"sweep field {name!r} is unknown: write section.field with a "
+                         f"section among " + ", ".join(SECTIONS))
+    matches = [f for f in every if f.partition(".")[2] == name]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise UsageError(f"sweep field {name!r} is ambiguous: write one of "
+                         + ", ".join(matches))
+    raise UsageError(f"sweep field {name!r} is unknown: write section.field (e.g. "
+                     f"aggregates.gamma; `compare show SCENE` lists them) or one of "
+                     + ", ".join(SWEEP_PARAMETERS))
+
+
+def field_sweep(base: Scene, field_name: str, values, *, models: tuple | str = "both",
+                realizations: int | None = None) -> SweepSpec:
+    """A sweep of one scene field over `values` on `base` (its rule kept), with `models`
+    ("particle", "smoluchowski", "both" or a tuple of those). Every value is checked before
+    anything runs: a value the schema refuses is a `SceneError` that names the field and its
+    allowed range."""
+    parameter = resolve_field(field_name)
+    if parameter == "name":
+        raise UsageError("the scene's name is not a sweep field")
+    models = MODEL_CHOICES[models] if isinstance(models, str) else tuple(models)
+    unknown = [m for m in models if m not in MODEL_CHOICES["both"]]
+    if unknown or not models:
+        raise UsageError(f"--model {', '.join(unknown) or '(none)'} is unknown: must be one "
+                         f"of " + ", ".join(MODEL_CHOICES))
+    values = tuple(values)
+    if not values:
+        raise UsageError(f"a sweep of {parameter} needs at least one value")
+    if len(set(map(str, values))) < len(values):
+        raise UsageError(f"the values of {parameter} repeat: "
+                         + " ".join(map(str, values)))
+    for value in values:
+        try:
+            base.updated({parameter: value})
+        except SceneError as exc:
+            raise SceneError(f"sweep value {value!r}: {exc}") from None
+    return SweepSpec(parameter, base, parameter, values, rules=None, models=models,
+                     realizations=realizations)
 
 
 @dataclass(frozen=True)
@@ -122,29 +220,40 @@ def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, 
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
-    # a particle run does not depend on the mean-field options: one file serves every closure
-    without = ("meanfield",) if model == "particle" else ()
-    tag = f"{model}_{scene.content_hash(without=without)}"
-    if seed is not None:
-        tag += f"_seed{seed}"
-    return Path(root) / "points" / f"{tag}.nc"
+    """Where a point's result lives: the runner's file name (`compare.runner`) in `root`."""
+    from compare import runner
 
-
-def run_point(scene_json: str, model: str, seed: int | None, path: str) -> str:
-    """Run one point and write it atomically (executed on a dask worker)."""
-    scene = Scene.from_json(scene_json)
     if model == "particle":
-        import particle_model
+        return runner.particle_path(root, scene, seed)
+    return runner.smoluchowski_path(root, scene)
 
-        ds = particle_model.run(scene, seed=seed, progress=False)
-    elif model == "smoluchowski":
-        import smoluchowski_model
 
-        ds = smoluchowski_model.solve(scene)
-    else:
-        raise ValueError(f"model {model!r} is unknown: must be particle or smoluchowski")
-    write_dataset(ds, path)
-    return path
+def run_point(scene_json: str, model: str, seed: int | None, path: str) -> tuple[str, list]:
+    """Run one point through the runner into the folder of `path` (executed on a dask
+    worker): its realization (checkpointed, locked, indexed) or its mean-field solve.
+    Returns (path, warnings), the warnings as (category name, message) pairs, so that the
+    caller says them once instead of each worker printing its own with source lines."""
+    from compare import runner
+
+    scene = Scene.from_json(scene_json)
+    where = Path(path).parent
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if model == "particle":
+            one = scene.updated({"run.seed": int(seed), "run.realizations": 1,
+                                 "run.target_error": 0.0})
+            runner.run_particle(one, realizations=1, out_dir=where, progress=False)
+            try:
+                (where / "checkpoints").rmdir()    # only when no realization is unfinished
+            except OSError:
+                pass
+        elif model == "smoluchowski":
+            runner.meanfield_into(scene, where)
+        else:
+            raise UsageError(f"model {model!r} is unknown: must be particle or smoluchowski")
+    said = list(dict.fromkeys((w.category.__name__, " ".join(str(w.message).split()))
+                              for w in caught))
+    return path, said
 
 
 @dataclass(frozen=True)
@@ -178,83 +287,28 @@ def plan(spec: SweepSpec, root: Path) -> list[Task]:
     return tasks
 
 
-# Two of dask's defaults cost a local cluster's workers time the points need. Its
-# MALLOC_TRIM_THRESHOLD_ = 65536 (memory handed back to the OS) also fixes glibc's mmap
-# threshold at 128 KiB, so the engine's large temporary arrays are mapped, faulted in and
-# unmapped afresh at every step: 38 000 page faults a second in a paper run, which took
-# 1.16x the CPU time of the same run without it (reports/benchmarks/README.md). Its statistical
-# profiler wakes every 10 ms and takes the GIL from the run: about 5 % of a core per worker.
-# Neither serves runs of minutes each. Nor do the event loops' fast timers (a tick every
-# 20 ms, system and memory monitors every 0.5 and 0.1 s, work stealing every 0.1 s): with
-# them the local cluster's own process took 4-5.4 % of a core while two workers ran, 0.8 %
-# with the slower ones below (a worker's memory limit is still checked every second).
-# A cluster at `--scheduler` keeps its own settings.
-LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                        "distributed.worker.profile.enabled": False,
-                        "distributed.admin.tick.interval": "1s",
-                        "distributed.admin.system-monitor.interval": "5s",
-                        "distributed.worker.memory.monitor-interval": "1s",
-                        "distributed.scheduler.work-stealing": False}
+CAUGHT_WARNINGS = {"RuntimeWarning": RuntimeWarning, "UserWarning": UserWarning,
+                   "NotSteadyWarning": NotSteadyWarning}
 
 
-def _client(scheduler: str | None, workers: int | None):
-    import dask
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler), None
-    n = workers or len(os.sched_getaffinity(0))
-    # one thread per worker and per numba/jax: the points themselves are the parallelism
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=dict(ONE_THREAD))
-    return Client(cluster), cluster
+def _shape(message: str) -> str:
+    """A warning's text with its numbers taken out: what makes two warnings the same."""
+    return re.sub(r"[-+]?\d+(\.\d*)?([eE][-+]?\d+)?", "#", message)
 
 
-CAUGHT = (RuntimeError, ValueError, FloatingPointError)  # a point's own failure, reported
-
-
-def configure_worker() -> None:
-    """What an entry point sets, made on each dask worker before its first task: the mean
-    field's compilation cache (the workers' threads are pinned by their environment)."""
-    from smoluchowski_model.cache import enable_compilation_cache
-
-    enable_compilation_cache()
-
-
-def compute(fn, calls: list[tuple], *, keys: list[str] | None = None,
-            scheduler: str | None = None, workers: int | None = None, local: bool = False,
-            caught: tuple = CAUGHT):
-    """fn(*args) for every args in `calls`, yielding (index, result, exception) as each
-    finishes: in this process (`local`; an exception other than `caught` propagates), on a
-    local cluster, or on the cluster at `scheduler`. The calls start in the order given
-    (earlier ones have the higher dask priority). No cluster is started for no calls."""
-    if not calls:
-        return
-    if local:
-        for i, args in enumerate(calls):
-            try:
-                yield i, fn(*args), None
-            except caught as exc:
-                yield i, None, exc
-        return
-    from dask.distributed import as_completed
-
-    client, cluster = _client(scheduler, workers)
-    try:
-        client.run(configure_worker)
-        futures = {client.submit(fn, *args, pure=False, priority=len(calls) - i,
-                                 **({"key": keys[i]} if keys else {})): i
-                   for i, args in enumerate(calls)}
-        for fut in as_completed(list(futures)):
-            exc = fut.exception()
-            result = None if exc is not None else fut.result()
-            fut.release()  # the result is here now: the cluster need not hold it
-            yield futures[fut], result, exc
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+def say_warnings(said: Counter, n_points: int) -> None:
+    """Each kind of warning of the points once (warnings that differ only in their numbers
+    are one kind; the first is said), with how many points gave it."""
+    kinds: dict = {}
+    for (category, message), count in said.items():
+        first, total = kinds.get((category, _shape(message)), (message, 0))
+        kinds[(category, _shape(message))] = (first, total + count)
+    for (category, _), (message, count) in kinds.items():
+        kind = CAUGHT_WARNINGS.get(category, RuntimeWarning)
+        if category not in CAUGHT_WARNINGS:
+            message = f"{category}: {message}"
+        warnings.warn(f"{message} ({count} of {n_points} point{'s' * (n_points != 1)})",
+                      kind, stacklevel=3)
 
 
 def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int | None = None,
@@ -262,23 +316,25 @@ def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int |
               point_fn=run_point) -> list[tuple[Task, str]]:
     """Run the tasks whose result file is missing: in this process (`local`), on a local
     cluster, or on the cluster at `scheduler` (`compute`). A point that fails (a run that
-    leaves the model's range, say) is reported and skipped; the others go on. Returns the
-    failures."""
-    import warnings
-
-    from tqdm.auto import tqdm
+    leaves the model's range, say) is reported and skipped; the others go on. The points'
+    warnings are said once each, counted (`say_warnings`). Returns the failures."""
+    from compare.progress import bar as progress_bar
 
     todo = [t for t in tasks if not t.path.exists()]
     failed: list[tuple[Task, str]] = []
-    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
-               desc=desc, unit="point")
+    said: Counter = Counter()
+    bar = progress_bar(len(tasks), initial=len(tasks) - len(todo), disable=not progress,
+                       desc=desc, unit="point")
     calls = [(t.scene.to_json(), t.model, t.seed, str(t.path)) for t in todo]
-    for i, _, exc in compute(point_fn, calls, keys=[t.path.stem for t in todo],
-                             scheduler=scheduler, workers=workers, local=local):
+    for i, result, exc in compute(point_fn, calls, keys=[t.path.stem for t in todo],
+                                  scheduler=scheduler, workers=workers, local=local):
         if exc is not None:
-            failed.append((todo[i], f"{type(exc).__name__}: {exc}"))
+            failed.append((todo[i], " ".join(f"{type(exc).__name__}: {exc}".split())))
+        elif isinstance(result, tuple):
+            said.update(result[1])
         bar.update(1)
     bar.close()
+    say_warnings(said, len(todo))
     for t, why in failed:
         warnings.warn(f"point {t.path.stem} ({t.scene.name}, {t.model}, seed {t.seed}) "
                       f"failed and is left out: {why}", RuntimeWarning, stacklevel=2)
@@ -304,44 +360,32 @@ def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
               workers: int | None = None, out_dir: Path | None = None,
               progress: bool = True, scale: str = "full", local: bool = False,
               point_fn=run_point) -> Path:
-    """Run every missing point of a sweep and write the summary; returns its path."""
+    """Run every missing point of a sweep and write the summary; returns its path.
+
+    A paper sweep (`spec` a name: gamma, N0, df) keeps its points in out_dir/points
+    (default DEFAULT_ROOT); a field sweep (`field_sweep`) in out_dir itself (default
+    reports/out/<base scene name>, where `compare run` of that scene writes). The summary
+    is sweep_<name>_<key>.nc in out_dir."""
     spec = get_sweep(spec, scale) if isinstance(spec, str) else spec
-    root = Path(out_dir) if out_dir else DEFAULT_ROOT
-    tasks = plan(spec, root)
+    paper = spec.rules is not None
+    root = Path(out_dir) if out_dir else (DEFAULT_ROOT if paper else OUT_ROOT / spec.base.name)
+    tasks = plan(spec, root / "points" if paper else root)
     run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress, local=local,
               desc=f"sweep {spec.name}", point_fn=point_fn)
-    index_points(tasks)
-    return write_dataset(summarise(spec, tasks),
-                         root / f"sweep_{spec.name}_{spec.base.content_hash()}.nc")
+    name = spec.name.replace(".", "-")
+    return write_dataset(summarise(spec, tasks), root / f"sweep_{name}_{spec.key()}.nc")
 
 
-def index_points(tasks: list[Task]) -> None:
-    """The index of each points folder (`compare.folder`): a row per point file there, with
-    its realization's (or solve's) alpha_inf, tau_inf and steady flag."""
-    import warnings
-
-    from compare import folder
-    from compare.answers import realization_answer
-
-    by_folder: dict[Path, list[dict]] = {}
-    for t in tasks:
-        if not t.path.exists():
-            continue
-        ds = read_dataset(t.path)
-        if t.model == "particle" and "alpha_inf" not in ds.attrs:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                ds.attrs.update(realization_answer(ds, t.scene))
-        without = ("meanfield",) if t.model == "particle" else ()
-        by_folder.setdefault(t.path.parent, []).append(folder.index_entry(
-            t.path, ds, scene_name=t.scene.name, key=t.scene.content_hash(without=without),
-            model=t.model, seed=t.seed))
-    for where, entries in by_folder.items():
-        folder.update_index(where, entries)
+def _numeric(values) -> bool:
+    return all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+               for v in values)
 
 
 def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
-    """alpha_inf and tau_inf of both models at every (rule, value)."""
+    """alpha_inf and tau_inf of each model at every (rule, value), with the particles'
+    standard errors over realizations, how many realizations there are and how many of them
+    found a steady window; the mean field's error is 0 (it is deterministic) and its
+    `steady_smoluchowski` 0 or 1."""
     from compare import observables as ob
 
     rules = list(dict.fromkeys(t.labels[0] for t in tasks))
@@ -349,28 +393,46 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
     shape = (len(rules), len(values))
     data = {f"{q}_{m}{s}": np.full(shape, np.nan) for q in ("alpha", "tau")
             for m in spec.models for s in ("", "_se")}
+    for m in spec.models:
+        data[f"steady_{m}"] = np.zeros(shape)
+    if "particle" in spec.models:
+        data["realizations_particle"] = np.zeros(shape)
     results = load_results(tasks)
+    done = set()
     for t in tasks:
         entry = results[t.scene.content_hash()]
         i, j = rules.index(t.labels[0]), values.index(t.labels[1])
-        if not t.path.exists():
+        if not t.path.exists() or (t.model, i, j) in done:
             continue
+        done.add((t.model, i, j))
         if t.model == "particle":
-            ds = ob.stack_realizations(entry["particle"])
-            a, tau = ob.alpha_inf(ds), ob.tau_inf(ds)
+            runs = entry["particle"]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ob.NotSteadyWarning)
+                ds = ob.stack_realizations(runs)
+                a = ob.alpha_inf(ds, window=t.scene.run.window)
+                tau = ob.tau_inf(ds, window=t.scene.run.window)
             vals = (a.value, a.stderr, tau.value, tau.stderr)
+            data["realizations_particle"][i, j] = len(runs)
+            data["steady_particle"][i, j] = sum(int(r.attrs.get("steady", 1)) for r in runs)
         else:
             r = entry[t.model]
             vals = (float(r.attrs["alpha_inf"]), 0.0, float(r.attrs["tau_inf"]), 0.0)
+            data[f"steady_{t.model}"][i, j] = int(r.attrs.get("steady", 1))
         for key, v in zip(("alpha_{}", "alpha_{}_se", "tau_{}", "tau_{}_se"), vals):
             data[key.format(t.model)][i, j] = v
-    coords = {"rule": rules, "value": np.asarray(values, float)}
+    coords = {"rule": rules,
+              "value": np.asarray(values, float) if _numeric(values) else
+              np.asarray([str(v) for v in values])}
     out = xr.Dataset({k: (("rule", "value"), v) for k, v in data.items()}, coords=coords)
     for k in out.data_vars:
-        q = "alpha_inf (Eq. 25)" if k.startswith("alpha") else "tau_inf (Eq. 24)"
-        unit = "primaries" if k.startswith("alpha") else "tau_f"
-        out[k].attrs = {"units": unit, "long_name": f"{q}, {k.split('_', 1)[1]}"}
+        if k.startswith(("alpha", "tau")):
+            q = "alpha_inf (Eq. 25)" if k.startswith("alpha") else "tau_inf (Eq. 24)"
+            unit = "primaries" if k.startswith("alpha") else "tau_f"
+            out[k].attrs = {"units": unit, "long_name": f"{q}, {k.split('_', 1)[1]}"}
+        else:
+            out[k].attrs = {"units": "1", "long_name": k.replace("_", " ")}
     out["value"].attrs = {"units": "1", "long_name": spec.parameter}
     out.attrs = {"sweep": spec.name, "parameter": spec.parameter, "base": spec.base.name,
-                 "base_scene": spec.base.to_json()}
+                 "models": " ".join(spec.models), "base_scene": spec.base.to_json()}
     return out

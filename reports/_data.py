@@ -17,7 +17,7 @@ def comparisons(scenes: list[Scene], *, root: Path | None = None,
     root = Path(root) if root else DEFAULT_ROOT
     tasks = []
     for scene in scenes:
-        tasks += tasks_for(scene, root, realizations=realizations)
+        tasks += tasks_for(scene, root / "points", realizations=realizations)
     run_tasks(tasks, scheduler=scheduler, workers=workers, local=local, progress=progress,
               desc=desc)
     results = load_results(tasks)

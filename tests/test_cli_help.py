@@ -4,11 +4,13 @@ to run on a dask cluster."""
 
 import argparse
 import dataclasses
+import inspect
 
 import pytest
 
 from compare import cli, fields
 from compare import scene as sc
+from compare.cli import commands
 
 
 def _all_fields():
@@ -93,7 +95,9 @@ def test_the_defaults_said_are_the_defaults():
     by_dest = {c: {a.dest: a for a in p._actions} for c, p in sub.items()}
     assert by_dest["run"]["model"].default == "both"
     assert "(default: both)" in by_dest["run"]["model"].help
-    assert by_dest["sweep"]["scale"].default == "full"
+    # unset, so that a field sweep can refuse it; a paper sweep takes it as full
+    assert by_dest["sweep"]["scale"].default is None
+    assert "args.scale or \"full\"" in inspect.getsource(commands.cmd_sweep)
     assert "default: full" in by_dest["sweep"]["scale"].help
     assert by_dest["report"]["scale"].default == "reduced"
     assert "default: reduced" in by_dest["report"]["scale"].help
@@ -118,6 +122,12 @@ def test_sweep_help_explains_a_dask_cluster_step_by_step():
     (["report", "scene"], "needs a scene"),
     (["report", "benchmarks", "quick"], "takes no scene"),
     (["frobnicate"], "frobnicate"),
+    (["sweep", "aggregates.gamma", "4", "-1"], "aggregates.gamma"),
+    (["sweep", "aggregates.gama", "4"], "[aggregates] has df, gamma"),
+    (["sweep", "viscosity"], "needs values"),
+    (["sweep", "gamma", "4", "6", "--scale", "tiny"], "--scale belongs to the paper's"),
+    (["sweep", "gamma", "--scene", "paper"], "take no --scene"),
+    (["sweep", "aggregates.gamma", "4", "--model", "meanfield"], "--model"),
 ])
 def test_bad_options_are_one_line_errors(args, needle, tmp_path, compare_cli, one_line_error):
     proc = compare_cli(args, tmp_path)

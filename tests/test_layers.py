@@ -1,12 +1,13 @@
 """The layers of the tree: every import points down (or within its own layer).
 
     floor        compare.scene, .errors, .io, .jit, .threads, .options, .fields, .names,
-                 compare.physics.*
+                 .progress, compare.physics.*
     models       particle_model.*, smoluchowski_model.* (neither imports the other)
     comparison   compare.observables, .agreement, .comparison, .measure, .measured_closure,
                  .measured_meanfield,
                  .decompose,
-                 .calibrate, .calibration_solves, .sweep, .runner, .folder, .answers
+                 .calibrate, .calibration_solves, .sweep, .sweep_table, .cluster,
+                 .runner, .folder, .answers
     reports      reports.*
     command line compare.cli, its package (the only one that knows every layer)
 
@@ -24,12 +25,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("compare", "particle_model", "smoluchowski_model", "reports")
 FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compare.threads",
-         "compare.options", "compare.fields", "compare.names", "compare.physics", "compare"}
+         "compare.options", "compare.fields", "compare.names", "compare.physics",
+         "compare.progress", "compare"}
 COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
               "compare.measure", "compare.measured_closure", "compare.measured_meanfield",
               "compare.decompose",
               "compare.calibrate", "compare.calibration_solves", "compare.sweep",
-              "compare.runner", "compare.folder", "compare.answers"}
+              "compare.runner", "compare.folder", "compare.answers", "compare.cluster",
+              "compare.sweep_table"}
 RANK = {"floor": 0, "particle_model": 1, "smoluchowski_model": 1, "comparison": 2,
         "reports": 3, "cli": 4}
 

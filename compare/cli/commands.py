@@ -58,20 +58,25 @@ def cmd_show(args) -> int:
 
 
 def parse_overrides(pairs: list[str]) -> dict:
-    """`section.field=value` strings, values parsed as TOML scalars."""
-    import tomllib
-
+    """`section.field=value` strings, values parsed as TOML scalars (`parse_value`)."""
     changes = {}
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or not key:
             raise UsageError(f"--set {pair!r} is not of the form section.field=value")
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text  # a bare word: a string choice such as rule=erosion
-        changes[key.strip()] = value
+        changes[key.strip()] = parse_value(text)
     return changes
+
+
+def parse_value(text: str):
+    """A value on the command line: a TOML scalar (4, 0.01, 1e5, true, "x"), else the bare
+    word itself (a string choice such as erosion)."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
 
 
 def scene_with_overrides(args):
@@ -265,13 +270,62 @@ def _names(text: str) -> tuple:
 def cmd_sweep(args) -> int:
     from compare import sweep
 
-    # the workers write the point files themselves: an absolute path, so that a worker on
-    # another machine (started in another folder) writes where this process reads
-    root = (Path(args.out) if args.out else sweep.DEFAULT_ROOT).resolve()
-    result = _cluster_errors(args, lambda: sweep.run_sweep(
-        args.name, scheduler=args.scheduler, workers=args.workers, out_dir=root,
-        progress=not args.quiet, scale=args.scale))
-    print(f"wrote {result}")
+    if not args.values:
+        if args.field not in sweep.SWEEP_PARAMETERS:
+            raise UsageError(f"compare sweep {args.field} needs values (compare sweep "
+                             f"{args.field} V1 V2 ...); without values only the paper's "
+                             f"sweeps run: " + ", ".join(sweep.SWEEP_PARAMETERS))
+        if args.scene or args.set or args.realizations or args.model != "both":
+            raise UsageError("the paper's sweeps take no --scene, --set, --realizations or "
+                             "--model; give values for a sweep of your own (compare sweep "
+                             f"{args.field} V1 V2 ... --scene SCENE)")
+        # the workers write the point files themselves: an absolute path, so that a worker
+        # on another machine (started in another folder) writes where this process reads
+        root = (Path(args.out) if args.out else sweep.DEFAULT_ROOT).resolve()
+        result = _cluster_errors(args, lambda: sweep.run_sweep(
+            args.field, scheduler=args.scheduler, workers=args.workers, out_dir=root,
+            progress=not args.quiet, scale=args.scale or "full"))
+        print(f"wrote {result}")
+        return 0
+    if args.scale:
+        raise UsageError("--scale belongs to the paper's sweeps (no values); a field sweep "
+                         "takes its scene from --scene and --set")
+    args.scene = args.scene or "quick"
+    base = scene_with_overrides(args)
+    note_defaults(args)
+    values = [parse_value(v) for v in args.values]
+    spec = sweep.field_sweep(base, args.field, values, models=args.model,
+                             realizations=args.realizations)
+    root = (Path(args.out) if args.out else OUT_ROOT / base.name).resolve()
+    n = len(spec.values) * (args.realizations or base.run.realizations)
+    what = {"particle": f"{n} realizations", "smoluchowski": f"{len(spec.values)} mean-field "
+            f"solves", "both": f"{n} realizations and {len(spec.values)} mean-field solves"}
+    print(f"sweep of {spec.parameter} over {' '.join(map(str, spec.values))} on scene "
+          f"{base.name}: {what[args.model]} (those already in {root} are read)", flush=True)
+    nc = _cluster_errors(args, lambda: sweep.run_sweep(
+        spec, scheduler=args.scheduler, workers=args.workers, out_dir=root,
+        progress=not args.quiet))
+    from compare.io import read_dataset
+    from compare.sweep_table import sweep_rows, write_table
+    from reports.sweep_figure import save_sweep_figure
+
+    summary = read_dataset(nc)
+    sets = "".join(f" --set {pair}" for pair in args.set or [])
+    count = f" --realizations {args.realizations}" if args.realizations else ""
+    again = (f"compare sweep {args.field} {' '.join(args.values)} --scene {args.scene}{sets} "
+             f"--model {args.model}{count} --out {root}")
+    _, md = write_table(summary, nc, command=again)
+    png = save_sweep_figure(summary, nc.with_suffix(".png"))
+    for row in sweep_rows(summary):
+        value = row[spec.parameter]
+        parts = [f"{q}_inf " + ", ".join(f"{who} {row[f'{q}_inf {who}']}"
+                                          for who in ("particles", "mean field")
+                                          if f"{q}_inf {who}" in row)
+                 for q in ("alpha", "tau")]
+        steady = [f"{who} steady {row[f'{who} steady']}" for who in ("particles", "mean field")
+                  if f"{who} steady" in row]
+        print(f"  {spec.parameter} = {value}: " + "; ".join(parts + steady))
+    print(f"wrote {md}, {md.with_suffix('.csv').name}, {png.name} and {nc.name}")
     return 0
 
 

@@ -115,23 +115,39 @@ def build_parser() -> argparse.ArgumentParser:
     add_quiet(p, "no progress (default: shown)")
     p.set_defaults(func=cmd.cmd_decompose)
 
-    p = sub.add_parser("sweep", help="a parameter sweep (dask.distributed)",
-                       description="One of the paper's sweeps (gamma: Figs. 4-5, N0: Figs. "
-                                   "6-7, df: Figs. 8-9) for the three fragmentation rules "
-                                   "with both models, on dask.distributed.",
+    p = sub.add_parser("sweep", help="a sweep of any scene field, or one of the paper's",
+                       description="Run one model or both over the values of any scene "
+                                   "field (compare sweep FIELD VALUE...), or one of the "
+                                   "paper's sweeps (gamma: Figs. 4-5, N0: Figs. 6-7, df: "
+                                   "Figs. 8-9; no values) for the three fragmentation rules; "
+                                   "a table and a figure with error bars come out.",
                        epilog=SWEEP_EPILOG, formatter_class=fmt)
-    p.add_argument("name", help="the swept field: gamma, N0 or df")
-    p.add_argument("--scale", choices=SCALES, default="full",
-                   help="full, reduced or tiny (default: full, the paper's own parameters: "
-                        "hours; try --scale tiny first)")
+    p.add_argument("field", help="the swept field: section.field (aggregates.gamma), a "
+                                 "field name one section alone has (dt), or gamma, N0, df")
+    p.add_argument("values", nargs="*", metavar="VALUE",
+                   help="its values, as TOML scalars or bare words (e.g. 4 6 8, or "
+                        "large_scale erosion); none: the paper's sweep of gamma, N0 or df")
+    p.add_argument("--scene", default=None,
+                   help="the base scene of a field sweep: a named scene or a .toml file "
+                        "(default: quick)")
+    add_set(p)
+    p.add_argument("--model", choices=MODELS, default="both",
+                   help="particle, smoluchowski or both (default: both)")
+    add_realizations(p, "particle realizations per value (default: run.realizations of "
+                        "the scene)")
+    p.add_argument("--scale", choices=SCALES, default=None,
+                   help="of a paper sweep: full, reduced or tiny (default: full, the "
+                        "paper's own parameters: hours; try --scale tiny first)")
     add_cluster(p, scheduler_help="address of a running dask scheduler, e.g. tcp://HOST:8786 "
                                   "(default: a local cluster on this machine; see the steps "
                                   "below)",
                 workers_help="workers of the local cluster (default: one per core; ignored "
                              "with --scheduler)")
-    add_out(p, "result folder: points in FOLDER/points/, the summary in FOLDER "
-               "(default: reports/out/cache)")
-    add_quiet(p, "no progress bar (default: shown)")
+    add_out(p, "result folder (default: reports/out/<scene name> for a field sweep, where "
+               "`compare run` of the scene writes, so each reuses the other's results; "
+               "reports/out/cache for a paper sweep, its points in FOLDER/points/)")
+    add_quiet(p, "no progress (default: shown; a line per tenth of the points where the "
+                 "output is not a terminal)")
     p.set_defaults(func=cmd.cmd_sweep)
 
     from reports.registry import REPORTS

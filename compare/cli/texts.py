@@ -72,18 +72,25 @@ examples:
 """
 
 SWEEP_EPILOG = """\
-scales (compare/sweep.py):
+a field sweep (compare sweep FIELD VALUE...):
+  runs --model over the values on the scene (--scene, with --set), its rule as it is, and
+  writes into the output folder sweep_<field>_<key>.md (the table, rounded to the errors),
+  .csv (every number), .png (alpha_inf and tau_inf against the value, particles with error
+  bars of one standard error) and .nc (with the base scene). Each realization is the file
+  `compare run` would write for that scene, so both commands reuse each other's results in
+  one folder; an interrupted sweep run again computes only what is missing. A value the
+  schema refuses stops the sweep before anything runs. Each warning of the points is said
+  once, with the number of points that gave it.
+
+the paper's sweeps (compare sweep gamma|N0|df, no values), at a scale (compare/sweep.py):
   full     the paper's own parameters (scene paper, 5 realizations): hours on 2 cores,
            meant for a cluster
   reduced  the quick scene's denser, weaker system, fewer values: about a minute per point
   tiny     a few hundred primaries for a few tau_f: checks the machinery, numbers mean nothing
+  Their points are kept under OUT/points/.
 
-Every point (scene, model, seed) is its own netCDF file under OUT/points/, named by the
-scene's content hash and written atomically: an interrupted sweep run again computes only
-the missing points. Without --scheduler a local cluster with one single-threaded worker
-per core (or --workers) runs them.
-
-on a dask cluster, step by step:
+Without --scheduler a local cluster with one single-threaded worker per core (or --workers)
+runs the points. On a dask cluster, step by step:
   1. on the scheduler machine:  dask scheduler            (prints tcp://HOST:8786)
   2. on each worker machine, with this project installed in its Python environment
      (a clone of the same commit and `python -m pip install -e .` in it):
@@ -93,11 +100,13 @@ on a dask cluster, step by step:
   3. choose an output folder on a filesystem every worker and this machine share (NFS or
      similar, the same path everywhere): the workers write the point files themselves
   4. here:  compare sweep gamma --scale full --scheduler tcp://HOST:8786 --out /shared/sweeps
-The summary sweep_<name>_<hash>.nc is written here into the same folder.
+The summary sweep_<name>_<key>.nc is written here into the same folder.
 
 examples:
+  compare sweep aggregates.gamma 4 6 8 --scene quick --realizations 2
+  compare sweep dt 0.02 0.01 0.005 --scene my.toml --model smoluchowski
+  compare sweep aggregates.rule large_scale uniform erosion --model both --workers 2
   compare sweep gamma --scale tiny --workers 2
-  compare sweep df --scale reduced --out /tmp/sweeps
 """
 
 REPORT_EPILOG = """\

@@ -6,7 +6,7 @@ the one `compare.sweep` starts its local clusters with (the variable unset: glib
 adaptive thresholds), one Numba thread each. Prints CPU time (user + system), page faults
 and their ratio, median over the pairs, and checks that both give the same bits. Then the
 local cluster's own process (scheduler, nannies, client): its CPU per second while two
-workers run busy tasks, with dask's defaults and with `compare.sweep.LOCAL_CLUSTER_CONFIG`.
+workers run busy tasks, with dask's defaults and with `compare.cluster.LOCAL_CLUSTER_CONFIG`.
 
     python -m reports.benchmarks.cluster_env [--scene paper] [--start 200] [--steps 800]
         [--repeats 3] [--busy 20]
@@ -84,7 +84,7 @@ def measure(args) -> list[str]:
     lines += ["", f"- CPU time ratio, dask's default / unset: {ratio:.2f}x (median of the pairs)",
               f"- same bits in both: {'yes' if same else 'NO'}"]
     if args.busy > 0:
-        from compare.sweep import LOCAL_CLUSTER_CONFIG
+        from compare.cluster import LOCAL_CLUSTER_CONFIG
 
         default = cluster_overhead(args.busy, {})
         ours = cluster_overhead(args.busy, LOCAL_CLUSTER_CONFIG)
