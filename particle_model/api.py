@@ -38,15 +38,15 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
         ckpt.load(path, sim)
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        from compare.progress import bar as progress_bar
 
-        bar = tqdm(total=sim.time_grid.n_steps, initial=sim.step, unit="step",
-                   desc=f"particle {scene.name}")
+        bar = progress_bar(sim.time_grid.n_steps, initial=sim.step, unit="step",
+                           desc=f"particle {scene.name}")
     last_save = [time.monotonic()]
 
     def on_step(s):
         if bar is not None and s.step % max(1, s.time_grid.output_stride) == 0:
-            bar.set_postfix(N=s.n, mean_size=f"{s.N0 / s.n:.3g}", refresh=False)
+            bar.set_postfix(N=s.n_live, mean_size=f"{s.N0 / s.n_live:.3g}", refresh=False)
         if path is not None and time.monotonic() - last_save[0] >= checkpoint_every:
             ckpt.save(s, path)
             last_save[0] = time.monotonic()
