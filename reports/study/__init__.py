@@ -80,7 +80,8 @@ from reports.study.definition import (
     tiny_study,
 )
 from reports.study.fill import fill, status
-from reports.study.page import findings_table, render
+from reports.study.findings import findings_matrix, findings_table
+from reports.study.page import render
 from reports.study.rows import code_version, compute_row, downsample, ran_away, study_edges
 from reports.study.store import (
     COLUMNS,
@@ -92,7 +93,8 @@ from reports.study.store import (
 )
 
 __all__ = ["CHECKPOINTS", "cli", "CLOSURES", "code_version", "COLUMNS", "compute_row",
-           "CSV_NAME", "Data", "downsample", "fill", "findings_table", "FOLDER", "full_study",
+           "CSV_NAME", "Data", "downsample", "fill", "findings_matrix", "findings_table",
+           "FOLDER", "full_study",
            "get_study", "GROUPS", "LOCK_NAME", "main", "MEANFIELD_ERRORS", "NC_NAME",
            "PAGE_NAME", "Point", "ran_away", "read_csv", "READINGS", "render", "RowSpec", "SAMPLES",
            "status", "Store", "STUDIES", "Study", "study_edges", "summaries_dataset",

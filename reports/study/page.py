@@ -14,7 +14,6 @@ from reports.study.data import (
     Data,
     _primary,
     _rel,
-    _sweep_views,
     estimate_text,
 )
 from reports.study.definition import (
@@ -26,6 +25,7 @@ from reports.study.definition import (
     Study,
 )
 from reports.study.figures import study_figures
+from reports.study.findings import findings_matrix
 from reports.study.prediction import (
     answer_lines,
     dt_limit_lines,
@@ -33,33 +33,6 @@ from reports.study.prediction import (
     prediction_lines,
 )
 from reports.study.rows import ran_away
-
-
-def findings_table(data: Data) -> list[str]:
-    """The checklist of reports/paper.py at the study's scale: the particles' findings,
-    and the mean field's with each closure, under each reading of Eq. 17. Each model's
-    findings use the points where that model has data."""
-    from reports.paper import findings
-
-    lines = ["| reading | model | finding | numbers | verdict |", "|---|---|---|---|---|"]
-    for label, erosion in READINGS.values():
-        variants = {"large_scale": "large_scale", "uniform": "uniform", "erosion": erosion}
-        runs = [("particle", "particles", data.study.closures[0])]
-        runs += [("meanfield", f"mean field, {c}", c) for c in data.study.closures]
-        for model, who, closure in runs:
-            rules = {r: data.view(data.point(v), closure) for r, v in variants.items()}
-            rules = {r: v for r, v in rules.items()
-                     if v is not None and getattr(v, f"alpha_{model}") is not None}
-            sweeps = {g: _sweep_views(data, variants, g, closure, model)
-                      for g in ("gamma", "N0", "df")}
-            sweeps = {g: s for g, s in sweeps.items() if s}
-            tag = "(particles" if model == "particle" else "(mean field"
-            for text, numbers, verdict in findings(rules, sweeps):
-                if tag in text or text.endswith(tag.strip("(") + ")"):
-                    lines.append(f"| {label} | {who} | {text} | {numbers} | **{verdict}** |")
-    if len(lines) == 2:
-        lines.append("| - | - | no finding has its points yet | - | - |")
-    return lines
 
 
 def _estimate_rows(data: Data, points: list[tuple[str, Point | None]]) -> list[str]:
@@ -354,7 +327,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
         "model's findings use the points where it has rows; a sweep's finding needs at "
         f"least {MIN_SWEEP_POINTS} points of a rule, and a finding without its points is "
         "left out (see Missing rows).", "",
-        *findings_table(data),
+        *findings_matrix(data),
         "", "## dt convergence (base point)", "", *_convergence_table(data, "dt"),
         "", "## Settling velocity W1 (base point)", "",
         "The paper states W1 = 0.1; its Eq. 3 with its parameters gives about 0.052.", "",
