@@ -33,7 +33,7 @@ import numpy as np
 
 from compare.jit import jit, pjit, prange
 
-from . import collide, flow, fragment, motion, neighbours
+from . import flow, fragment, merge, motion, neighbours
 from .tallies import Tallies
 
 __all__ = ["TimeGrid", "Simulation", "Skips", "StepTooLong", "DYNAMIC_FRACTION", "INITIAL_STATES",
@@ -506,7 +506,7 @@ class Simulation:
         drift = (self.e, self.acc_e, self.xref, lip, M)
         c["listed_pair_steps"] += nb.pairs_i.shape[0]
         c["dynamic_slot_steps"] += self.n_dyn
-        ai, aj, self.n_dyn = collide.resolve(
+        ai, aj, self.n_dyn = merge.resolve(
             nb, self.x[:n], self.dx[:n], self.v[:n], self.a[:n], self.tables.r, self.dyn,
             self.dyn_list, self.n_dyn, drift, t, self.time_grid.h, tal.count, tal.exposure,
             tal.last, slots=self._slots)

@@ -22,8 +22,8 @@ from compare.jit import jit
 from compare.physics import fragments as fragment_laws
 from compare.physics.aggregates import max_stable_size
 
-from .collide import retally
 from .sampling import sample_cascade
+from .tallies import retally
 
 __all__ = ["break_up", "scene_law"]
 

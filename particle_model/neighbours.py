@@ -42,7 +42,7 @@ class NeighbourList:
     dynamic. gap: each listed pair's distance |d_0| at the build; need: each row's A + e lip
     of the step `need_step` (`drift_bounds`; pairs are skipped by it only in that step);
     tested: the listed pairs tested in the last contact search. cache, pool: each dynamic
-    slot's candidates among the listed slots (`collide._cover`), for slots below capacity.
+    slot's candidates among the listed slots (`columns.cover`), for slots below capacity.
     pair_cap: the per-chunk pair buffer that held the sweep (the next build's first try)."""
 
     grid: cells.ColumnGrid

@@ -1,7 +1,7 @@
 """What a particle run counts while it runs, per periodic box (compare.names).
 
 - size histogram count[a] and exposure[a] = integral of count[a] dt (aggregates x tau_f),
-  closed lazily at each change (`collide.retally`), so they cost O(events), not O(N) a step;
+  closed lazily at each change (`retally`), so they cost O(events), not O(N) a step;
 - collisions per size pair (i <= j) and fragments per (parent size, fragment size), sparse;
 - break-up events per parent size and the number of fragments per event;
 - n_aggregates on the output grid, size snapshots, and the exposure at the start of the
@@ -21,7 +21,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PairTally", "Tallies"]
+from compare.jit import jit
+
+__all__ = ["PairTally", "Tallies", "retally"]
+
+
+@jit
+def retally(count, exposure, last, size, delta, t):
+    """Change the number of aggregates of `size` by delta at time t, closing its exposure
+    (time-integrated count) up to t first."""
+    exposure[size] += count[size] * (t - last[size])
+    last[size] = t
+    count[size] += delta
 
 
 class PairTally:

@@ -10,7 +10,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from compare.scene import Scene
-from particle_model import cells, collide, flow, motion, neighbours
+from particle_model import (
+    brute_force,
+    cells,
+    collide,
+    columns,
+    contact,
+    flow,
+    merge,
+    motion,
+    neighbours,
+)
 from particle_model.engine import Simulation
 
 L = 4.0
@@ -47,7 +57,7 @@ def _candidates_vs_brute_force(x0, dx, a, e, lip, grid=None):
     nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, lip, grid)
     s, i, j = collide.candidate_events(nb, xs, dxs, as_, R_TABLE, dyn, dyn_list,
                                        dyn_list.shape[0], drift)
-    bs, bi, bj = collide.brute_force_events(xs, dxs, as_, R_TABLE, L)
+    bs, bi, bj = brute_force.brute_force_events(xs, dxs, as_, R_TABLE, L)
     found = dict(zip(zip(i.tolist(), j.tolist()), s))
     brute = dict(zip(zip(bi.tolist(), bj.tolist()), bs))
     assert len(found) == len(s)  # every pair once
@@ -121,12 +131,12 @@ def test_column_search_with_the_flow_lipschitz_bound():
     {"particles.St1": 0.003, "particles.W1": 0.2, "aggregates.gamma": 3.0,
      "run.dt": 0.02},  # inertial, settling
 ], ids=["inertialess", "inertial"])
-@pytest.mark.parametrize("after", [collide.CACHE_AFTER, 1], ids=["cache-later", "cache-now"])
+@pytest.mark.parametrize("after", [columns.CACHE_AFTER, 1], ids=["cache-later", "cache-now"])
 def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes, after):
     """The candidate list is reused between builds: at every step of real runs (merges,
     break-ups, dynamic slots, rebuilds) it gives exactly the brute-force contacts; so do the
     dynamic slots' candidate caches when every search goes through them (after = 1)."""
-    monkeypatch.setattr(collide, "CACHE_AFTER", after)
+    monkeypatch.setattr(columns, "CACHE_AFTER", after)
     scene = _scene({"particles.N0": 2500, "particles.r1": 0.04, "run.dt": 0.05,
                     "run.t_end": 2.0, **changes})
     original = collide.candidate_events
@@ -134,7 +144,7 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
 
     def checked(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift):
         out = original(nb, x0, dx, a, r, dyn, dyn_list, n_dyn, drift)
-        bs, bi, bj = collide.brute_force_events(x0, dx, a, r, L)
+        bs, bi, bj = brute_force.brute_force_events(x0, dx, a, r, L)
         assert set(zip(out[1].tolist(), out[2].tolist())) == set(zip(bi.tolist(),
                                                                       bj.tolist()))
         seen["steps"] += 1
@@ -158,7 +168,7 @@ def test_every_step_of_a_run_finds_the_brute_force_contacts(monkeypatch, changes
 @given(st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=6), st.floats(0.01, 0.2))
 def test_contact_fraction_is_the_first_approaching_contact(dw, R):
     d, w = np.array(dw[:3]), np.array(dw[3:])
-    s = collide.contact_fraction(*d, *w, R, 1.0)
+    s = contact.contact_fraction(*d, *w, R, 1.0)
     grid = np.linspace(0.0, 1.0, 20001)
     dist = np.sqrt(((d[None] + grid[:, None] * w[None]) ** 2).sum(1))
     approaching = (d[None] + grid[:, None] * w[None]) @ w < 0.0
@@ -178,9 +188,9 @@ def test_contact_fraction_is_the_first_approaching_contact(dw, R):
 def test_touching_fragments_merge_only_while_approaching():
     r = R_TABLE[1]
     d = np.array([2 * r, 0.0, 0.0])
-    assert collide.contact_fraction(*d, 0.01, 0.0, 0.0, 2 * r, 1.0) == -1.0  # separating
-    assert collide.contact_fraction(*d, -0.01, 0.0, 0.0, 2 * r, 1.0) == 0.0  # approaching
-    assert collide.contact_fraction(*d, 0.0, 0.01, 0.0, 2 * r, 1.0) == -1.0  # grazing
+    assert contact.contact_fraction(*d, 0.01, 0.0, 0.0, 2 * r, 1.0) == -1.0  # separating
+    assert contact.contact_fraction(*d, -0.01, 0.0, 0.0, 2 * r, 1.0) == 0.0  # approaching
+    assert contact.contact_fraction(*d, 0.0, 0.01, 0.0, 2 * r, 1.0) == -1.0  # grazing
 
 
 def _reference_resolve(x0, dx, v, a, L):
@@ -251,7 +261,7 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains():
     exposure, last = np.zeros(K), np.zeros(K)
     dyn_room = np.zeros(n, np.int64)
     dyn_room[:dyn_list.shape[0]] = dyn_list
-    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_room,
+    ai, aj, _ = merge.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_room,
                                 dyn_list.shape[0], drift, 0.0, 1.0, count, exposure, last)
     rx, rdx, rv, ra, ralive, rmerges = ref
     assert len(rmerges) >= 20
@@ -281,7 +291,7 @@ def test_merge_keeps_the_periodic_centre_of_mass():
     nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0, grid, v)
     count = np.zeros(8, np.int64)
     count[[1, 3]] = 1
-    ai, aj, _ = collide.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_list.copy(), 2,
+    ai, aj, _ = merge.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_list.copy(), 2,
                                 drift, 0.0, 1.0, count, np.zeros(8), np.zeros(8))
     assert sorted(as_.tolist()) == [0, 4]
     k = int(np.flatnonzero(as_)[0])

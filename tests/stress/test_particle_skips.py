@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from compare.scene import load_scene
-from particle_model import collide, flow
+from particle_model import brute_force, collide, flow
 from particle_model.engine import Simulation, Skips
 from particle_model.output import to_dataset
 
@@ -170,7 +170,7 @@ def test_reused_list_finds_the_brute_force_contacts_every_step(monkeypatch, chan
 
     def checked(nb, x0, dx, a, r, *rest):
         out = original(nb, x0, dx, a, r, *rest)
-        _, bi, bj = collide.brute_force_events(x0, dx, a, r, L)
+        _, bi, bj = brute_force.brute_force_events(x0, dx, a, r, L)
         assert set(zip(out[1].tolist(), out[2].tolist())) == set(zip(bi.tolist(),
                                                                       bj.tolist()))
         seen["steps"] += 1
