@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 from compare import scene as sc
+from compare.field_rules import allowed_text
 
 # dotted name: (unit, where it enters)
 FIELDS: dict[str, tuple[str, str]] = {
@@ -171,7 +172,7 @@ def _allowed(dotted: str, meta) -> list[str]:
     if meta["choices"] is not None:
         notes = CHOICES.get(dotted, {})
         return [f"{c!r}: {notes.get(c, '')}".rstrip(": ") for c in meta["choices"]]
-    return [sc._describe(meta)]
+    return [allowed_text(meta)]
 
 
 def describe(scene: sc.Scene, *, given: set[str] | None = None,

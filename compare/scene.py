@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from compare.errors import UsageError
+from compare.field_rules import SceneError, Section, spec
 
 __all__ = [
     "SceneError",
@@ -63,127 +63,18 @@ NAME_RULE = ("a file-name-safe word of at most 100 characters: letters, digits a
              "the output folder reports/out/<name>)")
 
 
-class SceneError(UsageError):
-    """A scene value, key or file is not allowed; the message names the field."""
-
-
-def _spec(default, *, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
-          optional=False, words=None, doc=""):
-    """A dataclass field carrying its validation rule in metadata.
-
-    words: strings a numeric field also accepts in place of a number (e.g. ("auto",) for
-    a value the model chooses itself)."""
-    meta = dict(kind=kind, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
-                optional=optional, words=tuple(words) if words else None, doc=doc)
-    return field(default=default, metadata=meta)
-
-
-def _describe(meta) -> str:
-    words = meta.get("words")
-    if words:
-        return " or ".join(repr(w) for w in words) + " or " + _describe({**meta, "words": None})
-    kind = meta["kind"]
-    if meta["choices"] is not None:
-        return "one of " + ", ".join(repr(c) for c in meta["choices"])
-    if kind == "bool":
-        return "true or false"
-    lo, hi = meta["lo"], meta["hi"]
-    noun = "an integer" if kind == "int" else "a finite number"
-    if lo is None and hi is None:
-        return noun
-    left = "(" if meta["lo_open"] else "["
-    right = ")" if meta["hi_open"] else "]"
-    lo_s = "-inf" if lo is None else repr(lo)
-    hi_s = "inf" if hi is None else repr(hi)
-    if lo is None:
-        left = "("
-    if hi is None:
-        right = ")"
-    return f"{noun} in {left}{lo_s}, {hi_s}{right}"
-
-
-def _check_value(path: str, value: Any, meta) -> Any:
-    """Validate one value against its field rule; returns the value (int -> float only)."""
-    kind = meta["kind"]
-    allowed = _describe(meta)
-    if value is None:
-        if meta["optional"]:
-            return None
-        raise SceneError(f"{path} = None is not allowed: must be {allowed}")
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
-        return value
-    words = meta.get("words")
-    if words and isinstance(value, str):
-        if value not in words:
-            raise SceneError(f"{path} = {value!r} is unknown: must be {allowed}")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
-        if meta["choices"] is not None and value not in meta["choices"]:
-            raise SceneError(f"{path} = {value!r} is unknown: must be {allowed}")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed}")
-    if kind == "int":
-        if not isinstance(value, int):
-            raise SceneError(f"{path} = {value!r} has the wrong type: must be {allowed} "
-                             f"(write it without a decimal point or exponent)")
-    else:
-        if not math.isfinite(value):
-            raise SceneError(f"{path} = {value!r} is not finite: must be {allowed}")
-        value = float(value)
-    lo, hi = meta["lo"], meta["hi"]
-    if lo is not None and (value < lo or (meta["lo_open"] and value == lo)):
-        raise SceneError(f"{path} = {value!r} is out of range: must be {allowed}")
-    if hi is not None and (value > hi or (meta["hi_open"] and value == hi)):
-        raise SceneError(f"{path} = {value!r} is out of range: must be {allowed}")
-    return value
-
-
-class _Section:
-    """Validation and (de)serialisation shared by every section dataclass."""
-
-    _name = ""
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            checked = _check_value(f"{self._name}.{f.name}", getattr(self, f.name), f.metadata)
-            object.__setattr__(self, f.name, checked)
-        self._check_relations()
-
-    def _check_relations(self):
-        pass
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]):
-        if not isinstance(data, Mapping):
-            raise SceneError(f"[{cls._name}] must be a table of keys, not {data!r}")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise SceneError(f"{cls._name}.{unknown[0]} is an unknown key: "
-                             f"[{cls._name}] allows " + ", ".join(sorted(names)))
-        return cls(**dict(data))
-
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-
 @dataclass(frozen=True)
-class Particles(_Section):
+class Particles(Section):
     """Primary particles (paper Sec. 2.6)."""
 
     _name = "particles"
-    N0: int = _spec(100_000, kind="int", lo=1, doc="number of primary particles")
-    r1: float = _spec(0.004, kind="float", lo=0.0, lo_open=True, doc="primary radius / l_f")
-    St1: float = _spec(1e-5, kind="float", lo=0.0, doc="Stokes number of a primary")
-    W1: float = _spec(0.1, kind="float", lo=0.0, doc="settling velocity of a primary")
-    density_ratio: float = _spec(0.4, kind="float", lo=0.0, hi=1.0, hi_open=True,
-                                 doc="rhoF / rho1")
-    a0: int = _spec(1, kind="int", lo=1, doc="initial size of every aggregate (primaries: 1)")
+    N0: int = spec(100_000, kind="int", lo=1, doc="number of primary particles")
+    r1: float = spec(0.004, kind="float", lo=0.0, lo_open=True, doc="primary radius / l_f")
+    St1: float = spec(1e-5, kind="float", lo=0.0, doc="Stokes number of a primary")
+    W1: float = spec(0.1, kind="float", lo=0.0, doc="settling velocity of a primary")
+    density_ratio: float = spec(0.4, kind="float", lo=0.0, hi=1.0, hi_open=True,
+                                doc="rhoF / rho1")
+    a0: int = spec(1, kind="int", lo=1, doc="initial size of every aggregate (primaries: 1)")
 
     def _check_relations(self):
         if self.a0 > self.N0:
@@ -195,22 +86,22 @@ class Particles(_Section):
 
 
 @dataclass(frozen=True)
-class Aggregates(_Section):
+class Aggregates(Section):
     """Fractal structure and break-up (Eqs. 7, 10-12, 17, 19)."""
 
     _name = "aggregates"
-    df: float = _spec(2.0, kind="float", lo=1.0, hi=3.0, lo_open=True, hi_open=True,
-                      doc="fractal dimension")
-    gamma: float = _spec(8.0, kind="float", lo=0.0, lo_open=True, doc="aggregate strength")
-    rule: str = _spec("large_scale", kind="str", choices=RULES, doc="fragmentation rule")
-    zeta: float | None = _spec(None, kind="float", lo=0.0, hi=1.0, hi_open=True,
-                               optional=True,
-                               doc="fracture distance / r_a (unset: 0, or 0.6 for erosion)")
-    sigma_F: float = _spec(0.2, kind="float", lo=0.0, lo_open=True,
-                           doc="spread of the Eq. 19 fragment fraction")
-    eq19_prefactor: str = _spec("volume", kind="str", choices=PREFACTORS,
-                                doc="Eq. 19 prefactor: volume = 3/4 (correct), printed = 4/3")
-    zeta_threshold: str | float = _spec(
+    df: float = spec(2.0, kind="float", lo=1.0, hi=3.0, lo_open=True, hi_open=True,
+                     doc="fractal dimension")
+    gamma: float = spec(8.0, kind="float", lo=0.0, lo_open=True, doc="aggregate strength")
+    rule: str = spec("large_scale", kind="str", choices=RULES, doc="fragmentation rule")
+    zeta: float | None = spec(None, kind="float", lo=0.0, hi=1.0, hi_open=True,
+                              optional=True,
+                              doc="fracture distance / r_a (unset: 0, or 0.6 for erosion)")
+    sigma_F: float = spec(0.2, kind="float", lo=0.0, lo_open=True,
+                          doc="spread of the Eq. 19 fragment fraction")
+    eq19_prefactor: str = spec("volume", kind="str", choices=PREFACTORS,
+                               doc="Eq. 19 prefactor: volume = 3/4 (correct), printed = 4/3")
+    zeta_threshold: str | float = spec(
         "rule", kind="float", lo=0.0, hi=1.0, hi_open=True, words=("rule",),
         doc="zeta in the break-up threshold Eq. 17 (S_crit, m*(S)): rule = the rule's zeta "
             "(above), a number = that zeta for every rule (0: the zeta-free threshold); "
@@ -237,35 +128,35 @@ class Aggregates(_Section):
 
 
 @dataclass(frozen=True)
-class Flow(_Section):
+class Flow(Section):
     """Synthetic Gaussian random flow (Eqs. 20-22)."""
 
     _name = "flow"
-    L: float = _spec(4.0, kind="float", lo=0.0, lo_open=True, doc="period of the cube / l_f")
-    tau_f: float = _spec(1.0, kind="float", lo=0.0, lo_open=True, doc="OU correlation time")
-    mean_shear: float = _spec(1.0, kind="float", lo=0.0, lo_open=True, doc="<S> * tau_f")
-    beta: float = _spec(5.2, kind="float", lo=0.0, lo_open=True, doc="Kraichnan spectrum")
-    kmax2: int = _spec(3, kind="int", lo=1, hi=400, doc="largest |k|^2 of the mode set")
+    L: float = spec(4.0, kind="float", lo=0.0, lo_open=True, doc="period of the cube / l_f")
+    tau_f: float = spec(1.0, kind="float", lo=0.0, lo_open=True, doc="OU correlation time")
+    mean_shear: float = spec(1.0, kind="float", lo=0.0, lo_open=True, doc="<S> * tau_f")
+    beta: float = spec(5.2, kind="float", lo=0.0, lo_open=True, doc="Kraichnan spectrum")
+    kmax2: int = spec(3, kind="int", lo=1, hi=400, doc="largest |k|^2 of the mode set")
 
 
 @dataclass(frozen=True)
-class Run(_Section):
+class Run(Section):
     """Time stepping, output and process switches."""
 
     _name = "run"
-    dt: float = _spec(0.01, kind="float", lo=0.0, lo_open=True, doc="time step / tau_f")
-    t_end: float = _spec(500.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
-    seed: int = _spec(0, kind="int", lo=0, doc="seed of the first flow realization")
-    realizations: int = _spec(5, kind="int", lo=1, doc="flow realizations (seeds)")
-    target_error: float = _spec(0.0, kind="float", lo=0.0, hi=1.0, lo_open=False,
-                                doc="stop adding realizations once the standard error of "
-                                    "alpha_inf over them is at most this fraction of it "
-                                    "(at least 3; 0: run all)")
-    window: float = _spec(5.0, kind="float", lo=0.0, doc="running-mean window / tau_f")
-    output_interval: float = _spec(0.1, kind="float", lo=0.0, lo_open=True,
-                                   doc="spacing of the output time grid / tau_f")
-    aggregation: bool = _spec(True, kind="bool", doc="aggregation on contact")
-    fragmentation: bool = _spec(True, kind="bool", doc="shear break-up")
+    dt: float = spec(0.01, kind="float", lo=0.0, lo_open=True, doc="time step / tau_f")
+    t_end: float = spec(500.0, kind="float", lo=0.0, lo_open=True, doc="run length / tau_f")
+    seed: int = spec(0, kind="int", lo=0, doc="seed of the first flow realization")
+    realizations: int = spec(5, kind="int", lo=1, doc="flow realizations (seeds)")
+    target_error: float = spec(0.0, kind="float", lo=0.0, hi=1.0, lo_open=False,
+                               doc="stop adding realizations once the standard error of "
+                                   "alpha_inf over them is at most this fraction of it "
+                                   "(at least 3; 0: run all)")
+    window: float = spec(5.0, kind="float", lo=0.0, doc="running-mean window / tau_f")
+    output_interval: float = spec(0.1, kind="float", lo=0.0, lo_open=True,
+                                  doc="spacing of the output time grid / tau_f")
+    aggregation: bool = spec(True, kind="bool", doc="aggregation on contact")
+    fragmentation: bool = spec(True, kind="bool", doc="shear break-up")
 
     def _check_relations(self):
         if self.dt > self.t_end:
@@ -274,38 +165,38 @@ class Run(_Section):
 
 
 @dataclass(frozen=True)
-class MeanField(_Section):
+class MeanField(Section):
     """Smoluchowski model options (docs/meanfield.md, docs/numerics.md#size-grids).
 
     Like every section's, the defaults are the paper scene's (compare/scenes/paper.toml;
     tests/test_scene.py holds them equal)."""
 
     _name = "meanfield"
-    kernel: str = _spec("ghost", kind="str", choices=KERNELS, doc="aggregation kernel")
-    closure: str = _spec("formation_crossing", kind="str", choices=CLOSURES,
-                         doc="fragmentation closure: formation (F1), renewal (F2), "
-                             "crossing (F3), first_passage (F4: size x shear balance, "
-                             "break-up at first passage), measured, none")
-    grid: str = _spec("sectional", kind="str", choices=GRIDS, doc="size grid")
-    max_size: int | str = _spec("auto", kind="int", lo=2, hi=10**8, words=("auto",),
-                                doc="largest size on the grid (auto: sized from the shear "
-                                    "law and extended while mass reaches its end)")
-    grid_ratio: float = _spec(1.1, kind="float", lo=1.0, hi=2.0, lo_open=True,
-                              doc="sectional grid: ratio of neighbouring pivots")
-    discrete_below: int = _spec(32, kind="int", lo=1, doc="sectional grid: sizes kept exact")
-    renewal_time: float | None = _spec(None, kind="float", lo=0.0, lo_open=True,
-                                       optional=True,
-                                       doc="F2 decorrelation time of S (unset: from the flow)")
-    shear_cells: int = _spec(48, kind="int", lo=8, hi=1024,
-                             doc="first_passage: cells of the shear rate S per size")
-    solver: str = _spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
-    rtol: float = _spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
-    atol: float = _spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
-    collision_efficiency: float = _spec(
+    kernel: str = spec("ghost", kind="str", choices=KERNELS, doc="aggregation kernel")
+    closure: str = spec("formation_crossing", kind="str", choices=CLOSURES,
+                        doc="fragmentation closure: formation (F1), renewal (F2), "
+                            "crossing (F3), first_passage (F4: size x shear balance, "
+                            "break-up at first passage), measured, none")
+    grid: str = spec("sectional", kind="str", choices=GRIDS, doc="size grid")
+    max_size: int | str = spec("auto", kind="int", lo=2, hi=10**8, words=("auto",),
+                               doc="largest size on the grid (auto: sized from the shear "
+                                   "law and extended while mass reaches its end)")
+    grid_ratio: float = spec(1.1, kind="float", lo=1.0, hi=2.0, lo_open=True,
+                             doc="sectional grid: ratio of neighbouring pivots")
+    discrete_below: int = spec(32, kind="int", lo=1, doc="sectional grid: sizes kept exact")
+    renewal_time: float | None = spec(None, kind="float", lo=0.0, lo_open=True,
+                                      optional=True,
+                                      doc="F2 decorrelation time of S (unset: from the flow)")
+    shear_cells: int = spec(48, kind="int", lo=8, hi=1024,
+                            doc="first_passage: cells of the shear rate S per size")
+    solver: str = spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
+    rtol: float = spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
+    atol: float = spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
+    collision_efficiency: float = spec(
         1.0, kind="float", lo=0.0, lo_open=True,
         doc="mean field only: fraction of the kernel's collisions that merge (multiplies "
             "the aggregation kernel; 1: every contact merges, as in the particle model)")
-    breakup_rate_factor: float = _spec(
+    breakup_rate_factor: float = spec(
         1.0, kind="float", lo=0.0, lo_open=True,
         doc="mean field only: multiplies the break-up rate of existing aggregates (closures "
             "F2, F3, measured; not the break-up at formation, F1)")
