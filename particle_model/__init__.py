@@ -10,8 +10,9 @@ Modules: `flow` (synthetic flow at the aggregates), `motion` (exact inertial upd
 `cells` (column cells and the candidate-pair list), `neighbours` (when the list is valid),
 `contact` (when two straight lines touch), `columns` (the search around one slot and its
 cache), `collide` (the step's contact search), `merge` (merging the contacts in time order),
-`brute_force` (the search's reference), `fragment` (shear break-up), `engine` (state, step,
-loop), `tallies`, `output` (Dataset), `checkpoint`, `api` (`run`).
+`brute_force` (the search's reference), `fragment` (shear break-up), `initial` (the initial
+state), `time_grid`, `engine` (state, step, loop), `tallies`, `output` (Dataset),
+`checkpoint`, `api` (`run`).
 Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
 first use.
 """

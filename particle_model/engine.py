@@ -34,12 +34,11 @@ import numpy as np
 from compare.jit import jit, pjit, prange
 
 from . import flow, fragment, merge, motion, neighbours
+from .initial import place
 from .tallies import Tallies
+from .time_grid import TimeGrid
 
-__all__ = ["TimeGrid", "Simulation", "Skips", "StepTooLong", "DYNAMIC_FRACTION", "INITIAL_STATES",
-           "SIBLING_WINDOW"]
-
-INITIAL_STATES = ("uniform", "separated")
+__all__ = ["Simulation", "Skips", "StepTooLong", "DYNAMIC_FRACTION", "SIBLING_WINDOW"]
 
 # the candidate list is rebuilt once more than this fraction of the live aggregates has
 # become dynamic since the build (each searched through the columns every step) or dead
@@ -78,13 +77,6 @@ def _numba_seed(seed: int, step: int) -> int:
     return int(np.random.SeedSequence([seed, _BREAK, step]).generate_state(1)[0])
 
 
-def _steps(length: float, h: float, what: str) -> int:
-    k = int(round(length / h))
-    if k < 1 or abs(k * h - length) > 1e-9 * max(length, h):
-        raise ValueError(f"{what} = {length!r} is not a whole number of steps run.dt = {h!r}")
-    return k
-
-
 @dataclass(frozen=True)
 class Skips:
     """The work the engine may skip, each on by default; turning one off changes no result
@@ -101,47 +93,6 @@ class Skips:
 
 COUNTERS = ("steps", "builds", "shear_points", "breakup_passes", "breakup_passes_skipped",
             "listed_pair_steps", "listed_pairs_tested", "dynamic_slot_steps", "made_dynamic")
-
-
-@dataclass(frozen=True)
-class TimeGrid:
-    """The run's time grid, in steps of h = run.dt."""
-
-    h: float
-    n_steps: int
-    output_stride: int
-    snapshot_stride: int
-    average_from: int
-
-    @classmethod
-    def from_scene(cls, scene, *, t_end=None, average_from=None, snapshot_interval=None):
-        h = scene.run.dt
-        t_end = scene.run.t_end if t_end is None else float(t_end)
-        n_steps = _steps(t_end, h, "t_end")
-        out = _steps(scene.run.output_interval, h, "run.output_interval")
-        if snapshot_interval is None:
-            snap = max(out, int(round(n_steps / 20 / out)) * out)
-        else:
-            snap = _steps(snapshot_interval, h, "snapshot_interval")
-        if average_from is None:
-            avg = n_steps // 2
-        else:
-            avg = int(round(float(average_from) / h))
-            if not 0 <= avg < n_steps:
-                raise ValueError(f"average_from = {average_from!r} is out of range: must be in "
-                                 f"[0, t_end = {t_end!r})")
-        return cls(h=h, n_steps=n_steps, output_stride=out, snapshot_stride=snap,
-                   average_from=avg)
-
-    @property
-    def t_end(self) -> float:
-        return self.n_steps * self.h
-
-
-@jit
-def _initial_sizes(a, n, a0):
-    for i in range(n):
-        a[i] = a0
 
 
 @pjit
@@ -205,19 +156,6 @@ def _sibling_merges(slots, m, fam, step, window, since, same):
             fam[0, i] = 0
 
 
-def _separate(x, dmin, L, rng) -> None:
-    """Redraw positions x [n, 3] (in place, uniform in the box) until no two lie closer than
-    dmin (periodic)."""
-    from scipy.spatial import cKDTree
-
-    while True:
-        pairs = cKDTree(x, boxsize=L).query_pairs(dmin, output_type="ndarray")
-        if len(pairs) == 0:
-            return
-        bad = np.unique(pairs[:, 1])
-        x[bad] = rng.uniform(0.0, L, (bad.size, 3))
-
-
 class Simulation:
     """A particle run of one scene and seed; `advance` moves it on, `output.to_dataset(sim)`
     reports it."""
@@ -276,20 +214,9 @@ class Simulation:
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
         rng = _generator(self.seed, _INIT)
         self.v_hat = flow.stationary_amplitudes(self.modes, rng)
-        if isinstance(initial, str):
-            if initial not in INITIAL_STATES:
-                raise ValueError(f"initial = {initial!r} is unknown: must be one of "
-                                 f"{', '.join(map(repr, INITIAL_STATES))} or a mapping of "
-                                 f"arrays x, a (and v)")
-            self.n = self.N0 // p.a0       # slots in use (a = 0: dead until the next build)
-            self.x[: self.n] = rng.uniform(0.0, self.L, (self.n, 3))
-            _initial_sizes(self.a, self.n, p.a0)
-            if initial == "separated":
-                _separate(self.x[: self.n], 2.0 * float(self.tables.r[p.a0]), self.L,
-                          np.random.default_rng([self.seed, 0x5E9]))
-            given_v = None
-        else:
-            given_v = self._given_state(initial)
+        # slots in use (a = 0: dead until the next build)
+        self.n, given_v = place(initial, rng, self.x, self.a, N0=self.N0, a0=p.a0, L=self.L,
+                                r0=float(self.tables.r[p.a0]), seed=self.seed)
         self.n_live = self.n
         u_hat = flow.projected(self.modes, self.v_hat)
         flow.velocity(self.modes, u_hat, self.x, out=self.v, lo=0, hi=self.n)
@@ -300,31 +227,6 @@ class Simulation:
             sizes = self.a[: self.n]
             self.tallies.count[:] = np.bincount(sizes, minlength=self.N0 + 1)
             self.tallies.a_max = int(sizes.max())
-
-    def _given_state(self, initial):
-        try:
-            x = np.asarray(initial["x"], dtype=float)
-            a = np.asarray(initial["a"])
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"initial state needs arrays 'x' [n, 3] and 'a' [n]: {exc}") from None
-        n = a.shape[0] if a.ndim == 1 else -1
-        if x.shape != (n, 3) or not np.issubdtype(a.dtype, np.integer):
-            raise ValueError(f"initial state: x must be [n, 3] and a [n] integers, got x "
-                             f"{x.shape}, a {a.shape} {a.dtype}")
-        if (a < 1).any() or int(a.sum()) != self.N0:
-            raise ValueError(f"initial state: sizes must be >= 1 and sum to particles.N0 = "
-                             f"{self.N0}, got sum {int(a.sum())}")
-        if not (np.isfinite(x).all() and (x >= 0).all() and (x < self.L).all()):
-            raise ValueError(f"initial state: positions must lie in [0, L = {self.L})")
-        self.n = n
-        self.x[:n] = x
-        self.a[:n] = a
-        if "v" not in initial:
-            return None
-        v = np.asarray(initial["v"], dtype=float)
-        if v.shape != (n, 3) or not np.isfinite(v).all():
-            raise ValueError(f"initial state: v must be finite [n, 3], got {v.shape}")
-        return v
 
     # -- the loop --------------------------------------------------------------------
     @property
