@@ -49,18 +49,14 @@ import numpy as np
 from jax import lax
 
 from .linalg import lu_factor, lu_solve
+from .ndf_formulas import ALPHA, ERROR_CONST, GAMMA, MAX_ORDER, change_D, interpolate, rms
 
 __all__ = ["LU_REUSE", "NDFResult", "ndf_solve", "STATUS"]
 
-MAX_ORDER = 5
 LU_REUSE = 1.5      # the default reuse window of the LU factors (reports/benchmarks/README.md)
 NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
-_KAPPA = np.array([0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0])
-_GAMMA = np.hstack((0.0, np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))))
-_ALPHA = (1.0 - _KAPPA) * _GAMMA
-_ERROR_CONST = _KAPPA * _GAMMA + 1.0 / np.arange(1, MAX_ORDER + 2)
 _EPS = float(np.finfo(float).eps)
 _SAME_C = 1.0 + 1e-12   # c within this factor of the factors' c is the same c
 _FLOAT32_LIMIT = 1e30   # Newton matrices with larger entries are factorised in float64
@@ -110,35 +106,6 @@ class _State(NamedTuple):
     n_jac: jax.Array
     n_lu: jax.Array
     n_lu_f64: jax.Array
-
-
-def _rms(v):
-    return jnp.sqrt(jnp.mean(v * v))
-
-
-def _change_D(D, order, factor):
-    """Rescale the difference array for a step-size change by `factor` (orders <= order)."""
-    i = jnp.arange(1, MAX_ORDER + 1)[:, None]
-    j = jnp.arange(1, MAX_ORDER + 1)[None, :]
-
-    def R(f):
-        M = jnp.zeros((MAX_ORDER + 1, MAX_ORDER + 1))
-        M = M.at[1:, 1:].set((i - 1.0 - f * j) / i).at[0].set(1.0)
-        return jnp.cumprod(M, axis=0)
-
-    RU = R(factor) @ R(1.0)
-    k = jnp.arange(MAX_ORDER + 1)
-    mask = (k[:, None] <= order) & (k[None, :] <= order)
-    RU = jnp.where(mask, RU, jnp.eye(MAX_ORDER + 1))
-    return D.at[: MAX_ORDER + 1].set(RU.T @ D[: MAX_ORDER + 1])
-
-
-def _interpolate(tq, t, h, order, D):
-    """Dense output of the last step (scipy's BdfDenseOutput)."""
-    j = jnp.arange(MAX_ORDER)
-    x = (tq - (t - h * j)) / (h * (1.0 + j))
-    p = jnp.where(j < order, jnp.cumprod(x), 0.0)
-    return D[0] + p @ D[1 : MAX_ORDER + 1]
 
 
 def _fill(buf, i0, t_grid, t_until, value_fn):
@@ -205,11 +172,11 @@ def _ndf_start(system, y0, t_out, t_obs, t0, t_end, rtol, atol, first_step, *, o
 
     # initial step (Hairer, Norsett & Wanner, as scipy's select_initial_step, order 1)
     scale0 = atol + rtol * jnp.abs(y0)
-    d0, d1 = _rms(y0 / scale0), _rms(f0 / scale0)
+    d0, d1 = rms(y0 / scale0), rms(f0 / scale0)
     h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.where(d1 > 0, d1, 1.0))
     h0 = jnp.minimum(h0, t_end - t0)
     f1 = rhs(y0 + h0 * f0)
-    d2 = _rms((f1 - f0) / scale0) / h0
+    d2 = rms((f1 - f0) / scale0) / h0
     h1 = jnp.where((d1 <= 1e-15) & (d2 <= 1e-15), jnp.maximum(1e-6, h0 * 1e-3),
                    (0.01 / jnp.maximum(d1, d2)) ** 0.5)
     h_init = jnp.minimum(jnp.minimum(100.0 * h0, h1), t_end - t0)
@@ -269,11 +236,11 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         count, end time, predictor and c = h / alpha_k."""
         over = s.t + s.h > t_end
         h = jnp.where(over, t_end - s.t, s.h)
-        D = jnp.where(over, _change_D(s.D, s.order, h / s.h), s.D)
+        D = jnp.where(over, change_D(s.D, s.order, h / s.h), s.D)
         n_equal = jnp.where(over, 0, s.n_equal)
         t_new = jnp.where(over, t_end, s.t + h)
         y_pred = jnp.where(k_all[:, None] <= s.order, D[: MAX_ORDER + 1], 0.0).sum(0)
-        c = h / jnp.asarray(_ALPHA)[s.order]
+        c = h / jnp.asarray(ALPHA)[s.order]
         return h, D, n_equal, t_new, y_pred, c
 
     def factors_serve(s, c):
@@ -296,7 +263,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
             f = rhs(y)
             finite = jnp.all(jnp.isfinite(f))
             dy = shrink * solve(factors, c * f - psi - d)
-            dy_norm = _rms(dy / scale)
+            dy_norm = rms(dy / scale)
             rate = jnp.where(k > 0, dy_norm / jnp.where(old > 0, old, 1.0), 0.0)
             diverge = (k > 0) & ((rate >= 1.0) | (
                 rate ** (NEWTON_MAXITER - k) / (1.0 - rate) * dy_norm > newton_tol))
@@ -318,8 +285,8 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         h, D, n_equal, t_new, y_pred, c = upcoming(s)
         k = k_all
         scale = atol + rtol * jnp.abs(y_pred)
-        alpha = jnp.asarray(_ALPHA)[order]
-        g = jnp.where((k >= 1) & (k <= order), jnp.asarray(_GAMMA), 0.0)
+        alpha = jnp.asarray(ALPHA)[order]
+        g = jnp.where((k >= 1) & (k <= order), jnp.asarray(GAMMA), 0.0)
         psi = (g @ D[: MAX_ORDER + 1]) / alpha
         g_lu = _gain_ratio(c, s.c_lu, s.rho)
         conv, n_iter, y_new, d, nf = newton(y_pred, c, psi, factors, g_lu, scale)
@@ -338,12 +305,12 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         # --- converged: error test
         safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
         scale_new = atol + rtol * jnp.abs(y_new)
-        err = _rms(jnp.asarray(_ERROR_CONST)[order] * d / scale_new)
+        err = rms(jnp.asarray(ERROR_CONST)[order] * d / scale_new)
         reject = conv & (err > 1.0)
         accept = conv & ~reject
         shrink = jnp.where(halve, 0.5,
                            jnp.maximum(MIN_FACTOR, safety * err ** (-1.0 / (order + 1))))
-        D_fail = _change_D(D, order, shrink)
+        D_fail = change_D(D, order, shrink)
 
         # --- accepted: update differences (D^{j+1} y_n = D^j y_n - D^j y_{n-1})
         Da = D.at[order + 2].set(d - D[order + 1]).at[order + 1].set(d)
@@ -352,7 +319,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
 
         def outputs(args):
             ys, i_out, obs, i_obs = args
-            interp = lambda tq: _interpolate(tq, t_new, h, order, Da)  # noqa: E731
+            interp = lambda tq: interpolate(tq, t_new, h, order, Da)  # noqa: E731
             ys, i_out = _fill(ys, i_out, t_out, t_new, interp)
             obs, i_obs = _fill(obs, i_obs, t_obs, t_new, lambda tq: obs_fn(interp(tq)))
             return ys, i_out, obs, i_obs
@@ -362,10 +329,10 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
 
         # --- order and step-size selection after order + 1 equal steps
         n_eq_acc = n_equal + 1
-        em = jnp.where(order > 1, _rms(jnp.asarray(_ERROR_CONST)[order - 1] * Da[order]
+        em = jnp.where(order > 1, rms(jnp.asarray(ERROR_CONST)[order - 1] * Da[order]
                                        / scale_new), jnp.inf)
         ep = jnp.where(order < MAX_ORDER,
-                       _rms(jnp.asarray(_ERROR_CONST)[jnp.minimum(order + 1, MAX_ORDER)]
+                       rms(jnp.asarray(ERROR_CONST)[jnp.minimum(order + 1, MAX_ORDER)]
                             * Da[order + 2] / scale_new), jnp.inf)
         norms = jnp.stack([em, err, ep])
         expo = -1.0 / (order + jnp.arange(3.0))
@@ -374,7 +341,7 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
         adapt = n_eq_acc >= order + 1
         new_order = jnp.where(adapt, order + delta, order)
         factor = jnp.minimum(MAX_FACTOR, safety * jnp.max(factors))
-        D_acc = jnp.where(adapt, _change_D(Da, new_order, factor), Da)
+        D_acc = jnp.where(adapt, change_D(Da, new_order, factor), Da)
         h_acc = jnp.where(adapt, h * factor, h)
         n_eq_acc = jnp.where(adapt, 0, n_eq_acc)
 
@@ -384,8 +351,8 @@ def _ndf(system, state, t_out, t_obs, t0, t_end, rtol, atol, lu_reuse, mask, sto
             # relative rate of change below rtol per elapsed time (scale-free: the change
             # still to come is then below rtol * tau_relax / t)
             elapsed = jnp.maximum(t_new - t0, 1.0)
-            is_steady = accept & (_rms(mask * f_new) * elapsed
-                                  <= atol + rtol * _rms(mask * y_new))
+            is_steady = accept & (rms(mask * f_new) * elapsed
+                                  <= atol + rtol * rms(mask * y_new))
             n_rhs = n_rhs + accept.astype(jnp.int32)
         else:
             is_steady = jnp.asarray(False)
