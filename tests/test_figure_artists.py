@@ -13,7 +13,7 @@ import pytest
 
 from compare import calibrate as cal
 from compare.scene import load_scene
-from reports import physics, plots
+from reports import calibration_page, physics, plots
 from reports.figures import finish
 from reports.study.data import Data
 from reports.study.definition import get_study
@@ -160,7 +160,7 @@ def test_calibration_figure_layout_and_log_alpha_axis(monkeypatch):
                            tau_inf=10 / g * 1.3, tau_inf_se=0.1 / g, realizations=5)
            for g in gammas]
     result = cal.calibrate(obs, load_scene("quick"), held_out=cal.holdout_mask(obs, every=3))
-    fig = result.draw_figure()
+    fig = calibration_page.draw_figure(result)
     axes = {ax.get_title(): ax for ax in fig.axes}
     assert axes["alpha_inf"].get_yscale() == "log"
     for ax in axes.values():                        # not squeezed into a strip

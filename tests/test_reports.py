@@ -188,9 +188,10 @@ def test_scene_page_at_tiny_scale(tmp_path):
     assert (tmp_path / "physics.md").is_file()
 
 
-# modules of reports/ that are not a report: the registry and the drawing code the figures
-# share (tested in tests/test_figures.py)
-HELPERS = {"registry", "figures", "plots"}
+# modules of reports/ that are not a report: the registry, the drawing code the figures
+# share (tested in tests/test_figures.py) and the calibration's page, which `compare
+# calibrate` writes (tested in tests/test_calibrate.py and tests/test_figure_artists.py)
+HELPERS = {"registry", "figures", "plots", "calibration_page"}
 
 
 def report_modules():

@@ -196,6 +196,7 @@ def cmd_calibrate(args) -> int:
     from compare import calibrate as cal
     from compare import runner
     from compare.calibration_solves import SOLVES_NAME
+    from reports import calibration_page
 
     base = scene_with_overrides(args)
     if args.points is None:
@@ -233,7 +234,7 @@ def cmd_calibrate(args) -> int:
                f"{sets}{rule}"
                + (f" --closure {args.closure}" if args.closure else "")
                + f" --out {out_dir}")
-    paths = result.write(out_dir, command=command)
+    paths = calibration_page.write(result, out_dir, command=command)
     solves.unlink(missing_ok=True)
     print(result.table())
     for path in paths.values():
