@@ -29,11 +29,11 @@ Part 2, the `paper` scene (kernel shear, closure formation): time to alpha_inf a
 Both sides run on one thread: the module pins XLA, OpenBLAS, OpenMP and Numba to one
 thread and the process to one core before numpy and jax are loaded (run from a process
 that loaded them already, it runs itself again in a fresh one), and says so in its first
-line. Times are CPU seconds
-(process time), medians of repeats after a first (compiling) call, our runs and scipy's
-interleaved; ratios are taken within the same run. The machine's load average is printed
-before and after: on a shared 2-core machine the absolute numbers move by factors of 2 to
-4 with the neighbours' load, the ratios much less.
+line. Times are CPU seconds (process time), medians of repeats after a first (compiling)
+call, our runs and scipy's interleaved; ratios are taken within the same run. The
+machine's load average is printed before and after: on a shared 2-core machine the
+absolute numbers move by factors of 2 to 4 with the neighbours' load, the ratios much
+less.
 """
 
 from __future__ import annotations
@@ -92,12 +92,6 @@ def thread_line() -> str:
     return f"threads: {pins.thread_settings()}, {pins.affinity()} ({state})"
 
 
-def _cpu_timed(fn):
-    t0 = time.process_time()
-    out = fn()
-    return time.process_time() - t0, out
-
-
 def interleaved(fns: dict, repeats: int, warm: bool = True) -> dict:
     """{name: (median CPU seconds, last result)} of the callables, run in turn `repeats`
     times (after one call each that is not timed, where warm: compilation, caches)."""
@@ -107,8 +101,9 @@ def interleaved(fns: dict, repeats: int, warm: bool = True) -> dict:
     out = {}
     for _ in range(repeats):
         for k, fn in fns.items():
-            t, out[k] = _cpu_timed(fn)
-            times[k].append(t)
+            t0 = time.process_time()
+            out[k] = fn()
+            times[k].append(time.process_time() - t0)
     return {k: (statistics.median(times[k]), out[k]) for k in fns}
 
 
