@@ -40,6 +40,7 @@ from compare.answers import (
 from compare.errors import RunError
 from compare.folder import DamagedResult, read_result, write_result
 from compare.io import os_message
+from compare.memory import warn_if_short_of_memory
 from compare.scene import MODELS, MeanField, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
@@ -383,9 +384,11 @@ def stderr_is_terminal() -> bool:
 
 def run_smoluchowski(scene: Scene, *, progress: bool = False):
     """The mean-field solve; progress: a line on stderr while it runs longer than a second
-    (`smoluchowski_model.solve(progress=True)`)."""
+    (`smoluchowski_model.solve(progress=True)`). Warns first where it needs more memory
+    than this machine has (`warn_if_short_of_memory`)."""
     import smoluchowski_model
 
+    warn_if_short_of_memory(scene)
     try:
         return smoluchowski_model.solve(scene, progress=progress)
     except errors.MassBeyondGrid as exc:

@@ -379,7 +379,9 @@ def check_runnable(scene: "Scene", models=MODELS) -> None:
     """Refuse, before anything runs, a scene whose fields cannot work together in the given
     models ("particle", "smoluchowski"): one line naming the fields. (Kept apart from the
     schema's own checks because the library also builds scenes for one model only, e.g. a
-    mean-field solve stopped at an arbitrary t_end.)"""
+    mean-field solve stopped at an arbitrary t_end.) The answer depends on the scene alone,
+    never on the machine: whether a run fits this machine's memory is the runner's warning
+    (`compare.memory.warn_if_short_of_memory`)."""
     models = (models,) if isinstance(models, str) else tuple(models)
     unknown = sorted(set(models) - set(MODELS))
     if unknown:
@@ -414,29 +416,6 @@ def check_runnable(scene: "Scene", models=MODELS) -> None:
             raise SceneError(f"particles.a0 = {scene.particles.a0} exceeds meanfield.max_size "
                              f"= {mf.max_size}: the initial aggregates must lie on the "
                              f"mean-field grid")
-        if mf.grid == "discrete" and mf.max_size != "auto":
-            need = DISCRETE_MATRICES * 8.0 * float(mf.max_size) ** 2
-            have = _physical_memory()
-            if have and need > have:
-                raise SceneError(f"meanfield.grid = 'discrete' with meanfield.max_size = "
-                                 f"{mf.max_size} needs about {need / 2**30:.0f} GiB of "
-                                 f"{mf.max_size} x {mf.max_size} matrices, more than this "
-                                 f"machine's {have / 2**30:.0f} GiB: use meanfield.grid = "
-                                 f"'sectional' or a smaller meanfield.max_size")
-
-
-# dense size x size matrices the mean-field solver holds on a discrete grid (kernel,
-# fragmentation, formation map, Jacobian and its LU factors, work space): about
-DISCRETE_MATRICES = 8
-
-
-def _physical_memory() -> float | None:
-    import os
-
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def toml_value(value: Any) -> str:

@@ -3,9 +3,11 @@ them: by the schema where no model could run the scene, by `check_runnable` (and
 `compare run`, `compare quick`, `compare report scene`) where the models asked for cannot."""
 
 
+import warnings
+
 import pytest
 
-from compare import runner, sweep
+from compare import memory, runner, sweep
 from compare.scene import SceneError, check_runnable, load_scene, scene_names
 
 TINY = {"particles.N0": 300, "particles.r1": 0.02, "run.dt": 0.05, "run.t_end": 2.0,
@@ -32,8 +34,6 @@ RUNNABLE = [
     ({"meanfield.closure": "measured"}, ("smoluchowski",), ["meanfield.closure"]),
     ({"particles.a0": 3, "meanfield.max_size": 2}, ("smoluchowski",),
      ["particles.a0", "meanfield.max_size"]),
-    ({"meanfield.grid": "discrete", "meanfield.max_size": 10**8}, ("smoluchowski",),
-     ["meanfield.grid", "meanfield.max_size", "GiB"]),
 ]
 
 
@@ -136,3 +136,44 @@ def test_a_mean_field_scene_may_stop_at_any_time():
         check_runnable(scene, "particle")
     with pytest.raises(SceneError, match="run.t_end"):
         runner.run_models(scene, models="particle", out_dir="/nonexistent/never")
+
+
+# a discrete grid of 10^8 sizes: 8 dense matrices of 10^16 float64 entries, 6e17 bytes,
+# beyond the memory of any machine
+HUGE = {"meanfield.grid": "discrete", "meanfield.max_size": 10**8}
+
+
+def test_a_scene_is_runnable_whatever_the_machine_s_memory(monkeypatch):
+    """Validity is the scene's own: a grid beyond this machine's memory is still a scene
+    both models can run (elsewhere), refused by neither the schema nor check_runnable."""
+    monkeypatch.setattr(memory, "physical_memory", lambda: 2.0 ** 30)
+    scene = _tiny().updated(HUGE)
+    assert memory.meanfield_memory(scene) > 1e17
+    check_runnable(scene)
+    check_runnable(scene, "smoluchowski")
+
+
+@pytest.mark.parametrize("have,warned", [(2.0 ** 30, True), (2.0 ** 70, False),
+                                         (None, False)], ids=["short", "enough", "unknown"])
+def test_the_runner_warns_where_the_solve_needs_more_memory_than_the_machine(
+        monkeypatch, have, warned):
+    """The mean-field solve of the runner warns (and still runs) where its estimate exceeds
+    this machine's memory; it says nothing where the memory suffices or is unknown."""
+    import smoluchowski_model
+
+    solved = []
+    monkeypatch.setattr(memory, "physical_memory", lambda: have)
+    monkeypatch.setattr(smoluchowski_model, "solve",
+                        lambda scene, progress=False: solved.append(scene) or "result")
+    scene = _tiny().updated({"meanfield.grid": "discrete", "meanfield.max_size": 20_000})
+    assert memory.meanfield_memory(scene) == 8 * 8.0 * 20_000 ** 2     # 24 GiB
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert runner.run_smoluchowski(scene) == "result"
+    shown = [w for w in caught if issubclass(w.category, memory.MemoryShortWarning)]
+    assert solved == [scene]
+    assert len(shown) == warned
+    if warned:
+        message = str(shown[0].message)
+        for needle in ("meanfield.grid", "meanfield.max_size = 20000", "24 GiB", "1 GiB"):
+            assert needle in message
