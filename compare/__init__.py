@@ -3,7 +3,9 @@
 The tree in layers; a module imports only from its own layer or those below it
 (tests/test_layers.py checks every import):
 
-    floor        `scene` (the one parameter schema), `errors`, `io` (atomic result files),
+    floor        `scene` (the one parameter schema), `field_rules` (a field's rule and the
+                 check of one value), `memory` (whether a run fits this machine's memory),
+                 `errors`, `io` (atomic result files),
                  `jit` (Numba flags), `threads` (one thread per process), `options` (the
                  shared command-line options), `fields` (what each scene field means),
                  `names` (the Dataset vocabulary of both models' results) and
