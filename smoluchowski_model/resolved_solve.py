@@ -18,7 +18,8 @@ import warnings
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, solve_ivp
+from scipy.sparse.linalg import splu
 
 from compare import names
 from compare.physics import shear as shear_laws
@@ -29,10 +30,11 @@ from .integrate import SolverError, size_coords
 from .kernels import SETTLING, KernelParts, kernel_parts, scene_kernel
 from .model import auto_grids, given_size, initial_state
 
-__all__ = ["solve_resolved", "resolved_rhs", "measured_parts"]
+__all__ = ["solve_resolved", "resolved_rhs", "active_states", "measured_parts"]
 
 STEADY_RTOL = 1e-7      # |d ln N/dt| t and |d ln <a>/dt| t below this: steady
 _CHECK_EVERY = 10       # steps between two steady-state checks
+DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`_NaturalOrderBDF`)
 
 
 def resolved_rhs(model: sr.ResolvedModel, x):
@@ -58,12 +60,59 @@ def resolved_rhs(model: sr.ResolvedModel, x):
     return f, jac
 
 
+class _NaturalOrderBDF(BDF):
+    """scipy's BDF with its sparse LU factors taken in the states' own order, the diagonal
+    preferred as pivot. The states run cell by cell, so I - c J is block banded (a dense
+    block of the collisions per cell, the S transport and the fragments coupling cells at
+    most two apart): in that order, pivoting on the diagonal, it fills in nothing beyond
+    its band, where SuperLU's default (COLAMD, strict partial pivoting) spends most of a
+    factorization finding its order and, on the long steps near the steady state, fills
+    in 1.8 times as much (paper base point: 6-11 ms per LU against 14-47 ms). A diagonal
+    entry is taken as pivot down to DIAG_PIVOT of the largest in its column; the residual
+    of a solve stays at 1e-10 relative (the Newton iteration corrects it in any case)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+
+        def lu(A):
+            self.nlu += 1
+            return splu(sp.csc_matrix(A), permc_spec="NATURAL", diag_pivot_thresh=DIAG_PIVOT)
+
+        self.lu = lu
+
+
+def active_states(model: sr.ResolvedModel) -> np.ndarray:
+    """The indices into [N.ravel(), q] of the states the balance evolves: the cells of each
+    size up to its barrier's cell, and q. A cell above a size's barrier holds none of it at
+    any time (first passage absorbs there; no transport, fragment or collision product
+    enters it), and its rows and columns of the Jacobian are empty: left out, the linear
+    systems of the integrator are 2.4 times smaller at the paper's base point."""
+    on = np.arange(model.M)[:, None] <= model.last[None, :]
+    return np.append(np.flatnonzero(on.ravel()), model.M * model.K)
+
+
 def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
+    """scipy BDF on the active states (`active_states`); returns (sol, steady, sel), the
+    solution's rows being the states `sel` of [N.ravel(), q]."""
     x = model.x
     M, K = model.M, model.K
     n = M * K
-    y0 = np.append(sr.initial_cells(model, n0).reshape(-1), 0.0)
-    f, jac = resolved_rhs(model, x)
+    sel = active_states(model)
+    full = np.append(sr.initial_cells(model, n0).reshape(-1), 0.0)
+    y0 = full[sel]
+    f_full, jac_full = resolved_rhs(model, x)
+
+    def widen(y):
+        out = np.zeros(n + 1)
+        out[sel] = y
+        return out
+
+    def f(t, y):
+        return f_full(t, widen(y))[sel]
+
+    def jac(t, y):
+        return jac_full(t, widen(y))[sel][:, sel]
+
     state = {"calls": 0, "steady": None, "near": False, "last": None}
 
     def steady(t, y):
@@ -74,8 +123,9 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
         state["calls"] += 1
         if state["calls"] % _CHECK_EVERY and not state["near"]:
             return 1.0
-        d = f(t, y)[:n].reshape(M, K).sum(0)
-        N = y[:n].reshape(M, K).sum(0)
+        full = widen(y)
+        d = f_full(t, full)[:n].reshape(M, K).sum(0)
+        N = full[:n].reshape(M, K).sum(0)
         tot = N.sum()
         a = (N @ x) / tot
         da = ((x - a) @ d) / tot          # d<a>/dt
@@ -94,12 +144,12 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
         return 1.0
 
     steady.terminal = True
-    atol = 1e-12 * float(np.abs(y0[:n]).max())
-    sol = solve_ivp(f, (0.0, limit), y0, method="BDF", jac=jac, rtol=rtol, atol=atol,
-                    events=steady, dense_output=True)
+    atol = 1e-12 * float(np.abs(y0[:-1]).max())
+    sol = solve_ivp(f, (0.0, limit), y0, method=_NaturalOrderBDF, jac=jac, rtol=rtol,
+                    atol=atol, events=steady, dense_output=True)
     if sol.status < 0:
         raise SolverError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")
-    return sol, state["steady"] is not None
+    return sol, state["steady"] is not None, sel
 
 
 def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=None,
@@ -132,10 +182,17 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
         model = sr.build_resolved(scene, g, law=law, n_cells=n_cells, dt=dt, sweeping=sweeping,
                                   kernel=mf.kernel if kernel is None else kernel)
         n0 = initial_state(scene, g)
-        sol, steady = _integrate(scene, model, n0, limit, rtol)
+        sol, steady, sel = _integrate(scene, model, n0, limit, rtol)
         M, K = model.M, model.K
         n = M * K
-        N_end = sol.y[:n, -1].reshape(M, K)
+
+        def states(Y, n=n, sel=sel):   # the solution's rows on every (cell, size), q
+            out = np.zeros((n + 1,) + Y.shape[1:])
+            out[sel] = Y
+            return out
+
+        y_end = states(sol.y[:, -1])
+        N_end = y_end[:n].reshape(M, K)
         lost = total - float(N_end.sum(0) @ g.x)
         if lost <= mf.rtol * total * 10 or k == len(grids) - 1:
             break
@@ -146,7 +203,7 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
     t_final = float(sol.t[-1])
     n_end = N_end.sum(0)
     a_final = float(n_end @ g.x / n_end.sum())
-    tau_final = float(t_final - sol.y[n, -1] / a_final)
+    tau_final = float(t_final - y_end[n] / a_final)
     if steady:
         alpha, tau = a_final, tau_final
     else:
@@ -157,13 +214,13 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
     t_obs = np.arange(n_out) * run.output_interval
     t_snap = np.linspace(0.0, t_end, max(int(snapshots), 2))
     number, mass = [], []
+    x_row = g.x[sel[:-1] % K]          # the size of each active state
     for chunk in np.array_split(t_obs, max(1, t_obs.size // 500)):
-        Y = np.clip(sol.sol(np.minimum(chunk, t_final))[:n], 0.0, None).reshape(M, K, -1)
-        nk = Y.sum(0)
-        number.append(nk.sum(0))
-        mass.append(g.x @ nk)
+        Y = np.clip(sol.sol(np.minimum(chunk, t_final))[:-1], 0.0, None)
+        number.append(Y.sum(0))
+        mass.append(x_row @ Y)
     number, mass = np.concatenate(number), np.concatenate(mass)
-    snaps = np.clip(sol.sol(np.minimum(t_snap, t_final))[:n], 0.0, None)
+    snaps = np.clip(states(sol.sol(np.minimum(t_snap, t_final)))[:n], 0.0, None)
     snaps = snaps.reshape(M, K, -1).sum(0).T
     V = float(scene.flow.L) ** 3
     var = names.variable
