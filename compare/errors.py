@@ -10,12 +10,13 @@ with its `exit_code`; any other exception is a fault of the code and shows a tra
 - `MassBeyondGrid`: the mean field's mass passes its grid's end (`meanfield.max_size`).
 - `RunawayGrowth`: aggregates grow about as large as the box.
 - `DamagedResult`: a stored result or checkpoint cannot be read.
+- `Interrupted`: Ctrl-C stopped a run at a step boundary; exit status 130.
 """
 
 from __future__ import annotations
 
-__all__ = ["DamagedResult", "MassBeyondGrid", "NotSteady", "ProjectError", "RunError",
-           "RunawayGrowth", "UsageError"]
+__all__ = ["DamagedResult", "Interrupted", "MassBeyondGrid", "NotSteady", "ProjectError",
+           "RunError", "RunawayGrowth", "UsageError"]
 
 
 class ProjectError(Exception):
@@ -52,3 +53,10 @@ class RunawayGrowth(ProjectError, RuntimeError):
 
 class DamagedResult(ProjectError, RuntimeError):
     """A stored result or checkpoint that cannot be read; the message says which file."""
+
+
+class Interrupted(RunError):
+    """Ctrl-C: the running realization stopped at the end of a step, its progress in its
+    checkpoint; the same command resumes it."""
+
+    exit_code = 130

@@ -1,15 +1,18 @@
 """Running the models on a scene and writing their results with the scene attached.
 
-`run_models` (the `compare run` command) writes into one folder:
+`run_models` (the `compare run` command) writes into one folder, under the names of
+`compare.keys`:
 
     particle_<key>_seed<S>.nc    one file per realization, written as soon as it finishes
     smoluchowski_<hash>.nc       the mean-field solve
     checkpoints/particle_<key>_seed<S>.ckpt   an unfinished realization (removed once done)
 
-<key> is the content hash of the scene the realization depends on (the scene without
-[meanfield], with its own seed), <hash> the whole scene's: a result already in the folder is
-read instead of computed again, an edited scene never resumes from another scene's
-checkpoint, and a change of the mean-field options reruns only the (cheap) mean field.
+<key> is the content hash of the scene the realization depends on (`keys.particle_key`: the
+scene without [meanfield], with its own seed), <hash> the whole scene's: a result already
+in the folder is read instead of computed again, an edited scene never resumes from another
+scene's checkpoint, and a change of the mean-field options reruns only the (cheap) mean
+field. A realization runs through `particle_model.realization.run_realization`, the one way
+the paper study runs it too (its checkpoint, runaway rule and progress).
 
 Every failure a user can cause while running (runaway growth, a corrupt checkpoint, a full
 disk or an unwritable folder, Ctrl-C) is a `RunError` with a one-line message that names
@@ -19,60 +22,32 @@ the cause and what to do; files are written atomically, so nothing is left half-
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import signal
 import tempfile
 import threading
-import time
-import warnings
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from compare import errors, folder
+from compare import errors, folder, keys
 from compare.answers import (
     alpha_of,
     answers,  # noqa: F401  (runner.answers, as the README calls it)
     realization_answer,
 )
 from compare.errors import RunError
-from compare.folder import DamagedResult, read_result, write_result
+from compare.folder import read_result, write_result
 from compare.io import os_message
-from compare.scene import MODELS, MeanField, Scene, check_runnable
+from compare.scene import MODELS, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
 MODEL_SETS = {**{m: (m,) for m in MODELS}, "both": MODELS}
 
-# runaway growth: this fraction of the primaries in aggregates of radius >= this fraction of
-# the box period L (the engine takes contacts at the nearest image, which needs r < L/4)
-RUNAWAY_MASS = 0.5
-RUNAWAY_RADIUS = 0.25
-# an engine stop on too large a displacement is runaway growth, not too long a step, when
-# the largest aggregate has at least this radius / L
-RUNAWAY_RADIUS_AT_STOP = 0.125
-CHECKPOINT_EVERY = 300.0    # seconds of wall time between checkpoints of a realization
-# size snapshots per realization: the pair exposures int N_i N_j dt of compare.measure (a
-# pair never seen together in the snapshots gets no measured kernel)
-SNAPSHOTS = 500
-RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
-                  "aggregates.gamma), thin the suspension (lower particles.N0 or particles.r1) "
-                  "or enlarge the box (flow.L)")
-
-
-class RunawayGrowth(RunError, errors.RunawayGrowth):
-    """Most of the mass has gone into aggregates about as large as the box."""
-
 
 class MassBeyondGrid(RunError, errors.MassBeyondGrid):
     """The mean field's mass passes its grid's end."""
-
-
-class Interrupted(RunError):
-    """Ctrl-C: the running realization's progress is in its checkpoint."""
-
-    exit_code = 130
 
 
 def realizations_needed(alphas, target: float, minimum: int = MIN_REALIZATIONS) -> int | None:
@@ -86,39 +61,7 @@ def realizations_needed(alphas, target: float, minimum: int = MIN_REALIZATIONS) 
     return None
 
 
-# -- where results live -----------------------------------------------------------------
-# the mean-field options every particle realization's scene carries in place of the scene's
-# own (a particle run does not depend on them): the schema's defaults when particle keys
-# were introduced, written out so that a later change of the defaults keeps every key, and
-# the files already on disk are still found
-KEY_MEANFIELD = MeanField(kernel="shear", closure="formation", grid="discrete")
-
-
-def particle_scene(scene: Scene, seed: int) -> Scene:
-    """The scene one particle realization depends on: without the mean-field options
-    (`KEY_MEANFIELD` in their place), with its own seed as run.seed (one realization;
-    target_error only decides how many run)."""
-    run = dataclasses.replace(scene.run, seed=int(seed), realizations=1, target_error=0.0)
-    return dataclasses.replace(scene, meanfield=KEY_MEANFIELD, run=run)
-
-
-def particle_key(scene: Scene, seed: int) -> str:
-    return particle_scene(scene, seed).content_hash()
-
-
-def particle_path(out_dir: Path, scene: Scene, seed: int) -> Path:
-    return Path(out_dir) / f"particle_{particle_key(scene, seed)}_seed{seed}.nc"
-
-
-def checkpoint_path(out_dir: Path, scene: Scene, seed: int) -> Path:
-    return (Path(out_dir) / "checkpoints"
-            / f"particle_{particle_key(scene, seed)}_seed{seed}.ckpt")
-
-
-def smoluchowski_path(out_dir: Path, scene: Scene) -> Path:
-    return Path(out_dir) / f"smoluchowski_{scene.content_hash()}.nc"
-
-
+# -- the output folder ------------------------------------------------------------------
 def prepare_folder(out_dir: Path) -> Path:
     """Create the output folder and check that a file can be written there (before any
     computing, so that an unwritable folder costs nothing)."""
@@ -160,123 +103,18 @@ def _deferred_interrupt():
 
 
 # -- the particle model -----------------------------------------------------------------
-def _big_aggregates(sim, radius: float) -> tuple[float, int, float]:
-    """(fraction of the primaries in aggregates of radius >= radius, largest size, its
-    radius) in the live state of `sim`."""
-    a = sim.a[: sim.n]
-    a = a[a > 0]
-    if a.size == 0:
-        return 0.0, 0, 0.0
-    r = sim.tables.r[a]
-    largest = int(a.max())
-    return float(a[r >= radius].sum()) / sim.N0, largest, float(sim.tables.r[largest])
-
-
-def _runaway_message(sim, seed: int, radius: float, extra: str = "") -> str:
-    frac, largest, r = _big_aggregates(sim, radius)
-    return (f"runaway growth in particle realization seed {seed} at t = {sim.time:.4g} "
-            f"tau_f: {frac:.0%} of the {sim.N0} primaries are in aggregates of radius >= "
-            f"{radius:.3g} (L = {sim.L:g}; the largest holds {largest}, radius {r:.3g})"
-            f"{extra}; {RUNAWAY_ADVICE}")
-
-
-def runaway_stop(largest: int, radius: float, N0: int, L: float) -> bool:
-    """Whether the engine's stop on too large a displacement is runaway growth: its largest
-    aggregate is near the box size (radius >= RUNAWAY_RADIUS_AT_STOP L) or holds at least
-    RUNAWAY_MASS of the primaries; otherwise it is too long a run.dt."""
-    return radius >= RUNAWAY_RADIUS_AT_STOP * L or largest >= RUNAWAY_MASS * N0
-
-
 def _one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
-def snapshot_interval(scene: Scene) -> float:
-    """About t_end / SNAPSHOTS, a whole number of output intervals."""
-    out = scene.run.output_interval
-    return out * max(1, round(scene.run.t_end / SNAPSHOTS / out))
-
-
 def run_realization(scene: Scene, seed: int, *, checkpoint: Path | None = None,
-                    progress: bool = True, stop: _StopFlag | None = None,
-                    checkpoint_every: float = CHECKPOINT_EVERY):
-    """One particle realization (`particle_model.run` with runaway detection, a clean
-    Ctrl-C and one-line errors): resumed from `checkpoint` when it is there, checkpointed
-    every `checkpoint_every` seconds and when stopped."""
-    import particle_model
-    from particle_model import checkpoint as ck
-    from particle_model.output import to_dataset
+                    progress: bool = True, stop: _StopFlag | None = None):
+    """Realization `seed` of `scene`: `particle_model.realization.run_realization` (the
+    key's scene, the runaway rule, the checkpoint and the progress bar), resumed from
+    `checkpoint` when it is there, checkpointed while it runs and when `stop` asks."""
+    from particle_model.realization import run_realization as realization
 
-    sim = particle_model.Simulation(scene, seed=seed,
-                                    snapshot_interval=snapshot_interval(scene))
-    path = Path(checkpoint) if checkpoint is not None else None
-    if path is not None and path.exists():
-        try:
-            ck.load(path, sim)
-        except ck.StaleCheckpoint as exc:
-            warnings.warn(f"{exc}: replaced by a fresh run", RuntimeWarning, stacklevel=2)
-            path.unlink(missing_ok=True)
-            sim = particle_model.Simulation(scene, seed=seed,
-                                            snapshot_interval=snapshot_interval(scene))
-        except ck.CheckpointError as exc:
-            raise DamagedResult(f"{exc}; delete it (rm '{path}') to run realization seed "
-                                f"{seed} from the start") from None
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise RunError(os_message(exc, f"creating {path.parent}")) from None
-
-    def save(s):
-        try:
-            ck.save(s, path)
-        except OSError as exc:
-            raise RunError(os_message(exc, f"writing the checkpoint {path}")) from None
-
-    bar = None
-    if progress:
-        from compare.progress import bar as progress_bar
-
-        bar = progress_bar(sim.time_grid.n_steps, initial=sim.step, unit="step",
-                           desc=f"particle {scene.name} seed {seed}")
-    last_save = [time.monotonic()]
-    stride = max(1, sim.time_grid.output_stride)
-    big = RUNAWAY_RADIUS * sim.L
-
-    def on_step(s):
-        if s.step % stride == 0:
-            if bar is not None:
-                bar.set_postfix(N=s.n_live, mean_size=f"{s.N0 / s.n_live:.3g}", refresh=False)
-            if (s.tables.r[s.tallies.a_max] >= big
-                    and _big_aggregates(s, big)[0] >= RUNAWAY_MASS):
-                raise RunawayGrowth(_runaway_message(s, seed, big))
-        if path is not None and time.monotonic() - last_save[0] >= checkpoint_every:
-            save(s)
-            last_save[0] = time.monotonic()
-        if stop is not None and stop.requested:
-            where = "no checkpoint kept"
-            if path is not None:
-                save(s)
-                where = f"its progress is saved in {path}"
-            raise Interrupted(f"interrupted at t = {s.time:.4g} of {s.time_grid.t_end:g} tau_f in "
-                              f"particle realization seed {seed}: {where}; run the same "
-                              f"command again to resume")
-
-    try:
-        sim.advance(progress=bar, on_step=on_step)
-    except particle_model.StepTooLong as exc:
-        if runaway_stop(exc.largest, exc.radius, sim.N0, sim.L):
-            # the engine's "aggregates move more than L/8 in one step" is here the settling
-            # of aggregates near the box size, not a too long step
-            raise RunawayGrowth(_runaway_message(
-                sim, seed, RUNAWAY_RADIUS_AT_STOP * sim.L,
-                extra=", settling more than L/8 in one step")) from None
-        raise RunError(f"particle realization seed {seed} stopped at t = {sim.time:.4g} "
-                       f"tau_f: {exc}") from None
-    finally:
-        if bar is not None:
-            bar.close()
-    return to_dataset(sim)
+    return realization(scene, seed, checkpoint=checkpoint, progress=progress, stop=stop)
 
 
 def run_particle(scene: Scene, *, realizations: int | None = None, progress: bool = True,
@@ -289,7 +127,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
     least 3 runs, at most `realizations` or run.realizations): the runs made are the
     first ones of the full set, seed for seed.
 
-    out_dir: each realization is read from `particle_path` when it is there, else run and
+    out_dir: each realization is read from `keys.particle_path` when it is there, else run and
     written there as soon as it finishes (its checkpoint, in out_dir/checkpoints unless
     checkpoint_dir says otherwise, is then removed); report(path, computed) is called for
     each."""
@@ -301,12 +139,11 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
     with _deferred_interrupt() as stop:
         for i in range(n):
             seed = scene.run.seed + i
-            run_scene = particle_scene(scene, seed)
+            run_scene = keys.particle_scene(scene, seed)
             ckpt = None
             if checkpoint_dir is not None:
-                ckpt = (Path(checkpoint_dir)
-                        / f"particle_{run_scene.content_hash()}_seed{seed}.ckpt")
-            path = None if out_dir is None else particle_path(out_dir, scene, seed)
+                ckpt = Path(checkpoint_dir) / keys.checkpoint_name(scene, seed)
+            path = None if out_dir is None else keys.particle_path(out_dir, scene, seed)
             # another run into the same folder computing this realization: wait for its
             # file rather than compute it a second time (compare.folder)
             with (contextlib.nullcontext() if path is None
@@ -318,9 +155,9 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                     computed = False
                 else:
                     try:
-                        ds = run_realization(run_scene, seed, checkpoint=ckpt,
+                        ds = run_realization(scene, seed, checkpoint=ckpt,
                                              progress=progress, stop=stop)
-                    except RunawayGrowth:
+                    except errors.RunawayGrowth:
                         if ckpt is not None:   # it would only run away again
                             ckpt.unlink(missing_ok=True)
                         raise
@@ -332,7 +169,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                 ckpt.unlink(missing_ok=True)   # its result is on disk
             if path is not None:
                 folder.update_index(out_dir, [folder.index_entry(
-                    path, ds, scene_name=scene.name, key=particle_key(scene, seed),
+                    path, ds, scene_name=scene.name, key=keys.particle_key(scene, seed),
                     model="particle", seed=seed)])
             if report is not None and path is not None:
                 report(path, computed)
@@ -442,7 +279,7 @@ def reuse_plan(scene: Scene, out_dir: Path, *, models: str = "both",
     reuse, compute = [], []
     if models in ("particle", "both"):
         n = realizations or scene.run.realizations
-        have = sum(particle_path(out_dir, scene, scene.run.seed + i).exists()
+        have = sum(keys.particle_path(out_dir, scene, scene.run.seed + i).exists()
                    for i in range(n))
         if have:
             reuse.append(count(have, "realization"))
@@ -450,7 +287,7 @@ def reuse_plan(scene: Scene, out_dir: Path, *, models: str = "both",
             up_to = "up to " if scene.run.target_error > 0 else ""
             compute.append(up_to + count(n - have, "realization"))
     if models in ("smoluchowski", "both"):
-        (reuse if smoluchowski_path(out_dir, scene).exists() else compute).append(
+        (reuse if keys.smoluchowski_path(out_dir, scene).exists() else compute).append(
             "the mean field")
     parts = ([f"reusing {' and '.join(reuse)} from {out_dir}"] if reuse else []) + (
         [f"computing {' and '.join(compute)}"] if compute else [])
@@ -461,7 +298,7 @@ def meanfield_into(scene: Scene, out_dir: Path, *, progress: bool = False):
     """(path, result, computed): the mean-field solve read from out_dir where it is there,
     else solved (under its lock, `compare.folder`) and written there; the folder's index
     updated. progress: the solve's progress line where stderr is a terminal."""
-    path = smoluchowski_path(out_dir, scene)
+    path = keys.smoluchowski_path(out_dir, scene)
     with _lock_of(path, "the mean field"):
         computed = not path.exists()
         if computed:

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from compare import keys
 from compare.cluster import compute
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, read_dataset, write_dataset
@@ -220,12 +221,11 @@ def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, 
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
-    """Where a point's result lives: the runner's file name (`compare.runner`) in `root`."""
-    from compare import runner
-
+    """Where a point's result lives: its file name (`compare.keys`, the runner's and the
+    study's) in `root`."""
     if model == "particle":
-        return runner.particle_path(root, scene, seed)
-    return runner.smoluchowski_path(root, scene)
+        return keys.particle_path(root, scene, seed)
+    return keys.smoluchowski_path(root, scene)
 
 
 def run_point(scene_json: str, model: str, seed: int | None, path: str) -> tuple[str, list]:

@@ -9,7 +9,9 @@ docs/numerics.md#the-particle-step).
 Modules: `flow` (synthetic flow at the aggregates), `motion` (exact inertial update),
 `cells` (column cells and the candidate-pair list), `neighbours` (when the list is valid),
 `collide` (continuous contact detection and merging), `fragment` (shear break-up), `engine`
-(state, step, loop), `tallies`, `output` (Dataset), `checkpoint`, `api` (`run`).
+(state, step, loop), `tallies`, `output` (Dataset), `checkpoint`, `realization` (`run`:
+checkpoint, resume, runaway growth, progress; `run_realization`: a realization as kept under
+its key, `compare.keys`), `api` (`run`).
 Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
 first use.
 """
@@ -20,8 +22,8 @@ __all__ = ["run", "Simulation", "Skips", "StepTooLong", "CheckpointError"]
 
 
 def run(scene, **options):
-    """Run the particle model on a scene; see `particle_model.api.run`."""
-    from .api import run as _run
+    """Run the particle model on a scene; see `particle_model.realization.run`."""
+    from .realization import run as _run
 
     return _run(scene, **options)
 

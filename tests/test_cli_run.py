@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from compare import cli, runner
+from compare import cli, keys, runner
 from compare.scene import load_scene
 from compare.threads import one_thread_env
 
@@ -74,7 +74,7 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, com
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "deep" / "new" / "folder"
     scene = load_scene(tmp_path / "tiny.toml")
-    expected = [runner.particle_path(out, scene, seed).name for seed in (0, 1)]
+    expected = [keys.particle_path(out, scene, seed).name for seed in (0, 1)]
     # no checkpoint or lock left once all are done; the index names what is there
     assert _files(out) == sorted([*expected, "index.csv"])
     note, *lines = proc.stdout.splitlines()     # first the defaults the file leaves out
@@ -100,7 +100,7 @@ def test_run_ends_with_the_answers_and_each_file_carries_its_own(tmp_path, compa
     scene = load_scene(tmp_path / "tiny.toml")
     alphas = []
     for seed in (0, 1):
-        ds = read_dataset(runner.particle_path(tmp_path / "o", scene, seed))
+        ds = read_dataset(keys.particle_path(tmp_path / "o", scene, seed))
         at = ds.attrs
         assert {"alpha_inf", "alpha_inf_se", "tau_inf", "tau_inf_se", "steady",
                 "steady_window_start", "steady_window_end"} <= set(at)
@@ -139,17 +139,17 @@ def test_the_default_folder_is_made_under_the_current_one(tmp_path, compare_cli)
 
 def test_result_keys_follow_what_a_realization_depends_on():
     scene = load_scene("quick")
-    key = runner.particle_key(scene, 0)
+    key = keys.particle_key(scene, 0)
     # the mean-field options, the number of realizations and the first seed do not change
     # realization 3; the physics and the seed do
-    assert runner.particle_key(scene.updated({"meanfield.closure": "renewal"}), 0) == key
-    assert runner.particle_key(scene.updated({"run.realizations": 9}), 0) == key
-    assert (runner.particle_key(scene.updated({"run.seed": 2}), 3)
-            == runner.particle_key(scene, 3))
-    assert runner.particle_key(scene, 1) != key
-    assert runner.particle_key(scene.updated({"aggregates.gamma": 5.0}), 0) != key
-    assert (runner.smoluchowski_path("x", scene.updated({"meanfield.closure": "renewal"}))
-            != runner.smoluchowski_path("x", scene))
+    assert keys.particle_key(scene.updated({"meanfield.closure": "renewal"}), 0) == key
+    assert keys.particle_key(scene.updated({"run.realizations": 9}), 0) == key
+    assert (keys.particle_key(scene.updated({"run.seed": 2}), 3)
+            == keys.particle_key(scene, 3))
+    assert keys.particle_key(scene, 1) != key
+    assert keys.particle_key(scene.updated({"aggregates.gamma": 5.0}), 0) != key
+    assert (keys.smoluchowski_path("x", scene.updated({"meanfield.closure": "renewal"}))
+            != keys.smoluchowski_path("x", scene))
 
 
 def _checkpoint_of(scene, seed, path, steps=10):
@@ -157,7 +157,7 @@ def _checkpoint_of(scene, seed, path, steps=10):
     import particle_model
     from particle_model import checkpoint as ck
 
-    sim = particle_model.Simulation(runner.particle_scene(scene, seed), seed=seed)
+    sim = particle_model.Simulation(keys.particle_scene(scene, seed), seed=seed)
     sim.advance(to_step=steps)
     path.parent.mkdir(parents=True, exist_ok=True)
     ck.save(sim, path)
@@ -167,7 +167,7 @@ def _checkpoint_of(scene, seed, path, steps=10):
 def test_an_edited_scene_never_meets_another_scenes_checkpoint(tmp_path, compare_cli):
     scene = load_scene(_tiny(tmp_path, realizations=1))
     out = tmp_path / "out"
-    old = _checkpoint_of(scene, 0, runner.checkpoint_path(out, scene, 0))
+    old = _checkpoint_of(scene, 0, keys.checkpoint_path(out, scene, 0))
     (tmp_path / "tiny.toml").write_text(
         (tmp_path / "tiny.toml").read_text().replace("gamma = 4.0", "gamma = 5.0"))
     proc = compare_cli(["run", "tiny.toml", "--model", "particle", "--quiet", "--out", "out"],
@@ -175,14 +175,14 @@ def test_an_edited_scene_never_meets_another_scenes_checkpoint(tmp_path, compare
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "another scene" not in proc.stderr
     edited = scene.updated({"aggregates.gamma": 5.0})
-    assert runner.particle_path(out, edited, 0).exists()
+    assert keys.particle_path(out, edited, 0).exists()
     assert old.exists()          # another scene's progress: left alone, never resumed from
 
 
 def test_a_resumed_realization_equals_an_uninterrupted_one(tmp_path):
     scene = load_scene(_tiny(tmp_path, realizations=1))
     fresh = runner.run_particle(scene, progress=False, out_dir=tmp_path / "a")[0]
-    ckpt = _checkpoint_of(scene, 0, runner.checkpoint_path(tmp_path / "b", scene, 0))
+    ckpt = _checkpoint_of(scene, 0, keys.checkpoint_path(tmp_path / "b", scene, 0))
     resumed = runner.run_particle(scene, progress=False, out_dir=tmp_path / "b")[0]
     assert not ckpt.exists()     # removed once the result is on disk
     for name in ("mean_size", "steady_distribution"):
@@ -194,7 +194,7 @@ def test_a_resumed_realization_equals_an_uninterrupted_one(tmp_path):
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_a_corrupt_checkpoint_is_one_line_naming_it(tmp_path, damage, compare_cli, one_line_error):
     scene = load_scene(_tiny(tmp_path, realizations=1))
-    ckpt = runner.checkpoint_path(tmp_path / "out", scene, 0)
+    ckpt = keys.checkpoint_path(tmp_path / "out", scene, 0)
     if damage == "truncated":
         _checkpoint_of(scene, 0, ckpt)
         data = ckpt.read_bytes()
@@ -213,11 +213,11 @@ def test_a_stale_checkpoint_of_another_plan_is_replaced(tmp_path, monkeypatch):
     from particle_model import checkpoint as ck
 
     scene = load_scene(_tiny(tmp_path, realizations=1))
-    ckpt = _checkpoint_of(scene, 0, runner.checkpoint_path(tmp_path / "out", scene, 0))
+    ckpt = _checkpoint_of(scene, 0, keys.checkpoint_path(tmp_path / "out", scene, 0))
     monkeypatch.setattr(ck, "FORMAT_VERSION", ck.FORMAT_VERSION + 1)   # a newer engine
     with pytest.warns(RuntimeWarning, match="fresh run"):
         (ds,) = runner.run_particle(scene, progress=False, out_dir=tmp_path / "out")
-    assert not ckpt.exists() and runner.particle_path(tmp_path / "out", scene, 0).exists()
+    assert not ckpt.exists() and keys.particle_path(tmp_path / "out", scene, 0).exists()
 
 
 @pytest.mark.parametrize("W1", ["0.1", "1.0"])
@@ -384,7 +384,7 @@ def test_a_damaged_result_file_is_one_line_naming_it(tmp_path, command, compare_
     scene = load_scene(_tiny(tmp_path, realizations=1))
     out = tmp_path / "o"
     out.mkdir()
-    damaged = runner.particle_path(out, scene, 0)
+    damaged = keys.particle_path(out, scene, 0)
     damaged.write_bytes(b"\x89HDF\r\n\x1a\n truncated")
     proc = compare_cli([*command, "tiny.toml", "--quiet", "--out", "o"], tmp_path)
     assert proc.returncode == 1

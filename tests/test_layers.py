@@ -1,7 +1,7 @@
 """The layers of the tree: every import points down (or within its own layer).
 
     floor        compare.scene, .errors, .io, .jit, .threads, .options, .fields, .names,
-                 .progress, compare.physics.*
+                 .progress, .keys, compare.physics.*
     models       particle_model.*, smoluchowski_model.* (neither imports the other)
     comparison   compare.observables, .agreement, .comparison, .measure, .measured_closure,
                  .measured_meanfield,
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("compare", "particle_model", "smoluchowski_model", "reports")
 FLOOR = {"compare.scene", "compare.errors", "compare.io", "compare.jit", "compare.threads",
          "compare.options", "compare.fields", "compare.names", "compare.physics",
-         "compare.progress", "compare"}
+         "compare.progress", "compare.keys", "compare"}
 COMPARISON = {"compare.observables", "compare.agreement", "compare.comparison",
               "compare.measure", "compare.measured_closure", "compare.measured_meanfield",
               "compare.decompose",

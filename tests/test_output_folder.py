@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from compare import cli, folder, runner
+from compare import cli, folder, keys, runner
 from compare.scene import Scene
 
 TINY = Scene(name="tiny_folder").updated({
@@ -60,8 +60,8 @@ def test_the_index_names_every_result_with_its_answer(one_run, tmp_path):
         assert row["steady"] == ("true" if int(ds.attrs.get("steady", 1)) else "false")
         if row["model"] == "particle":
             seed = int(row["seed"])
-            assert row["hash"] == runner.particle_key(TINY, seed)
-            assert row["file"] == runner.particle_path(out, TINY, seed).name
+            assert row["hash"] == keys.particle_key(TINY, seed)
+            assert row["file"] == keys.particle_path(out, TINY, seed).name
         else:
             assert row["model"] == "smoluchowski" and row["seed"] == ""
             assert row["hash"] == TINY.content_hash()
@@ -91,7 +91,7 @@ def test_a_run_waits_for_the_realization_another_run_is_computing(one_run, tmp_p
     """Another run holds seed 0's lock and writes its file; this run must read it."""
     out = tmp_path / "shared"
     out.mkdir()
-    done = runner.particle_path(one_run, TINY, 0)
+    done = keys.particle_path(one_run, TINY, 0)
     target = out / done.name
     held, release = threading.Event(), threading.Event()
 

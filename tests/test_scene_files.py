@@ -7,7 +7,7 @@ import tomllib
 
 import pytest
 
-from compare import cli, fields, runner
+from compare import cli, fields, keys
 from compare.scene import SCENES_DIR, SECTIONS, Scene, SceneError, load_scene
 
 
@@ -41,10 +41,10 @@ def test_the_defaults_that_used_to_differ_are_the_papers():
 
 def test_particle_keys_do_not_follow_the_mean_field_defaults():
     # the keys of files written before the defaults became the paper's: still found
-    assert runner.particle_key(load_scene("quick"), 0) == "d02eb3dd2b9e0507"
-    assert runner.particle_key(load_scene("paper"), 3) == "098ea1dc0514da53"
-    assert runner.particle_key(load_scene("paper").updated({"aggregates.rule": "erosion"}),
-                               1) == "111df9bc0fe7c9b5"
+    assert keys.particle_key(load_scene("quick"), 0) == "d02eb3dd2b9e0507"
+    assert keys.particle_key(load_scene("paper"), 3) == "098ea1dc0514da53"
+    assert keys.particle_key(load_scene("paper").updated({"aggregates.rule": "erosion"}),
+                             1) == "111df9bc0fe7c9b5"
 
 
 def test_the_docs_say_the_defaults_are_the_papers():

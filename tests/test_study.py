@@ -323,7 +323,7 @@ def test_a_realization_that_runs_away_is_a_row_that_says_so():
 
 
 def test_a_stop_is_runaway_growth_when_the_largest_is_box_sized_or_holds_most_mass():
-    from compare.runner import runaway_stop
+    from particle_model.realization import runaway_stop
 
     assert runaway_stop(10, 0.6, 100, 4.0)            # radius >= L/8
     assert runaway_stop(60, 0.1, 100, 4.0)            # 60 % of the primaries
@@ -339,7 +339,7 @@ def test_a_point_with_runaway_realizations_estimates_from_the_others(filled, tmp
     store = st.Store(ours)
     rows, sums = store.rows(), store.summaries()
     p = st.Data(study).point("uniform")
-    k0, k1 = (f"particle_{p.key}_seed{s}" for s in study.seeds)
+    k0, k1 = (study.particle_row(p, s).key for s in study.seeds)
     gone = {**rows[k1], "alpha_inf": math.nan, "alpha_inf_se": math.nan, "tau_inf": math.nan,
             "steady": False, "note": "runaway growth at t = 1: the largest aggregate holds 90%"}
     empty = {**sums[k1], "distribution": np.full_like(sums[k1]["distribution"], np.nan),

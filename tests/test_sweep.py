@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from compare import cluster, folder, sweep
+from compare import cluster, folder, keys, sweep
 from compare.io import read_dataset
 from compare.observables import NotSteadyWarning
 from reports import plots
@@ -162,8 +162,6 @@ def test_a_value_the_schema_refuses_stops_the_sweep_before_anything_runs():
 
 
 def test_a_field_sweep_keeps_the_rule_and_names_points_as_compare_run_does(tmp_path):
-    from compare import runner
-
     base = _tiny_base().updated({"aggregates.rule": "erosion"})
     spec = sweep.field_sweep(base, "run.dt", [0.1, 0.05], models="both")
     scenes = spec.scenes()
@@ -171,8 +169,8 @@ def test_a_field_sweep_keeps_the_rule_and_names_points_as_compare_run_does(tmp_p
     assert [s.run.dt for _, _, s in scenes] == [0.1, 0.05]
     tasks = sweep.plan(spec, tmp_path)
     for t in tasks:
-        want = (runner.particle_path(tmp_path, t.scene, t.seed) if t.model == "particle"
-                else runner.smoluchowski_path(tmp_path, t.scene))
+        want = (keys.particle_path(tmp_path, t.scene, t.seed) if t.model == "particle"
+                else keys.smoluchowski_path(tmp_path, t.scene))
         assert t.path == want
     # a string field: the values become words of the points' names
     spec = sweep.field_sweep(base, "aggregates.rule", ["uniform", "large_scale"])

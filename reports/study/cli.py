@@ -1,5 +1,5 @@
 """The study's command line: python -m reports.study fill | render | status | merge |
-rewindow."""
+rewindow | rekey."""
 
 from __future__ import annotations
 
@@ -93,6 +93,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("rewindow", parents=[common],
                    help="recompute the particle rows' alpha_inf and tau_inf from their stored "
                         "<a>(t) under the current steady-window rule")
+    sub.add_parser("rekey", parents=[common],
+                   help="rename the particle rows to the key `compare run` gives a realization "
+                        "(compare.keys; rows of an earlier version of the study)")
     m = sub.add_parser("merge", parents=[common], help="add another folder's rows")
     m.add_argument("other", help="folder with the other points.csv and summaries.nc")
     return p
@@ -110,7 +113,7 @@ def cli(argv: list[str] | None = None) -> int:
     try:
         study, found = locate(get_study(args.study), args.out)
         folder = study.folder
-        if not found and args.command in ("render", "rewindow"):
+        if not found and args.command in ("render", "rewindow", "rekey"):
             print(f"reports.study: error: {no_data(study, args.out)}", file=sys.stderr)
             return 2
         if args.command == "fill":
@@ -128,6 +131,12 @@ def cli(argv: list[str] | None = None) -> int:
             changes = rewindow(folder)
             print(f"recomputed {len(changes)} particle rows; the changes are in "
                   f"{folder / REWINDOW_NAME}")
+        elif args.command == "rekey":
+            from reports.study.rekey import rekey
+
+            renamed = rekey(folder)
+            print(f"rekeyed {len(renamed)} particle rows in {folder}"
+                  + ("" if renamed else " (all had their keys already)"))
         elif args.command == "status":
             if not found:
                 print(no_data(study, args.out))

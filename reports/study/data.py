@@ -75,7 +75,7 @@ class Data:
     def particle_rows(self, p: Point) -> list[tuple[dict, dict]]:
         out = []
         for s in self.study.seeds:
-            k = f"particle_{p.key}_seed{s}"
+            k = self.study.particle_row(p, s).key
             if k in self.rows:
                 out.append((self.rows[k], self.sums[k]))
         return out

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from compare import keys
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, PAPER_DATA
 from compare.scene import Scene, load_scene
@@ -156,9 +157,11 @@ class Study:
         return list({r.key: r for r in out}.values())
 
     def particle_row(self, p: Point, seed: int) -> RowSpec:
-        key = f"particle_{p.key}_seed{seed}"
-        return RowSpec(p, "particle", seed, "", p.scene, key,
-                       str(Path(self.checkpoints) / self.name / f"{key}.ckpt"))
+        """Realization `seed` of point p, keyed as `compare run` keys it
+        (`compare.keys.particle_name`), so the two find each other's realizations."""
+        return RowSpec(p, "particle", seed, "", p.scene, keys.particle_name(p.scene, seed),
+                       str(Path(self.checkpoints) / self.name
+                           / keys.checkpoint_name(p.scene, seed)))
 
     def meanfield_row(self, p: Point, closure: str) -> RowSpec:
         scene = p.scene.updated({"meanfield.closure": closure})

@@ -70,16 +70,19 @@ def ran_away(row: dict) -> bool:
 
 
 def _runaway_row(scene: Scene, stop, wall: float, resumed: bool) -> tuple[dict, dict]:
-    """The row of a realization in which one aggregate grew about as large as the box or
-    took most of the primaries, and settles more than L/8 in a step (the runner's runaway
-    growth, `compare.runner.runaway_stop`): no steady state, and the facts of the stop in
-    its note."""
+    """The row of a realization stopped by runaway growth (`stop`: its
+    `particle_model.realization.Runaway`, either cause: most of the primaries in aggregates
+    of radius >= L/4, or a box-sized aggregate that settles more than L/8 in a step): no
+    steady state, and the facts of the stop in its note."""
     L = scene.flow.L
     edges = study_edges(scene)
     share = stop.largest / scene.particles.N0
+    how = ("settles more than L/8 in one step" if stop.settling else
+           f"{stop.share:.0%} of the primaries are in aggregates of radius >= "
+           f"{stop.threshold:.3g} (L/4)")
     note = (f"{RUNAWAY_NOTE} at t = {stop.time:.4g}: the largest aggregate holds {share:.0%} "
             f"of the primaries (size {stop.largest}, radius {stop.radius:.3g}, L = {L:g}) "
-            f"and settles more than L/8 in one step")
+            f"and {how}")
     measured = {"alpha_inf": math.nan, "alpha_inf_se": math.nan, "tau_inf": math.nan,
                 "tau_inf_se": math.nan, "steady": False, "n_aggregates": math.nan,
                 "wall_s": wall, "resumed": resumed, "version": code_version(), "note": note}
@@ -90,28 +93,32 @@ def _runaway_row(scene: Scene, stop, wall: float, resumed: bool) -> tuple[dict, 
 
 
 def _particle_row(scene: Scene, seed: int, checkpoint: str | None) -> tuple[dict, dict]:
-    import particle_model
+    """Realization `seed` of the point `scene`, run as `compare run` runs it
+    (`particle_model.realization.run_realization`): resumed from its checkpoint, a stale
+    one replaced (a warning, in the note), a damaged one a failure of the row that names
+    the file (never deleted here); runaway growth by the runner's rules is a row that says
+    so, a step too long for the fastest aggregates (`TooLongStep`) a failure."""
     from compare.comparison import particle_steady_counts
-    from compare.runner import runaway_stop
-    from particle_model.checkpoint import CheckpointError
+    from particle_model.realization import (
+        RunawayGrowth,
+        StaleCheckpointReplaced,
+        run_realization,
+    )
 
     ckpt = Path(checkpoint) if checkpoint else None
     resumed = bool(ckpt is not None and ckpt.exists())
-    if ckpt is not None:
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    try:
+    with warnings.catch_warnings(record=True) as during:
+        warnings.simplefilter("always", StaleCheckpointReplaced)
         try:
-            ds = particle_model.run(scene, seed=seed, checkpoint=ckpt)
-        except CheckpointError:       # another plan's or format's checkpoint: start afresh
-            ckpt.unlink(missing_ok=True)
-            resumed = False
-            ds = particle_model.run(scene, seed=seed, checkpoint=ckpt)
-    except particle_model.StepTooLong as stop:
-        if not runaway_stop(stop.largest, stop.radius, scene.particles.N0, scene.flow.L):
-            raise                     # small aggregates too fast: run.dt, not the physics
-        return _runaway_row(scene, stop, time.perf_counter() - start, resumed)
+            ds = run_realization(scene, seed, checkpoint=ckpt)
+        except RunawayGrowth as exc:
+            replaced = any(issubclass(w.category, StaleCheckpointReplaced) for w in during)
+            return _runaway_row(scene, exc.runaway, time.perf_counter() - start,
+                                resumed and not replaced)
     wall = time.perf_counter() - start
+    resumed = resumed and not any(issubclass(w.category, StaleCheckpointReplaced)
+                                  for w in during)
     t = ds[names.TIME].values
     y = ds[names.MEAN_SIZE].values
     with warnings.catch_warnings(record=True) as caught:
@@ -125,7 +132,7 @@ def _particle_row(scene: Scene, seed: int, checkpoint: str | None) -> tuple[dict
     measured = {"alpha_inf": alpha, "alpha_inf_se": alpha_se, "tau_inf": tau,
                 "tau_inf_se": tau_se, "steady": bool(win.steady), "n_aggregates": n_agg,
                 "wall_s": wall, "resumed": resumed, "version": code_version(),
-                "note": _warning_note(caught)}
+                "note": _warning_note([*during, *caught])}
     summary = {"edges": edges, "distribution": dist,
                "fragments": ds[names.FRAGMENTS].values.astype(np.int64),
                "fragment_events": ds[names.FRAGMENTS_PER_EVENT].values.astype(np.int64),
