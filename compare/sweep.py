@@ -8,12 +8,12 @@ sweeps for the three rules; either model or both; in this process's workers on d
 
 Every point is the runner's (`compare.runner`): a particle realization is the file
 `particle_<key>_seed<S>.nc` and a mean-field solve `smoluchowski_<hash>.nc`, named by the
-same key as `compare run` names them, checkpointed, locked and indexed as there, so a
-realization that one command computed is read by the other from the same folder. A repeated
-or interrupted sweep computes only what is missing. By default a `LocalCluster` with one
-single-threaded worker per core runs the points; `scheduler=ADDRESS` sends the same work to
-an existing cluster. A worker's warnings come back with its point and are said once each,
-with the number of points that gave them.
+same key as `compare run` and the paper study name them (`compare.keys`), checkpointed,
+locked and indexed as there, so a realization that one command computed is read by the
+other from the same folder. A repeated or interrupted sweep computes only what is missing.
+By default a `LocalCluster` with one single-threaded worker per core runs the points;
+`scheduler=ADDRESS` sends the same work to an existing cluster. A worker's warnings come
+back with its point and are said once each, with the number of points that gave them.
 """
 
 from __future__ import annotations

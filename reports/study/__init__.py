@@ -4,6 +4,7 @@
     python -m reports.study render
     python -m reports.study status
     python -m reports.study merge OTHER_FOLDER      (rows another machine computed)
+    python -m reports.study rekey                   (rows keyed the earlier way renamed)
     make report                                     (fill, then render)
 
 The study (`full_study`): scene `paper` (gamma 8, N0 1e5, df 2, dt 0.01, W1 0.1, t_end 500,
@@ -24,8 +25,10 @@ formation, formation_renewal and formation_crossing at every point. A point shar
 
 Data (both committed):
 - `points.csv`: one row per particle realization or mean-field solve (`COLUMNS`); `key` names
-  the row, `point` the parameter point (the scene's content hash without [meanfield]), so the
-  mean-field rows of a point sit beside its particle rows. Columns: the parameters of the
+  the row (a realization: `particle_<key>_seed<S>`, `compare.keys.particle_name`, the name
+  `compare run` gives its file; a solve: `meanfield_<closure>_<hash>`), `point` the
+  parameter point (the scene's content hash without [meanfield]), so the mean-field rows of
+  a point sit beside its particle rows. Columns: the parameters of the
   scene run (`zeta_threshold` as in the scene, "rule" or a number, `zeta_break` the zeta Eq.
   17 then uses); `alpha_inf`, `tau_inf` of that one realization or solve with `alpha_inf_se`,
   `tau_inf_se` (a realization: from its block means; the mean field: 0); `steady` (false for a
@@ -42,8 +45,10 @@ particle realization or mean-field solve per dask task, and the client (never a 
 adds each finished row to both files at once: under a lock file, re-reading them first, each
 written to a temporary file and renamed, so an interruption never leaves a half-written file
 and several processes on one machine may fill at once (split the work with --only, or they
-compute the same rows). A particle run checkpoints under reports/out/study/ and resumes from
-there when interrupted. Two machines' data merge by key: copy the other machine's
+compute the same rows). A particle run is `particle_model.realization.run_realization`, as
+`compare run` runs it: it checkpoints under reports/out/study/ and resumes from there when
+interrupted; a stale checkpoint is replaced, a damaged one fails the row; runaway growth is
+a row that says so (`rows`). Two machines' data merge by key: copy the other machine's
 points.csv and summaries.nc into a folder and run `python -m reports.study merge FOLDER`
 (rows already here are kept).
 
@@ -51,7 +56,8 @@ points.csv and summaries.nc into a folder and run `python -m reports.study merge
 
 The package: `definition` (variants, readings, points, the full and tiny studies), `rows`
 (one row computed), `store` (the two files), `fill` (the rows not done yet), `data` (the
-rows as the page reads them), `figures`, `page` (the rendered page) and `cli`
+rows as the page reads them), `figures`, `page` (the rendered page), `rewindow`, `rekey`
+(rows keyed the earlier way renamed) and `cli`
 (`python -m reports.study`).
 """
 
