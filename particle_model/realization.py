@@ -150,7 +150,7 @@ def _runaway_growth(sim, threshold: float, settling: bool) -> RunawayGrowth:
 def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, average_from=None,
         snapshot_interval=None, checkpoint_every: float = CHECKPOINT_EVERY,
         skips: Skips = Skips(), initial="uniform", replace_stale: bool = False,
-        stop=None) -> xr.Dataset:
+        stop=None, checkpoint_at_end: bool = True) -> xr.Dataset:
     """Run the particle model on `scene` and return its Dataset (`output.to_dataset`).
 
     seed: flow realization and every other random draw (default scene.run.seed);
@@ -161,8 +161,9 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
         scene, seed and time grid: else `StaleCheckpoint`, or with replace_stale a fresh
         run and a `StaleCheckpointReplaced` warning; a file that cannot be read is a
         `DamagedCheckpoint`, left in place), written every `checkpoint_every` seconds of
-        wall time, when stopped and at the end; the result is identical to an
-        uninterrupted run;
+        wall time, when stopped and, unless checkpoint_at_end is false, at the end (a
+        finished checkpoint gives the result again without running); the result is
+        identical to an uninterrupted run;
     average_from: start of the window of the time-averaged size distribution (default
         t_end / 2); snapshot_interval: spacing of the size snapshots (default about t_end/20,
         a multiple of run.output_interval);
@@ -248,7 +249,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
     finally:
         if bar is not None:
             bar.close()
-    if path is not None:
+    if path is not None and checkpoint_at_end:
         save(sim)
     return to_dataset(sim)
 
@@ -257,7 +258,9 @@ def run_realization(scene, seed: int, *, checkpoint=None, progress: bool = False
                     checkpoint_every: float = CHECKPOINT_EVERY) -> xr.Dataset:
     """Realization `seed` of `scene` as it is kept under its key (`compare.keys`): `run` of
     the key's scene (`particle_scene`) with `snapshot_interval(scene)` and a stale
-    checkpoint replaced by a fresh run (a warning)."""
+    checkpoint replaced by a fresh run (a warning); the checkpoint is not written at the
+    end (the caller keeps the result and removes it)."""
     return run(particle_scene(scene, seed), seed=int(seed), progress=progress,
                checkpoint=checkpoint, snapshot_interval=snapshot_interval(scene),
-               checkpoint_every=checkpoint_every, replace_stale=True, stop=stop)
+               checkpoint_every=checkpoint_every, replace_stale=True, stop=stop,
+               checkpoint_at_end=False)
