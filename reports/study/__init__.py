@@ -38,7 +38,11 @@ Data (both committed):
   `finished` (UTC); `note` (warnings, or the failure of a mean-field solve);
 - `summaries.nc`: per row (dimension `row`, the key) the steady distribution on the shared
   radius bins (`compare.observables.radius_bins` up to N0), the fragments-per-event counts
-  and <a>(t) as block means on about 200 times.
+  and <a>(t) as block means on about 200 times. A realization's distribution is the mean of
+  its size snapshots in the steady window: every t_end / 500 (`SNAPSHOTS` of
+  `particle_model.realization`, as `compare run` takes them) in rows computed since the
+  study runs realizations as `compare run` does, every t_end / 20 in the rows before (their
+  <a>(t), alpha_inf and tau_inf do not depend on it).
 
 A row counts as done when it is in both files; `fill` computes the rows that are not, one
 particle realization or mean-field solve per dask task, and the client (never a worker)
