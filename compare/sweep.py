@@ -8,12 +8,12 @@ sweeps for the three rules; either model or both; in this process's workers on d
 
 Every point is the runner's (`compare.runner`): a particle realization is the file
 `particle_<key>_seed<S>.nc` and a mean-field solve `smoluchowski_<hash>.nc`, named by the
-same key as `compare run` names them, checkpointed, locked and indexed as there, so a
-realization that one command computed is read by the other from the same folder. A repeated
-or interrupted sweep computes only what is missing. By default a `LocalCluster` with one
-single-threaded worker per core runs the points; `scheduler=ADDRESS` sends the same work to
-an existing cluster. A worker's warnings come back with its point and are said once each,
-with the number of points that gave them.
+same key as `compare run` and the paper study name them (`compare.keys`), checkpointed,
+locked and indexed as there, so a realization that one command computed is read by the
+other from the same folder. A repeated or interrupted sweep computes only what is missing.
+By default a `LocalCluster` with one single-threaded worker per core runs the points;
+`scheduler=ADDRESS` sends the same work to an existing cluster. A worker's warnings come
+back with its point and are said once each, with the number of points that gave them.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from compare import keys
 from compare.cluster import compute
 from compare.errors import UsageError
 from compare.io import OUT_ROOT, read_dataset, write_dataset
@@ -220,12 +221,11 @@ def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, 
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
-    """Where a point's result lives: the runner's file name (`compare.runner`) in `root`."""
-    from compare import runner
-
+    """Where a point's result lives: its file name (`compare.keys`, the runner's and the
+    study's) in `root`."""
     if model == "particle":
-        return runner.particle_path(root, scene, seed)
-    return runner.smoluchowski_path(root, scene)
+        return keys.particle_path(root, scene, seed)
+    return keys.smoluchowski_path(root, scene)
 
 
 def run_point(scene_json: str, model: str, seed: int | None, path: str) -> tuple[str, list]:

@@ -12,7 +12,8 @@ Modules: `flow` (synthetic flow at the aggregates), `motion` (exact inertial upd
 cache), `collide` (the step's contact search), `merge` (merging the contacts in time order),
 `brute_force` (the search's reference), `fragment` (shear break-up), `initial` (the initial
 state), `time_grid`, `engine` (state, step, loop), `tallies`, `output` (Dataset),
-`checkpoint`, `api` (`run`).
+`checkpoint`, `realization` (`run`: checkpoint, resume, runaway growth, progress;
+`run_realization`: a realization as kept under its key, `compare.keys`), `api` (`run`).
 Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
 first use.
 """
@@ -23,8 +24,8 @@ __all__ = ["run", "Simulation", "Skips", "StepTooLong", "CheckpointError"]
 
 
 def run(scene, **options):
-    """Run the particle model on a scene; see `particle_model.api.run`."""
-    from .api import run as _run
+    """Run the particle model on a scene; see `particle_model.realization.run`."""
+    from .realization import run as _run
 
     return _run(scene, **options)
 

@@ -62,7 +62,7 @@ class StepTooLong(RuntimeError):
     """Aggregates would move more than L/8 in one step, beyond what the contact search
     handles. `time` is when; `largest` and `radius` the largest aggregate's size and radius
     then: a box-sized aggregate falling through the box is runaway growth, a small one a too
-    long run.dt (`compare.runner.runaway_stop`)."""
+    long run.dt (`particle_model.realization.runaway_stop`)."""
 
     def __init__(self, message: str, *, time: float, largest: int, radius: float):
         super().__init__(message)
