@@ -159,6 +159,18 @@ class ResolvedModel:
         ptr = np.concatenate([[0], np.cumsum(live.sum(1))]).astype(np.int64)
         return ptr, np.nonzero(live)[1].astype(np.int64)
 
+    @functools.cached_property
+    def packed_pairs(self):
+        """The live pairs of every cell laid out in the order `_pair_rates` walks them:
+        (ptr [M + 1], i, j, t, w_lo, w_hi, out_mass [Q] and rates [Q, D], Q live pairs in
+        all), so that the pass reads each array once, front to back."""
+        ptr, p = self.live_pairs
+        ip, jp, t, w_lo, w_hi, _ = self.pairs
+        m = np.repeat(np.arange(self.M), np.diff(ptr))
+        rates = np.ascontiguousarray(self.pair_rate[:, m, p].T)
+        return (ptr, ip[p].copy(), jp[p].copy(), t[p].copy(), w_lo[p].copy(),
+                w_hi[p].copy(), self.out_mass[p].copy(), rates)
+
     @property
     def K(self) -> int:
         return self.grid.K
@@ -329,30 +341,35 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
 
 
 @jit
-def _pair_rates(N, rates, ip, jp, t, w_lo, w_hi, out_mass, ptr, active, gain, loss):
-    """One pass over cells and their live pairs (both sizes below their barriers there:
-    active[ptr[m]:ptr[m + 1]]): gain before formation break-up per kernel part [D, M, K],
-    loss rate per aggregate [M, K]; returns the mass leaving the grid per time."""
-    D, M, P = rates.shape
-    K = N.shape[1]
+def _pair_rates(N, ptr, ip, jp, t, w_lo, w_hi, out_mass, rates, gain, loss):
+    """One pass over cells and their live pairs (both sizes below their barriers there,
+    `ResolvedModel.packed_pairs`): gain before formation break-up per kernel part
+    [D, M, K], loss rate per aggregate [M, K]; returns the mass leaving the grid per
+    time."""
+    Q, D = rates.shape
+    M, K = N.shape
     lost = 0.0
     for m in range(M):
+        n = N[m]
+        lo = loss[m]
         for q in range(ptr[m], ptr[m + 1]):
-            p = active[q]
-            a = N[m, ip[p]]
-            b = N[m, jp[p]]
+            i = ip[q]
+            j = jp[q]
+            a = n[i]
+            b = n[j]
             ab = a * b
             ctot = 0.0
-            hi = min(t[p] + 1, K - 1)
+            k = t[q]
+            hi = min(k + 1, K - 1)
             for d in range(D):
-                c = rates[d, m, p]
+                c = rates[q, d]
                 ctot += c
                 R = c * ab
-                gain[d, m, t[p]] += R * w_lo[p]
-                gain[d, m, hi] += R * w_hi[p]
-                lost += R * out_mass[p]
-            loss[m, ip[p]] += ctot * b
-            loss[m, jp[p]] += ctot * a
+                gain[d, m, k] += R * w_lo[q]
+                gain[d, m, hi] += R * w_hi[q]
+                lost += R * out_mass[q]
+            lo[i] += ctot * b
+            lo[j] += ctot * a
     return lost
 
 
@@ -361,14 +378,10 @@ def collisions(model: ResolvedModel, N: np.ndarray):
     dN/dt = gain - loss * N, the gain after break-up at formation. (The loss rate of size
     ip counts its pairs with jp and vice versa; a pair ip = jp twice, its coefficient
     carries the 1/2.)"""
-    ip, jp, t, w_lo, w_hi, inside = model.pairs
     M, K = N.shape
-    rates = model.pair_rate
-    g = np.zeros((rates.shape[0], M, K))
+    g = np.zeros((model.pair_rate.shape[0], M, K))
     loss = np.zeros((M, K))
-    ptr, active = model.live_pairs
-    lost = _pair_rates(np.ascontiguousarray(N), rates, ip, jp, t, w_lo, w_hi,
-                       model.out_mass, ptr, active, g, loss)
+    lost = _pair_rates(np.ascontiguousarray(N), *model.packed_pairs, g, loss)
     gain = np.zeros((M, K))
     for d, Phi in enumerate(model.maps):
         gain += np.einsum("ikl,il->ik", Phi, g[d])
