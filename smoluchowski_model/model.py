@@ -11,6 +11,7 @@ from compare.physics import shear as shear_laws
 from .closures import Closure, build_closure
 from .grid import Grid, grid_from_scene, is_auto
 from .kernels import KernelParts, kernel_parts, scene_kernel
+from .lowrank import kernel_tolerance
 from .operators import System, build_system
 
 __all__ = ["MeanFieldModel", "build_model", "initial_state", "given_size", "auto_grids",
@@ -61,7 +62,9 @@ def _kernel(scene, grid, kernel, law):
     if not grid.is_discrete:
         raise ValueError("a measured or user kernel is given per size: use meanfield.grid = "
                          "'discrete'")
-    return kernel_parts(kernel, grid.x), "measured"
+    # compressed to separable factors where its rank is low (`lowrank.compress`), as
+    # `integrate` does: the discrete grid's gain then takes O(r K log K)
+    return kernel_parts(kernel, grid.x, tol=kernel_tolerance(scene.meanfield.rtol)), "measured"
 
 
 def scaled_breakup(closure: Closure, factor: float) -> Closure:

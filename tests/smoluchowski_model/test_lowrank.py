@@ -170,3 +170,24 @@ def test_factors_without_matrix_give_the_same_rates():
                                atol=1e-14 * np.abs(rd).max())
     np.testing.assert_allclose(np.asarray(bare.jac(y)), np.asarray(dense.jac(y)),
                                rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.filterwarnings("ignore:scene 'quick': no steady state")   # a tiny scene's run
+def test_solve_compresses_a_measured_kernel_array_as_integrate_does():
+    """solve(scene, kernel=array) on the discrete grid takes the separable path where the
+    array has a low rank (its model's system says so), and gives the dense answer to the
+    integrator's tolerance."""
+    from compare.sweep import get_scale
+    from smoluchowski_model.integrate import kernel_rank
+    from smoluchowski_model.model import build_model
+
+    scene = get_scale("tiny").base_scene().updated({"meanfield.grid": "discrete",
+                                                    "meanfield.max_size": 120})
+    m = 2.0e-3 * _brownian(_x(120))
+    model = build_model(scene, kernel=m)
+    assert kernel_rank(model.system) == 3
+    assert kernel_rank(build_model(scene, kernel=KernelParts.single(m)).system) == 0
+    comp = sm.solve(scene, kernel=m)
+    dense = sm.solve(scene, kernel=KernelParts.single(m))
+    a, b = comp["mean_size"].values, dense["mean_size"].values
+    assert np.max(np.abs(a - b) / b) < 10 * scene.meanfield.rtol
