@@ -191,6 +191,23 @@ def _total_mass(scene) -> float:
     return float(scene.particles.N0) / float(scene.flow.L) ** 3
 
 
+STILL_RTOL = 1e-6    # `_still`: the relative change of <a> and N over the last half
+
+
+def _still(n_half, n_end, x) -> bool:
+    """Whether the number and the mean size changed by at most STILL_RTOL from half the
+    limit to the limit. The integrator's steady test asks the whole state to change by
+    less than rtol per elapsed time; a slow, steady leak of mass off the grid (a tail
+    beyond max_size that the grid cannot hold, at 1e-9 of the mass, say) makes the whole
+    distribution decay uniformly and never passes it, though alpha_inf and tau_inf are
+    reached: these are the observables of Eqs. 23-25."""
+    N1, N2 = float(n_half.sum()), float(n_end.sum())
+    if not (N1 > 0 and N2 > 0):
+        return False
+    a1, a2 = float(n_half @ x) / N1, float(n_end @ x) / N2
+    return abs(N2 / N1 - 1.0) <= STILL_RTOL and abs(a2 / a1 - 1.0) <= STILL_RTOL
+
+
 def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
               tolerance=None, reporter=None) -> xr.Dataset:
     """`solve` on the model's grid (no extension)."""
@@ -204,27 +221,34 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     if t_obs[-1] < t_end * (1 - 1e-12):
         t_obs = np.append(t_obs, t_end)
     t_snap = np.linspace(0.0, t_end, max(int(snapshots), 2))
+    # the state at half the limit as well (NDF): a run that reaches the limit unsteady by
+    # the integrator's test may still be steady in its observables (`_still`)
+    t_half = 0.5 * limit
+    halves = t_half > t_end and solver not in DIFFRAX_SOLVERS
+    t_states = np.union1d(t_snap, [t_half]) if halves else t_snap
     grid = model.grid
     K = grid.K
     y0 = np.concatenate([model.n0, [0.0, 0.0]])
     if solver in DIFFRAX_SOLVERS:
-        t_all = np.union1d(t_obs, t_snap)
+        t_all = np.union1d(t_obs, t_states)
         res = run_system(model.system, grid, y0, t_all, rtol=mf.rtol, atol=mf.atol,
                          solver=solver, t_end=limit, steady=True)
         ys = np.asarray(res.ys)
         obs = np.stack([ys[:, :K].sum(1), ys[:, :K] @ grid.x, ys[:, K],
                         (ys[:, :K] @ grid.x) / ys[:, :K].sum(1)], 1)
         obs = obs[np.searchsorted(t_all, t_obs)]
-        snaps = ys[np.searchsorted(t_all, t_snap)]
+        states = ys[np.searchsorted(t_all, t_states)]
     else:
         report = None if reporter is None else reporter.for_grid(
             grid.x, model.total_mass, limit, grid.max_size)
-        res = run_system(model.system, grid, y0, t_snap, rtol=mf.rtol, atol=mf.atol,
+        res = run_system(model.system, grid, y0, t_states, rtol=mf.rtol, atol=mf.atol,
                          solver=solver, t_end=limit, t_obs=t_obs, observe=_observe,
                          steady=True, progress=report)
         jax.block_until_ready(res.ys)
         obs = np.asarray(res.obs)
-        snaps = np.asarray(res.ys)
+        states = np.asarray(res.ys)
+    snaps = states[np.searchsorted(t_states, t_snap)]
+    y_half = states[np.searchsorted(t_states, t_half)] if halves else None
     status = int(res.status)
     if status < 0:
         raise SolverError(f"integration of scene {scene.name!r} stopped: status {status} at "
@@ -234,6 +258,13 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     y_end = np.asarray(res.y)
     n_end = y_end[:K]
     steady = status == 2
+    still = not steady and y_half is not None and _still(y_half[:K], n_end, grid.x)
+    if still:
+        warnings.warn(f"scene {scene.name!r}: steady in <a> and N only (each changed by less "
+                      f"than {STILL_RTOL:g} over the last half of t = {float(res.t):.6g}; "
+                      f"the distribution drifts by the mass leaving the grid)",
+                      RuntimeWarning, stacklevel=3)
+        steady = True
     N_end = n_end.sum()
     t_final = float(res.t)
     a_final = float(np.dot(grid.x, n_end) / N_end) if N_end > 0 else float("nan")
@@ -263,6 +294,7 @@ def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
     attrs = model_attrs(model)
     attrs.update({"alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
                   "steady_time": t_final if steady else float("nan"),
+                  "steady_by": "observables" if still else "state" if steady else "none",
                   "final_time": t_final, "final_mean_size": a_final, "final_tau": tau_final,
                   "solver": solver_name(solver),
                   **{k: int(v) for k, v in res.stats.items()}, **checks})

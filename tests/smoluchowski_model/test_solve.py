@@ -132,3 +132,19 @@ def test_measured_names_without_tallies_are_refused(scene):
         sm.solve(scene.updated({"meanfield.kernel": "measured"}))
     with pytest.raises(ValueError, match="MeasuredClosure"):
         sm.solve(scene.updated({"meanfield.closure": "measured"}))
+
+
+def test_a_state_steady_in_a_and_n_but_decaying_by_a_leak_counts_as_still():
+    """`_still`: the whole distribution decaying uniformly by 1e-8 (mass leaving the grid
+    at 1e-9 of the total, say) leaves N and <a> within STILL_RTOL; a shift of the mean
+    size, or of the number, by 1e-5 does not."""
+    from smoluchowski_model.solve import STILL_RTOL, _still
+
+    x = np.arange(1.0, 201.0)
+    n = np.exp(-x / 30.0)
+    assert _still(n, n * (1 - 1e-8), x)
+    assert not _still(n, n * (1 - 1e-5), x)
+    shifted = np.exp(-x / (30.0 * (1 + 10 * STILL_RTOL)))
+    shifted *= n.sum() / shifted.sum()          # the same number, a larger mean size
+    assert not _still(n, shifted, x)
+    assert not _still(n, np.zeros_like(n), x)
