@@ -421,8 +421,11 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
             data[f"steady_{t.model}"][i, j] = int(r.attrs.get("steady", 1))
         for key, v in zip(("alpha_{}", "alpha_{}_se", "tau_{}", "tau_{}_se"), vals):
             data[key.format(t.model)][i, j] = v
+    integral = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                   for v in values)
     coords = {"rule": rules,
-              "value": np.asarray(values, float) if _numeric(values) else
+              "value": np.asarray(values, np.int64) if integral else
+              np.asarray(values, float) if _numeric(values) else
               np.asarray([str(v) for v in values])}
     out = xr.Dataset({k: (("rule", "value"), v) for k, v in data.items()}, coords=coords)
     for k in out.data_vars:
