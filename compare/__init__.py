@@ -1,22 +1,18 @@
 """The shared floor of both models and the comparison built on them.
 
-The tree in layers; a module imports only from its own layer or those below it
-(tests/test_layers.py checks every import):
+The tree in layers, each a folder; a module imports only from its own layer or those below
+it (tests/test_layers.py maps every folder to its layer and checks every import):
 
-    floor        `scene` (the one parameter schema), `field_rules` (a field's rule and the
-                 check of one value), `memory` (whether a run fits this machine's memory),
-                 `errors`, `io` (atomic result files),
-                 `jit` (Numba flags), `threads` (one thread per process), `options` (the
-                 shared command-line options), `fields` (what each scene field means),
-                 `names` (the Dataset vocabulary of both models' results) and
-                 `compare.physics` (the laws both models share)
-    models       `particle_model`, `smoluchowski_model`: each imports the floor only, never
-                 the other
-    comparison   `observables` (alpha_inf, tau_inf, distributions of either model),
-                 `agreement` (statistical tests), `comparison` (one scene through both),
-                 `measure` (kernels measured from particle tallies), `measured_meanfield`
-                 (the mean field fed them), `decompose` (kernel x closure), `calibrate`,
-                 `sweep`, `runner` (results on disk, resumable)
-    reports      `reports` (pages and figures; `reports.benchmarks`)
-    command line `compare.cli`, the only module that knows every layer
+    compare/base/       the floor: the one parameter schema and the small utilities both
+                        models stand on (`compare.base`)
+    compare/physics/    the laws both models share; imports the floor's schema only
+    particle_model/, smoluchowski_model/
+                        the two models: each imports the two folders above, never the other
+    compare/analysis/   the comparison built on the models: observables, agreement, sweeps,
+                        calibration, results on disk (`compare.analysis`)
+    reports/            pages and figures (`reports.benchmarks`, `reports.study`)
+    compare/cli/        the command line, the only package that knows every layer
+
+Importing `compare` (or the schema, `compare.base.scene`) compiles no engine: this package
+imports nothing itself.
 """

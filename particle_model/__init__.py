@@ -2,7 +2,7 @@
 turbulent flow (Zahnow, Maerz, Feudel, Physica D 2011, Sec. 2; docs/physics.md and
 docs/numerics.md#the-particle-step).
 
-    >>> from compare.scene import load_scene
+    >>> from compare.base.scene import load_scene
     >>> import particle_model
     >>> ds = particle_model.run(load_scene("quick"), seed=0)      # doctest: +SKIP
 
@@ -13,7 +13,7 @@ cache), `collide` (the step's contact search), `merge` (merging the contacts in 
 `brute_force` (the search's reference), `fragment` (shear break-up), `initial` (the initial
 state), `time_grid`, `engine` (state, step, loop), `tallies`, `output` (Dataset),
 `checkpoint`, `realization` (`run`: checkpoint, resume, runaway growth, progress;
-`run_realization`: a realization as kept under its key, `compare.keys`), `api` (`run`).
+`run_realization`: a realization as kept under its key, `compare.base.keys`), `api` (`run`).
 Importing the package compiles nothing; kernels compile (or load from the on-disk cache) on
 first use.
 """

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 from .contact import pair_time
 

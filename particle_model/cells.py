@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.jit import jit, pjit, prange
+from compare.base.jit import jit, pjit, prange
 
 __all__ = ["ColumnGrid", "plan_grid", "list_radii", "list_life", "list_skin", "cap_radii",
            "sort_by_column", "list_pairs"]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.io import atomic_open
+from compare.base.io import atomic_open
 
 from . import cells, neighbours
 from .tallies import PairTally, Tallies

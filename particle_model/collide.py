@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from compare.jit import get_num_threads, jit, pjit, prange
+from compare.base.jit import get_num_threads, jit, pjit, prange
 
 from . import columns
 from .columns import CACHE_SLACK, cover, may_touch, ruled_out, walk_columns, walks_itself

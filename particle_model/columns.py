@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 from .contact import pair_time, wrap_delta
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 __all__ = ["contact_fraction", "pair_time", "wrap_delta"]
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.jit import jit, pjit, prange
+from compare.base.jit import jit, pjit, prange
 
 from . import flow, fragment, merge, motion, neighbours
 from .initial import place

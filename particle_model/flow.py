@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from compare.jit import jit, pjit, prange
+from compare.base.jit import jit, pjit, prange
 from compare.physics.modes import FlowModes, ou_coefficients, project
 from compare.physics.shear import flow_modes
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 from compare.physics import fragments as fragment_laws
 from compare.physics.aggregates import max_stable_size
 

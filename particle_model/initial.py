@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 __all__ = ["INITIAL_STATES", "place"]
 

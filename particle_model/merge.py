@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 from . import collide, columns
 from .columns import cover, may_touch, walk_columns, walks_itself

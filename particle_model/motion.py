@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.jit import pjit, prange
+from compare.base.jit import pjit, prange
 from compare.physics import aggregates as laws
 
 __all__ = ["SizeTables", "move", "ORDER", "INERTIALESS_RATIO", "GRAVITY_AXIS"]

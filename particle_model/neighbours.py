@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.jit import jit, pjit, prange
+from compare.base.jit import jit, pjit, prange
 
 from . import cells
 

@@ -1,5 +1,5 @@
 """The xarray Dataset of a particle run (names, dims, units and long names from the shared
-vocabulary, `compare.names.VOCABULARY`).
+vocabulary, `compare.base.names.VOCABULARY`).
 
 Counts are per periodic box of volume L^3, so they compare directly with the mean-field model
 (which multiplies its concentrations by L^3). Every variable and coordinate carries `units`
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from compare import names as nm
+from compare.base import names as nm
 
 from .engine import SIBLING_WINDOW
 

@@ -2,10 +2,10 @@
 
 `run` is `particle_model.run`: a `Simulation` advanced to its end, resumed from a checkpoint
 and checkpointed while it runs, stopped at runaway growth, with a progress bar
-(`compare.progress.bar`: lines, not carriage returns, where stderr is not a terminal), and
+(`compare.base.progress.bar`: lines, not carriage returns, where stderr is not a terminal), and
 its Dataset (`output.to_dataset`). `run_realization` is realization `seed` of a scene as
 `compare run`, `compare sweep` and the paper study keep it under its key
-(`compare.keys.particle_scene`): the key's scene, `SNAPSHOTS` size snapshots and a stale
+(`compare.base.keys.particle_scene`): the key's scene, `SNAPSHOTS` size snapshots and a stale
 checkpoint replaced by a fresh run.
 
 Runaway growth (`RunawayGrowth`, its facts in `Runaway`) has two causes, told apart by
@@ -28,10 +28,10 @@ from pathlib import Path
 
 import xarray as xr
 
-from compare import errors
-from compare.errors import Interrupted, RunError
-from compare.io import os_message
-from compare.keys import particle_scene
+from compare.base import errors
+from compare.base.errors import Interrupted, RunError
+from compare.base.io import os_message
+from compare.base.keys import particle_scene
 
 from . import checkpoint as ck
 from .engine import Simulation, Skips, StepTooLong
@@ -51,7 +51,7 @@ RUNAWAY_RADIUS = 0.25
 RUNAWAY_RADIUS_AT_STOP = 0.125
 CHECKPOINT_EVERY = 300.0    # seconds of wall time between checkpoints of a realization
 # size snapshots per keyed realization: the pair exposures int N_i N_j dt of
-# compare.measure (a pair never seen together in the snapshots gets no measured kernel)
+# compare.analysis.measure (a pair never seen together in the snapshots gets no measured kernel)
 SNAPSHOTS = 500
 RUNAWAY_ADVICE = ("the aggregates outgrow the periodic box: weaken them (lower "
                   "aggregates.gamma), thin the suspension (lower particles.N0 or particles.r1) "
@@ -155,7 +155,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
 
     seed: flow realization and every other random draw (default scene.run.seed);
     t_end: run length in tau_f (default scene.run.t_end; a whole number of steps run.dt);
-    progress: a progress bar on stderr (`compare.progress.bar`: tqdm's on a terminal, a
+    progress: a progress bar on stderr (`compare.base.progress.bar`: tqdm's on a terminal, a
         line at each tenth of the run elsewhere);
     checkpoint: path of a checkpoint file: resumed from when it exists (and belongs to this
         scene, seed and time grid: else `StaleCheckpoint`, or with replace_stale a fresh
@@ -170,7 +170,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
     skips: the work the engine may skip (`Skips`: all on; off costs time, changes nothing);
     initial: "uniform", "separated" (no overlaps) or arrays x, a (, v) (`Simulation`);
     stop: an object whose `requested` turns true to stop the run at the end of a step (its
-        checkpoint written): `compare.errors.Interrupted`.
+        checkpoint written): `compare.base.errors.Interrupted`.
 
     Runaway growth stops the run with `RunawayGrowth` (module docstring); a step too long
     for the fastest aggregates with `TooLongStep` (a `StepTooLong`); failing to write the
@@ -209,7 +209,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
 
     bar = None
     if progress:
-        from compare.progress import bar as progress_bar
+        from compare.base.progress import bar as progress_bar
 
         bar = progress_bar(sim.time_grid.n_steps, initial=sim.step, unit="step",
                            desc=f"particle {scene.name} seed {sim.seed}")
@@ -256,7 +256,7 @@ def run(scene, *, seed=None, t_end=None, progress=False, checkpoint=None, averag
 
 def run_realization(scene, seed: int, *, checkpoint=None, progress: bool = False, stop=None,
                     checkpoint_every: float = CHECKPOINT_EVERY) -> xr.Dataset:
-    """Realization `seed` of `scene` as it is kept under its key (`compare.keys`): `run` of
+    """Realization `seed` of `scene` as it is kept under its key (`compare.base.keys`): `run` of
     the key's scene (`particle_scene`) with `snapshot_interval(scene)` and a stale
     checkpoint replaced by a fresh run (a warning); the checkpoint is not written at the
     end (the caller keeps the result and removes it)."""

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 from compare.physics.fragments import MIN_ACCEPTANCE, UNIFORM, check_size, law_parameters
 
 __all__ = ["seed_numba", "truncated_normal", "sample_first_fragment", "sample_cascade",

@@ -1,4 +1,4 @@
-"""What a particle run counts while it runs, per periodic box (compare.names).
+"""What a particle run counts while it runs, per periodic box (compare.base.names).
 
 - size histogram count[a] and exposure[a] = integral of count[a] dt (aggregates x tau_f),
   closed lazily at each change (`retally`), so they cost O(events), not O(N) a step;
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from compare.jit import jit
+from compare.base.jit import jit
 
 __all__ = ["PairTally", "Tallies", "retally"]
 

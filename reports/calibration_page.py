@@ -1,5 +1,5 @@
-"""The page of a calibration (`compare calibrate`, `compare.calibrate`): calibration.md (the
-fitted factors, the held-out errors before and after, every point), calibration.png (the
+"""The page of a calibration (`compare calibrate`, `compare.analysis.calibrate`): calibration.md
+(the fitted factors, the held-out errors before and after, every point), calibration.png (the
 particles, the uncorrected and the calibrated mean field, fitted and held-out points) and
 calibration.csv."""
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.calibrate import POINT_FIELDS, Calibration
-from compare.io import atomic_open, write_text
+from compare.analysis.calibrate import POINT_FIELDS, Calibration
+from compare.base.io import atomic_open, write_text
 
 __all__ = ["draw_figure", "markdown", "save_figure", "short_labels", "write"]
 
@@ -25,7 +25,7 @@ def markdown(cal: Calibration, figure: str | None = None, command: str | None = 
            f"correction factors fitted to the particle model's "
            + " and ".join(f"`{t}`" for t in cal.targets)
            + f" on {int((~cal.held_out).sum())} points by weighted least squares with "
-           f"exact gradients (`compare.calibrate`), then compared with the particles on "
+           f"exact gradients (`compare.analysis.calibrate`), then compared with the particles on "
            f"{int(cal.held_out.sum())} held-out points. The factors act on the mean "
            f"field only.", ""]
     if command:

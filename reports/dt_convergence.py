@@ -16,7 +16,7 @@ import os
 import warnings
 from pathlib import Path
 
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 
 __all__ = ["main", "DTS", "VARIANTS", "CLOSURES_COMPARED", "planned_rows", "solve_row"]
 
@@ -138,7 +138,7 @@ if __name__ == "__main__":
     p = argparse.ArgumentParser(prog="python -m reports.dt_convergence", description=__doc__)
     p.add_argument("--out", default="reports/paper", help="folder (default: reports/paper)")
     out = p.parse_args().out
-    from compare.threads import set_wait_policy
+    from compare.base.threads import set_wait_policy
     from smoluchowski_model.cache import enable_compilation_cache
 
     set_wait_policy()                 # this entry point's settings, before any work

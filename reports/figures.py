@@ -7,10 +7,10 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from compare.scene import RULES
-from compare.sweep import get_scale, get_sweep, rule_scenes
+from compare.analysis.sweep import get_scale, get_sweep, rule_scenes
+from compare.base.scene import RULES
 from reports import plots
-from reports._data import comparisons
+from reports.results import comparisons
 
 SWEEP_LABELS = {"gamma": r"aggregate strength $\gamma$", "N0": r"primaries $N_0$",
                 "df": r"fractal dimension $d_f$"}
@@ -156,7 +156,7 @@ def draw_distributions_sweep(by_rule: dict, which: str):
                 drawn.append((comp.edges,
                               plots.per_log_radius(comp.dist_meanfield, comp.edges)))
         # one radius range (the occupied bins) and one density range over the whole panel
-        floor = plots._positive_floor(*(v for _, v in drawn))
+        floor = plots.positive_floor(*(v for _, v in drawn))
         spans = [(e[idx[0]], e[idx[-1] + 1], v[idx]) for e, v in drawn
                  for idx in [np.flatnonzero(np.nan_to_num(v) > floor)] if idx.size]
         if spans:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import measure, names
+from compare.analysis import measure
+from compare.base import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import shear as shear_laws

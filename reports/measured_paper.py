@@ -2,13 +2,14 @@
 
 For each variant of the base point (scene `paper`: large-scale, uniform, erosion with the
 zeta-free threshold, and erosion with zeta in Eq. 17, whose aggregates reach ~5000
-primaries: its discrete grid ends at `compare.measured_meanfield.MAX_DISCRETE`) the particle
-realizations are run (or read) through `compare.runner.run_particle` into
-reports/out/measured_paper/<variant>/, and `compare.decompose.decompose` solves the mean
+primaries: its discrete grid ends at `compare.analysis.measured_meanfield.MAX_DISCRETE`) the
+particle realizations are run (or read) through `compare.analysis.runner.run_particle` into
+reports/out/measured_paper/<variant>/, and `compare.analysis.decompose.decompose` solves the mean
 field with kernel {theory, measured} x closure {theory, measured}, the measured ones net of
-sibling re-merges (`compare.measure`, tallies="net"), the measured closure continued past
-the tallies by the theory's (`compare.measured_closure`). The page reports/paper/measured.md
-holds the four tables; the decompositions' own files are in the variants' folders.
+sibling re-merges (`compare.analysis.measure`, tallies="net"), the measured closure continued past
+the tallies by the theory's (`compare.analysis.measured_closure`). The page
+reports/paper/measured.md holds the four tables; the decompositions' own files are in the variants'
+folders.
 
     python -m reports.measured_paper [--realizations 2] [--only VARIANT]
 """
@@ -18,12 +19,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from compare import runner
-from compare.decompose import decompose, decomposition_paths
-from compare.io import OUT_ROOT, PAPER_DATA, write_text
-from compare.options import Parser, positive_int
-from compare.scene import load_scene
-from reports._page import provenance
+from compare.analysis import runner
+from compare.analysis.decompose import decompose, decomposition_paths
+from compare.analysis.places import OUT_ROOT, PAPER_DATA
+from compare.base.io import write_text
+from compare.base.options import Parser, positive_int
+from compare.base.scene import load_scene
+from reports.pages import provenance
 
 VARIANTS = {
     "large_scale": {},

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from compare.agreement import md_cell
-from compare.sweep import get_scale
+from compare.analysis.agreement import md_cell
+from compare.analysis.sweep import get_scale
+from compare.base import names
 from reports import figures, plots
-from reports._page import provenance, write_page
+from reports.pages import provenance, write_page
 
 DF_LOW, DF_HIGH = 1.5, 2.3   # the df range over which the paper finds a ~100-fold rise
 MIN_ORDER_POINTS = 2   # the ordering over a sweep needs this many values with all three rules

@@ -12,13 +12,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 from scipy import stats
 
-from compare.io import OUT_ROOT
+from compare.analysis.places import OUT_ROOT
+from compare.base.scene import Scene, load_scene
 from compare.physics import aggregates as ag
 from compare.physics import fragments as fr
 from compare.physics import shear
-from compare.scene import Scene, load_scene
 from reports import plots
-from reports._page import provenance, scene_argument, write_page
+from reports.pages import provenance, scene_argument, write_page
 
 
 def aggregate_figure(scene: Scene, path: Path, amax: int = 10_000) -> Path:

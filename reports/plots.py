@@ -18,8 +18,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import ticker
 
-from compare import names
-from compare import observables as ob
+from compare.analysis import observables as ob
+from compare.base import names
 
 PARTICLE_COLOUR = "tab:blue"
 MEANFIELD_COLOUR = "tab:red"
@@ -161,7 +161,7 @@ def per_log_radius(counts, edges) -> np.ndarray:
 def realization_distributions(comp) -> np.ndarray:
     """[realization, bin]: each particle realization's steady counts per radius bin (its
     own steady window), on the comparison's bins."""
-    from compare.comparison import particle_steady_counts
+    from compare.analysis.comparison import particle_steady_counts
 
     scene = comp.scene
     out = []
@@ -176,7 +176,7 @@ def realization_distributions(comp) -> np.ndarray:
 DEPTH = 1e-6   # density axes reach down to this fraction of their largest value
 
 
-def _positive_floor(*arrays) -> float:
+def positive_floor(*arrays) -> float:
     """The bottom of a log density axis: a third of the smallest positive value, but not
     below DEPTH of the largest (a mean-field tail of 1e-30 says nothing a particle run
     could show)."""
@@ -213,7 +213,7 @@ def distribution(ax, comp, *, label: str = "", colour=None, band: bool = True,
         closure = comp.scene.meanfield.closure
         ax.stairs(m, edges, color=mc, ls="--", lw=1.2,
                   label=f"mean field{tag} ({closure})")
-    floor = _positive_floor(p, m)
+    floor = positive_floor(p, m)
     log_radius_axis(ax, edges, p, m, floor=floor)
     top = 2.0 * max(float(np.nanmax(p)), float(np.nanmax(m)) if m is not None else 0.0,
                     floor)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 
-from compare.errors import UsageError
-from compare.io import OUT_ROOT
+from compare.analysis.places import OUT_ROOT
+from compare.base.errors import UsageError
 
 REPORTS = {
     "paper": "reports.paper",

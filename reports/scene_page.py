@@ -13,15 +13,16 @@ import sys
 import time
 from pathlib import Path
 
-from compare import runner
-from compare.comparison import compare_scene
-from compare.decompose import Decomposition, decomposition_paths
-from compare.errors import RunError
-from compare.io import OUT_ROOT, os_message
-from compare.scene import Scene, check_runnable, load_scene
+from compare.analysis import runner
+from compare.analysis.comparison import compare_scene
+from compare.analysis.decompose import Decomposition, decomposition_paths
+from compare.analysis.places import OUT_ROOT
+from compare.base.errors import RunError
+from compare.base.io import os_message
+from compare.base.scene import Scene, check_runnable, load_scene
 from reports import physics, plots
-from reports._page import provenance, scene_argument, write_page
 from reports.figures import save
+from reports.pages import provenance, scene_argument, write_page
 
 
 def draw_figures(comp) -> dict:

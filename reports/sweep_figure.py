@@ -17,7 +17,7 @@ QUANTITIES = (("alpha", r"$\alpha_\infty$ (primaries, Eq. 25)"),
 
 
 def draw_sweep(summary):
-    """The two panels of a sweep summary (`compare.sweep.summarise`)."""
+    """The two panels of a sweep summary (`compare.analysis.sweep.summarise`)."""
     models = summary.attrs.get("models", "particle smoluchowski").split()
     values = summary["value"].values
     numeric = np.issubdtype(values.dtype, np.number)

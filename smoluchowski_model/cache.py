@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from compare.io import atomic_open
+from compare.base.io import atomic_open
 
 __all__ = ["COMPILATION_CACHE_BYTES", "ENV", "cache_root", "enable_compilation_cache",
            "prune", "table", "source_hash"]

@@ -46,12 +46,12 @@ import numpy as np
 import scipy.linalg
 from scipy.interpolate import CubicSpline
 
-from compare.errors import UsageError
+from compare.base.errors import UsageError
+from compare.base.scene import CLOSURES
 from compare.physics import aggregates as agg_laws
 from compare.physics import crossings as crossing_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws
-from compare.scene import CLOSURES
 
 from .grid import Grid
 from .kernels import SHEAR

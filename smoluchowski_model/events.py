@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare import names
+from compare.base import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws

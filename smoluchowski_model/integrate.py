@@ -8,9 +8,9 @@ from typing import TYPE_CHECKING
 import jax
 import numpy as np
 
-from compare import names
-from compare.errors import MassBeyondGrid, ProjectError
-from compare.scene import SOLVERS
+from compare.base import names
+from compare.base.errors import MassBeyondGrid, ProjectError
+from compare.base.scene import SOLVERS
 
 from .closures import check_fragments, fragmentation_operator
 from .grid import Grid, discrete_grid
@@ -18,14 +18,13 @@ from .kernels import kernel_parts
 from .lowrank import kernel_tolerance
 from .ndf import STATUS, ndf_solve
 from .operators import build_system
+from .solvers import DIFFRAX_SOLVERS
 
 if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["integrate", "run_system", "GridOverflowError", "SolverError", "SOLVERS",
            "DIFFRAX_SOLVERS", "mass_left_threshold", "kernel_rank"]
-
-DIFFRAX_SOLVERS = ("kvaerno5", "kencarp4")   # `reference` (diffrax imported there only)
 
 
 class GridOverflowError(MassBeyondGrid):

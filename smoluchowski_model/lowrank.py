@@ -46,9 +46,9 @@ def max_rank(K: int) -> int:
     below 192 sizes the convolutions are direct, O(r K^2), and rank 4 already costs as much
     (K = 64, 128); by FFT, rank 32 at K = 256 and beyond 64 at K = 1000. Capped at 32,
     so a kernel that does not compress costs at most 32 elimination steps."""
-    from .operators import _FFT_MIN_K
+    from .operators import FFT_MIN_K
 
-    return 3 if K < _FFT_MIN_K else int(min(32, K // 8))
+    return 3 if K < FFT_MIN_K else int(min(32, K // 8))
 
 
 def relative_error(matrix, factors) -> float:

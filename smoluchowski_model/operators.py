@@ -39,7 +39,7 @@ from .grid import Grid
 __all__ = ["Aggregation", "RowBlocks", "System", "build_aggregation", "build_system",
            "row_blocks"]
 
-_FFT_MIN_K = 192  # below this the separable gain is a direct convolution: as fast, exact
+FFT_MIN_K = 192  # below this the separable gain is a direct convolution: as fast, exact
 _ROW_BLOCKS_MIN_K = 256  # from here F's products by row blocks (half the matrix read)
 _PAIR_BUCKET = 512  # sectional pair lists are padded (weight 0) to a multiple of this
 
@@ -182,7 +182,7 @@ def build_aggregation(grid: Grid, kernel, maps=None, *, fft=None) -> Aggregation
     x = grid.x
     K = grid.K
     sectional = not grid.is_discrete
-    use_fft = (K >= _FFT_MIN_K) if fft is None else bool(fft)
+    use_fft = (K >= FFT_MIN_K) if fft is None else bool(fft)
     n_parts = len(kernel.parts)
     if maps is None:
         maps = [None] * n_parts

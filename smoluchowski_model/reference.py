@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .integrate import DIFFRAX_SOLVERS
 from .ndf import NDFResult
+from .solvers import DIFFRAX_SOLVERS
 
 __all__ = ["diffrax_solve", "DIFFRAX_SOLVERS"]
 

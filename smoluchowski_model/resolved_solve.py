@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from scipy.integrate import BDF, solve_ivp
 from scipy.sparse.linalg import splu
 
-from compare import names
+from compare.base import names
 from compare.physics import shear as shear_laws
 
 from . import shear_resolved as sr
@@ -29,6 +29,7 @@ from .grid import Grid, grid_from_scene, is_auto
 from .integrate import SolverError, size_coords
 from .kernels import SETTLING, KernelParts, kernel_parts, scene_kernel
 from .model import auto_grids, given_size, initial_state
+from .version import version
 
 __all__ = ["solve_resolved", "resolved_rhs", "active_states", "measured_parts"]
 
@@ -242,8 +243,6 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
     ds = ds.assign_coords(shear_cell_mean=("shear_cell", model.cells.s_mean,
                                            {"units": "1/tau_f",
                                             "long_name": "mean S of the shear cell"}))
-    from .solve import version
-
     ds.attrs = {
         names.ATTR_MODEL: "smoluchowski", names.ATTR_VERSION: version(),
         names.ATTR_SCENE: scene.to_json(), names.ATTR_SCENE_HASH: scene.content_hash(),

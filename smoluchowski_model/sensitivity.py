@@ -39,8 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from compare import names
-from compare.errors import NotSteady
+from compare.base import names
+from compare.base.errors import NotSteady
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import shear as shear_laws

@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from compare.errors import UsageError
-from compare.jit import jit
+from compare.base.errors import UsageError
+from compare.base.jit import jit
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
 from compare.physics import passage

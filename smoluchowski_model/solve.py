@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from importlib import metadata
 from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from compare import names
+from compare.base import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto
@@ -25,18 +24,12 @@ from .integrate import (
     solver_name,
 )
 from .model import MeanFieldModel, auto_grids, build_model, given_size
+from .version import version
 
 if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["solve", "model_attrs", "version"]
-
-
-def version() -> str:
-    try:
-        return metadata.version("aggfrag-compare")
-    except metadata.PackageNotFoundError:  # pragma: no cover - source tree without install
-        return "0+unknown"
 
 
 def _observe(system, y):
@@ -125,13 +118,13 @@ def solve(scene, *, t_end=None, closure=None, kernel=None, grid=None, law=None, 
     reporter = _reporter(progress, scene)
     try:
         if grid is not None or not is_auto(scene):
-            return _solve_on(scene, build_model(scene, kernel=kernel, closure=closure,
-                                                grid=grid, law=law),
-                             t_end=t_end, solver=solver, snapshots=snapshots,
-                             steady_limit=steady_limit, strict=strict, reporter=reporter)
+            return solve_on_grid(scene, build_model(scene, kernel=kernel, closure=closure,
+                                                    grid=grid, law=law),
+                                 t_end=t_end, solver=solver, snapshots=snapshots,
+                                 steady_limit=steady_limit, strict=strict, reporter=reporter)
         if law is None:
             law = shear_laws.shear_law(scene)
-        return _auto(lambda g, tol: _solve_on(
+        return on_auto_grids(lambda g, tol: solve_on_grid(
             scene, build_model(scene, kernel=kernel, closure=closure, grid=g, law=law),
             t_end=t_end, solver=solver, snapshots=snapshots, steady_limit=steady_limit,
             strict=strict, tolerance=tol, reporter=reporter),
@@ -152,7 +145,7 @@ def _reporter(progress, scene):
     return reporter.start()
 
 
-def _auto(attempt, scene, *, kernel, closure, law):
+def on_auto_grids(attempt, scene, *, kernel, closure, law):
     """Run attempt(grid, tolerance) on the automatic grids until no more than the
     tolerance (rtol of the mass) leaves the grid; the last attempt's warnings are re-issued,
     the earlier ones dropped. An attempt returns a Dataset whose attrs hold mass_left_grid
@@ -191,9 +184,9 @@ def _total_mass(scene) -> float:
     return float(scene.particles.N0) / float(scene.flow.L) ** 3
 
 
-def _solve_on(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
-              tolerance=None, reporter=None) -> xr.Dataset:
-    """`solve` on the model's grid (no extension)."""
+def solve_on_grid(scene, model, *, t_end, solver, snapshots, steady_limit, strict,
+                  tolerance=None, reporter=None) -> xr.Dataset:
+    """`solve` on the model's grid (no extension); `steady_state` marches with it too."""
     mf = scene.meanfield
     run = scene.run
     solver = mf.solver if solver is None else solver

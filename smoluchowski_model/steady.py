@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from compare import names
+from compare.base import names
 from compare.physics import shear as shear_laws
 
 from .grid import is_auto
@@ -133,7 +133,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
                             track_mean=False)
         return _steady_on(scene, model, closure=closure, kernel=kernel, law=law,
                           initial=initial, max_iter=max_iter)
-    from .solve import _auto
+    from .solve import on_auto_grids
 
     if law is None:
         law = shear_laws.shear_law(scene)
@@ -144,7 +144,7 @@ def steady_state(scene, *, closure=None, kernel=None, grid=None, law=None, initi
         return _steady_on(scene, model, closure=closure, kernel=kernel, law=law,
                           initial=None, max_iter=max_iter, tolerance=tolerance)
 
-    return _auto(attempt, scene, kernel=kernel, closure=closure, law=law)
+    return on_auto_grids(attempt, scene, kernel=kernel, closure=closure, law=law)
 
 
 def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
@@ -169,7 +169,7 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
     else:
         # the direct solve stagnates on some scenes (almost all monomers; rtol <= 1e-10):
         # march in time to the steady state instead, which always gets there or says not
-        from .solve import _solve_on
+        from .solve import solve_on_grid
 
         if initial is not None:
             raise SolverError(f"steady state of scene {scene.name!r} did not converge in "
@@ -178,10 +178,10 @@ def _steady_on(scene, model, *, closure, kernel, law, initial, max_iter,
         warnings.warn(f"scene {scene.name!r}: the direct steady-state solve did not converge "
                       f"in {int(res.iterations)} iterations: integrating in time instead",
                       RuntimeWarning, stacklevel=3)
-        marched = _solve_on(scene, build_model(scene, kernel=kernel, closure=closure,
-                                               grid=grid, law=law),
-                            t_end=None, solver=None, snapshots=2, steady_limit=None,
-                            strict=False, tolerance=tolerance)
+        marched = solve_on_grid(scene, build_model(scene, kernel=kernel, closure=closure,
+                                                   grid=grid, law=law),
+                                t_end=None, solver=None, snapshots=2, steady_limit=None,
+                                strict=False, tolerance=tolerance)
         if not marched.attrs["steady"]:
             raise SolverError(f"steady state of scene {scene.name!r}: neither the direct "
                               f"solve nor time integration reached one")

@@ -10,7 +10,7 @@ import sys
 import pytest
 from hypothesis import settings
 
-from compare.threads import one_thread_env, set_wait_policy
+from compare.base.threads import one_thread_env, set_wait_policy
 
 settings.register_profile("fixed", derandomize=True)
 settings.load_profile("fixed")

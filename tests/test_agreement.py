@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from compare import agreement as ag
-from compare.observables import Estimate
+from compare.analysis import agreement as ag
+from compare.analysis.observables import Estimate
 
 
 def _geometric(mean, k):

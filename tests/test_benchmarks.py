@@ -9,6 +9,7 @@ import pytest
 
 from reports.benchmarks import accuracy, report
 from reports.benchmarks import smoluchowski_accuracy as sa
+from reports.benchmarks import smoluchowski_rows as rows_of
 
 
 def _row(name, run_s, e_alpha, e_tau, tv, steady=True, method="solve"):
@@ -22,7 +23,7 @@ def test_pareto_front_is_the_set_of_undominated_rows():
     rows = [_row("a", 1.0, 0.1, 0.1, 0.1), _row("b", 2.0, 0.2, 0.2, 0.2),
             _row("c", 3.0, 0.01, 0.01, 0.01), _row("d", 0.5, 0.5, 0.5, 0.5),
             _row("e", 4.0, 0.02, 0.02, 0.02)]
-    front = [r["name"] for r in sa.pareto(rows, "alpha")]
+    front = [r["name"] for r in rows_of.pareto(rows, "alpha")]
     assert front == ["d", "a", "c"]
     # brute force: a row is on the front iff no other row is at least as cheap and better
     for r in rows:
@@ -36,10 +37,10 @@ def test_cheapest_needs_all_three_and_a_steady_state():
             _row("not_steady", 0.05, 0.0, 0.0, 0.0, steady=False),
             _row("steady_only", 0.08, 0.001, math.nan, 0.001, method="steady_state"),
             _row("good", 0.3, 0.004, 0.003, 0.002)]
-    assert sa.cheapest(rows, "all", 0.01)["name"] == "good"
-    assert sa.cheapest(rows, "alpha", 0.01)["name"] == "steady_only"
-    assert sa.cheapest(rows, "tau", 0.01)["name"] == "good"
-    assert sa.cheapest(rows, "all", 1e-4) is None
+    assert rows_of.cheapest(rows, "all", 0.01)["name"] == "good"
+    assert rows_of.cheapest(rows, "alpha", 0.01)["name"] == "steady_only"
+    assert rows_of.cheapest(rows, "tau", 0.01)["name"] == "good"
+    assert rows_of.cheapest(rows, "all", 1e-4) is None
 
 
 def test_shared_pareto_front_of_hand_made_points():
@@ -124,7 +125,7 @@ def test_shared_command_line(capsys):
 
 @pytest.fixture(scope="module")
 def tiny():
-    from reports.benchmarks.particle_accuracy import accuracy_scene
+    from reports.benchmarks.particle_plan import accuracy_scene
 
     return accuracy_scene().updated({"name": "tiny", "meanfield.max_size": 200})
 

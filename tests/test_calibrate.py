@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import calibrate as cal
 from compare import cli
-from compare.scene import load_scene
+from compare.analysis import calibrate as cal
+from compare.base.scene import load_scene
 
 TRUE = {"meanfield.collision_efficiency": 0.7, "meanfield.breakup_rate_factor": 1.4}
 GAMMAS = (3.2, 3.6, 4.0)          # every 3rd held out: gamma = 4.0

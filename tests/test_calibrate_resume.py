@@ -10,10 +10,10 @@ import importlib
 import numpy as np
 import pytest
 
-from compare import calibrate as cal
 from compare import cli
-from compare.calibration_solves import SOLVES_NAME, read_solves
-from compare.scene import load_scene
+from compare.analysis import calibrate as cal
+from compare.analysis.calibration_solves import SOLVES_NAME, read_solves
+from compare.base.scene import load_scene
 
 sens = importlib.import_module("smoluchowski_model.sensitivity")
 TRUE = (0.7, 1.4)                  # collision_efficiency, breakup_rate_factor

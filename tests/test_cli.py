@@ -4,7 +4,7 @@
 import pytest
 
 from compare import cli
-from compare.errors import NotSteady, UsageError
+from compare.base.errors import NotSteady, UsageError
 
 
 def test_scenes_lists_the_named_scenes(capsys):

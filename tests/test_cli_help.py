@@ -8,8 +8,9 @@ import inspect
 
 import pytest
 
-from compare import cli, fields
-from compare import scene as sc
+from compare import cli
+from compare.base import fields
+from compare.base import scene as sc
 from compare.cli import commands
 
 
@@ -21,7 +22,7 @@ def _all_fields():
 
 def test_every_field_has_a_unit_and_a_place_and_every_choice_a_meaning():
     for dotted, f in _all_fields():
-        assert dotted in fields.FIELDS, f"{dotted} has no unit / place in compare/fields.py"
+        assert dotted in fields.FIELDS, f"{dotted} has no unit / place in compare/base/fields.py"
         unit, enters = fields.FIELDS[dotted]
         assert unit and enters
         if f.metadata["choices"] is not None:

@@ -12,9 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from compare import cli, keys, runner
-from compare.scene import load_scene
-from compare.threads import one_thread_env
+from compare import cli
+from compare.analysis import runner
+from compare.base import keys
+from compare.base.scene import load_scene
+from compare.base.threads import one_thread_env
 
 TINY = """name = "tiny"
 [particles]
@@ -90,8 +92,8 @@ def test_run_in_a_fresh_folder_writes_every_result_and_reuses_them(tmp_path, com
 
 
 def test_run_ends_with_the_answers_and_each_file_carries_its_own(tmp_path, compare_cli):
-    from compare import names
-    from compare.io import read_dataset
+    from compare.base import names
+    from compare.base.io import read_dataset
 
     _tiny(tmp_path, t_end=20.0, realizations=2)
     proc = compare_cli(["run", "tiny.toml", "--model", "both", "--quiet", "--out", "o"],

@@ -9,11 +9,12 @@ import warnings
 import numpy as np
 import pytest
 
-from compare import cli, decompose, runner
-from compare import measured_meanfield as mmf
-from compare import observables as ob
-from compare.comparison import compare_scene
-from compare.scene import Scene
+from compare import cli
+from compare.analysis import decompose, runner
+from compare.analysis import measured_meanfield as mmf
+from compare.analysis import observables as ob
+from compare.analysis.comparison import compare_scene
+from compare.base.scene import Scene
 from reports import scene_page
 
 # weak aggregates (gamma = 2) in a dense suspension: the mean field is steady by t ~ 70
@@ -105,8 +106,8 @@ def test_shares_are_differences_of_the_cells(result):
 def test_each_cell_is_the_solve_it_names(result, folder):
     """theory x theory is `smoluchowski_model.solve` of the (discrete) scene, with its TV
     distance that of the agreement page for that solve; the measured cells are the solve
-    with the measured kernel / closure `compare.measure` and `compare.measured_closure`
-    build."""
+    with the measured kernel / closure `compare.analysis.measure` and
+    `compare.analysis.measured_closure` build."""
     import smoluchowski_model as sm
 
     _, runs = folder

@@ -11,8 +11,8 @@ import matplotlib
 import numpy as np
 import pytest
 
-from compare import calibrate as cal
-from compare.scene import load_scene
+from compare.analysis import calibrate as cal
+from compare.base.scene import load_scene
 from reports import calibration_page, physics, plots
 from reports.figures import finish
 from reports.study.data import Data
@@ -175,8 +175,8 @@ def test_mean_size_windows_are_bands_of_one_height_that_do_not_overlap():
     import matplotlib.pyplot as plt
     import xarray as xr
 
-    from compare import names
-    from compare import observables as ob
+    from compare.analysis import observables as ob
+    from compare.base import names
 
     t = np.arange(0.0, 50.0, 0.1)
     runs = [xr.Dataset({names.MEAN_SIZE: ((names.TIME,), 5 - 4 * np.exp(-t / (3 + k)))},

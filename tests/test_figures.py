@@ -6,10 +6,10 @@ import pytest
 from matplotlib.container import ErrorbarContainer
 from matplotlib.patches import StepPatch
 
-from compare.scene import RULES
-from compare.sweep import get_scale
+from compare.analysis.sweep import get_scale
+from compare.base.scene import RULES
 from reports import figures, plots, scene_page
-from reports._data import comparisons
+from reports.results import comparisons
 
 TINY = dict(local=True, progress=False)
 SWEEPS = ("gamma", "N0", "df")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from compare.io import atomic_open, read_dataset, write_dataset, write_text
+from compare.base.io import atomic_open, read_dataset, write_dataset, write_text
 
 
 def test_a_completed_write_replaces_the_file_and_leaves_no_temporary(tmp_path):

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from compare import measure, names
+from compare.analysis import measure
+from compare.base import names
+from compare.base.scene import Scene
 from compare.physics import fragments
-from compare.scene import Scene
 
 SCENE = Scene(name="synthetic")          # L = 4: V = 64
 V = SCENE.flow.L ** 3

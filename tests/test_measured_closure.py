@@ -1,5 +1,5 @@
-"""The measured closure past the tallies (`compare.measured_closure`): synthetic tallies made
-from the theory closure's own rates, which the continuation must give back, and a mean field
+"""The measured closure past the tallies (`compare.analysis.measured_closure`): synthetic tallies
+made from the theory closure's own rates, which the continuation must give back, and a mean field
 with the theory kernel that ran away with the last class's rate held past the tallies."""
 
 import warnings
@@ -7,10 +7,10 @@ import warnings
 import numpy as np
 import pytest
 
-from compare import names
-from compare.measure import MeasuredBreakup, MeasuredKernel, breakup_on_grid
-from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
-from compare.scene import load_scene
+from compare.analysis.measure import MeasuredBreakup, MeasuredKernel, breakup_on_grid
+from compare.analysis.measured_closure import formations, measured_closure_on_grid, theory_breakup
+from compare.base import names
+from compare.base.scene import load_scene
 
 S = 240
 

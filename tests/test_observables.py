@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from compare import names
-from compare import observables as ob
-from compare.scene import load_scene
+from compare.analysis import observables as ob
+from compare.base import names
+from compare.base.scene import load_scene
 
 
 def _relaxing(t, alpha, t_r):

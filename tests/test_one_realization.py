@@ -1,8 +1,8 @@
 """One realization, one key: `compare run`, `compare sweep`, the paper study and
 `particle_model.run` run a particle realization through `particle_model.realization` and
-name it through `compare.keys`, so each finds what the others computed, stops runaway
+name it through `compare.base.keys`, so each finds what the others computed, stops runaway
 growth by the same rules and treats a checkpoint alike. Tiny scenes (the `tiny` scale of
-compare/sweep.py)."""
+compare/analysis/sweep.py)."""
 
 import json
 import math
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare import errors, keys, runner, sweep
-from compare.observables import NotSteadyWarning
-from compare.scene import Scene
+from compare.analysis import runner, sweep
+from compare.analysis.observables import NotSteadyWarning
+from compare.base import errors, keys
+from compare.base.scene import Scene
 from particle_model import realization
 from reports import study as st
 from reports.study.rekey import RekeyError, old_name, rekey

@@ -6,7 +6,7 @@ import argparse
 
 import pytest
 
-from compare.options import Parser, add_cluster, positive_float, positive_int
+from compare.base.options import Parser, add_cluster, positive_float, positive_int
 
 
 @pytest.mark.parametrize("prog, tool", [("compare run", "compare"),

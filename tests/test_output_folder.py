@@ -10,8 +10,10 @@ import time
 
 import pytest
 
-from compare import cli, folder, keys, runner
-from compare.scene import Scene
+from compare import cli
+from compare.analysis import folder, runner
+from compare.base import keys
+from compare.base.scene import Scene
 
 TINY = Scene(name="tiny_folder").updated({
     "particles.N0": 300, "particles.r1": 0.02, "aggregates.gamma": 4.0, "run.dt": 0.05,

@@ -11,7 +11,7 @@ from matplotlib.collections import PathCollection
 from matplotlib.figure import Figure
 
 import reports
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 
 TESTED: set[str] = set()
 
@@ -176,7 +176,7 @@ def test_paper_report_at_tiny_scale(cache, tmp_path):
 
 @covers("scene_page")
 def test_scene_page_at_tiny_scale(tmp_path):
-    from compare.sweep import get_scale
+    from compare.analysis.sweep import get_scale
     from reports import scene_page
 
     # weaker aggregates than the tiny base: break-ups, so that every panel has data
@@ -218,8 +218,8 @@ def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monke
     """The page holds each variant's decomposition as written (without its title and its
     own command) and the command that regenerates it; nothing is run when every
     decomposition is there."""
-    from compare.decompose import decomposition_paths
-    from compare.scene import load_scene
+    from compare.analysis.decompose import decomposition_paths
+    from compare.base.scene import load_scene
     from reports import measured_paper as mp
 
     monkeypatch.setattr(mp, "OUT", tmp_path / "out")
@@ -240,7 +240,7 @@ def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monke
 def test_measured_paper_has_erosion_with_zeta_in_the_threshold():
     """Every rule of the base point, erosion with zeta in Eq. 17 (the rule's 0.6) as well as
     with the zeta-free threshold."""
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from reports import measured_paper as mp
 
     breaks = {name: load_scene("paper").updated(c).aggregates for name, c in
@@ -253,7 +253,7 @@ def test_measured_paper_has_erosion_with_zeta_in_the_threshold():
 def _sweep_point(alpha, tau):
     from types import SimpleNamespace
 
-    from compare.observables import Estimate
+    from compare.analysis.observables import Estimate
 
     return SimpleNamespace(alpha_particle=Estimate(alpha, 0.0, 1),
                            tau_particle=Estimate(tau, 0.0, 1), alpha_meanfield=None,
@@ -293,7 +293,7 @@ def test_distribution_shapes_are_read_per_unit_radius_whatever_the_bins():
     bins (each bin's count the density's exact integral over it): a flat density is a plateau
     although the wider bins hold more, a falling exponential peaks at the smallest size and
     fits an exponential better than a power law, and a hump peaks inside."""
-    from compare.observables import radius_bins
+    from compare.analysis.observables import radius_bins
     from reports.paper import distribution_shape
 
     edges = radius_bins(1.0, 2.0, 400)
@@ -336,7 +336,7 @@ def test_a_fitted_trend_carries_the_error_of_its_points():
     error is s / sqrt(sum (g - mean)^2) = s / sqrt(32)."""
     from types import SimpleNamespace
 
-    from compare.observables import Estimate
+    from compare.analysis.observables import Estimate
     from reports.paper import findings
 
     def point(alpha):

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from compare import calibrate as cal
 from compare import cli
-from compare import io as cio
-from compare.errors import UsageError
+from compare.analysis import calibrate as cal
+from compare.analysis import places
+from compare.base.errors import UsageError
 from reports.study.definition import get_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,16 +21,17 @@ study_cli = importlib.import_module("reports.study.cli")
 @pytest.fixture
 def nowhere(monkeypatch, tmp_path):
     """A current folder outside any repository, and this checkout not one either."""
-    monkeypatch.setattr(cio, "ROOT_MARKS", (Path("no_such_mark_of_a_repository"),))
+    monkeypatch.setattr(places, "ROOT_MARKS", (Path("no_such_mark_of_a_repository"),))
     monkeypatch.chdir(tmp_path)
     return tmp_path
 
 
 def test_the_repository_is_found_from_a_subfolder(monkeypatch):
     monkeypatch.chdir(ROOT / "docs")
-    assert cio.repository_here() == ROOT
-    assert cio.find_in_repository("reports/paper/points.csv") == ROOT / "reports/paper/points.csv"
-    assert cio.find_in_repository("reports/paper/no_such_file.csv") is None
+    assert places.repository_here() == ROOT
+    points = "reports/paper/points.csv"
+    assert places.find_in_repository(points) == ROOT / points
+    assert places.find_in_repository("reports/paper/no_such_file.csv") is None
 
 
 def test_the_study_finds_its_data_and_checkpoints_from_a_subfolder(monkeypatch, capsys):
@@ -90,7 +91,7 @@ def test_the_physics_pages_regenerate_line_works_for_a_user_scene(tmp_path):
     import subprocess
     import sys
 
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from reports import physics
 
     scene = load_scene("quick").updated({"name": "myerosion", "aggregates.rule": "erosion",
@@ -107,6 +108,6 @@ def test_the_physics_pages_regenerate_line_works_for_a_user_scene(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert page.exists() and "myerosion" in page.read_text()
     # a shipped scene unchanged is named as it is
-    from reports._page import scene_argument
+    from reports.pages import scene_argument
 
     assert scene_argument(load_scene("quick"), tmp_path) == "quick"

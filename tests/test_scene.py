@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from compare.scene import Scene, SceneError, load_scene, scene_names
+from compare.base.scene import Scene, SceneError, load_scene, scene_names
 
 
 def test_named_scenes_ship_and_load():

@@ -7,8 +7,9 @@ import tomllib
 
 import pytest
 
-from compare import cli, fields, keys
-from compare.scene import SCENES_DIR, SECTIONS, Scene, SceneError, load_scene
+from compare import cli
+from compare.base import fields, keys
+from compare.base.scene import SCENES_DIR, SECTIONS, Scene, SceneError, load_scene
 
 
 def _show_toml(capsys, *argv) -> str:

@@ -7,8 +7,9 @@ import warnings
 
 import pytest
 
-from compare import memory, runner, sweep
-from compare.scene import SceneError, check_runnable, load_scene, scene_names
+from compare.analysis import runner, sweep
+from compare.base import memory
+from compare.base.scene import SceneError, check_runnable, load_scene, scene_names
 
 TINY = {"particles.N0": 300, "particles.r1": 0.02, "run.dt": 0.05, "run.t_end": 2.0,
         "run.window": 1.0, "run.realizations": 1, "meanfield.max_size": 1000}
@@ -68,7 +69,7 @@ def test_check_runnable_refuses_per_model(changes, refused, needles):
 def _toml(tmp_path, changes):
     """The tiny scene with `changes` as a TOML file (written field by field, so that a scene
     the schema refuses can be written too)."""
-    from compare.scene import toml_value
+    from compare.base.scene import toml_value
 
     data = _tiny().to_dict()
     for dotted, value in changes.items():

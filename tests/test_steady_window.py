@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from compare import observables as ob
+from compare.analysis import observables as ob
 
 A, SD, PHI = 10.0, 0.3, 0.95            # plateau, noise sd (3 % of A), AR(1) per sample
 DT, T, WINDOW = 0.1, 400.0, 5.0

@@ -264,7 +264,7 @@ def test_compare_report_routes_the_full_paper_report_to_the_study(monkeypatch, t
 def test_a_particle_estimate_names_its_realizations_even_one():
     """One realization's error is its time average's, not the spread over realizations: the
     count says which, and a mean-field value (no error) stands alone."""
-    from compare.observables import Estimate
+    from compare.analysis.observables import Estimate
     from reports.study.data import estimate_text
 
     assert estimate_text(Estimate(25.73, 0.19, 1)) == "25.73 ± 0.19 (1)"
@@ -298,7 +298,7 @@ def test_a_realization_that_runs_away_is_a_row_that_says_so():
     import json
 
     import particle_model
-    from compare.scene import Scene
+    from compare.base.scene import Scene
 
     scene = Scene.from_toml(RUNAWAY)
     spec = {"model": "particle", "scene": scene.to_json(), "seed": 0, "checkpoint": ""}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from compare import observables as ob
-from compare.scene import load_scene
+from compare.analysis import observables as ob
+from compare.base.scene import load_scene
 from reports.study import rewindow as rw
 from reports.study.rows import downsample
 from reports.study.store import COLUMNS, Store

@@ -6,9 +6,10 @@ import warnings
 import numpy as np
 import pytest
 
-from compare import cluster, folder, keys, sweep
-from compare.io import read_dataset
-from compare.observables import NotSteadyWarning
+from compare.analysis import cluster, folder, sweep
+from compare.analysis.observables import NotSteadyWarning
+from compare.base import keys
+from compare.base.io import read_dataset
 from reports import plots
 from reports.figures import finish
 
@@ -88,8 +89,8 @@ def test_unknown_sweep_and_scale_are_clear_errors():
 def test_unknown_names_are_usage_errors_that_name_the_choices():
     """An unknown sweep, scale or report is the user's error, not a scene's: UsageError
     (of which SceneError is the scene's kind), with the allowed names in the message."""
-    from compare.errors import UsageError
-    from compare.scene import SceneError
+    from compare.base.errors import UsageError
+    from compare.base.scene import SceneError
     from reports.registry import run_report
 
     with pytest.raises(UsageError, match="sweep 'size' is unknown: must be one of gamma, N0, df"):
@@ -133,7 +134,7 @@ def _tiny_base():
 
 
 def test_a_field_is_named_by_its_path_its_short_name_or_a_bare_name_of_one_section():
-    from compare.errors import UsageError
+    from compare.base.errors import UsageError
 
     assert sweep.resolve_field("aggregates.gamma") == "aggregates.gamma"
     assert sweep.resolve_field("gamma") == "aggregates.gamma"
@@ -147,8 +148,8 @@ def test_a_field_is_named_by_its_path_its_short_name_or_a_bare_name_of_one_secti
 
 
 def test_a_value_the_schema_refuses_stops_the_sweep_before_anything_runs():
-    from compare.errors import UsageError
-    from compare.scene import SceneError
+    from compare.base.errors import UsageError
+    from compare.base.scene import SceneError
 
     base = _tiny_base()
     with pytest.raises(SceneError, match=r"sweep value -1.*aggregates.gamma"):
@@ -179,8 +180,8 @@ def test_a_field_sweep_keeps_the_rule_and_names_points_as_compare_run_does(tmp_p
 
 
 def test_a_field_sweep_reads_what_compare_run_wrote_and_writes_its_table(tmp_path):
-    from compare import runner
-    from compare.sweep_table import sweep_rows, write_table
+    from compare.analysis import runner
+    from compare.analysis.sweep_table import sweep_rows, write_table
 
     base = _tiny_base()
     spec = sweep.field_sweep(base, "aggregates.gamma", [4.0, 6.0], models="particle")
@@ -226,7 +227,7 @@ def test_workers_warnings_are_said_once_each_with_their_count(tmp_path):
 def test_progress_into_a_file_is_lines_without_carriage_returns():
     import io
 
-    from compare.progress import LineProgress, bar
+    from compare.base.progress import LineProgress, bar
 
     out = io.StringIO()
     b = bar(100, desc="sweep x", unit="point", file=out)

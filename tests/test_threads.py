@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from compare.threads import ONE_THREAD, one_thread_env, pin_one_thread, thread_settings
+from compare.base.threads import ONE_THREAD, one_thread_env, pin_one_thread, thread_settings
 
 
 def test_the_environment_pins_every_library_and_keeps_the_rest():
@@ -32,7 +32,7 @@ def test_a_child_with_the_environment_runs_numba_on_one_thread():
 
 
 def test_threads_spin_briefly_only_where_each_has_a_free_core():
-    from compare.threads import SPIN_IDLE, wait_policy
+    from compare.base.threads import SPIN_IDLE, wait_policy
 
     spin = {"OMP_WAIT_POLICY": "PASSIVE", "GOMP_SPINCOUNT": str(SPIN_IDLE)}
     sleep = {"OMP_WAIT_POLICY": "PASSIVE"}
@@ -51,15 +51,15 @@ def test_threads_spin_briefly_only_where_each_has_a_free_core():
 
 
 def test_importing_the_engine_sets_no_wait_setting_and_the_entry_point_does():
-    """Importing compare.jit (Numba) or the engine leaves the environment alone; the entry
+    """Importing compare.base.jit (Numba) or the engine leaves the environment alone; the entry
     point's set_wait_policy writes the choice where the user has set nothing, keeps the
     user's, and a child's one-thread environment leaves this process's choice out."""
     env = one_thread_env()
     env.pop("OMP_WAIT_POLICY", None)
     env.pop("GOMP_SPINCOUNT", None)     # this process's own choice, when it spins
-    code = ("import os, compare.jit, particle_model; "
+    code = ("import os, compare.base.jit, particle_model; "
             "print([k for k in ('OMP_WAIT_POLICY', 'GOMP_SPINCOUNT') if k in os.environ]); "
-            "from compare import threads; chosen = threads.set_wait_policy(); "
+            "from compare.base import threads; chosen = threads.set_wait_policy(); "
             "print(chosen == {k: os.environ[k] for k in chosen}, os.environ['OMP_WAIT_POLICY'],"
             " 'OMP_WAIT_POLICY' in threads.one_thread_env())")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
@@ -77,10 +77,11 @@ def test_importing_the_library_changes_no_setting():
     """Importing the models, the comparison, the command line and the report modules writes
     nothing into the environment, picks no matplotlib backend and leaves JAX's compilation
     cache off (JAX's 64-bit mode is the one setting made at import: smoluchowski_model)."""
-    modules = ("compare.jit", "compare.cli", "compare.runner", "compare.calibrate",
-               "compare.sweep", "particle_model", "smoluchowski_model", "reports.plots",
-               "reports.figures", "reports.physics", "reports.scene_page", "reports.kernels",
-               "reports.study", "reports.benchmarks.smoluchowski")
+    modules = ("compare.base.jit", "compare.cli", "compare.analysis.runner",
+               "compare.analysis.calibrate", "compare.analysis.sweep", "particle_model",
+               "smoluchowski_model", "reports.plots", "reports.figures", "reports.physics",
+               "reports.scene_page", "reports.kernels", "reports.study",
+               "reports.benchmarks.smoluchowski")
     # the libraries' own import-time settings (jax sets TF_CPP_MIN_LOG_LEVEL) come first
     code = ("import os, jax, matplotlib, numba, numpy; before = dict(os.environ); "
             f"[__import__(m) for m in {modules!r}]; "
@@ -95,7 +96,8 @@ def test_importing_the_library_changes_no_setting():
     assert out[:3] == ["[]", "None", "None"]
 
 
-_XLA_POOL = ("import os, sys, jax, jax.numpy as jnp; from compare.threads import pin_one_core; "
+_XLA_POOL = ("import os, sys, jax, jax.numpy as jnp; "
+             "from compare.base.threads import pin_one_core; "
              "core = pin_one_core() if sys.argv[1] == 'pin' else None; "
              "jax.jit(lambda a: jnp.sin(a).sum())(jnp.ones((100, 100))).block_until_ready(); "
              "print(sum(open(f'/proc/self/task/{t}/comm').read().strip() == 'tf_XLAEigen' "

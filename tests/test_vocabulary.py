@@ -1,4 +1,4 @@
-"""One Dataset vocabulary for both models (`compare.names.VOCABULARY`), and the
+"""One Dataset vocabulary for both models (`compare.base.names.VOCABULARY`), and the
 pair tallies stored compactly on disk."""
 
 import warnings
@@ -9,9 +9,9 @@ import xarray as xr
 
 import particle_model
 import smoluchowski_model as sm
-from compare import names as nm
-from compare.io import read_dataset, write_dataset
-from compare.sweep import get_scale
+from compare.analysis.sweep import get_scale
+from compare.base import names as nm
+from compare.base.io import read_dataset, write_dataset
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from compare.base.scene import Scene, SceneError, load_scene
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as frag_laws
-from compare.scene import Scene, SceneError, load_scene
 
 
 def _paper(**changes):

@@ -1,20 +1,11 @@
-"""The `compare` command line.
-
-    compare scenes                       list the named scenes
-    compare show SCENE                   every field of a scene: meaning, unit, range, equation
-    compare run SCENE --model MODEL      run one model (or both) and write netCDF
-    compare quick [SCENE]                both models and the agreement page (default: quick)
-    compare decompose SCENE              which part of the mean field carries its error
-    compare sweep NAME                   a parameter sweep on dask.distributed
-    compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
-    compare bench                        the benchmarks
-    compare calibrate [POINTS]           fit the mean field's correction factors to particles
+"""The `compare` command line: its commands are `compare.cli.texts.USAGE` (the start of
+`compare --help`).
 
 Errors in the user's input are one line on stderr and exit status 2, never a traceback; a
 run that cannot go on (runaway growth, a corrupt checkpoint, a full disk, Ctrl-C) is one line
 naming the cause and what to do, exit status 1 (130 for Ctrl-C). Each is a
-`compare.errors.ProjectError`, told apart by its type. Any other exception is a fault of the
-code: one line, exit status 70, and its traceback with `compare --debug ...`.
+`compare.base.errors.ProjectError`, told apart by its type. Any other exception is a fault
+of the code: one line, exit status 70, and its traceback with `compare --debug ...`.
 """
 
 from __future__ import annotations
@@ -23,9 +14,9 @@ import os
 import sys
 import warnings
 
+from compare.base.errors import ProjectError
 from compare.cli.commands import note_defaults, parse_overrides
 from compare.cli.parser import build_parser
-from compare.errors import ProjectError
 
 __all__ = ["main", "build_parser", "configure", "note_defaults", "parse_overrides",
            "show_warning"]
@@ -44,7 +35,7 @@ def _one_line(exc: BaseException) -> str:
 def configure(args) -> None:
     """The process settings this entry point makes, before any work: how idle OpenMP threads
     wait, and for commands that solve the mean field its (bounded) compilation cache."""
-    from compare.threads import set_wait_policy
+    from compare.base.threads import set_wait_policy
 
     set_wait_policy()
     if args.command not in ("scenes", "show") and getattr(args, "model", "") != "particle":
@@ -54,7 +45,7 @@ def configure(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from compare.io import os_message
+    from compare.base.io import os_message
 
     parser = build_parser()
     args = parser.parse_args(argv)

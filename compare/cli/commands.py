@@ -6,9 +6,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from compare.errors import UsageError
-from compare.io import OUT_ROOT, PAPER_DATA, find_in_repository, looked_for
-from compare.scene import load_scene, scene_names
+from compare.analysis.places import OUT_ROOT, PAPER_DATA, find_in_repository, looked_for
+from compare.base.errors import UsageError
+from compare.base.scene import load_scene, scene_names
 
 # the fields that set a run's cost: a scene file that leaves them out is told so
 COST_FIELDS = ("particles.N0", "run.t_end", "run.dt", "run.realizations")
@@ -20,7 +20,7 @@ def _one_line(exc: BaseException) -> str:
 
 def _cluster_errors(args, run):
     """run(), with a scheduler that cannot be reached said so in one line."""
-    from compare.runner import RunError
+    from compare.analysis.runner import RunError
 
     try:
         return run()
@@ -44,7 +44,7 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from compare import fields
+    from compare.base import fields
 
     scene = scene_with_overrides(args)
     if args.toml:
@@ -92,8 +92,8 @@ def note_defaults(args) -> None:
     the run's cost first."""
     import dataclasses
 
-    from compare import fields
-    from compare.scene import SECTIONS, toml_value
+    from compare.base import fields
+    from compare.base.scene import SECTIONS, toml_value
 
     if args.scene in scene_names():
         return
@@ -122,7 +122,7 @@ def note_defaults(args) -> None:
 
 
 def cmd_run(args) -> int:
-    from compare import runner
+    from compare.analysis import runner
 
     scene = scene_with_overrides(args)
     out_dir = Path(args.out) if args.out else OUT_ROOT / scene.name
@@ -159,9 +159,9 @@ def cmd_quick(args) -> int:
 
 
 def cmd_decompose(args) -> int:
-    from compare import runner
-    from compare.decompose import decompose
-    from compare.scene import check_runnable
+    from compare.analysis import runner
+    from compare.analysis.decompose import decompose
+    from compare.base.scene import check_runnable
 
     scene = scene_with_overrides(args)
     note_defaults(args)
@@ -198,9 +198,9 @@ def cmd_decompose(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from compare import calibrate as cal
-    from compare import runner
-    from compare.calibration_solves import SOLVES_NAME
+    from compare.analysis import calibrate as cal
+    from compare.analysis import runner
+    from compare.analysis.calibration_solves import SOLVES_NAME
     from reports import calibration_page
 
     base = scene_with_overrides(args)
@@ -269,7 +269,7 @@ def _names(text: str) -> tuple:
 
 
 def cmd_sweep(args) -> int:
-    from compare import sweep
+    from compare.analysis import sweep
 
     if not args.values:
         if args.field not in sweep.SWEEP_PARAMETERS:
@@ -306,8 +306,8 @@ def cmd_sweep(args) -> int:
     nc = _cluster_errors(args, lambda: sweep.run_sweep(
         spec, scheduler=args.scheduler, workers=args.workers, out_dir=root,
         progress=not args.quiet))
-    from compare.io import read_dataset
-    from compare.sweep_table import sweep_rows, write_table
+    from compare.analysis.sweep_table import sweep_rows, write_table
+    from compare.base.io import read_dataset
     from reports.sweep_figure import save_sweep_figure
 
     summary = read_dataset(nc)

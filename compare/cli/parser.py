@@ -5,18 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from compare.cli import commands as cmd
-from compare.cli.texts import (
-    CALIBRATE_EPILOG,
-    DECOMPOSE_EPILOG,
-    QUICK_EPILOG,
-    REPORT_EPILOG,
-    RUN_EPILOG,
-    SCENE_HELP,
-    SWEEP_EPILOG,
-)
-from compare.io import PAPER_DATA
-from compare.options import (
+from compare.analysis.places import PAPER_DATA
+from compare.base.options import (
     SET_HELP,
     Parser,
     add_cluster,
@@ -27,8 +17,19 @@ from compare.options import (
     positive_float,
     positive_int,
 )
-from compare.scene import CALIBRATED, THEORETICAL_CLOSURES
-from compare.scene import MODELS as SCENE_MODELS
+from compare.base.scene import CALIBRATED, THEORETICAL_CLOSURES
+from compare.base.scene import MODELS as SCENE_MODELS
+from compare.cli import commands as cmd
+from compare.cli.texts import (
+    CALIBRATE_EPILOG,
+    DECOMPOSE_EPILOG,
+    QUICK_EPILOG,
+    REPORT_EPILOG,
+    RUN_EPILOG,
+    SCENE_HELP,
+    SWEEP_EPILOG,
+    USAGE,
+)
 
 MODELS = (*SCENE_MODELS, "both")
 SCALES = ("full", "reduced", "tiny")
@@ -36,7 +37,7 @@ SCALES = ("full", "reduced", "tiny")
 
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = Parser(prog="compare", description=_usage(), formatter_class=fmt)
+    parser = Parser(prog="compare", description=USAGE, formatter_class=fmt)
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an unexpected error (default: one line)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
@@ -223,9 +224,3 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd.cmd_bench)
     return parser
 
-
-def _usage() -> str:
-    """The first two paragraphs of the package's docstring: what it is, and its commands."""
-    import compare.cli
-
-    return "\n\n".join(compare.cli.__doc__.split("\n\n")[:2])

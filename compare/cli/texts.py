@@ -1,6 +1,20 @@
 """The help texts of the `compare` command line: what each command writes, how it reuses,
 and examples (the epilogs of `compare COMMAND --help`)."""
 
+# what the command line is and its commands: the description of `compare --help`
+USAGE = """\
+The `compare` command line.
+
+    compare scenes                       list the named scenes
+    compare show SCENE                   every field of a scene: meaning, unit, range, equation
+    compare run SCENE --model MODEL      run one model (or both) and write netCDF
+    compare quick [SCENE]                both models and the agreement page (default: quick)
+    compare decompose SCENE              which part of the mean field carries its error
+    compare sweep NAME                   a parameter sweep on dask.distributed
+    compare report NAME                  regenerate a report page (`report scene FILE`: any scene)
+    compare bench                        the benchmarks
+    compare calibrate [POINTS]           fit the mean field's correction factors to particles"""
+
 SCENE_HELP = ("a named scene (`compare scenes`: paper, quick) or the path of a .toml file "
               "with any of the sections [particles] [aggregates] [flow] [run] [meanfield]; "
               "fields it leaves out take the defaults `compare show` marks")
@@ -82,7 +96,7 @@ a field sweep (compare sweep FIELD VALUE...):
   schema refuses stops the sweep before anything runs. Each warning of the points is said
   once, with the number of points that gave it.
 
-the paper's sweeps (compare sweep gamma|N0|df, no values), at a scale (compare/sweep.py):
+the paper's sweeps (compare sweep gamma|N0|df, no values), at a scale (compare/analysis/sweep.py):
   full     the paper's own parameters (scene paper, 5 realizations): hours on 2 cores,
            meant for a cluster
   reduced  the quick scene's denser, weaker system, fewer values: about a minute per point

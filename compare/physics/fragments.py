@@ -24,7 +24,7 @@ import math
 import numpy as np
 from scipy import special
 
-from compare.scene import DEFAULT_ZETA, PREFACTORS, RULES
+from compare.base.scene import DEFAULT_ZETA, PREFACTORS, RULES
 
 __all__ = [
     "GAUSSIAN",
@@ -393,7 +393,7 @@ def _fragments_row(Q, lo, hi, a, p, nmax, tol):
 @functools.lru_cache(maxsize=1)
 def _fragments_row_compiled():
     """`_fragments_row` compiled on first use (so importing the laws does not load Numba)."""
-    from compare.jit import jit
+    from compare.base.jit import jit
 
     return jit(_fragments_row)
 

@@ -12,7 +12,7 @@ def configure(*, meanfield: bool = True) -> None:
     """The settings a benchmark's entry point makes before any work (importing a benchmark
     makes none): how idle OpenMP threads wait, and the mean field's bounded compilation
     cache."""
-    from compare.threads import set_wait_policy
+    from compare.base.threads import set_wait_policy
 
     set_wait_policy()
     if meanfield:

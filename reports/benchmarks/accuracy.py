@@ -1,9 +1,9 @@
 """What the two studies of error against run time share (`particle_accuracy`,
 `smoluchowski_accuracy`): a setting, the Pareto front of the settings (and its line in a
 figure), the cheapest setting within a target, the steady distribution on radius bins
-(which both compare by `compare.agreement.total_variation`), the JSON file a study is saved
+(which both compare by `compare.analysis.agreement.total_variation`), the JSON file a study is saved
 in, and the options of their command lines. The thread settings a page states are
-`compare.threads.thread_settings`.
+`compare.base.threads.thread_settings`.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import observables as ob
-from compare.io import OUT_ROOT, write_text
-from compare.options import Parser, add_fast, add_out
-from compare.scene import Scene
+from compare.analysis import observables as ob
+from compare.analysis.places import OUT_ROOT
+from compare.base.io import write_text
+from compare.base.options import Parser, add_fast, add_out
+from compare.base.scene import Scene
 
 OUT = OUT_ROOT / "benchmarks"
 TARGETS = (0.01, 0.05)      # relative errors the cheapest settings are sought for
@@ -149,7 +150,7 @@ def reused(path: Path, scene: Scene, plan) -> dict:
 
 # -------------------------------------------------------------------------------- options
 def options(module: str, doc: str, *, fast: str, reuse: str) -> Parser:
-    """The command line both studies take (`compare.options`): --fast (its help `fast`),
+    """The command line both studies take (`compare.base.options`): --fast (its help `fast`),
     --out and --reuse (its help `reuse`); each study adds its own. `module` is the program
     (`python -m module`), described by the first paragraph of `doc`."""
     p = Parser(prog=f"python -m {module}", description=doc.split("\n\n")[0])

@@ -2,11 +2,12 @@
 processes, alternately with the environment a default local cluster gives its workers
 (MALLOC_TRIM_THRESHOLD_ = 65536, which also fixes glibc's mmap threshold at 128 KiB: the
 engine's large temporary arrays are then mapped and faulted in afresh at every step) and with
-the one `compare.sweep` starts its local clusters with (the variable unset: glibc's own
+the one `compare.analysis.sweep` starts its local clusters with (the variable unset: glibc's own
 adaptive thresholds), one Numba thread each. Prints CPU time (user + system), page faults
 and their ratio, median over the pairs, and checks that both give the same bits. Then the
 local cluster's own process (scheduler, nannies, client): its CPU per second while two
-workers run busy tasks, with dask's defaults and with `compare.cluster.LOCAL_CLUSTER_CONFIG`.
+workers run busy tasks, with dask's defaults and with
+`compare.analysis.cluster.LOCAL_CLUSTER_CONFIG`.
 
     python -m reports.benchmarks.cluster_env [--scene paper] [--start 200] [--steps 800]
         [--repeats 3] [--busy 20]
@@ -22,7 +23,7 @@ import sys
 
 import numpy as np
 
-from compare.threads import ONE_THREAD, one_thread_env
+from compare.base.threads import ONE_THREAD, one_thread_env
 
 TRIM = {"MALLOC_TRIM_THRESHOLD_": "65536"}   # dask's distributed.nanny.pre-spawn-environ
 
@@ -33,7 +34,7 @@ def child(scene_name: str, start: int, steps: int, N0: int | None) -> dict:
     import resource
     import time
 
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from particle_model.engine import Simulation
 
     scene = load_scene(scene_name)
@@ -74,7 +75,7 @@ def measure(args) -> list[str]:
              "| environment | CPU-s (user + system) | of which system | page faults / s | "
              "wall s |", "|---|---|---|---|---|"]
     for label, k in (("dask's default (MALLOC_TRIM_THRESHOLD_ = 65536)", 0),
-                     ("compare.sweep's local cluster (unset)", 1)):
+                     ("compare.analysis.sweep's local cluster (unset)", 1)):
         cpu = [p[k]["user"] + p[k]["sys"] for p in pairs]
         lines.append(f"| {label} | {np.median(cpu):.2f} | "
                      f"{np.median([p[k]['sys'] for p in pairs]):.2f} | "
@@ -84,13 +85,13 @@ def measure(args) -> list[str]:
     lines += ["", f"- CPU time ratio, dask's default / unset: {ratio:.2f}x (median of the pairs)",
               f"- same bits in both: {'yes' if same else 'NO'}"]
     if args.busy > 0:
-        from compare.cluster import LOCAL_CLUSTER_CONFIG
+        from compare.analysis.cluster import LOCAL_CLUSTER_CONFIG
 
         default = cluster_overhead(args.busy, {})
         ours = cluster_overhead(args.busy, LOCAL_CLUSTER_CONFIG)
         lines.append(f"- the local cluster's own process, two workers busy for {args.busy:g} s: "
                      f"{default:.1%} of a core with dask's defaults, {ours:.1%} with "
-                     f"compare.sweep's settings")
+                     f"compare.analysis.sweep's settings")
     return lines
 
 
@@ -150,7 +151,7 @@ def main(out_dir=None, argv: list[str] | None = None) -> list[str]:
     if out_dir is not None:
         from pathlib import Path
 
-        from compare.io import write_text
+        from compare.base.io import write_text
 
         write_text(Path(out_dir) / "cluster_env.md", "\n".join(lines) + "\n")
     return lines

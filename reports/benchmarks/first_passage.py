@@ -20,15 +20,15 @@ import sys
 import time
 from pathlib import Path
 
-# every child: one thread per library (compare.threads.one_thread_env) and one core (XLA
-# sizes its pool by the CPU affinity, compare.threads.pin_one_core)
+# every child: one thread per library (compare.base.threads.one_thread_env) and one core (XLA
+# sizes its pool by the CPU affinity, compare.base.threads.pin_one_core)
 WARM = """
-from compare.threads import pin_one_core
+from compare.base.threads import pin_one_core
 pin_one_core()
 import json, statistics, time, warnings
 warnings.simplefilter("ignore")
 import smoluchowski_model as sm
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 out = {}
 for closure in ("formation_crossing", "first_passage"):
     scene = load_scene("paper").updated({"meanfield.closure": closure})
@@ -45,19 +45,19 @@ print(json.dumps(out))
 """
 
 FIRST = """
-from compare.threads import pin_one_core
+from compare.base.threads import pin_one_core
 pin_one_core()
 import json, warnings
 warnings.simplefilter("ignore")
 import smoluchowski_model as sm
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 ds = sm.solve(load_scene("paper").updated({"meanfield.closure": "CLOSURE"}))
 print(json.dumps(dict(alpha=ds.attrs["alpha_inf"])))
 """
 
 
 def _python(code: str) -> dict:
-    from compare.threads import one_thread_env
+    from compare.base.threads import one_thread_env
 
     out = subprocess.run([sys.executable, "-c", code], env=one_thread_env(), capture_output=True,
                          text=True, check=True)

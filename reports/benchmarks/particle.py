@@ -24,8 +24,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from compare.io import write_text
-from compare.scene import load_scene
+from compare.base.io import write_text
+from compare.base.scene import load_scene
 from particle_model import flow
 from particle_model.engine import Simulation
 

@@ -14,10 +14,10 @@ every estimate is noisy, the cheapest settings are also predicted from a fit of 
 against dt (its bias) and one realization's spread.
 
 Errors against the reference: |alpha - alpha_ref| / alpha_ref and the same for tau_inf
-(`compare.observables.relaxation` per run, mean over runs), and the total variation distance
-of the time-averaged steady distribution (the Dataset's, averaged from t_end / 2) on shared
-radius bins (`compare.observables.distribution_by_radius`). The standard error of a mean of R
-runs is s / sqrt(R), s the spread over all runs of that setting. A setting is "within X %"
+(`compare.analysis.observables.relaxation` per run, mean over runs), and the total variation
+distance of the time-averaged steady distribution (the Dataset's, averaged from t_end / 2) on shared
+radius bins (`compare.analysis.observables.distribution_by_radius`). The standard error of a mean of
+R runs is s / sqrt(R), s the spread over all runs of that setting. A setting is "within X %"
 when its error plus twice the combined standard error of setting and reference is below X %
 (for the distance: when the distance itself, which noise only inflates, is below X / 100).
 
@@ -33,87 +33,33 @@ import os
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
-from compare import names as nm
-from compare import observables as ob
-from compare.agreement import total_variation
-from compare.io import write_text
-from compare.options import positive_int
-from compare.scene import Scene, load_scene
-from compare.threads import thread_settings
+from compare.analysis import observables as ob
+from compare.analysis.agreement import total_variation
+from compare.base import names as nm
+from compare.base.io import write_text
+from compare.base.options import positive_int
+from compare.base.scene import Scene
+from compare.base.threads import thread_settings
 from reports.benchmarks import accuracy
+from reports.benchmarks.particle_plan import (
+    FAST,
+    FULL,
+    Plan,
+    accuracy_scene,
+    estimate_cost,
+    relax,
+)
 from reports.benchmarks.particle_skips import SKIP_VARIANTS, skip_run
 
 OUT = accuracy.OUT
 SAVED = "particle_accuracy_runs.json"      # the runs of the last study, in its out folder
 SERIES = ("t", "mean_size", "steady")      # the arrays of a run
-BASE_DT = 0.01
-
-
-def accuracy_scene() -> Scene:
-    """The `quick` scene at a quarter of its primaries and the same volume fraction."""
-    return load_scene("quick").updated({
-        "name": "quick_accuracy", "particles.N0": 5000, "particles.r1": 0.02 * 4 ** (1 / 3),
-        "run.t_end": 100.0, "run.dt": BASE_DT})
-
-
-def _volume_fraction_r1(N0: int) -> float:
-    return 0.02 * (20000 / N0) ** (1 / 3)
-
-
-@dataclass(frozen=True)
-class RunSetting(accuracy.Setting):
-    """A setting and the realizations it is run for: seeds first_seed, first_seed + 1, ..."""
-    runs: int
-    first_seed: int = 0
-
-
-@dataclass(frozen=True)
-class Plan:
-    reference: RunSetting
-    settings: tuple
-    skip_t_end: float
-    skip_seed: int = 0
-    skip_repeats: int = 3
-    t_end: float = 100.0
-    extra: dict = field(default_factory=dict)
-
-
-def _dt(dt, runs):
-    return RunSetting(f"dt={dt:g}", "dt", {"run.dt": dt}, runs)
-
-
-def _knob(knob, value, runs, **changes):
-    return RunSetting(f"{knob}={value:g}", knob, {"run.dt": BASE_DT, **changes}, runs)
-
-
-FULL = Plan(
-    reference=RunSetting("reference", "reference", {"run.dt": 0.000625}, 12, first_seed=1000),
-    settings=(_dt(0.1, 8), _dt(0.05, 8), _dt(0.02, 8), _dt(0.01, 8), _dt(0.005, 8),
-              _dt(0.0025, 8), _dt(0.00125, 8),
-              _knob("kmax2", 1, 4, **{"flow.kmax2": 1}),
-              _knob("kmax2", 2, 4, **{"flow.kmax2": 2}),
-              _knob("kmax2", 6, 4, **{"flow.kmax2": 6}),
-              _knob("N0", 2500, 4, **{"particles.N0": 2500,
-                                      "particles.r1": _volume_fraction_r1(2500)}),
-              _knob("N0", 10000, 4, **{"particles.N0": 10000,
-                                       "particles.r1": _volume_fraction_r1(10000)})),
-    skip_t_end=30.0)
-
-FAST = Plan(
-    reference=RunSetting("reference", "reference", {"run.dt": 0.005}, 4, first_seed=1000),
-    settings=(_dt(0.05, 3), _dt(0.02, 3), _dt(0.01, 3),
-              _knob("kmax2", 2, 2, **{"flow.kmax2": 2}),
-              _knob("N0", 2500, 2, **{"particles.N0": 2500,
-                                      "particles.r1": _volume_fraction_r1(2500)})),
-    skip_t_end=10.0)
-
-
 # ------------------------------------------------------------------------ one run, in a worker
 def _init_worker():
     """One Numba thread per worker; compile (or load from cache) before anything is timed."""
@@ -154,12 +100,6 @@ def _run_one(scene_json: str, seed: int) -> dict:
 
 
 # ------------------------------------------------------------------------------ estimates
-def _relax(run, window):
-    alpha, alpha_se, tau, _, win = ob.relaxation(run["t"], run["mean_size"], window=window,
-                                                 warn=False)
-    return alpha, alpha_se, tau, win.steady
-
-
 def _padded(runs):
     K = max(r["steady"].size for r in runs)
     out = np.zeros((len(runs), K))
@@ -193,7 +133,7 @@ class Estimate:
 
 
 def _estimates(setting, scene, runs, edges, window, subsets=True):
-    rows = [_relax(r, window) for r in runs]
+    rows = [relax(r, window) for r in runs]
     alphas = np.array([r[0] for r in rows])
     taus = np.array([r[2] for r in rows])
     if len(runs) > 1:
@@ -233,10 +173,6 @@ def _error(est, what, strict=True):
     if what == "distribution":
         return est.tv
     return float(np.max([_error(est, w, strict) for w in ("alpha", "tau", "distribution")]))
-
-
-def _cost(est):
-    return est.cost
 
 
 # --------------------------------------------------------------------------------- dt study
@@ -374,7 +310,7 @@ def _analyse(plan, base, results):
     def pooled(key):
         num = den = 0.0
         for s in dt_settings:
-            rows = [_relax(r, window) for r in results[s.name]]
+            rows = [relax(r, window) for r in results[s.name]]
             vals = np.array([row[0] if key == "alpha" else row[2] for row in rows])
             if vals.size > 1:
                 num += ((vals - vals.mean()) ** 2).sum() / vals.mean() ** 2
@@ -401,7 +337,8 @@ def _analyse(plan, base, results):
         for w in accuracy.WHATS:
             for strict in (True, False):
                 cheapest[(X, w, strict)] = accuracy.cheapest(
-                    points, lambda p, w=w, strict=strict: _error(p, w, strict), X, cost=_cost)
+                    points, lambda p, w=w, strict=strict: _error(p, w, strict), X,
+                    cost=estimate_cost)
     return dict(ref=ref, ref_runs=ref_runs, ref_scene=ref_scene, split_tv=split_tv,
                 points=points, whole=whole, dt_settings=dt_settings, dts=dts, alpha=alpha,
                 alpha_se=alpha_se, rates=rates, cpu=cpu, a0=(a0, a0_se), c=(c, c_se),

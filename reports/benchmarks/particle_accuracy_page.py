@@ -9,10 +9,10 @@ import math
 
 import numpy as np
 
-from compare.agreement import total_variation
-from compare.io import atomic_open
+from compare.analysis.agreement import total_variation
+from compare.base.io import atomic_open
 from reports.benchmarks import accuracy
-from reports.benchmarks.particle_accuracy import BASE_DT, FAST, _cost, _relax
+from reports.benchmarks.particle_plan import BASE_DT, FAST, cost, relax
 from reports.benchmarks.particle_skips import skip_lines
 
 
@@ -44,7 +44,7 @@ def figures(A, base, out):
                 if p.R == max(q.R for q in sel if q.setting == p.setting):
                     ax.annotate(p.setting.split("=")[1], (p.cost, y), fontsize=6,
                                 xytext=(3, 2), textcoords="offset points")
-        accuracy.draw_front(ax, points, key, _cost, floor=1e-4)
+        accuracy.draw_front(ax, points, key, cost, floor=1e-4)
         for X in accuracy.TARGETS:
             ax.axhline(X, color="grey", ls=":", lw=0.8)
         ax.axhline(floor, color="C3", ls="--", lw=0.8,
@@ -128,7 +128,7 @@ def write_csv(A, results, window, out):
             if name.startswith("skip:"):
                 continue
             for r in runs:
-                a, _, t, st = _relax(r, window)
+                a, _, t, st = relax(r, window)
                 wr.writerow([name, r["seed"], f"{r['cpu']:.2f}", f"{r['wall']:.2f}",
                              f"{r['load']:.2f}", f"{a:.5g}", f"{t:.5g}", st,
                              f"{r['breakups'] / r['window'] / r['n_window']:.5g}",

@@ -29,8 +29,8 @@ import time
 
 import numpy as np
 
-from compare.io import write_text
-from compare.scene import load_scene
+from compare.base.io import write_text
+from compare.base.scene import load_scene
 
 TARGETS = dict(paper_cpu=40.0, quick_ratio=2.5, fixed_us=15.0)
 DENSE_END = 150.0

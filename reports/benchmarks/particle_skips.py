@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from compare.scene import Scene
+from compare.base.scene import Scene
 
 
 def skip_run(variant: str, scene_json: str, seed: int) -> dict:
@@ -81,7 +81,7 @@ def skip_lines(skips) -> list[str]:
     lines.append(f"| inertialess motion (sizes 1 to {base['inertialess_up_to']}) | motion "
                  f"stage {T['motion']:.2f} s | {ie:.2f} s | {ie - T['motion']:.2f} s "
                  f"({pct(ie - T['motion'])}) |")
-    from reports.benchmarks.particle_accuracy import accuracy_scene
+    from reports.benchmarks.particle_plan import accuracy_scene
 
     for tag, label in (("", f"gamma = {accuracy_scene().aggregates.gamma:g}"),
                        ("@strong", f"gamma = {STRONG_GAMMA:g}")):

@@ -23,7 +23,8 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from compare.io import OUT_ROOT, write_text
+from compare.analysis.places import OUT_ROOT
+from compare.base.io import write_text
 
 OUT = OUT_ROOT / "benchmarks"
 STRESS = ("tests/stress", "tests/test_scene.py", "tests/test_cli.py")
@@ -150,9 +151,10 @@ def _smoluchowski(out: Path, *, fast: bool, rerun: bool):
 
 def realization_savings(out: Path, targets=(0.05, 0.03, 0.02)) -> list[str]:
     """What run.target_error saves on the particle study's dt settings: the realizations
-    `compare.runner.realizations_needed` stops at, taken in seed order from the saved runs."""
-    from compare.runner import realizations_needed
-    from compare.scene import Scene
+    `compare.analysis.runner.realizations_needed` stops at, taken in seed order from the saved
+    runs."""
+    from compare.analysis.runner import realizations_needed
+    from compare.base.scene import Scene
     from reports.benchmarks import particle_accuracy as pa
 
     stored = pa.load_runs(out / pa.SAVED)
@@ -163,7 +165,7 @@ def realization_savings(out: Path, targets=(0.05, 0.03, 0.02)) -> list[str]:
         if not name.startswith("dt=") and name != "reference":
             continue
         runs = sorted(runs, key=lambda r: r["seed"])
-        alphas = [pa._relax(r, base.run.window)[0] for r in runs]
+        alphas = [pa.relax(r, base.run.window)[0] for r in runs]
         cpu = [r["cpu"] for r in runs]
         for X in targets:
             R = realizations_needed(alphas, X)
@@ -189,7 +191,7 @@ def recommended(A: dict, S: dict) -> list[str]:
 
     import numpy as np
 
-    from reports.benchmarks import smoluchowski_accuracy as sa
+    from reports.benchmarks import smoluchowski_rows as rows_of
 
     lines = []
     ch = A["cheapest"]
@@ -220,7 +222,7 @@ def recommended(A: dict, S: dict) -> list[str]:
                  f"from the dt -> 0 fit: not converged at 5 %.")
     rows = S["rows"]
     for X in (0.05, 0.01, 1e-4):
-        r = sa.cheapest(rows, "all", X)
+        r = rows_of.cheapest(rows, "all", X)
         if r is not None:
             lines.append(f"- Smoluchowski solver, alpha_inf, tau_inf and distribution within "
                          f"{X:.2%}: {r['name']}, {r['run_s']:.2f} s per new scene (errors "
@@ -233,7 +235,7 @@ def recommended(A: dict, S: dict) -> list[str]:
                      f"closure) alone, timed separately, takes {d['build_s']:.2f} s "
                      f"({100 * d['build_s'] / d['run_s']:.0f} % of a call), so the tolerance "
                      f"and grid knobs can save little more.")
-    r = sa.cheapest([q for q in rows if q["method"] == "steady_state"], "alpha", 0.01)
+    r = rows_of.cheapest([q for q in rows if q["method"] == "steady_state"], "alpha", 0.01)
     if r is not None and math.isfinite(r["run_s"]):
         lines.append(f"- Smoluchowski solver, alpha_inf and distribution only: {r['name']}, "
                      f"{r['run_s']:.2f} s (error {r['e_alpha']:.1e}, TV {r['tv']:.1e}).")

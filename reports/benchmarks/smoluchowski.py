@@ -41,12 +41,12 @@ from __future__ import annotations
 import os
 import sys
 
-from compare import threads as pins  # noqa: E402
-from compare.options import Parser, add_fast, add_out  # noqa: E402
+from compare.base import threads as pins  # noqa: E402
+from compare.base.options import Parser, add_fast, add_out  # noqa: E402
 
 # One thread each for XLA, OpenBLAS, OpenMP, MKL and Numba, so the comparison is like for
 # like and stable on a shared machine: the variables, and one core for the process (XLA's
-# thread pool has a thread per core it may use, whatever XLA_FLAGS says: compare.threads).
+# thread pool has a thread per core it may use, whatever XLA_FLAGS says: compare.base.threads).
 # Effective only before numpy and jax are loaded: `main` runs the module again in a fresh
 # process where that is not so. Pinned only where this module is the program: imported (by
 # the tests, by another benchmark), it must not change the settings of the importer.
@@ -71,9 +71,9 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
-from compare.io import write_text  # noqa: E402
+from compare.base.io import write_text  # noqa: E402
+from compare.base.scene import load_scene  # noqa: E402
 from compare.physics import fragments  # noqa: E402
-from compare.scene import load_scene  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
 
 T_END = 20.0
@@ -113,7 +113,8 @@ def _timed(fn, repeats):
     return timed["fn"]
 
 
-def _max_rel_error(n, ref):
+def max_rel_error(n, ref):
+    """The largest relative error of n against ref where ref is above 1e-10."""
     big = ref > 1e-10
     return float(np.max(np.abs(n[big] - ref[big]) / ref[big]))
 
@@ -182,11 +183,11 @@ def bench_integrate(case, Ks, repeats=None):
         if K <= 300:
             radau = solve_ivp(rhs, (0.0, T_END), n0, method="Radau", jac=jac, rtol=1e-12,
                               atol=1e-20, t_eval=[T_END]).y[:, -1]
-            check = _max_rel_error(ref, radau)
+            check = max_rel_error(ref, radau)
         rows.append(dict(
             case=case, K=K, compile_s=max(first - run, 0.0), run_s=run, scipy_s=sp_time,
-            speedup=sp_time / run, error=_max_rel_error(ds.concentration.values[0], ref),
-            scipy_error=_max_rel_error(sol.y[:, -1], ref), steps=ds.attrs["n_steps"],
+            speedup=sp_time / run, error=max_rel_error(ds.concentration.values[0], ref),
+            scipy_error=max_rel_error(sol.y[:, -1], ref), steps=ds.attrs["n_steps"],
             rhs=ds.attrs["n_rhs"], lu=ds.attrs["n_lu"], lu_f64=ds.attrs.get("n_lu_f64", -1),
             jac=ds.attrs["n_jac"],
             scipy_nfev=int(sol.nfev), scipy_nlu=int(sol.nlu), scipy_njev=int(sol.njev),

@@ -22,16 +22,16 @@ cheap corner, ratio x rtol x discrete_below.
 
 Errors: |alpha - alpha_ref| / alpha_ref, the same for tau_inf, and the total variation
 distance of the steady distributions summed into the shared radius bins
-(`compare.observables.distribution_by_radius`, sectional pivots carrying their sections).
+(`compare.analysis.observables.distribution_by_radius`, sectional pivots carrying their sections).
 Cost: the median wall time of a full `smoluchowski_model.solve(scene)` call (model build
 included) over repeats after a first call, which also compiles; the first call's time is
 recorded too. Run as a program: one thread each for XLA, OpenBLAS, OpenMP, MKL and Numba
-(`compare.threads`; the page states the settings it ran under).
+(`compare.base.threads`; the page states the settings it ran under).
 """
 
 from __future__ import annotations
 
-from compare.threads import pin_one_thread, thread_settings
+from compare.base.threads import pin_one_thread, thread_settings
 
 # One thread each, where this module is the program (set before numpy and jax load);
 # imported, it leaves the importing process's thread settings alone.
@@ -49,19 +49,16 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
-from compare import names as nm  # noqa: E402
-from compare.agreement import total_variation  # noqa: E402
-from compare.io import write_text  # noqa: E402
-from compare.options import positive_int  # noqa: E402
+from compare.analysis.agreement import total_variation  # noqa: E402
+from compare.base import names as nm  # noqa: E402
+from compare.base.io import write_text  # noqa: E402
+from compare.base.options import positive_int  # noqa: E402
+from compare.base.scene import Scene, load_scene  # noqa: E402
 from compare.physics.crossings import check_correlation  # noqa: E402
-from compare.scene import Scene, load_scene  # noqa: E402
 from reports.benchmarks import accuracy  # noqa: E402
 from smoluchowski_model.model import build_model  # noqa: E402
 
 OUT = accuracy.OUT
-TARGETS = accuracy.TARGETS
-FLOOR = 1e-9          # errors below this are drawn at it
-WHATS = accuracy.WHATS
 
 
 @dataclass(frozen=True)
@@ -193,24 +190,6 @@ def score(rows: list[dict], ref: dict, base: Scene) -> None:
             else math.nan
 
 
-def _err(row, what):
-    return row[{"alpha": "e_alpha", "tau": "e_tau", "distribution": "tv",
-                "all": "e_all"}[what]]
-
-
-def _run_s(row):
-    return row["run_s"]
-
-
-def cheapest(rows, what, X):
-    """The fastest steady row whose error of `what` is at most X, or None."""
-    return accuracy.cheapest([r for r in rows if r["steady"]], lambda r: _err(r, what), X,
-                             cost=_run_s)
-
-
-def pareto(rows, what):
-    """Rows not dominated in (run time, error of `what`), cheapest first."""
-    return accuracy.pareto(rows, lambda r: _err(r, what), cost=_run_s)
 
 
 # ------------------------------------------------------------------------------ mean-field skips
@@ -314,7 +293,7 @@ def base_scene(name) -> Scene:
     if isinstance(name, Scene):
         return name
     if name == "accuracy":
-        from reports.benchmarks.particle_accuracy import accuracy_scene
+        from reports.benchmarks.particle_plan import accuracy_scene
 
         return accuracy_scene()
     return load_scene(name)
@@ -370,7 +349,7 @@ def main(out_dir=None, *, fast: bool = False, scene: str = "accuracy", reuse: bo
         skips = skip_savings(base)
     meta = stored.get("meta") if reuse else None
     if meta is None:
-        from smoluchowski_model.solve import version
+        from smoluchowski_model.version import version
 
         meta = dict(elapsed=time.perf_counter() - start, load0=load0, load1=os.getloadavg()[0],
                     fast=fast, scene_arg=label, version=version(), threads=thread_settings())

@@ -7,10 +7,17 @@ import csv
 import math
 from pathlib import Path
 
-from compare.io import atomic_open
-from compare.scene import Scene
+from compare.base.io import atomic_open
+from compare.base.scene import Scene
 from reports.benchmarks import accuracy
-from reports.benchmarks.smoluchowski_accuracy import FLOOR, TARGETS, WHATS, _err, _run_s, cheapest
+from reports.benchmarks.smoluchowski_rows import (
+    FLOOR,
+    TARGETS,
+    WHATS,
+    cheapest,
+    row_error,
+    run_seconds,
+)
 
 KNOB_COLOURS = dict(rtol="C0", atol="C9", grid_ratio="C1", discrete_below="C2",
                     max_size="C3", discrete="C4", solver="C5", steady_state="C6", corner="C7")
@@ -27,13 +34,13 @@ def figure(rows, base, out: Path) -> Path:
     for ax, what, title in zip(axes, ("alpha", "tau", "distribution"),
                                ("alpha_inf", "tau_inf", "steady distribution (TV distance)")):
         for knob, col in KNOB_COLOURS.items():
-            sel = [r for r in rows if r["knob"] == knob and math.isfinite(_err(r, what))]
+            sel = [r for r in rows if r["knob"] == knob and math.isfinite(row_error(r, what))]
             if not sel:
                 continue
-            ax.scatter([r["run_s"] for r in sel], [max(_err(r, what), FLOOR) for r in sel],
+            ax.scatter([r["run_s"] for r in sel], [max(row_error(r, what), FLOOR) for r in sel],
                        s=16, color=col, label=knob, alpha=0.8,
                        marker="o" if knob != "steady_state" else "s")
-        accuracy.draw_front(ax, rows, lambda r, what=what: _err(r, what), _run_s, FLOOR)
+        accuracy.draw_front(ax, rows, lambda r, what=what: row_error(r, what), run_seconds, FLOOR)
         for X in TARGETS:
             ax.axhline(X, color="0.5", ls=":", lw=0.8)
             ax.annotate(f"{X:.0%}", (ax.get_xlim()[0], X), fontsize=7, color="0.4")

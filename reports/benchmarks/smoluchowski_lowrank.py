@@ -13,7 +13,7 @@ all interleaved in one process, medians of CPU time (and wall time):
   constant:    `ConstantKernel(1.0)`, whose factors are analytic;
   brownian:    (i^1/3 + j^1/3)(i^-1/3 + j^-1/3) as an array (rank 3), and its dense path.
 For each: the rank, the error against a rtol = 1e-12 reference, the threads that did the
-work (compare.threads.busy_threads: one, where the process is pinned to one core). Then
+work (compare.base.threads.busy_threads: one, where the process is pinned to one core). Then
 the dense case once more in a child process on every core with only the one-thread
 variables, to show what they leave to XLA.
 Part 2, the right-hand side alone (aggregation; the fragmentation operator is a dense
@@ -33,8 +33,8 @@ from __future__ import annotations
 import os
 import sys
 
-from compare import threads as pins  # noqa: E402
-from compare.options import Parser, add_fast, add_out  # noqa: E402
+from compare.base import threads as pins  # noqa: E402
+from compare.base.options import Parser, add_fast, add_out  # noqa: E402
 
 _LOADED_BEFORE = [m for m in ("numpy", "jax", "scipy") if m in sys.modules]
 _UNPINNED = [k for k, v in pins.ONE_THREAD.items() if os.environ.get(k) != v]
@@ -61,14 +61,14 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import smoluchowski_model as sm  # noqa: E402
-from compare.io import write_text  # noqa: E402
+from compare.base.io import write_text  # noqa: E402
 from reports.benchmarks.smoluchowski import (  # noqa: E402
     CASES,
     RTOL,
     T_END,
-    _max_rel_error,
     fragmentation_problem,
     interleaved,
+    max_rel_error,
     scipy_constant_problem,
 )
 from smoluchowski_model.kernels import KernelParts  # noqa: E402
@@ -135,7 +135,7 @@ def bench_case(repeats=3, K=K_CASE):
         y = out.y[:, -1] if name == "scipy" else out.concentration.values[0]
         rows.append(dict(kernel=name, cpu_s=cpu, wall_s=wall, vs_scipy=sp / cpu,
                          rank=None if name == "scipy" else int(out.attrs["kernel_rank"]),
-                         error=_max_rel_error(y, ref.concentration.values[0]),
+                         error=max_rel_error(y, ref.concentration.values[0]),
                          busy=[(n, round(t, 2)) for n, t in busy], load=os.getloadavg()[0]))
         r = rows[-1]
         print(f"{name:15s} rank {r['rank']}  CPU {cpu:7.3f} s  wall {wall:7.3f} s  "
@@ -216,7 +216,7 @@ def bench_scaling(Ks=K_SCALING, ranks=RANKS):
 def bench_sectional(repeats=5):
     """The `paper` sectional grid with its shear kernel tabulated: a right-hand side of the
     aggregation against its K n product alone."""
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from smoluchowski_model.grid import sectional_grid
     from smoluchowski_model.kernels import kernel_parts, scene_kernel
     from smoluchowski_model.operators import build_system

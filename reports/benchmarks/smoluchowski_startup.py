@@ -34,7 +34,7 @@ FIRST = """
 import time, json
 t0, c0 = time.perf_counter(), time.process_time()
 import smoluchowski_model as sm
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 sm.enable_compilation_cache()
 t1, c1 = time.perf_counter(), time.process_time()
 ds = sm.solve(load_scene("paper"))
@@ -46,7 +46,7 @@ print(json.dumps(dict(import_s=t1 - t0, solve_s=t2 - t1, import_cpu_s=c1 - c0,
 WARM = """
 import time, json, warnings
 import smoluchowski_model as sm
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 sm.enable_compilation_cache()
 base = load_scene("paper")
 sm.solve(base)

@@ -1,7 +1,7 @@
 """Two Numba threads against one on a `paper` run, with idle OpenMP threads sleeping at once
 (OMP_WAIT_POLICY=PASSIVE) and spinning about a millisecond first (GOMP_SPINCOUNT =
-`compare.threads.SPIN_IDLE`, what `compare.threads.set_wait_policy` picks where every thread
-has a free core).
+`compare.base.threads.SPIN_IDLE`, what `compare.base.threads.set_wait_policy` picks where every
+thread has a free core).
 
 Windows of the run from saved states (seed 0; t = 50, dense, and t = 300, steady: made once
 under reports/out/bench/threads/), each wait setting in a fresh process (OpenMP reads it at
@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from compare.io import OUT_ROOT
+from compare.analysis.places import OUT_ROOT
 
 STATES = ((50.0, 300), (300.0, 2000))      # (t, steps of the window)
 WAITS = ("sleep", "spin")
@@ -39,7 +39,7 @@ def make_states() -> None:
     """The saved states of the `paper` run (seed 0), made where missing."""
     import numba
 
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from particle_model import checkpoint as ck
     from particle_model.engine import Simulation
 
@@ -58,7 +58,7 @@ def child(repeats: int) -> dict:
     """In this process: each window with one and two threads, alternately."""
     import numba
 
-    from compare.scene import load_scene
+    from compare.base.scene import load_scene
     from particle_model import checkpoint as ck
     from particle_model.engine import Simulation
 
@@ -89,7 +89,7 @@ def _medians(rows: dict, part: int) -> dict:
 
 
 def wait_env(wait: str) -> dict:
-    from compare.threads import SPIN_IDLE
+    from compare.base.threads import SPIN_IDLE
 
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     env.update(NUMBA_NUM_THREADS="2", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
@@ -100,7 +100,7 @@ def wait_env(wait: str) -> dict:
 
 
 def main(out_dir=None, *, repeats: int = 3, busy: int = 0) -> str:
-    from compare.threads import runnable_others
+    from compare.base.threads import runnable_others
 
     make_states()
     others = runnable_others()
@@ -133,7 +133,7 @@ def main(out_dir=None, *, repeats: int = 3, busy: int = 0) -> str:
     if out_dir is not None:
         from pathlib import Path
 
-        from compare.io import write_text
+        from compare.base.io import write_text
 
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         write_text(Path(out_dir) / "threads.md", text + "\n")

@@ -25,7 +25,7 @@ formation, formation_renewal and formation_crossing at every point. A point shar
 
 Data (both committed):
 - `points.csv`: one row per particle realization or mean-field solve (`COLUMNS`); `key` names
-  the row (a realization: `particle_<key>_seed<S>`, `compare.keys.particle_name`, the name
+  the row (a realization: `particle_<key>_seed<S>`, `compare.base.keys.particle_name`, the name
   `compare run` gives its file; a solve: `meanfield_<closure>_<hash>`), `point` the
   parameter point (the scene's content hash without [meanfield]), so the mean-field rows of
   a point sit beside its particle rows. Columns: the parameters of the
@@ -37,7 +37,7 @@ Data (both committed):
   particle run: since the resume, `resumed` true); `version` (package + git commit);
   `finished` (UTC); `note` (warnings, or the failure of a mean-field solve);
 - `summaries.nc`: per row (dimension `row`, the key) the steady distribution on the shared
-  radius bins (`compare.observables.radius_bins` up to N0), the fragments-per-event counts
+  radius bins (`compare.analysis.observables.radius_bins` up to N0), the fragments-per-event counts
   and <a>(t) as block means on about 200 times. A realization's distribution is the mean of
   its size snapshots in the steady window: every t_end / 500 (`SNAPSHOTS` of
   `particle_model.realization`, as `compare run` takes them) in rows computed since the

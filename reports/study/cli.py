@@ -8,8 +8,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from compare.io import find_in_repository, looked_for, repository_here
-from compare.options import Parser, add_cluster, add_out, add_quiet, positive_int
+from compare.analysis.places import find_in_repository, looked_for, repository_here
+from compare.base.options import Parser, add_cluster, add_out, add_quiet, positive_int
 from reports.study.definition import CSV_NAME, FOLDER, GROUPS, NC_NAME, Study, get_study
 from reports.study.fill import fill, status
 from reports.study.page import render
@@ -24,8 +24,8 @@ def locate(study: Study, out: str | Path | None = None) -> tuple[Study, bool]:
     found). out: the folder given by --out (taken as it is). Else the study's own folder
     (reports/paper for the full study) is looked for from the current folder: in the
     repository it is inside, then in the checkout this package was loaded from
-    (`compare.io.find_in_repository`); where there is none, the repository's (or, outside
-    one, the current folder's) is where `fill` starts it. The checkpoints go with it."""
+    (`compare.analysis.places.find_in_repository`); where there is none, the repository's (or,
+    outside one, the current folder's) is where `fill` starts it. The checkpoints go with it."""
     if out is not None:
         folder = Path(out)
         return replace(study, folder=folder), (folder / CSV_NAME).exists()
@@ -95,14 +95,14 @@ def _parser() -> argparse.ArgumentParser:
                         "<a>(t) under the current steady-window rule")
     sub.add_parser("rekey", parents=[common],
                    help="rename the particle rows to the key `compare run` gives a realization "
-                        "(compare.keys; rows of an earlier version of the study)")
+                        "(compare.base.keys; rows of an earlier version of the study)")
     m = sub.add_parser("merge", parents=[common], help="add another folder's rows")
     m.add_argument("other", help="folder with the other points.csv and summaries.nc")
     return p
 
 
 def cli(argv: list[str] | None = None) -> int:
-    from compare.threads import set_wait_policy
+    from compare.base.threads import set_wait_policy
 
     args = _parser().parse_args(argv)
     set_wait_policy()                 # this entry point's settings, before any work

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from compare import observables as ob
-from compare.scene import Scene
+from compare.analysis import observables as ob
+from compare.base import names
+from compare.base.scene import Scene
 from reports.study.definition import (
     Point,
     Study,
@@ -127,13 +127,16 @@ def estimate_text(e: ob.Estimate | None, spec=".4g", runaway: int = 0) -> str:
     return f"{e.value:{spec}}" + (f" ({away})" if away else "")
 
 
-def _rel(a: ob.Estimate | None, b: ob.Estimate | None) -> str:
+def change_text(a: ob.Estimate | None, b: ob.Estimate | None) -> str:
+    """b against a as a signed percentage ("+12.3%"), "-" where either is missing."""
     if a is None or b is None or not (math.isfinite(a.value) and math.isfinite(b.value)):
         return "-"
     return f"{b.value / a.value - 1:+.1%}"
 
 
-def _primary(study: Study) -> str:
+def primary_closure(study: Study) -> str:
+    """The closure the study's pages lead with: the base scene's, where the study solves it,
+    else its last."""
     c = study.base.meanfield.closure
     return c if c in study.closures else study.closures[-1]
 
@@ -141,7 +144,7 @@ def _primary(study: Study) -> str:
 MIN_SWEEP_POINTS = 3   # a sweep's finding needs at least this many points of a rule
 
 
-def _sweep_views(data: Data, variants: dict, group: str, closure: str, model: str) -> dict:
+def sweep_views(data: Data, variants: dict, group: str, closure: str, model: str) -> dict:
     """{rule: [(value, PointView)]} over a group: the points with `model`'s data (rules
     with fewer than MIN_SWEEP_POINTS of them left out)."""
     out = {}

@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from compare import keys
-from compare.errors import UsageError
-from compare.io import OUT_ROOT, PAPER_DATA
-from compare.scene import Scene, load_scene
+from compare.analysis.places import OUT_ROOT, PAPER_DATA
+from compare.base import keys
+from compare.base.errors import UsageError
+from compare.base.scene import Scene, load_scene
 
 FOLDER = PAPER_DATA
 CHECKPOINTS = OUT_ROOT / "study"
@@ -158,7 +158,7 @@ class Study:
 
     def particle_row(self, p: Point, seed: int) -> RowSpec:
         """Realization `seed` of point p, keyed as `compare run` keys it
-        (`compare.keys.particle_name`), so the two find each other's realizations."""
+        (`compare.base.keys.particle_name`), so the two find each other's realizations."""
         return RowSpec(p, "particle", seed, "", p.scene, keys.particle_name(p.scene, seed),
                        str(Path(self.checkpoints) / self.name
                            / keys.checkpoint_name(p.scene, seed)))
@@ -199,9 +199,9 @@ def full_study() -> Study:
 
 
 def tiny_study() -> Study:
-    """The same study on the `tiny` scale's scenes (compare/sweep.py), for the tests: every
+    """The same study on the `tiny` scale's scenes (compare/analysis/sweep.py), for the tests: every
     code path in seconds; its numbers mean nothing."""
-    from compare.sweep import get_scale
+    from compare.analysis.sweep import get_scale
 
     # weak aggregates (gamma 1), so that the few tau_f see break-ups
     base = get_scale("tiny").base_scene().updated({"meanfield.kernel": "ghost",

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from reports.study.data import Data, _primary
+from compare.base import names
+from reports.study.data import Data, primary_closure
 from reports.study.definition import (
     CLOSURES,
 )
@@ -43,7 +43,7 @@ def draw_study_figures(data: Data) -> dict:
     study = data.study
     variants = [v for v in study.variants]
     styles = dict(zip(CLOSURES, (":", "-.", "--", "-")))
-    primary = _primary(study)
+    primary = primary_closure(study)
     figs = {}
 
     # Fig. 2: <a>(t) at the base point

@@ -26,7 +26,7 @@ def fill(study: Study, *, folder: Path | None = None, workers: int | None = None
          progress: bool = True) -> dict:
     """Compute the study's missing rows (at most `limit`, of the groups `only`) and add
     each to the data as it finishes. Returns {"planned", "present", "computed", "failed"}."""
-    from compare.cluster import compute
+    from compare.analysis.cluster import compute
 
     store = Store(folder or study.folder)
     bad = sorted(set(only) - set(GROUPS))

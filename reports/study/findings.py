@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import re
 
-from reports.study.data import Data, _sweep_views
+from reports.study.data import Data, sweep_views
 from reports.study.definition import READINGS
 
 __all__ = ["finding_cells", "findings_matrix", "findings_table"]
@@ -37,7 +37,7 @@ def finding_cells(data: Data) -> list[dict]:
             rules = {r: data.view(data.point(v), closure) for r, v in variants.items()}
             rules = {r: v for r, v in rules.items()
                      if v is not None and getattr(v, f"alpha_{model}") is not None}
-            sweeps = {g: _sweep_views(data, variants, g, closure, model)
+            sweeps = {g: sweep_views(data, variants, g, closure, model)
                       for g in ("gamma", "N0", "df")}
             sweeps = {g: s for g, s in sweeps.items() if s}
             tag = "(particles" if model == "particle" else "(mean field"

@@ -12,9 +12,9 @@ import numpy as np
 from reports.study.data import (
     MIN_SWEEP_POINTS,
     Data,
-    _primary,
-    _rel,
+    change_text,
     estimate_text,
+    primary_closure,
 )
 from reports.study.definition import (
     CSV_NAME,
@@ -44,10 +44,11 @@ def _estimate_rows(data: Data, points: list[tuple[str, Point | None]]) -> list[s
         cells = [label, estimate_text(v.alpha_particle, runaway=v.runaway) if v else "-"]
         mfs = [data.view(p, c) if p else None for c in study.closures]
         cells += [f"{estimate_text(m.alpha_meanfield)} "
-                  f"({_rel(v.alpha_particle, m.alpha_meanfield)})" if m else "-" for m in mfs]
+                  f"({change_text(v.alpha_particle, m.alpha_meanfield)})" if m else "-"
+                  for m in mfs]
         cells.append(estimate_text(v.tau_particle, runaway=v.runaway) if v else "-")
-        cells += [f"{estimate_text(m.tau_meanfield)} ({_rel(v.tau_particle, m.tau_meanfield)})"
-                  if m else "-" for m in mfs]
+        cells += [f"{estimate_text(m.tau_meanfield)} "
+                  f"({change_text(v.tau_particle, m.tau_meanfield)})" if m else "-" for m in mfs]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -63,7 +64,7 @@ def _convergence_table(data: Data, group: str) -> list[str]:
     against the group's first value (the base)."""
     study = data.study
     values = next(v for g, _, v in study.groups if g == group)
-    primary = _primary(study)
+    primary = primary_closure(study)
     lines = [f"| variant | {group} | alpha_inf particles | change | alpha_inf {primary} | "
              f"change | tau_inf particles | change | tau_inf {primary} | change |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -77,7 +78,8 @@ def _convergence_table(data: Data, group: str) -> list[str]:
             for q in ("alpha", "tau"):
                 for m in ("particle", "meanfield"):
                     e = getattr(v, f"{q}_{m}")
-                    cells += [estimate_text(e), _rel(getattr(ref, f"{q}_{m}") if ref else None, e)
+                    cells += [estimate_text(e),
+                              change_text(getattr(ref, f"{q}_{m}") if ref else None, e)
                               if x != values[0] else ""]
             lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -89,7 +91,7 @@ def _reading(data: Data) -> list[str]:
 
     study = data.study
     base = study.base.aggregates
-    primary = _primary(study)
+    primary = primary_closure(study)
     lines = []
     G = agg_laws.strength_prefactor
     factor = G(base.gamma, base.df, 0.6) / G(base.gamma, base.df, 0.0)
@@ -149,7 +151,7 @@ def _reading(data: Data) -> list[str]:
                 ea = getattr(a, f"alpha_{m}") if a else None
                 eb = getattr(b, f"alpha_{m}") if b else None
                 if ea and eb:
-                    parts.append(f"{var.label} {_rel(ea, eb)}")
+                    parts.append(f"{var.label} {change_text(ea, eb)}")
             if parts:
                 lines.append(f"- {who} alpha_inf from {group} = {values[0]:g} to "
                              f"{values[-1]:g}: " + ", ".join(parts) + ".")
@@ -276,7 +278,7 @@ def _missing_table(data: Data) -> list[str]:
 
 def render(study: Study, folder: Path | None = None) -> Path:
     """report.md and its figures from points.csv and summaries.nc alone."""
-    from reports._page import provenance, write_page
+    from reports.pages import provenance, write_page
 
     out = Path(folder or study.folder)
     start = time.perf_counter()
@@ -285,7 +287,7 @@ def render(study: Study, folder: Path | None = None) -> Path:
     prov = provenance(b := study.base, command=f"python -m reports.study render"
                                                f"{_study_flag(study)}", seeds=study.seeds)
     figs = study_figures(data, out)
-    primary = _primary(study)
+    primary = primary_closure(study)
     n_part = sum(r.model == "particle" for r in data.planned)
     have_part = sum(1 for r in data.planned if r.model == "particle" and r.key in data.rows)
     n_mf = len(data.planned) - n_part

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from reports.study.data import Data, _rel
+from reports.study.data import Data, change_text
 from reports.study.definition import Point
 
 __all__ = ["prediction_stats", "prediction_lines", "answer_lines", "dt_limit_lines", "dt_fit",
@@ -103,7 +103,7 @@ def answer_lines(data: Data) -> list[str]:
     if all(v is not None and v.alpha_meanfield is not None for v in ends):
         f3 = ends[1].alpha_meanfield.value / ends[0].alpha_meanfield.value - 1
         bb = ends[3].alpha_meanfield.value / ends[2].alpha_meanfield.value - 1
-        pp = _rel(ends[0].alpha_particle, ends[1].alpha_particle)
+        pp = change_text(ends[0].alpha_particle, ends[1].alpha_particle)
         lines.append(f"5. The dt caveat: from run.dt = {values[0]:g} to {later:g} "
                      f"(large-scale base point) the particles' alpha_inf moves {pp}, "
                      f"`{best}`'s {bb:+.1%}, `formation_crossing`'s {f3:+.1%} (it counts every "

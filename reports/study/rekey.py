@@ -3,7 +3,7 @@
 Rows computed before the study and the runner shared one key are named
 particle_<point>_seed<S>, <point> the content hash of the point's scene without [meanfield]
 (its run.seed and run.realizations included). `rekey` renames each to
-`compare.keys.particle_name(scene, S)` of the scene stored with it (summaries.nc), in
+`compare.base.keys.particle_name(scene, S)` of the scene stored with it (summaries.nc), in
 points.csv, summaries.nc and rewindow.csv; every value is kept as it is, and the mean-field
 rows keep their keys. It refuses (changing nothing) where a row's key is neither the old
 name nor the new one of its stored scene and seed, where a row has no stored scene, or where
@@ -18,10 +18,10 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from compare import keys
-from compare.errors import UsageError
-from compare.io import atomic_open
-from compare.scene import Scene
+from compare.base import keys
+from compare.base.errors import UsageError
+from compare.base.io import atomic_open
+from compare.base.scene import Scene
 from reports.study.rewindow import REWINDOW_NAME
 from reports.study.store import Store
 

@@ -1,6 +1,6 @@
 """The particle rows' alpha_inf and tau_inf under the steady-window rule of
-`compare.observables.steady_window`, recomputed from the stored <a>(t), and how much the rule
-moved them (`rewindow.csv`, which the page summarises).
+`compare.analysis.observables.steady_window`, recomputed from the stored <a>(t), and how much the
+rule moved them (`rewindow.csv`, which the page summarises).
 
 A row stores <a>(t) as block means over 1/200 of the run (2.5 tau_f at t_end = 500, half the
 running-mean window), so the new window's mean is a mean of whole blocks, as exact as the
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import observables as ob
-from compare.io import atomic_open
-from compare.scene import Scene
+from compare.analysis import observables as ob
+from compare.base.io import atomic_open
+from compare.base.scene import Scene
 from reports.study.rows import ran_away
 from reports.study.store import Store
 
@@ -116,8 +116,8 @@ def summary_lines(changes: list[dict], keys=None) -> list[str]:
     ia, it = int(np.argmax(np.abs(da))), int(np.argmax(np.abs(dt)))
     return [
         f"The particle rows' alpha_inf and tau_inf are those of the steady-window rule of "
-        f"`compare.observables.steady_window` (start by the marginal standard error, then no "
-        f"trend, no start transient and no offset from the run's last part within the "
+        f"`compare.analysis.observables.steady_window` (start by the marginal standard error, "
+        f"then no trend, no start transient and no offset from the run's last part within the "
         f"noise), recomputed from the stored <a>(t) of {len(rows)} realizations "
         f"(`{REWINDOW_NAME}`; `python -m reports.study rewindow`). Against the earlier "
         f"half-against-half rule:",

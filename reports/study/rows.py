@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from compare import observables as ob
-from compare.scene import Scene
+from compare.analysis import observables as ob
+from compare.base import names
+from compare.base.scene import Scene
 from reports.study.definition import (
     MEANFIELD_ERRORS,
     SAMPLES,
@@ -27,8 +27,8 @@ RUNAWAY_NOTE = "runaway growth"
 @functools.lru_cache(maxsize=1)
 def code_version() -> str:
     """Package version + short git commit of the code that computes a row."""
-    from reports._page import git_version
-    from smoluchowski_model.solve import version
+    from reports.pages import git_version
+    from smoluchowski_model.version import version
 
     return f"{version()}+{git_version()}"
 
@@ -98,7 +98,7 @@ def _particle_row(scene: Scene, seed: int, checkpoint: str | None) -> tuple[dict
     one replaced (a warning, in the note), a damaged one a failure of the row that names
     the file (never deleted here); runaway growth by the runner's rules is a row that says
     so, a step too long for the fastest aggregates (`TooLongStep`) a failure."""
-    from compare.comparison import particle_steady_counts
+    from compare.analysis.comparison import particle_steady_counts
     from particle_model.realization import (
         RunawayGrowth,
         StaleCheckpointReplaced,
@@ -170,7 +170,7 @@ def _meanfield_row(scene: Scene) -> tuple[dict, dict]:
                         tau_inf=float(ds.attrs["tau_inf"]))
     n_end = ds[names.STEADY_DISTRIBUTION].values
     measured["n_aggregates"] = float(n_end.sum())
-    # per pivot (a whole section) on a sectional grid, as compare.comparison does
+    # per pivot (a whole section) on a sectional grid, as compare.analysis.comparison does
     _, dist = ob.distribution_by_radius(n_end, scene.particles.r1, scene.aggregates.df,
                                         edges, sizes=ds[names.SIZE].values)
     ts, ys = downsample(ds[names.TIME].values, ds[names.MEAN_SIZE].values)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import names
-from compare.io import atomic_open
+from compare.base import names
+from compare.base.io import atomic_open
 from reports.study.definition import (
     CSV_NAME,
     LOCK_NAME,
@@ -163,7 +163,7 @@ class Store:
         return read_csv(self.csv)
 
     def summaries(self) -> dict[str, dict]:
-        from compare.io import read_dataset
+        from compare.base.io import read_dataset
 
         return summaries_from_dataset(read_dataset(self.nc)) if self.nc.exists() else {}
 
@@ -200,7 +200,7 @@ class Store:
         return len(added)
 
     def _write(self, update) -> None:
-        from compare.io import write_dataset
+        from compare.base.io import write_dataset
 
         with self.locked():
             rows, sums = self.rows(), self.summaries()

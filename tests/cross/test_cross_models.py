@@ -6,7 +6,7 @@
 - Early pure aggregation from separated primaries: collision rates per size pair against
   the mean field's shear and ghost kernels, in the band of the particle engine's test
   (tests/particle_model/test_rates.py: 0.75 .. 1 + 3 sigma); and the early growth of <a>
-  through `compare.agreement`, which accepts the right kernel and rejects twice the shear
+  through `compare.analysis.agreement`, which accepts the right kernel and rejects twice the shear
   kernel.
 - Where the closure is not exact: touching fragments re-merge. After a binary break-up the
   two pieces touch; by the symmetry of the Gaussian flow (u -> -u, and x -> -x with
@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from compare import agreement as agr
-from compare import measure
-from compare import measured_meanfield as mmf
-from compare.observables import Estimate
+from compare.analysis import agreement as agr
+from compare.analysis import measure
+from compare.analysis import measured_meanfield as mmf
+from compare.analysis.observables import Estimate
+from compare.base.scene import Scene, load_scene
 from compare.physics import aggregates, fragments, shear
-from compare.scene import Scene, load_scene
 
 # ------------------------------------------------------------------------ fragmentation
 A0, N_AGG, REALIZATIONS = 128, 40, 1000
@@ -310,7 +310,7 @@ def test_mean_field_with_measured_kernel_and_closure_against_the_theoretical_one
 @pytest.mark.slow
 def test_mean_field_with_measured_kernel_and_closure_reproduces_the_particles(
         decisive_table):
-    """Measured net of sibling re-merges (compare.measure, tallies="net"), the mean field's
+    """Measured net of sibling re-merges (compare.analysis.measure, tallies="net"), the mean field's
     alpha_inf and tau_inf agree with the particles' within 2 standard errors of theirs and
     3 %."""
     t = decisive_table

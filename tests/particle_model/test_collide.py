@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from compare.scene import Scene
+from compare.base.scene import Scene
 from particle_model import (
     brute_force,
     cells,

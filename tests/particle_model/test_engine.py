@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare import names as nm
-from compare.scene import Scene, load_scene
-from compare.threads import one_thread_env
+from compare.base import names as nm
+from compare.base.scene import Scene, load_scene
+from compare.base.threads import one_thread_env
 from particle_model import checkpoint as ckpt
 from particle_model.engine import Simulation
 

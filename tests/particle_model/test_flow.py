@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from compare.base.scene import Scene
 from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_law_module
-from compare.scene import Scene
 from particle_model import flow
 
 

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from compare.base.scene import Scene
 from compare.physics import aggregates as laws
 from compare.physics import fragments as frag_law
-from compare.scene import Scene
 from particle_model import fragment, motion
 
 L = 4.0

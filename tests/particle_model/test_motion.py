@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 
+from compare.base.scene import Scene
 from compare.physics import aggregates as laws
 from compare.physics import modes as mode_laws
-from compare.scene import Scene
 from particle_model import flow, motion
 
 

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from compare.base.scene import Scene
 from compare.physics import modes as mode_laws
 from compare.physics import shear
-from compare.scene import Scene
 from particle_model import flow
 from particle_model.engine import Simulation
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare import names
-from compare.scene import load_scene
+from compare.base import names
+from compare.base.scene import load_scene
 
 
 def small_scene():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from compare.base.scene import load_scene
 from compare.physics import aggregates as ag
-from compare.scene import load_scene
 
 
 def test_primary_values():

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import integrate, stats
 
+from compare.base.scene import load_scene
 from compare.physics import fragments as fr
-from compare.scene import load_scene
 from particle_model import sampling
 
 RULES = ("large_scale", "erosion", "uniform")

@@ -16,10 +16,10 @@ import math
 import numpy as np
 import pytest
 
+from compare.base.scene import load_scene
 from compare.physics import modes as md
 from compare.physics import passage as ps
 from compare.physics import shear as sh
-from compare.scene import load_scene
 
 
 @pytest.fixture(scope="module")

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
+from compare.base.scene import load_scene
 from compare.physics import crossings as cr
 from compare.physics import modes as md
 from compare.physics import shear as sh
-from compare.scene import load_scene
 
 PAPER = load_scene("paper")
 

@@ -9,9 +9,9 @@ import pytest
 
 import smoluchowski_model as sm
 from compare import cli
+from compare.base.scene import MeanField, Scene, SceneError, load_scene
 from compare.physics import aggregates as agg_laws
 from compare.physics import shear as shear_laws
-from compare.scene import MeanField, Scene, SceneError, load_scene
 from smoluchowski_model import grid as grids
 from smoluchowski_model.model import auto_grids, build_model
 

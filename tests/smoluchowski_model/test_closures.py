@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import smoluchowski_model  # noqa: F401
+from compare.base.scene import load_scene
 from compare.physics import fragments
 from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_laws
-from compare.scene import load_scene
 from smoluchowski_model import closures
 from smoluchowski_model.grid import discrete_grid, sectional_grid
 from smoluchowski_model.kernels import SETTLING, SHEAR

@@ -4,7 +4,7 @@ hash of results computed before they existed is kept), and what they scale in th
 import numpy as np
 import pytest
 
-from compare.scene import SceneError, load_scene
+from compare.base.scene import SceneError, load_scene
 from smoluchowski_model.model import build_model
 
 # the content hash of a paper-study scene as stored with its rows in reports/paper/points.csv,

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import names
+from compare.analysis.sweep import get_scale
+from compare.base import names
 from compare.physics import aggregates as agg_laws
 from compare.physics import fragments as fr
 from compare.physics import shear as shear_laws
-from compare.sweep import get_scale
 from smoluchowski_model.events import fragments_per_event, model_of
 
 # the small grid of these scenes lets a little erosion mass through its end: no matter here

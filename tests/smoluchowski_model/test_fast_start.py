@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from compare.base.scene import load_scene
 from compare.physics import crossings as crossing_laws
 from compare.physics import shear as shear_laws
-from compare.scene import load_scene
 from smoluchowski_model import cache, closures, kernels
 from smoluchowski_model.model import build_model
 

@@ -7,9 +7,9 @@ import pytest
 from scipy import special
 
 import smoluchowski_model  # noqa: F401
+from compare.base.scene import load_scene
 from compare.physics import modes as mode_laws
 from compare.physics import shear as shear_laws
-from compare.scene import load_scene
 from smoluchowski_model import kernels
 from smoluchowski_model.grid import sectional_grid
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import cli, runner
-from compare.scene import load_scene
+from compare import cli
+from compare.analysis import runner
+from compare.base.scene import load_scene
 from smoluchowski_model.progress import Progress
 
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import names
+from compare.base import names
+from compare.base.scene import load_scene
 from compare.physics import shear as shear_laws
-from compare.scene import load_scene
 from smoluchowski_model.closures import MeasuredClosure
 from smoluchowski_model.kernels import ConstantKernel, scene_kernel
 from smoluchowski_model.sensitivity import kernel_tables, sensitivity

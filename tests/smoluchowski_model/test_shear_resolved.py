@@ -13,10 +13,10 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from compare.errors import UsageError
+from compare.base.errors import UsageError
+from compare.base.scene import load_scene
 from compare.physics import passage as ps
 from compare.physics import shear as sh
-from compare.scene import load_scene
 from smoluchowski_model import shear_resolved as sr
 from smoluchowski_model import solve
 from smoluchowski_model.grid import discrete_grid, sectional_grid

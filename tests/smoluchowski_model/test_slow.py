@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
+from compare.base.scene import load_scene
 from compare.physics import shear as shear_laws
-from compare.scene import load_scene
 from smoluchowski_model import closures
 from smoluchowski_model.grid import sectional_grid
 

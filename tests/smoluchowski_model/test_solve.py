@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import names
-from compare.io import read_dataset, write_dataset
-from compare.scene import load_scene
+from compare.base import names
+from compare.base.io import read_dataset, write_dataset
+from compare.base.scene import load_scene
 from smoluchowski_model.closures import MeasuredClosure
 from smoluchowski_model.model import build_model
 

@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 import pytest
 
-from compare.scene import load_scene
+from compare.base.scene import load_scene
 from particle_model import brute_force, collide, flow
 from particle_model.engine import Simulation, Skips
 from particle_model.output import to_dataset
@@ -229,7 +229,7 @@ def test_benchmark_measures_every_skip():
     """`reports.benchmarks.particle_skips` times each skip on and off (tiny run here):
     one line per skip, and the skip-off runs do the work the skip avoids."""
     from reports.benchmarks import particle_skips as ps
-    from reports.benchmarks.particle_accuracy import accuracy_scene
+    from reports.benchmarks.particle_plan import accuracy_scene
 
     scene = accuracy_scene().updated({"particles.N0": 1000, "run.t_end": 1.0})
     runs = {f"skip:{v}": [ps.skip_run(v, scene.to_json(), 0)] for v in ps.SKIP_VARIANTS}
@@ -252,8 +252,8 @@ def test_target_error_stops_at_the_first_sufficient_realization(monkeypatch):
     """With run.target_error the runs stop at the first R >= 3 whose standard error of
     alpha_inf is within the target (checked by brute force on the full set); the runs made
     are the first R of the full set, bit for bit; a target no R meets runs them all."""
-    from compare import observables as ob
-    from compare import runner
+    from compare.analysis import observables as ob
+    from compare.analysis import runner
 
     scene = _scene(particles__N0=1500, run__t_end=3.0, run__dt=0.05, run__realizations=6)
     full = runner.run_particle(scene, progress=False)

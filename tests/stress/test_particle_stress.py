@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 import particle_model
-from compare import names as nm
+from compare.base import names as nm
+from compare.base.scene import SceneError, load_scene
 from compare.physics import aggregates as laws
-from compare.scene import SceneError, load_scene
 from particle_model import checkpoint as ckpt
 from particle_model import flow, fragment
 from particle_model.engine import Simulation
@@ -377,7 +377,7 @@ def test_pure_aggregation():
 
 # -- interrupted runs and checkpoints --------------------------------------------------
 
-_CHILD = ("import sys, particle_model; from compare.scene import load_scene; "
+_CHILD = ("import sys, particle_model; from compare.base.scene import load_scene; "
           "particle_model.run(load_scene(sys.argv[1]), seed=12, checkpoint=sys.argv[2], "
           "checkpoint_every=0.0)")
 

@@ -44,9 +44,9 @@ import scipy.linalg
 from scipy import special
 
 import smoluchowski_model as sm
-from compare import names as nm
+from compare.base import names as nm
+from compare.base.scene import load_scene
 from compare.physics import fragments
-from compare.scene import load_scene
 from smoluchowski_model.closures import daughters_on_grid
 from smoluchowski_model.grid import discrete_grid, sectional_grid
 

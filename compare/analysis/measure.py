@@ -26,7 +26,7 @@ tau_inf. "all" takes every contact and break-up of the whole run.
 Single sizes are too rare for a per-pair estimate beyond the smallest sizes, so
 `kernel_on_grid` and `breakup_on_grid` pool the tallies on logarithmic size classes and
 carry the measured/theoretical ratio of each class onto every size in it; that is what is
-fed to the mean-field solver (`compare.measured_meanfield`), the decisive test of the
+fed to the mean-field solver (`compare.analysis.measured_meanfield`), the decisive test of the
 closure.
 
 `separated_start_run` starts a pure-aggregation run from non-overlapping positions: from a
@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from compare import names
-from compare.scene import Scene
+from compare.base import names
+from compare.base.scene import Scene
 
 __all__ = [
     "MeasuredKernel",
@@ -243,7 +243,8 @@ def size_classes(max_size: int, *, per_octave: int = 2, exact_below: int = 4) ->
     return np.asarray(edges, dtype=int)
 
 
-def _class_of(S: int, edges: np.ndarray) -> np.ndarray:
+def class_of(S: int, edges: np.ndarray) -> np.ndarray:
+    """The class of each size 1..S in the classes that start at `edges` (0-based)."""
     return np.searchsorted(edges, np.arange(1, S + 1), side="right") - 1
 
 
@@ -274,7 +275,7 @@ def pooled_kernel(mk: MeasuredKernel, theory: dict, *, row: int | None = None,
     else:
         C, X = mk.collisions[row - 1], mk.exposure[row - 1]
         T = {k: np.asarray(v, float)[row - 1] for k, v in theory.items()}
-    cls = _class_of(S, edges)
+    cls = class_of(S, edges)
     n = edges.size - 1
     sC = np.bincount(cls, C, n)
     sX = np.bincount(cls, X, n)
@@ -306,7 +307,7 @@ def kernel_on_grid(mk: MeasuredKernel, theory: np.ndarray, *, edges=None,
     theory = np.asarray(theory, float)
     S = theory.shape[0]
     edges = size_classes(S) if edges is None else edges
-    cls = _class_of(S, edges)
+    cls = class_of(S, edges)
     n = edges.size - 1
     exposed = mk.exposure > 0
     E = mk.expected(theory) * exposed
@@ -342,7 +343,7 @@ def breakup_on_grid(mb: MeasuredBreakup, binary: np.ndarray, *, edges=None,
     """
     S = mb.rate.size
     edges = size_classes(S) if edges is None else edges
-    cls = _class_of(S, edges)
+    cls = class_of(S, edges)
     n = edges.size - 1
     sB = np.bincount(cls, mb.events, n)
     sE = np.bincount(cls, mb.exposure, n)

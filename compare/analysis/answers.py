@@ -7,17 +7,17 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from compare.scene import Scene
+from compare.base.scene import Scene
 
 __all__ = ["realization_answer", "answers", "alpha_of"]
 
 
 def realization_answer(ds, scene: Scene) -> dict:
     """The attributes a particle realization's file carries: its alpha_inf and tau_inf with
-    their errors (`compare.observables.relaxation`), its steady window and whether it found
+    their errors (`compare.analysis.observables.relaxation`), its steady window and whether it found
     one (a run without one warns, `NotSteadyWarning`)."""
-    from compare import names
-    from compare import observables as ob
+    from compare.analysis import observables as ob
+    from compare.base import names
 
     a, a_se, tau, tau_se, win = ob.relaxation(ds[names.TIME].values,
                                               ds[names.MEAN_SIZE].values,
@@ -30,9 +30,9 @@ def realization_answer(ds, scene: Scene) -> dict:
 def answers(paths, scene: Scene) -> list[str]:
     """alpha_inf and tau_inf per model from the files `run_models` wrote or found, each
     rounded to its standard error (across realizations; of one, its own time average)."""
-    from compare import names
-    from compare import observables as ob
-    from compare.folder import read_result
+    from compare.analysis import observables as ob
+    from compare.analysis.folder import read_result
+    from compare.base import names
 
     runs = [read_result(p) for p in paths if Path(p).name.startswith("particle_")]
     meanfield = [read_result(p) for p in paths if Path(p).name.startswith("smoluchowski_")]
@@ -61,7 +61,7 @@ def answers(paths, scene: Scene) -> list[str]:
 
 def alpha_of(ds, scene: Scene) -> float:
     """One realization's alpha_inf, quietly where it is not steady."""
-    from compare import observables as ob
+    from compare.analysis import observables as ob
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ob.NotSteadyWarning)

@@ -1,5 +1,5 @@
 """A scene field's rule (type, range, choices, words it also accepts) and the check of one
-value against it, with the base class of the scene's sections (`compare.scene`).
+value against it, with the base class of the scene's sections (`compare.base.scene`).
 
 A value that breaks its rule raises `SceneError` naming the field, the value and what is
 allowed. Nothing is coerced silently: an integer is accepted where a float is expected, since
@@ -13,7 +13,7 @@ import math
 from dataclasses import field
 from typing import Any, Mapping
 
-from compare.errors import UsageError
+from compare.base.errors import UsageError
 
 __all__ = ["SceneError", "Section", "allowed_text", "check_value", "spec"]
 

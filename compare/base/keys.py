@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from compare.scene import MeanField, Scene
+from compare.base.scene import MeanField, Scene
 
 __all__ = ["KEY_MEANFIELD", "particle_scene", "particle_key", "particle_name",
            "particle_file_name", "checkpoint_name", "smoluchowski_file_name",

@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.calibration_solves import Solves
-from compare.errors import UsageError
-from compare.scene import CALIBRATED, Scene
+from compare.analysis.calibration_solves import Solves
+from compare.base.errors import UsageError
+from compare.base.scene import CALIBRATED, Scene
 
 __all__ = ["PARAMETERS", "TARGETS", "Observation", "Points", "Calibration", "read_points",
            "point_scene", "calibrate", "holdout_mask", "SE_FLOOR"]

@@ -16,9 +16,9 @@ their standard errors are the reference row. Read it as a change of one part at 
   closure expresses (correlations the mean field has no term for, e.g. fragments that
   re-merge); the interaction, mm - mt - tm + tt, says whether the two shares add.
 
-The measured kernel and closure are those of `compare.measure` (`kernel_on_grid` with the
+The measured kernel and closure are those of `compare.analysis.measure` (`kernel_on_grid` with the
 scene's kernel as the shape within each size class, `breakup_on_grid`), and the four
-solves are `compare.measured_meanfield` restricted to these cells, on the discrete grid
+solves are `compare.analysis.measured_meanfield` restricted to these cells, on the discrete grid
 (the tallies are per size) with the automatic grid's first end when max_size is "auto", or
 twice the largest aggregate of the runs if that is less (the measured kernel is 0 beyond the
 pairs the runs saw; a theoretical cell that loses mass past the end says so in its note).
@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.observables import Estimate
-from compare.scene import Scene
+from compare.analysis.observables import Estimate
+from compare.base.scene import Scene
 
 __all__ = ["Decomposition", "Cell", "decompose", "decomposition_paths", "read_decomposition",
            "PARTS"]
@@ -200,7 +200,7 @@ class Decomposition:
     def to_dataset(self):
         import xarray as xr
 
-        from compare import names
+        from compare.base import names
 
         coords = {"kernel": ("kernel", list(PARTS)), "closure": ("closure", list(PARTS))}
         shape = (len(PARTS), len(PARTS))
@@ -264,7 +264,7 @@ class Decomposition:
 
     def write(self, out_dir: Path, *, command: str | None = None) -> dict:
         """decomposition_<hash>.md, .csv and .nc in out_dir; returns {suffix: path}."""
-        from compare.io import atomic_open, write_dataset, write_text
+        from compare.base.io import atomic_open, write_dataset, write_text
 
         paths = decomposition_paths(out_dir, self.source)
         write_dataset(self.to_dataset(), paths["nc"])
@@ -320,7 +320,7 @@ def decomposition_paths(out_dir: Path, scene: Scene) -> dict:
 
 def read_decomposition(out_dir: Path, scene: Scene) -> Decomposition | None:
     """The decomposition `compare decompose` wrote for this scene into out_dir, if any."""
-    from compare.io import read_dataset
+    from compare.base.io import read_dataset
 
     path = decomposition_paths(out_dir, scene)["nc"]
     if not path.exists():
@@ -330,7 +330,7 @@ def read_decomposition(out_dir: Path, scene: Scene) -> Decomposition | None:
 
 def _sampling_tv(dist: np.ndarray, n_effective: float, *, n_boot: int, seed: int) -> float:
     """Mean TV distance of a multinomial sample of n_effective aggregates from `dist`."""
-    from compare.agreement import total_variation
+    from compare.analysis.agreement import total_variation
 
     p = np.clip(np.asarray(dist, float), 0.0, None)
     if p.sum() <= 0:
@@ -346,9 +346,9 @@ def decompose(scene: Scene, runs: list, *, steady_limit: float | None = None,
               progress=None) -> Decomposition:
     """The 2 x 2 table of `scene` from its particle runs `runs` (module docstring).
 
-    steady_limit, case_timeout, n_boot and progress as in `compare.measured_meanfield`
+    steady_limit, case_timeout, n_boot and progress as in `compare.analysis.measured_meanfield`
     (case_timeout None solves in this process)."""
-    from compare.measured_meanfield import measured_meanfield
+    from compare.analysis.measured_meanfield import measured_meanfield
 
     kernel, closure = scene.meanfield.kernel, scene.meanfield.closure
     table = measured_meanfield(scene, runs, kernels=(kernel,), closures=(closure,),

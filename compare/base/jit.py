@@ -8,7 +8,7 @@ result does not depend on how it is split (per-aggregate updates, per-chunk buff
 ordered afterwards), so the engine gives the same bits for any number of threads. Import
 this module only where something is compiled: it loads Numba.
 fastmath stays off: results must be reproducible and IEEE special values must survive.
-How idle OpenMP threads wait is the entry points' choice (`compare.threads.set_wait_policy`):
+How idle OpenMP threads wait is the entry points' choice (`compare.base.threads.set_wait_policy`):
 importing this module changes no setting.
 """
 

@@ -1,5 +1,5 @@
 """The decisive test of the closure: the mean field fed the kernel and the break-up measured
-from particle runs (`compare.measure`), beside the theoretical kernels and closures, each
+from particle runs (`compare.analysis.measure`), beside the theoretical kernels and closures, each
 solve compared with the particles' steady distribution, alpha_inf and tau_inf.
 
 Each solve runs in its own process with a time limit (`solve_with_timeout`), so one stiff
@@ -18,15 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from compare import names
-from compare.measure import (
+from compare.analysis.measure import (
     kernel_on_grid,
     measured_breakup,
     measured_kernel,
     tallies_used,
 )
-from compare.measured_closure import formations, measured_closure_on_grid, theory_breakup
-from compare.scene import THEORETICAL_CLOSURES, Scene
+from compare.analysis.measured_closure import formations, measured_closure_on_grid, theory_breakup
+from compare.base import names
+from compare.base.scene import THEORETICAL_CLOSURES, Scene
 
 # the longest discrete grid solved: the implicit solver factors a dense K x K Jacobian
 # (K = 4096: 134 MB, ~2e10 flops a factorization); mass past it is booked and noted
@@ -205,7 +205,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
 
     The measured kernel and closure (`kernel_on_grid` with the `shape` kernel inside each
     class; `breakup_on_grid` continued past the tallies by the theory closure,
-    `compare.measured_closure`) go to `smoluchowski_model.solve` on the discrete grid.
+    `compare.analysis.measured_closure`) go to `smoluchowski_model.solve` on the discrete grid.
     The measured kernel is also paired with each closure in `hybrids`, and the measured
     closure with each kernel in `measured_closure_with`, which says which half fails. Each solve
     runs to its steady state or to `steady_limit` (default 10 run.t_end: a case that runs
@@ -214,14 +214,14 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     limit).
     Every row: alpha_inf, tau_inf, the z-score of alpha_inf against the particles' (their
     realization spread), and the total-variation distance of the steady distributions on
-    shared radius bins with its bootstrap CI and p-value (`compare.comparison`).
+    shared radius bins with its bootstrap CI and p-value (`compare.analysis.comparison`).
     progress: called as progress(kernel, closure, previous row) before each solve, and
     with (None, None, last row) at the end. tallies: which tallies are measured (module
     docstring).
     """
-    from compare import observables as ob
-    from compare.agreement import compare_distributions
-    from compare.comparison import compare_scene, particle_steady_counts
+    from compare.analysis import observables as ob
+    from compare.analysis.agreement import compare_distributions
+    from compare.analysis.comparison import compare_scene, particle_steady_counts
     from smoluchowski_model.kernels import scene_kernel
 
     if scene.meanfield.grid != "discrete":
@@ -261,7 +261,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
         r[names.SIBLING_MERGES if u == "net" else names.STEADY_SIBLING_MERGES].values.sum()
         for r, u in zip(runs, used) if u != "all"))
     # the tallies' closure, continued past its last dense size class by the theory's
-    # (`compare.measured_closure`): a kernel that grows aggregates the runs never had
+    # (`compare.analysis.measured_closure`): a kernel that grows aggregates the runs never had
     # finds them breaking as the theory says, not at the last class's rate
     rate, D, Phi, binfo = measured_closure_on_grid(mb, theory_breakup(scene, S),
                                                    formations(mk), tallied_upto=cap + 1)

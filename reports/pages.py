@@ -8,7 +8,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from compare.io import write_text
+from compare.base.io import write_text
 
 PACKAGES = ("numpy", "numba", "scipy", "jax", "diffrax", "xarray", "dask")
 
@@ -38,7 +38,7 @@ def scene_argument(scene, out_dir: Path) -> str:
     """The scene as the argument of a regenerate command: its name where it is a shipped
     scene unchanged, else a copy written into out_dir (scene_<hash>.toml), so that the
     command loads this very scene however it was made (a user's file, --set changes)."""
-    from compare.scene import SceneError, load_scene, scene_names
+    from compare.base.scene import SceneError, load_scene, scene_names
 
     if scene.name in scene_names():
         try:

@@ -1,5 +1,5 @@
 """Whether a run fits this machine's memory: an estimate from the scene and a warning where
-it does not. A scene's validity never depends on the machine (`compare.scene.check_runnable`);
+it does not. A scene's validity never depends on the machine (`compare.base.scene.check_runnable`);
 this is said at run time, by the runner, on the machine that runs it."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import warnings
 
-from compare.scene import Scene
+from compare.base.scene import Scene
 
 __all__ = ["DISCRETE_MATRICES", "MemoryShortWarning", "meanfield_memory", "physical_memory",
            "warn_if_short_of_memory"]

@@ -8,7 +8,7 @@ computing the same realization.
                                   removed by it when it is done
 
 The index is rewritten whole under the folder's lock (`.index.lock`, removed likewise),
-through a temporary file and an atomic rename (`compare.io.atomic_open`), so a reader never
+through a temporary file and an atomic rename (`compare.base.io.atomic_open`), so a reader never
 sees half of it and two runs never lose each other's rows. A lock is released by the
 operating system when its holder ends, however it ends, so a crashed run leaves at most an
 unlocked file that blocks nothing.
@@ -23,9 +23,9 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from compare import errors
-from compare.errors import RunError
-from compare.io import atomic_open, os_message, read_dataset, write_dataset
+from compare.base import errors
+from compare.base.errors import RunError
+from compare.base.io import atomic_open, os_message, read_dataset, write_dataset
 
 INDEX_NAME = "index.csv"
 INDEX_LOCK = ".index.lock"

@@ -5,7 +5,7 @@ with its `exit_code`; any other exception is a fault of the code and shows a tra
 - `UsageError`: the user asked for something not allowed (a scene value, a name, a
   command-line form); exit status 2.
 - `RunError`: a run that cannot go on for a reason the user can act on (raised by
-  `compare.runner` and the modules beside it); exit status 1.
+  `compare.analysis.runner` and the modules beside it); exit status 1.
 - `NotSteady`: no steady state was reached where the answer needs one.
 - `MassBeyondGrid`: the mean field's mass passes its grid's end (`meanfield.max_size`).
 - `RunawayGrowth`: aggregates grow about as large as the box.

@@ -8,8 +8,9 @@
   mean-field distribution); the p-value is the fraction of null distances at least as large as
   the observed one. A bootstrap of the particle counts gives the distance's confidence
   interval.
-- Not steady: a run that never reached a steady window (`compare.observables.steady_window`):
-  its values are not steady ones, so neither "agree" nor "disagree" is said.
+- Not steady: a run that never reached a steady window
+  (`compare.analysis.observables.steady_window`): its values are not steady ones, so neither "agree"
+  nor "disagree" is said.
 - Undecided: fewer than `min_aggregates` aggregates behind the particle statistics (paper
   Sec. 3.5: high d_f leaves few aggregates).
 """
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.observables import Estimate
+from compare.analysis.observables import Estimate
 
 AGREE, DISAGREE, UNDECIDED, NOT_STEADY = "agree", "disagree", "undecided", "not steady"
 

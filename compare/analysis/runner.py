@@ -1,7 +1,7 @@
 """Running the models on a scene and writing their results with the scene attached.
 
 `run_models` (the `compare run` command) writes into one folder, under the names of
-`compare.keys`:
+`compare.base.keys`:
 
     particle_<key>_seed<S>.nc    one file per realization, written as soon as it finishes
     smoluchowski_<hash>.nc       the mean-field solve
@@ -31,17 +31,18 @@ from typing import Callable
 
 import numpy as np
 
-from compare import errors, folder, keys
-from compare.answers import (
+from compare.analysis import folder
+from compare.analysis.answers import (
     alpha_of,
     answers,  # noqa: F401  (runner.answers, as the README calls it)
     realization_answer,
 )
-from compare.errors import RunError
-from compare.folder import read_result, write_result
-from compare.io import os_message
-from compare.memory import warn_if_short_of_memory
-from compare.scene import MODELS, Scene, check_runnable
+from compare.analysis.folder import read_result, write_result
+from compare.base import errors, keys
+from compare.base.errors import RunError
+from compare.base.io import os_message
+from compare.base.memory import warn_if_short_of_memory
+from compare.base.scene import MODELS, Scene, check_runnable
 
 MIN_REALIZATIONS = 3
 MODEL_SETS = {**{m: (m,) for m in MODELS}, "both": MODELS}
@@ -146,7 +147,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                 ckpt = Path(checkpoint_dir) / keys.checkpoint_name(scene, seed)
             path = None if out_dir is None else keys.particle_path(out_dir, scene, seed)
             # another run into the same folder computing this realization: wait for its
-            # file rather than compute it a second time (compare.folder)
+            # file rather than compute it a second time (compare.analysis.folder)
             with (contextlib.nullcontext() if path is None
                   else _lock_of(path, f"particle realization seed {seed}")):
                 if path is not None and path.exists():
@@ -180,7 +181,7 @@ def run_particle(scene: Scene, *, realizations: int | None = None, progress: boo
                 if i + 1 < n and realizations_needed(alphas, target) == i + 1:
                     if progress:
                         a = np.asarray(alphas)
-                        from compare import observables as ob
+                        from compare.analysis import observables as ob
 
                         se = a.std(ddof=1) / np.sqrt(a.size)
                         print(f"particle {scene.name}: alpha_inf "
@@ -299,7 +300,7 @@ def reuse_plan(scene: Scene, out_dir: Path, *, models: str = "both",
 
 def meanfield_into(scene: Scene, out_dir: Path, *, progress: bool = False):
     """(path, result, computed): the mean-field solve read from out_dir where it is there,
-    else solved (under its lock, `compare.folder`) and written there; the folder's index
+    else solved (under its lock, `compare.analysis.folder`) and written there; the folder's index
     updated. progress: the solve's progress line where stderr is a terminal."""
     path = keys.smoluchowski_path(out_dir, scene)
     with _lock_of(path, "the mean field"):

@@ -6,9 +6,9 @@ sweeps for the three rules; either model or both; in this process's workers on d
     compare sweep gamma --scale reduced --workers 2          (the paper's Figs. 4-5)
     compare sweep df --scheduler tcp://scheduler-host:8786
 
-Every point is the runner's (`compare.runner`): a particle realization is the file
+Every point is the runner's (`compare.analysis.runner`): a particle realization is the file
 `particle_<key>_seed<S>.nc` and a mean-field solve `smoluchowski_<hash>.nc`, named by the
-same key as `compare run` and the paper study name them (`compare.keys`), checkpointed,
+same key as `compare run` and the paper study name them (`compare.base.keys`), checkpointed,
 locked and indexed as there, so a realization that one command computed is read by the
 other from the same folder. A repeated or interrupted sweep computes only what is missing.
 By default a `LocalCluster` with one single-threaded worker per core runs the points;
@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from compare import keys
-from compare.cluster import compute
-from compare.errors import UsageError
-from compare.io import OUT_ROOT, read_dataset, write_dataset
-from compare.observables import NotSteadyWarning
-from compare.scene import RULES, SECTIONS, Scene, SceneError, load_scene
+from compare.analysis.cluster import compute
+from compare.analysis.observables import NotSteadyWarning
+from compare.analysis.places import OUT_ROOT
+from compare.base import keys
+from compare.base.errors import UsageError
+from compare.base.io import read_dataset, write_dataset
+from compare.base.scene import RULES, SECTIONS, Scene, SceneError, load_scene
 
 DEFAULT_ROOT = OUT_ROOT / "cache"   # one cache of points for the paper's sweeps and reports
 MODEL_CHOICES = {"particle": ("particle",), "smoluchowski": ("smoluchowski",),
@@ -221,7 +222,7 @@ def rule_scenes(scale: str | Scale, *, gamma: float | None = None) -> dict[str, 
 
 
 def point_path(root: Path, model: str, scene: Scene, seed: int | None) -> Path:
-    """Where a point's result lives: its file name (`compare.keys`, the runner's and the
+    """Where a point's result lives: its file name (`compare.base.keys`, the runner's and the
     study's) in `root`."""
     if model == "particle":
         return keys.particle_path(root, scene, seed)
@@ -233,7 +234,7 @@ def run_point(scene_json: str, model: str, seed: int | None, path: str) -> tuple
     worker): its realization (checkpointed, locked, indexed) or its mean-field solve.
     Returns (path, warnings), the warnings as (category name, message) pairs, so that the
     caller says them once instead of each worker printing its own with source lines."""
-    from compare import runner
+    from compare.analysis import runner
 
     scene = Scene.from_json(scene_json)
     where = Path(path).parent
@@ -318,7 +319,7 @@ def run_tasks(tasks: list[Task], *, scheduler: str | None = None, workers: int |
     cluster, or on the cluster at `scheduler` (`compute`). A point that fails (a run that
     leaves the model's range, say) is reported and skipped; the others go on. The points'
     warnings are said once each, counted (`say_warnings`). Returns the failures."""
-    from compare.progress import bar as progress_bar
+    from compare.base.progress import bar as progress_bar
 
     todo = [t for t in tasks if not t.path.exists()]
     failed: list[tuple[Task, str]] = []
@@ -386,7 +387,7 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
     standard errors over realizations, how many realizations there are and how many of them
     found a steady window; the mean field's error is 0 (it is deterministic) and its
     `steady_smoluchowski` 0 or 1."""
-    from compare import observables as ob
+    from compare.analysis import observables as ob
 
     rules = list(dict.fromkeys(t.labels[0] for t in tasks))
     values = list(dict.fromkeys(t.labels[1] for t in tasks))

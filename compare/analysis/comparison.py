@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from compare import agreement as agr
-from compare import names
-from compare import observables as ob
-from compare.scene import Scene
+from compare.analysis import agreement as agr
+from compare.analysis import observables as ob
+from compare.base import names
+from compare.base.scene import Scene
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """What every scene field means, its unit and where it enters (for `compare show`).
 
-The schema (`compare.scene`) holds each field's type, range and one-line doc; this table adds
+The schema (`compare.base.scene`) holds each field's type, range and one-line doc; this table adds
 the unit, the place in the model (equation numbers of Zahnow, Maerz & Feudel, Physica D 2011)
 and the meaning of each value of a choice field. `tests/test_cli_help.py` checks that every
 field and every choice has an entry here.
@@ -13,8 +13,8 @@ import re
 import tomllib
 from pathlib import Path
 
-from compare import scene as sc
-from compare.field_rules import allowed_text
+from compare.base import scene as sc
+from compare.base.field_rules import allowed_text
 
 # dotted name: (unit, where it enters)
 FIELDS: dict[str, tuple[str, str]] = {
@@ -113,7 +113,7 @@ CHOICES: dict[str, dict[str, str]] = {
         "quadrature": "sqrt(shear^2 + settling^2)",
         "ghost": "the exact mean flux of a Gaussian strain plus the settling difference "
                  "(the flow's own strain law)",
-        "measured": "tallied in particle runs (compare.measure; not from a scene file)",
+        "measured": "tallied in particle runs (compare.analysis.measure; not from a scene file)",
     },
     "meanfield.closure": {
         "none": "no break-up",
@@ -125,7 +125,7 @@ CHOICES: dict[str, dict[str, str]] = {
                               "model's own mechanism",
         "first_passage": "F4: size x shear balance, break-up when S first passes "
                          "S_crit(a) (checks every run.dt; meanfield.shear_cells cells of S)",
-        "measured": "rates and fragments tallied in particle runs (compare.measure; not "
+        "measured": "rates and fragments tallied in particle runs (compare.analysis.measure; not "
                     "from a scene file)",
     },
     "meanfield.grid": {

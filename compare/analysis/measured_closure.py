@@ -1,7 +1,7 @@
 """The measured break-up closure on the mean-field grid, continued by the theory's closure
 where the particle tallies end.
 
-`compare.measure.breakup_on_grid` gives every size the rate and fragments the particle runs
+`compare.analysis.measure.breakup_on_grid` gives every size the rate and fragments the particle runs
 tallied, pooled on logarithmic size classes. Past the largest class with dense tallies the
 runs say nothing, and a closure held there at its last measured level lets a mean field
 whose kernel grows bigger aggregates than the particles have (the theory kernel with the
@@ -34,14 +34,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.measure import (
+from compare.analysis.measure import (
     MeasuredBreakup,
     MeasuredKernel,
-    _class_of,
     breakup_on_grid,
+    class_of,
     size_classes,
 )
-from compare.scene import Scene
+from compare.base.scene import Scene
 
 __all__ = ["TheoryBreakup", "theory_breakup", "formations", "measured_closure_on_grid"]
 
@@ -114,7 +114,7 @@ def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
                            grow(mb.events), grow(mb.exposure))
     edges = size_classes(S) if edges is None else edges
     rate, D, info = breakup_on_grid(full, theory.binary, edges=edges, min_events=min_events)
-    cls = _class_of(S, edges)
+    cls = class_of(S, edges)
     n = edges.size - 1
     sB = np.bincount(cls, full.events, n)
     dense = np.flatnonzero(sB >= min_class_events)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from compare.field_rules import SceneError, Section, spec
+from compare.base.field_rules import SceneError, Section, spec
 
 __all__ = [
     "SceneError",
@@ -42,7 +42,8 @@ __all__ = [
     "SCENES_DIR",
 ]
 
-SCENES_DIR = Path(__file__).parent / "scenes"
+# the named scenes ship beside the floor, in compare/scenes/
+SCENES_DIR = Path(__file__).parent.parent / "scenes"
 
 # the choice lists of the schema, owned here and imported by the models and the command line
 RULES = ("large_scale", "erosion", "uniform")
@@ -56,11 +57,11 @@ GRIDS = ("discrete", "sectional")
 SOLVERS = ("auto", "ndf", "kvaerno5", "kencarp4")
 
 
-# a scene's name names its output folder (reports/out/<name>) and its files: one word
+# a scene's name names its output folder (<out>/<name>) and its files: one word
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}"
 NAME_RULE = ("a file-name-safe word of at most 100 characters: letters, digits and _ . + -, "
              "starting with a letter or digit, without '..' or a path separator (it names "
-             "the output folder reports/out/<name>)")
+             "the output folder <out>/<name>)")
 
 
 @dataclass(frozen=True)
@@ -202,7 +203,7 @@ class MeanField(Section):
             "F2, F3, measured; not the break-up at formation, F1)")
 
 
-# mean-field correction factors a calibration moves (compare.calibrate): at these neutral
+# mean-field correction factors a calibration moves (compare.analysis.calibrate): at these neutral
 # values the model is the uncorrected one, and the scene hash leaves them out, so results
 # cached before they existed keep their hash
 NEUTRAL_MEANFIELD = {"collision_efficiency": 1.0, "breakup_rate_factor": 1.0}
@@ -288,7 +289,7 @@ class Scene:
 
     def save(self, path: str | Path) -> Path:
         """Write the scene as TOML, atomically."""
-        from compare.io import write_text
+        from compare.base.io import write_text
         return write_text(path, self.to_toml())
 
     # -- derived -----------------------------------------------------------------------
@@ -381,7 +382,7 @@ def check_runnable(scene: "Scene", models=MODELS) -> None:
     schema's own checks because the library also builds scenes for one model only, e.g. a
     mean-field solve stopped at an arbitrary t_end.) The answer depends on the scene alone,
     never on the machine: whether a run fits this machine's memory is the runner's warning
-    (`compare.memory.warn_if_short_of_memory`)."""
+    (`compare.base.memory.warn_if_short_of_memory`)."""
     models = (models,) if isinstance(models, str) else tuple(models)
     unknown = sorted(set(models) - set(MODELS))
     if unknown:
@@ -410,7 +411,7 @@ def check_runnable(scene: "Scene", models=MODELS) -> None:
             if getattr(mf, name) == "measured":
                 raise SceneError(
                     f"meanfield.{name} = 'measured' is measured from particle runs "
-                    f"(compare.measured_meanfield), not given by a scene: choose "
+                    f"(compare.analysis.measured_meanfield), not given by a scene: choose "
                     f"another meanfield.{name} to run the mean field")
         if mf.max_size != "auto" and scene.particles.a0 > mf.max_size:
             raise SceneError(f"particles.a0 = {scene.particles.a0} exceeds meanfield.max_size "

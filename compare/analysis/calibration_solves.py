@@ -1,4 +1,4 @@
-"""The mean-field solves of a calibration (`compare.calibrate`): each point's alpha_inf and
+"""The mean-field solves of a calibration (`compare.analysis.calibrate`): each point's alpha_inf and
 tau_inf with their derivatives in the fitted factors, remembered in memory and on disk, so
 that an interrupted calibration resumes where it stopped."""
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.errors import MassBeyondGrid, NotSteady, RunError
-from compare.io import os_message, write_text
+from compare.base.errors import MassBeyondGrid, NotSteady, RunError
+from compare.base.io import os_message, write_text
 
 SOLVES_NAME = "calibration_solves.json"
 SOLVES_FORMAT = 1

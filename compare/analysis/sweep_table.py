@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from compare.scene import Scene
+from compare.base.scene import Scene
 
 __all__ = ["sweep_rows", "write_table"]
 
@@ -16,7 +16,7 @@ __all__ = ["sweep_rows", "write_table"]
 def sweep_rows(summary: xr.Dataset) -> list[dict]:
     """The summary as table rows: one per (rule, value), the answers with their errors, and
     the mean field's difference from the particles where both models ran."""
-    from compare.observables import format_estimate
+    from compare.analysis.observables import format_estimate
 
     models = summary.attrs.get("models", "particle smoluchowski").split()
     said = {"particle": "particles", "smoluchowski": "mean field"}
@@ -51,7 +51,7 @@ def write_table(summary: xr.Dataset, nc_path: Path, *, command: str = "") -> tup
     the errors) beside its netCDF file; returns (csv, md)."""
     import csv
 
-    from compare.io import atomic_open
+    from compare.base.io import atomic_open
 
     nc_path = Path(nc_path)
     models = summary.attrs.get("models", "particle smoluchowski").split()

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-from compare.threads import ONE_THREAD
+from compare.base.threads import ONE_THREAD
 
 __all__ = ["compute", "LOCAL_CLUSTER_CONFIG", "CAUGHT", "configure_worker"]
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from compare.comparison import SceneComparison, compare_scene
-from compare.scene import Scene
-from compare.sweep import DEFAULT_ROOT, load_results, run_tasks, tasks_for
+from compare.analysis.comparison import SceneComparison, compare_scene
+from compare.analysis.sweep import DEFAULT_ROOT, load_results, run_tasks, tasks_for
+from compare.base.scene import Scene
 
 
 def comparisons(scenes: list[Scene], *, root: Path | None = None,

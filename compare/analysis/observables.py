@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from compare import names
+from compare.base import names
 
 __all__ = [
     "NotSteadyWarning",
@@ -304,7 +304,7 @@ def tau_inf(ds, *, window: float | None = None, **kwargs) -> Estimate:
 
 
 def _relax_all(ds, window, kwargs):
-    from compare.scene import Scene
+    from compare.base.scene import Scene
 
     if window is None:
         window = Scene.from_json(ds.attrs[names.ATTR_SCENE]).run.window
