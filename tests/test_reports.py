@@ -189,9 +189,13 @@ def test_scene_page_at_tiny_scale(tmp_path):
 
 
 # modules of reports/ that are not a report: the registry, the drawing code the figures
-# share (tested in tests/test_figures.py) and the calibration's page, which `compare
-# calibrate` writes (tested in tests/test_calibrate.py and tests/test_figure_artists.py)
-HELPERS = {"registry", "figures", "plots", "calibration_page"}
+# share (tested in tests/test_figures.py), the calibration's page, which `compare
+# calibrate` writes (tested in tests/test_calibrate.py and tests/test_figure_artists.py),
+# the figure `compare sweep` draws (tested in tests/test_sweep.py), and what the pages
+# share: their provenance and writing (`pages`) and the comparisons behind the figures
+# (`results`)
+HELPERS = {"registry", "figures", "plots", "calibration_page", "sweep_figure", "pages",
+           "results"}
 
 
 def report_modules():
