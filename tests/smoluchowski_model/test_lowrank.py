@@ -177,7 +177,7 @@ def test_solve_compresses_a_measured_kernel_array_as_integrate_does():
     """solve(scene, kernel=array) on the discrete grid takes the separable path where the
     array has a low rank (its model's system says so), and gives the dense answer to the
     integrator's tolerance."""
-    from compare.sweep import get_scale
+    from compare.analysis.sweep import get_scale
     from smoluchowski_model.integrate import kernel_rank
     from smoluchowski_model.model import build_model
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import smoluchowski_model as sm
-from compare import names
-from compare.io import read_dataset, write_dataset
-from compare.scene import load_scene
+from compare.base import names
+from compare.base.io import read_dataset, write_dataset
+from compare.base.scene import load_scene
 from smoluchowski_model.closures import MeasuredClosure
 from smoluchowski_model.model import build_model
 
@@ -134,17 +134,17 @@ def test_measured_names_without_tallies_are_refused(scene):
         sm.solve(scene.updated({"meanfield.closure": "measured"}))
 
 
-def test_a_state_steady_in_a_and_n_but_decaying_by_a_leak_counts_as_still():
-    """`_still`: the whole distribution decaying uniformly by 1e-8 (mass leaving the grid
-    at 1e-9 of the total, say) leaves N and <a> within STILL_RTOL; a shift of the mean
-    size, or of the number, by 1e-5 does not."""
-    from smoluchowski_model.solve import STILL_RTOL, _still
+def test_a_state_decaying_uniformly_by_a_leak_is_steady_in_its_observables():
+    """`steady_in_observables`: the whole distribution decaying uniformly by 1e-8 (mass
+    leaving the grid at 1e-9 of the total, say) leaves N and <a> within STILL_RTOL; a
+    shift of the mean size, or of the number, by 1e-5 does not."""
+    from smoluchowski_model.solve import STILL_RTOL, steady_in_observables
 
     x = np.arange(1.0, 201.0)
     n = np.exp(-x / 30.0)
-    assert _still(n, n * (1 - 1e-8), x)
-    assert not _still(n, n * (1 - 1e-5), x)
+    assert steady_in_observables(n, n * (1 - 1e-8), x)
+    assert not steady_in_observables(n, n * (1 - 1e-5), x)
     shifted = np.exp(-x / (30.0 * (1 + 10 * STILL_RTOL)))
     shifted *= n.sum() / shifted.sum()          # the same number, a larger mean size
-    assert not _still(n, shifted, x)
-    assert not _still(n, np.zeros_like(n), x)
+    assert not steady_in_observables(n, shifted, x)
+    assert not steady_in_observables(n, np.zeros_like(n), x)
