@@ -172,7 +172,7 @@ def test_factors_without_matrix_give_the_same_rates():
                                rtol=1e-13, atol=1e-15)
 
 
-@pytest.mark.filterwarnings("ignore:scene 'quick': no steady state")   # a tiny scene's run
+@pytest.mark.filterwarnings("ignore:scene 'quick'")   # a tiny scene's run: no steady state
 def test_solve_compresses_a_measured_kernel_array_as_integrate_does():
     """solve(scene, kernel=array) on the discrete grid takes the separable path where the
     array has a low rank (its model's system says so), and gives the dense answer to the
