@@ -35,7 +35,7 @@ __all__ = ["solve_resolved", "resolved_rhs", "active_states", "measured_parts"]
 
 STEADY_RTOL = 1e-7      # |d ln N/dt| t and |d ln <a>/dt| t below this: steady
 _CHECK_EVERY = 10       # steps between two steady-state checks
-DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`_NaturalOrderBDF`)
+DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`_BandedBDF`)
 
 
 def resolved_rhs(model: sr.ResolvedModel, x):
@@ -61,23 +61,25 @@ def resolved_rhs(model: sr.ResolvedModel, x):
     return f, jac
 
 
-class _NaturalOrderBDF(BDF):
-    """scipy's BDF with its sparse LU factors taken in the states' own order, the diagonal
-    preferred as pivot. The states run cell by cell, so I - c J is block banded (a dense
-    block of the collisions per cell, the S transport and the fragments coupling cells at
-    most two apart): in that order, pivoting on the diagonal, it fills in nothing beyond
-    its band, where SuperLU's default (COLAMD, strict partial pivoting) spends most of a
-    factorization finding its order and, on the long steps near the steady state, fills
-    in 1.8 times as much (paper base point: 6-11 ms per LU against 14-47 ms). A diagonal
-    entry is taken as pivot down to DIAG_PIVOT of the largest in its column; the residual
-    of a solve stays at 1e-10 relative (the Newton iteration corrects it in any case)."""
+class _BandedBDF(BDF):
+    """scipy's BDF with its sparse LU factors ordered by minimum degree on the structure of
+    A^T + A, the diagonal preferred as pivot. The states run cell by cell, so I - c J is
+    block banded (a dense block of the collisions per cell, the S transport and the
+    fragments coupling cells at most two apart) and nearly symmetric in structure; SuperLU's
+    default (COLAMD, strict partial pivoting) fills it in 2 to 6 times as much on the long
+    steps near the steady state. A diagonal entry is taken as pivot down to DIAG_PIVOT of
+    the largest in its column; the residual of a solve stays at 1e-10 relative (the Newton
+    iteration corrects it in any case). Measured per factorization on the study's rows
+    (one thread): 8.6 ms against 17 ms at the base point (96 pivots), 70 ms against 174 ms
+    at df 2.3 (176 pivots)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
 
         def lu(A):
             self.nlu += 1
-            return splu(sp.csc_matrix(A), permc_spec="NATURAL", diag_pivot_thresh=DIAG_PIVOT)
+            return splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A",
+                        diag_pivot_thresh=DIAG_PIVOT)
 
         self.lu = lu
 
@@ -146,7 +148,7 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
 
     steady.terminal = True
     atol = 1e-12 * float(np.abs(y0[:-1]).max())
-    sol = solve_ivp(f, (0.0, limit), y0, method=_NaturalOrderBDF, jac=jac, rtol=rtol,
+    sol = solve_ivp(f, (0.0, limit), y0, method=_BandedBDF, jac=jac, rtol=rtol,
                     atol=atol, events=steady, dense_output=True)
     if sol.status < 0:
         raise SolverError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")
