@@ -71,7 +71,7 @@ class _BandedBDF(BDF):
     the largest in its column; the residual of a solve stays at 1e-10 relative (the Newton
     iteration corrects it in any case). Measured per factorization on the study's rows
     (one thread): 8.6 ms against 17 ms at the base point (96 pivots), 70 ms against 174 ms
-    at df 2.3 (176 pivots)."""
+    at erosion with zeta in Eq. 17, gamma 12 (176 pivots)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
