@@ -126,7 +126,7 @@ def test_full_rank_kernel_keeps_the_dense_path_and_its_answer():
 
 
 @pytest.mark.filterwarnings("ignore:mass .* left the grid")   # the far tail, as for K_ij
-@pytest.mark.parametrize("K", [64, 256])
+@pytest.mark.parametrize("K", [64, pytest.param(256, marks=pytest.mark.slow)])  # FFT: 36 s
 def test_array_kernels_reproduce_the_closed_forms(K):
     """np.ones and i + j as arrays (compressed to ranks 1 and 2) against the closed forms
     of the constant and additive kernels from a monodisperse start."""
