@@ -11,7 +11,7 @@ the tallies by the theory's (`compare.analysis.measured_closure`). The page
 reports/paper/measured.md holds the four tables; the decompositions' own files are in the variants'
 folders.
 
-    python -m reports.measured_paper [--realizations 2] [--only VARIANT]
+    python -m reports.measured_paper [--realizations 2] [--only VARIANT] [--page]
 """
 
 from __future__ import annotations
@@ -37,14 +37,20 @@ OUT = OUT_ROOT / "measured_paper"
 PAGE = PAPER_DATA / "measured.md"
 
 
-def variant_table(name: str, realizations: int, out: Path | None = None) -> str:
+def variant_table(name: str, realizations: int, out: Path | None = None, *,
+                  compute: bool = True) -> str:
     """The decomposition of one variant (Markdown): read from its folder under `out`
-    (default OUT) when it was computed before, else computed and written there."""
+    (default OUT) when it was computed before, else computed and written there (or, with
+    `compute` false, a line saying how to compute it)."""
     scene = load_scene("paper").updated(VARIANTS[name])
     folder = Path(OUT if out is None else out) / name
     md = decomposition_paths(folder, scene)["md"]
     if md.exists():
         print(f"kept {md} (computed before)")
+    elif not compute:
+        return (f"Not computed yet: `python -m reports.measured_paper --only {name} "
+                f"--realizations {realizations}` computes it (its particle runs and the four "
+                f"solves), then `python -m reports.measured_paper --page` puts it here.")
     else:
         runs = runner.run_particle(scene, realizations=realizations, out_dir=folder,
                                    progress=False)
@@ -62,9 +68,14 @@ def main(argv=None) -> int:
                description=__doc__.splitlines()[0])
     p.add_argument("--realizations", type=positive_int, default=2,
                    help="particle realizations per variant (default: 2)")
-    p.add_argument("--only", action="append", choices=sorted(VARIANTS))
+    p.add_argument("--only", action="append", choices=sorted(VARIANTS),
+                   help="compute this variant only; the page is written when all four are "
+                        "there (default: every variant, then the page)")
+    p.add_argument("--page", action="store_true",
+                   help="compute nothing: write the page from the variants computed so far, "
+                        "each missing one marked (default: compute what is missing)")
     args = p.parse_args(argv)
-    names = args.only or list(VARIANTS)
+    names = list(VARIANTS) if args.page else (args.only or list(VARIANTS))
     parts = ["# The measured mean field at the paper's base point", "",
              "Scene `paper` (gamma 8, N0 100000, df 2, dt 0.01, W1 0.1, t_end 500), "
              f"{args.realizations} particle realizations per variant (seeds 0 ..), mean field "
@@ -74,7 +85,8 @@ def main(argv=None) -> int:
              "the tallies' level (docs/meanfield.md, \"The measured closure past the "
              "tallies\"). Regenerate: `python -m reports.measured_paper`.", ""]
     for name in names:
-        parts += [f"## {name}", "", variant_table(name, args.realizations), ""]
+        parts += [f"## {name}", "", variant_table(name, args.realizations,
+                                                  compute=not args.page), ""]
     parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",
                         seeds=list(range(args.realizations)))
     if set(names) == set(VARIANTS):

@@ -241,6 +241,37 @@ def test_measured_paper_page_from_decompositions_computed_before(tmp_path, monke
     assert "elsewhere" not in page and "python -m reports.measured_paper" in page
 
 
+def test_measured_paper_page_marks_a_variant_not_computed_and_computes_nothing(
+        tmp_path, monkeypatch):
+    """--page writes the page from the variants there, each missing one marked with the
+    command that computes it; no particle run or solve starts."""
+    from compare.analysis.decompose import decomposition_paths
+    from compare.base.scene import load_scene
+    from reports import measured_paper as mp
+
+    monkeypatch.setattr(mp, "OUT", tmp_path / "out")
+    monkeypatch.setattr(mp, "PAGE", tmp_path / "measured.md")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("--page must compute nothing")
+
+    monkeypatch.setattr(mp.runner, "run_particle", refuse)
+    monkeypatch.setattr(mp, "decompose", refuse)
+    present = [n for n in mp.VARIANTS if n != "erosion"]
+    for name in present:
+        md = decomposition_paths(tmp_path / "out" / name,
+                                 load_scene("paper").updated(mp.VARIANTS[name]))["md"]
+        md.parent.mkdir(parents=True)
+        md.write_text(f"# title {name}\n\n| table of {name} |\n")
+    assert mp.main(["--page"]) == 0
+    page = (tmp_path / "measured.md").read_text()
+    for name in present:
+        assert f"| table of {name} |" in page
+    section = page.split("## erosion\n", 1)[1]
+    assert section.lstrip().startswith("Not computed yet: `python -m reports.measured_paper "
+                                       "--only erosion")
+
+
 def test_measured_paper_has_erosion_with_zeta_in_the_threshold():
     """Every rule of the base point, erosion with zeta in Eq. 17 (the rule's 0.6) as well as
     with the zeta-free threshold."""
