@@ -145,6 +145,7 @@ class Killed(Exception):
     pass
 
 
+@pytest.mark.slow   # 27 s of tiny runs
 def test_study_scores_against_the_reference_and_resumes(tiny, tmp_path, monkeypatch):
     monkeypatch.setattr(sa, "plan", _tiny_plan)
     monkeypatch.setattr(sa, "skip_savings", lambda base: [])

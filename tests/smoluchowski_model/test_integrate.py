@@ -102,6 +102,7 @@ def test_runaway_growth_is_reported_as_mass_leaving_the_grid():
                      strict=True, **weak)
 
 
+@pytest.mark.slow   # 42 s; the sectional steady state's convergence is in test_slow.py too
 def test_sectional_grid_converges_to_discrete():
     """A shear-like kernel (i^1/2 + j^1/2)^3: the number of aggregates on geometric grids
     approaches the discrete solution as the ratio goes to 1."""
