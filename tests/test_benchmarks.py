@@ -189,6 +189,7 @@ def test_study_scores_against_the_reference_and_resumes(tiny, tmp_path, monkeypa
     assert calls == [] and again["reference"]["alpha"] == ref["alpha"]
 
 
+@pytest.mark.slow   # 10-13 s; run with make test-slow
 def test_skip_savings_change_nothing_beyond_their_stated_accuracy(tiny):
     """Each skip against its own accuracy: the direct steady state and the reused LU
     factors change the answer by no more than the integrator's tolerance allows (10 rtol);
@@ -316,6 +317,7 @@ def test_importing_a_benchmark_leaves_the_thread_settings_alone():
     assert before == after == {k: None for k in keys}
 
 
+@pytest.mark.slow   # 10-13 s; run with make test-slow
 def test_cluster_env_benchmark_runs_both_environments_to_the_same_bits():
     from reports.benchmarks import cluster_env
 

@@ -42,6 +42,7 @@ def test_velocity_and_gradient_match_reference_and_divergence_vanishes(kmax2):
     assert S.max() <= flow.shear_bound(modes, u_hat)
 
 
+@pytest.mark.slow   # 10-13 s; run with make test-slow
 def test_unit_wave_numbers_give_the_bits_of_the_general_tables():
     """Where every |k_d| <= 1 the kernels multiply only a mode's nonzero axis factors; one
     extra mode with k = (2, 0, 0) and zero amplitude sends the same modes through the general

@@ -181,6 +181,7 @@ def test_an_explicit_short_grid_still_books_the_loss(small):
 
 
 # ------------------------------------------------------------------------ the paper point
+@pytest.mark.slow   # 10-13 s; run with make test-slow
 def test_auto_answers_the_erosion_point_that_loses_mass_past_4000():
     """The paper's erosion point at gamma = 8 loses 3.7 % of its mass past 4000 (no steady
     state); with the default grid it is steady and agrees with a 40000 grid."""
