@@ -94,6 +94,14 @@ def active_states(model: sr.ResolvedModel) -> np.ndarray:
     return np.append(np.flatnonzero(on.ravel()), model.M * model.K)
 
 
+def full_states(Y, sel, n):
+    """Rows `sel` of [N.ravel(), q] (states x any further axes) on all n + 1 states, the
+    cells above each size's barrier 0."""
+    out = np.zeros((n + 1,) + np.shape(Y)[1:])
+    out[sel] = Y
+    return out
+
+
 def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
     """scipy BDF on the active states (`active_states`); returns (sol, steady, sel), the
     solution's rows being the states `sel` of [N.ravel(), q]."""
@@ -105,16 +113,11 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
     y0 = full[sel]
     f_full, jac_full = resolved_rhs(model, x)
 
-    def widen(y):
-        out = np.zeros(n + 1)
-        out[sel] = y
-        return out
-
     def f(t, y):
-        return f_full(t, widen(y))[sel]
+        return f_full(t, full_states(y, sel, n))[sel]
 
     def jac(t, y):
-        return jac_full(t, widen(y))[sel][:, sel]
+        return jac_full(t, full_states(y, sel, n))[sel][:, sel]
 
     state = {"calls": 0, "steady": None, "near": False, "last": None}
 
@@ -126,7 +129,7 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
         state["calls"] += 1
         if state["calls"] % _CHECK_EVERY and not state["near"]:
             return 1.0
-        full = widen(y)
+        full = full_states(y, sel, n)
         d = f_full(t, full)[:n].reshape(M, K).sum(0)
         N = full[:n].reshape(M, K).sum(0)
         tot = N.sum()
@@ -189,12 +192,7 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
         M, K = model.M, model.K
         n = M * K
 
-        def states(Y, n=n, sel=sel):   # the solution's rows on every (cell, size), q
-            out = np.zeros((n + 1,) + Y.shape[1:])
-            out[sel] = Y
-            return out
-
-        y_end = states(sol.y[:, -1])
+        y_end = full_states(sol.y[:, -1], sel, n)
         N_end = y_end[:n].reshape(M, K)
         lost = total - float(N_end.sum(0) @ g.x)
         if lost <= mf.rtol * total * 10 or k == len(grids) - 1:
@@ -223,7 +221,7 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
         number.append(Y.sum(0))
         mass.append(x_row @ Y)
     number, mass = np.concatenate(number), np.concatenate(mass)
-    snaps = np.clip(states(sol.sol(np.minimum(t_snap, t_final)))[:n], 0.0, None)
+    snaps = np.clip(full_states(sol.sol(np.minimum(t_snap, t_final)), sel, n)[:n], 0.0, None)
     snaps = snaps.reshape(M, K, -1).sum(0).T
     V = float(scene.flow.L) ** 3
     var = names.variable

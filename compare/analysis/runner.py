@@ -239,6 +239,14 @@ def run_smoluchowski(scene: Scene, *, progress: bool = False):
                        f"meanfield.rtol") from None
 
 
+def drop_empty_checkpoints(out_dir: Path) -> None:
+    """Remove out_dir/checkpoints where it is empty (no realization left unfinished)."""
+    try:
+        (Path(out_dir) / "checkpoints").rmdir()
+    except OSError:
+        pass
+
+
 def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | None = None,
                progress: bool = True, report: Callable[[Path, bool], None] | None = None,
                ) -> list[Path]:
@@ -263,10 +271,7 @@ def run_models(scene: Scene, *, models: str, out_dir: Path, realizations: int | 
             run_particle(scene, realizations=realizations, progress=progress,
                          out_dir=out_dir, report=note)
         finally:
-            try:
-                (out_dir / "checkpoints").rmdir()   # only when no realization is unfinished
-            except OSError:
-                pass
+            drop_empty_checkpoints(out_dir)
     if models in ("smoluchowski", "both"):
         path, _, computed = meanfield_into(scene, out_dir, progress=progress)
         note(path, computed)

@@ -244,10 +244,7 @@ def run_point(scene_json: str, model: str, seed: int | None, path: str) -> tuple
             one = scene.updated({"run.seed": int(seed), "run.realizations": 1,
                                  "run.target_error": 0.0})
             runner.run_particle(one, realizations=1, out_dir=where, progress=False)
-            try:
-                (where / "checkpoints").rmdir()    # only when no realization is unfinished
-            except OSError:
-                pass
+            runner.drop_empty_checkpoints(where)
         elif model == "smoluchowski":
             runner.meanfield_into(scene, where)
         else:
@@ -377,9 +374,14 @@ def run_sweep(spec: SweepSpec | str, *, scheduler: str | None = None,
     return write_dataset(summarise(spec, tasks), root / f"sweep_{name}_{spec.key()}.nc")
 
 
-def _numeric(values) -> bool:
-    return all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-               for v in values)
+def _value_coordinate(values) -> np.ndarray:
+    """The swept values as a coordinate: integers, floats, or (other values) strings."""
+    if all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, np.int64)
+    if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+           for v in values):
+        return np.asarray(values, float)
+    return np.asarray([str(v) for v in values])
 
 
 def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
@@ -422,12 +424,7 @@ def summarise(spec: SweepSpec, tasks: list[Task]) -> xr.Dataset:
             data[f"steady_{t.model}"][i, j] = int(r.attrs.get("steady", 1))
         for key, v in zip(("alpha_{}", "alpha_{}_se", "tau_{}", "tau_{}_se"), vals):
             data[key.format(t.model)][i, j] = v
-    integral = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-                   for v in values)
-    coords = {"rule": rules,
-              "value": np.asarray(values, np.int64) if integral else
-              np.asarray(values, float) if _numeric(values) else
-              np.asarray([str(v) for v in values])}
+    coords = {"rule": rules, "value": _value_coordinate(values)}
     out = xr.Dataset({k: (("rule", "value"), v) for k, v in data.items()}, coords=coords)
     for k in out.data_vars:
         if k.startswith(("alpha", "tau")):
