@@ -96,8 +96,9 @@ class Closure:
 @dataclass(frozen=True, eq=False)
 class MeasuredClosure:
     """Closure from tallies: rate[k-1] per unit time for size k and daughters[k-1, n-1]
-    the expected fragments of size k per break-up of size n (discrete grid); optionally
-    a formation map [K, K] applied to every newly formed aggregate."""
+    the expected fragments of size k per break-up of size n (discrete grid; on a sectional
+    grid the same per pivot, each column carrying its parent's mass on the pivots);
+    optionally a formation map [K, K] applied to every newly formed aggregate."""
 
     rate: np.ndarray
     daughters: np.ndarray
@@ -405,12 +406,12 @@ def _measured(mc: MeasuredClosure, grid: Grid, drivers) -> Closure:
     K = grid.K
     rate = np.asarray(mc.rate, dtype=float)
     B = np.asarray(mc.daughters, dtype=float)
-    if not grid.is_discrete:
-        raise ValueError("a measured closure is given per size: use meanfield.grid = "
-                         "'discrete'")
     if rate.shape != (K,) or B.shape != (K, K):
+        where = "" if grid.is_discrete else (
+            " (its values are per pivot of the sectional grid: give meanfield.max_size "
+            "as an integer, so that the grid is the one they were made on)")
         raise ValueError(f"measured closure needs rate [{K}] and daughters [{K}, {K}], got "
-                         f"{rate.shape} and {B.shape}")
+                         f"{rate.shape} and {B.shape}{where}")
     if np.any(rate < 0) or np.any(B < 0) or not np.all(np.isfinite(B)):
         raise ValueError("measured rates and daughters must be finite and non-negative")
     check_fragments(rate, B, grid.x)

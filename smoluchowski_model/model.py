@@ -59,9 +59,13 @@ def _kernel(scene, grid, kernel, law):
             raise ValueError("kernel 'measured' needs the tallied matrix: pass kernel=K_ij "
                              "(an array over sizes 1..max_size)")
         return scene_kernel(kernel, scene, grid.x, law=law), kernel
-    if not grid.is_discrete:
-        raise ValueError("a measured or user kernel is given per size: use meanfield.grid = "
-                         "'discrete'")
+    array = not (callable(kernel) or isinstance(kernel, KernelParts) or hasattr(kernel, "matrix"))
+    shape = np.shape(kernel) if array else None
+    if not grid.is_discrete and array and shape != (grid.K, grid.K):
+        raise ValueError(f"a measured or user kernel is given per pivot: [{grid.K}, {grid.K}] "
+                         f"on this sectional grid, got {list(shape)}; use meanfield.grid = "
+                         f"'discrete', or give meanfield.max_size as the integer the kernel "
+                         f"was made for")
     # compressed to separable factors where its rank is low (`lowrank.compress`), as
     # `integrate` does: the discrete grid's gain then takes O(r K log K)
     return kernel_parts(kernel, grid.x, tol=kernel_tolerance(scene.meanfield.rtol)), "measured"

@@ -168,3 +168,82 @@ def test_unmeasured_large_sizes_no_longer_run_away(quick, theory):
     assert new.attrs["steady"] == 1 and new.attrs["mass_lost"] < 1e-6 * mass
     assert new.attrs["alpha_inf"] == pytest.approx(tt.attrs["alpha_inf"], rel=0.05)
     assert new.attrs["tau_inf"] == pytest.approx(tt.attrs["tau_inf"], rel=0.1)
+
+
+# ------------------------------------------------------------------ onto a sectional grid
+EXACT = 64
+
+
+@pytest.fixture(scope="module")
+def sectional(quick):
+    """The quick scene on a grid exact to EXACT, sectional on to 20 S, and its theory."""
+    from smoluchowski_model.grid import grid_from_scene
+
+    scene = quick.updated({"meanfield.grid": "sectional", "meanfield.discrete_below": EXACT,
+                           "meanfield.max_size": 20 * S})
+    grid = grid_from_scene(scene)
+    return scene, grid, theory_breakup(scene, grid)
+
+
+@pytest.mark.parametrize("factor", [1.0, 2.5])
+def test_on_a_sectional_grid_the_tallies_keep_their_sizes_and_the_theory_goes_on(
+        quick, theory, sectional, factor):
+    """Tallies of the theory's own closure at `factor` times its level, up to size 30: on a
+    grid exact to 64 and sectional past it, the sizes to 64 are the discrete closure's and
+    every pivot past it is the sectional theory's at the factor; with factor 1 the whole
+    closure is the theory's own on the sectional grid, an independent build of it."""
+    from compare.analysis.measured_closure import on_sectional_grid
+
+    scene, grid, th_k = sectional
+    N, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, factor=factor, upto=30)
+    rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
+    r_k, D_k, Phi_k = on_sectional_grid(rate, D, Phi, info, th_k, EXACT)
+    x = grid.x
+    assert grid.K < 20 * S and x[EXACT - 1] == EXACT and x[EXACT] > EXACT + 1
+    np.testing.assert_array_equal(r_k[:EXACT], rate[:EXACT])
+    np.testing.assert_array_equal(D_k[:EXACT, :EXACT], D[:EXACT, :EXACT])
+    np.testing.assert_array_equal(Phi_k[:EXACT, :EXACT], Phi[:EXACT, :EXACT])
+    np.testing.assert_allclose(r_k[EXACT:], factor * th_k.rate[EXACT:], rtol=1e-12)
+    np.testing.assert_array_equal(D_k[:, EXACT:], th_k.binary[:, EXACT:])
+    breaks = r_k > 0
+    np.testing.assert_allclose((x @ D_k)[breaks], x[breaks], rtol=1e-10)
+    np.testing.assert_allclose(x @ Phi_k, x, rtol=1e-10)
+    if factor == 1.0:
+        # back to the theory: F3 past the top of the tallies (below it the tallies' own
+        # per-class pooled rates, which hold F1 too), F1 wholly
+        top = info["theory_beyond_size"]
+        np.testing.assert_allclose(r_k[top:], th_k.rate[top:], rtol=1e-12)
+        np.testing.assert_allclose(Phi_k[:, top:], th_k.formation[:, top:], rtol=1e-9,
+                                   atol=1e-14)
+
+
+def test_a_sectional_grid_that_drops_measured_sizes_is_refused(quick, theory, sectional):
+    from compare.analysis.measured_closure import on_sectional_grid
+
+    _, _, th_k = sectional
+    N, K, V = _population(quick)
+    mb, F = tallies(theory, N, K, V, upto=30)
+    rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
+    with pytest.raises(ValueError, match="must keep every size up to"):
+        on_sectional_grid(rate, D, Phi, info, th_k, info["theory_beyond_size"] - 1)
+    with pytest.raises(ValueError, match="must keep every size up to"):
+        on_sectional_grid(rate, D, Phi, info, th_k, EXACT + 1)     # the grid is exact to 64
+
+
+def test_a_closure_and_kernel_given_per_pivot_solve_as_the_named_ones(sectional):
+    """The solver takes a kernel array and a `MeasuredClosure` per pivot of a sectional grid:
+    the theory's own (shear kernel, formation_crossing) given so solves as the names do."""
+    import smoluchowski_model as sm
+    from smoluchowski_model.kernels import scene_kernel
+
+    scene, grid, th_k = sectional
+    scene = scene.updated({"meanfield.kernel": "shear"})
+    named = sm.solve(scene)
+    given = sm.solve(scene, kernel=scene_kernel("shear", scene, grid.x).matrix,
+                     closure=sm.MeasuredClosure(th_k.rate, th_k.binary, th_k.formation))
+    assert named.attrs["steady"] == 1 and given.attrs["steady"] == 1
+    assert given.attrs["alpha_inf"] == pytest.approx(named.attrs["alpha_inf"], rel=1e-4)
+    assert given.attrs["tau_inf"] == pytest.approx(named.attrs["tau_inf"], rel=1e-3)
+    with pytest.raises(ValueError, match=r"per pivot: \[\d+, \d+\] on this sectional grid"):
+        sm.solve(scene, kernel=np.ones((grid.K + 1, grid.K + 1)))

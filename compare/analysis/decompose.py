@@ -22,6 +22,8 @@ solves are `compare.analysis.measured_meanfield` restricted to these cells, on t
 (the tallies are per size) with the automatic grid's first end when max_size is "auto", or
 twice the largest aggregate of the runs if that is less (the measured kernel is 0 beyond the
 pairs the runs saw; a theoretical cell that loses mass past the end says so in its note).
+Where that end passes `measured_meanfield.MAX_DISCRETE`, the grid keeps every size up to the
+tallies' last and continues with sectional pivots to the automatic grid's first end.
 
 `compare decompose SCENE` runs it on the particle results `compare run` wrote into the
 output folder and writes `decomposition_<hash>.md`, `.csv` and `.nc` there (<hash>: the
@@ -176,7 +178,7 @@ class Decomposition:
             "that re-merge). The particles' TV entry is the distance a sample of n_eff "
             "independent aggregates has from its own distribution: a cell near it is "
             "within sampling. Relative changes in brackets are of the particles' value. "
-            f"All four solves on the discrete grid to {self.scene.meanfield.max_size} "
+            f"All four solves on {self._grid()} "
             f"(the scene's own grid: {self.source.meanfield.grid}, max_size "
             f"{self.source.meanfield.max_size}); measured kernel: "
             f"{self.kernel_info.get('class_pairs_measured', '?')} of "
@@ -186,6 +188,16 @@ class Decomposition:
             f"closure: {_num(self.breakup_info.get('events', float('nan')), '.0f')} break-up "
             f"events, {self.breakup_info.get('sizes_with_own_rate', '?')} sizes with their "
             f"own rate{self._continued()}. Seeds {', '.join(str(s) for s in self.seeds)}.")
+
+    def _grid(self) -> str:
+        """The grid the four solves ran on, in words."""
+        mf = self.scene.meanfield
+        if mf.grid == "discrete":
+            return f"the discrete grid to {mf.max_size}"
+        return (f"a grid with every size to {mf.discrete_below} (past the tallies' last "
+                f"size: beyond it the measured closure and kernel are the theory's at one "
+                f"level) and sectional pivots (ratio {mf.grid_ratio:g}) on to {mf.max_size}, "
+                f"{self.breakup_info.get('grid_pivots', '?')} pivots")
 
     def _continued(self) -> str:
         """Where the measured closure is continued by the theory's, and at what level."""

@@ -26,6 +26,12 @@ its pieces F1's cascade times w, so it still carries its parent's mass.
 Below the last dense class the closure is `breakup_on_grid`'s, unchanged, but for parents
 whose fragments the runs did not tally in full (beyond their pair size cap), which split
 as the theory's binary law.
+
+Past the largest size whose fragments the runs tallied, then, nothing of the closure is
+per size: it is the theory's at one level. `on_sectional_grid` carries it onto a sectional
+grid that keeps every size up to there and continues with geometric pivots, so a mean field
+whose aggregates outgrow any dense discrete grid (erosion with zeta in Eq. 17) is solved on
+the same closure without the grid's end.
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ from compare.analysis.measure import (
 )
 from compare.base.scene import Scene
 
-__all__ = ["TheoryBreakup", "theory_breakup", "formations", "measured_closure_on_grid"]
+__all__ = ["TheoryBreakup", "theory_breakup", "formations", "measured_closure_on_grid",
+           "on_sectional_grid"]
 
 MIN_CLASS_EVENTS = 20     # break-up events that make a size class dense
 TAIL_CLASSES = 2          # dense classes whose events set the ratio to the theory
@@ -51,13 +58,14 @@ TAIL_CLASSES = 2          # dense classes whose events set the ratio to the theo
 
 @dataclass(frozen=True)
 class TheoryBreakup:
-    """The theory's closure on the discrete grid 1..S: F3's rate [S], F1's formation map
-    Phi [S, S] (what an aggregate formed at size n turns into) and the binary split [S, S]
-    of a crossing."""
+    """The theory's closure on a grid of K pivots (the discrete grid 1..S, or a sectional
+    one): F3's rate [K], F1's formation map Phi [K, K] (what an aggregate formed at pivot n
+    turns into) and the binary split [K, K] of a crossing."""
 
     rate: np.ndarray
     formation: np.ndarray
     binary: np.ndarray
+    grid_x: np.ndarray | None = None      # the pivots (None: 1..K)
 
     @property
     def formation_break(self) -> np.ndarray:
@@ -65,20 +73,21 @@ class TheoryBreakup:
         return np.clip(1.0 - np.diag(self.formation), 0.0, 1.0)
 
 
-def theory_breakup(scene: Scene, max_size: int) -> TheoryBreakup:
-    """`formation_crossing` of `scene` on the discrete grid 1..max_size
-    (`smoluchowski_model.closures.build_closure`; F1 with the collision-weighted law of S,
-    as for shear-driven collisions)."""
+def theory_breakup(scene: Scene, max_size) -> TheoryBreakup:
+    """`formation_crossing` of `scene` on the discrete grid 1..max_size, or on the
+    `smoluchowski_model.grid.Grid` given (`smoluchowski_model.closures.build_closure`; F1
+    with the collision-weighted law of S, as for shear-driven collisions)."""
     from compare.physics import fragments as frag_laws
     from smoluchowski_model.closures import build_closure, daughters_on_grid
-    from smoluchowski_model.grid import discrete_grid
+    from smoluchowski_model.grid import Grid, discrete_grid
     from smoluchowski_model.kernels import SHEAR
 
-    grid = discrete_grid(int(max_size))
+    grid = max_size if isinstance(max_size, Grid) else discrete_grid(int(max_size))
     scene = scene.updated({"run.fragmentation": True})
     c = build_closure(scene, grid, (SHEAR,), "formation_crossing")
     binary = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
-    return TheoryBreakup(np.asarray(c.rate, float), np.asarray(c.maps[SHEAR], float), binary)
+    return TheoryBreakup(np.asarray(c.rate, float), np.asarray(c.maps[SHEAR], float), binary,
+                         np.asarray(grid.x, float))
 
 
 def formations(mk: MeasuredKernel) -> np.ndarray:
@@ -140,14 +149,48 @@ def measured_closure_on_grid(mb: MeasuredBreakup, theory: TheoryBreakup,
     x = np.arange(1, S + 1.0)
     short = (rate > 0) & ~np.isclose(x @ D, x, rtol=1e-9, atol=0.0)
     D[:, beyond | short] = theory.binary[:, beyond | short]
-    # F1 at the same level: its integrated hazard -ln(1 - p1) times the ratio, so that a
-    # size formed where the theory breaks it surely (p1 -> 1) still breaks surely
-    p1 = theory.formation_break
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w = np.where(p1 > 0, -np.expm1(ratio * np.log1p(-np.minimum(p1, 1.0))) / p1, ratio)
-    w = np.where(beyond, w, 0.0)
-    Phi = (1.0 - w)[None, :] * Phi + w[None, :] * theory.formation
+    Phi = _scaled_formation(Phi, theory, ratio, beyond)
     info = dict(info, theory_beyond_size=int(top), ratio_to_theory=float(ratio),
                 dense_classes=int(dense.size),
                 sizes_with_untallied_fragments=int((short & ~beyond).sum()))
     return rate, D, Phi, info
+
+
+def _scaled_formation(Phi, theory: TheoryBreakup, ratio: float, beyond) -> np.ndarray:
+    """Phi with the columns `beyond` F1's at `ratio` times the theory's level: its
+    integrated hazard -ln(1 - p1) times the ratio, so that a size formed where the theory
+    breaks it surely (p1 -> 1) still breaks surely (module docstring)."""
+    p1 = theory.formation_break
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(p1 > 0, -np.expm1(ratio * np.log1p(-np.minimum(p1, 1.0))) / p1, ratio)
+    w = np.where(beyond, w, 0.0)
+    return (1.0 - w)[None, :] * Phi + w[None, :] * theory.formation
+
+
+def on_sectional_grid(rate, D, Phi, info: dict, theory: TheoryBreakup, exact: int):
+    """(rate [K], daughters [K, K], formation map [K, K]): the closure of
+    `measured_closure_on_grid` (discrete arrays, `info` its info) on the sectional grid of
+    `theory`, which keeps every size up to `exact` and has K pivots. Sizes up to `exact`
+    keep their measured values; the pivots past it take the theory's closure at the
+    measured ratio, which is what the discrete closure is past its `theory_beyond_size`
+    (`exact` must reach that far, so that no measured value is dropped)."""
+    exact = int(exact)
+    top = int(info["theory_beyond_size"])
+    ratio = float(info["ratio_to_theory"])
+    x = np.arange(1.0, theory.rate.size + 1) if theory.grid_x is None \
+        else np.asarray(theory.grid_x, float)
+    if not (top <= exact <= np.asarray(rate).size and np.array_equal(x[:exact],
+                                                                      np.arange(1, exact + 1))):
+        raise ValueError(f"the sectional grid must keep every size up to {exact}, at least "
+                         f"to the measured closure's last size {top}, and no further than "
+                         f"the discrete closure's {np.asarray(rate).size}")
+    K = x.size
+    beyond = np.arange(K) >= exact
+    rate_k = np.where(beyond, ratio * theory.rate, 0.0)
+    rate_k[:exact] = np.asarray(rate, float)[:exact]
+    D_k = np.array(theory.binary, float)
+    D_k[:, :exact] = 0.0
+    D_k[:exact, :exact] = np.asarray(D, float)[:exact, :exact]
+    Phi_k = np.eye(K)
+    Phi_k[:exact, :exact] = np.asarray(Phi, float)[:exact, :exact]
+    return rate_k, D_k, _scaled_formation(Phi_k, theory, ratio, beyond)

@@ -192,6 +192,33 @@ def solve_with_timeout(scene, kernel, closure, limit, timeout):
     return out
 
 
+def _past_the_discrete_grid(scene: Scene, K_meas, kinfo, closure, binfo, *, cap: int,
+                            shape: str):
+    """(scene, K, closure) on a sectional grid for runs whose aggregates
+    outgrow MAX_DISCRETE: every size up to `exact`, the first multiple of 256 past both the
+    measured closure's last size and the pair size cap, then the scene's geometric pivots
+    to the automatic grid's first end. Past `exact` the measured kernel is the theory's at
+    the measured level and the measured closure the theory's at its ratio
+    (`compare.analysis.measured_closure.on_sectional_grid`): nothing measured is dropped,
+    and the mass that outgrew the discrete grid stays on the grid (`auto_max_size`)."""
+    from compare.analysis.measured_closure import on_sectional_grid
+    from smoluchowski_model.grid import DISCRETE_BUCKET, auto_max_size, grid_from_scene
+    from smoluchowski_model.kernels import scene_kernel
+
+    S = int(scene.meanfield.max_size)
+    top = max(int(binfo["theory_beyond_size"]), min(cap, S - 1) + 1)
+    exact = min(S, -(-top // DISCRETE_BUCKET) * DISCRETE_BUCKET)
+    end = max(int(auto_max_size(scene)), S)
+    scene = scene.updated({"meanfield.grid": "sectional", "meanfield.discrete_below": exact,
+                           "meanfield.max_size": end})
+    grid = grid_from_scene(scene)
+    K = scene_kernel(shape, scene, grid.x).matrix * kinfo["overall_ratio"]
+    K[:exact, :exact] = K_meas[:exact, :exact]
+    closure = on_sectional_grid(*closure, binfo, theory_breakup(scene, grid), exact)
+    binfo["exact_to_size"], binfo["grid_pivots"] = int(exact), int(grid.K)
+    return scene, K, closure
+
+
 def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                        kernels=("shear", "ghost"), closures=THEORETICAL_CLOSURES,
                        hybrids=("formation_crossing",), measured_closure_with=("ghost",),
@@ -226,17 +253,18 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
 
     if scene.meanfield.grid != "discrete":
         scene = scene.updated({"meanfield.grid": "discrete"})
+    wanted = None
     if scene.meanfield.max_size == "auto":
         # the tallies are per size: every case runs on the automatic grid's first end, or at
         # twice the largest aggregate the runs saw if that is less (the measured kernel is 0
         # beyond the pairs they saw; a theoretical case that passes it says so in its note),
-        # at most MAX_DISCRETE
+        # on the discrete grid up to MAX_DISCRETE; past that, on the sectional grid of
+        # `_past_the_discrete_grid`
         from smoluchowski_model.grid import auto_max_size
 
         seen = max(_largest_seen(r) for r in runs)
-        scene = scene.updated({"meanfield.max_size": int(min(auto_max_size(scene),
-                                                             max(2 * seen, 64),
-                                                             MAX_DISCRETE))})
+        wanted = int(min(auto_max_size(scene), max(2 * seen, 64)))
+        scene = scene.updated({"meanfield.max_size": min(wanted, MAX_DISCRETE)})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
     theory = {k: scene_kernel(k, scene, x).matrix for k in set(kernels) | {shape}}
@@ -265,6 +293,9 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     # finds them breaking as the theory says, not at the last class's rate
     rate, D, Phi, binfo = measured_closure_on_grid(mb, theory_breakup(scene, S),
                                                    formations(mk), tallied_upto=cap + 1)
+    if wanted is not None and wanted > MAX_DISCRETE:
+        scene, K_meas, (rate, D, Phi) = _past_the_discrete_grid(
+            scene, K_meas, kinfo, (rate, D, Phi), binfo, cap=cap, shape=shape)
     measured_closure = (rate, D, Phi)  # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]
@@ -275,7 +306,10 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
     comp = compare_scene(scene, runs, None)
     alpha_p, tau_p = comp.alpha_particle, comp.tau_particle
     counts = [particle_steady_counts(r, w)[0] for r, w in zip(runs, comp.windows)]
-    size_max = max(S, *(c.size for c in counts))
+    from smoluchowski_model.grid import grid_from_scene
+
+    pivots = grid_from_scene(scene).x.astype(int) - 1
+    size_max = max(int(scene.meanfield.max_size), *(c.size for c in counts))
     r1, df = scene.particles.r1, scene.aggregates.df
     edges = ob.radius_bins(r1, df, size_max)
     mean_counts = np.zeros(size_max)
@@ -300,8 +334,9 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
         tau = out["attrs"]["tau_inf"]
         z = (alpha_p.value - alpha) / alpha_p.stderr if alpha_p.stderr > 0 else float("nan")
         mf = np.zeros(size_max)
-        steady_counts = out["steady_counts"]
-        mf[: steady_counts.size] = np.maximum(steady_counts, 0.0)   # round-off negatives
+        # each pivot's count at its size (every size on the discrete grid); round-off
+        # negatives dropped
+        mf[pivots] = np.maximum(out["steady_counts"], 0.0)
         _, dist_m = ob.distribution_by_radius(mf, r1, df, edges)
         if steady and dist_m.sum() > 0 and dist_p.sum() > 0:
             test = compare_distributions(dist_p, dist_m, n_effective=comp.n_effective,
