@@ -118,34 +118,41 @@ def daughters_on_grid(grid: Grid, law_kwargs: dict) -> np.ndarray:
         return frag_laws.daughter_matrix(grid.K, **law_kwargs)
     x = grid.x
     K = grid.K
-    B = np.zeros((K, K))
     u = np.linspace(0.0, 1.0, _SUBCELLS + 1)
+    # every column n >= 1 at once: cells k = 0..n, (x_{k-1}, min(x_k, a - 1)], x_{-1} = 0,
+    # a = x_n, each cut at the rounded points of 16 equal parts; empty parts (repeated
+    # edges) hold no integer: dropped
+    n_all, k_all = np.nonzero(np.tri(K, dtype=bool)[1:])
+    n_all += 1
+    a_all = x[n_all]
+    lo = np.where(k_all == 0, 0.0, x[np.maximum(k_all - 1, 0)])
+    hi = np.minimum(x[k_all], a_all - 1.0)
+    keep = hi > lo
+    n_all, k_all, a_all, lo, hi = n_all[keep], k_all[keep], a_all[keep], lo[keep], hi[keep]
+    edges = np.round(lo[:, None] + (hi - lo)[:, None] * u[None, :])
+    edges[:, 0], edges[:, -1] = lo, hi
+    width = edges[:, 1:] > edges[:, :-1]
+    p = edges[:, :-1][width]
+    q = edges[:, 1:][width]
+    kk = np.broadcast_to(k_all[:, None], width.shape)[width]
+    nn = np.broadcast_to(n_all[:, None], width.shape)[width]
+    a = x[nn]
+    first = frag_laws.fragment_interval(a, p, q, **law_kwargs)
+    second = frag_laws.fragment_interval(a, a - q - 1.0, a - p - 1.0, **law_kwargs)
+    count = first + second
+    v = 0.5 * (p + 1.0 + q)                           # mean of the integers p+1 .. q
+    # sub-interval (p, q] lies in the cell (x_{k-1}, x_k]: weights on pivots k-1, k
+    left = np.where(kk == 0, 0, kk - 1)
+    span = np.where(kk == 0, 1.0, x[kk] - x[left])
+    w_hi = np.where(kk == 0, 1.0, (v - x[left]) / span)
+    # per column, its upper pivots' shares then its lower ones', in the order of the cells
+    B = np.zeros((K, K))
+    flat = B.reshape(-1)
+    order = np.argsort(nn, kind="stable")
+    for idx, w in ((kk, w_hi), (left, 1.0 - w_hi)):
+        np.add.at(flat, (idx * K + nn)[order], (count * w)[order])
     for n in range(1, K):
-        a = x[n]
-        # cells k = 0..n: (x_{k-1}, min(x_k, a - 1)], x_{-1} = 0, each cut at the rounded
-        # points of 16 equal parts; empty parts (repeated edges) hold no integer: dropped
-        k_all = np.arange(n + 1)
-        lo = np.concatenate([[0.0], x[:n]])
-        hi = np.minimum(x[: n + 1], a - 1.0)
-        k_all, lo, hi = k_all[hi > lo], lo[hi > lo], hi[hi > lo]
-        edges = np.round(lo[:, None] + (hi - lo)[:, None] * u[None, :])
-        edges[:, 0], edges[:, -1] = lo, hi
-        width = edges[:, 1:] > edges[:, :-1]
-        p = edges[:, :-1][width]
-        q = edges[:, 1:][width]
-        kk = np.broadcast_to(k_all[:, None], width.shape)[width]
-        first = frag_laws.fragment_interval(np.full(p.shape, a), p, q, **law_kwargs)
-        second = frag_laws.fragment_interval(np.full(p.shape, a), a - q - 1.0, a - p - 1.0,
-                                             **law_kwargs)
-        count = first + second
-        v = 0.5 * (p + 1.0 + q)                       # mean of the integers p+1 .. q
-        # sub-interval (p, q] lies in the cell (x_{k-1}, x_k]: weights on pivots k-1, k
-        left = np.where(kk == 0, 0, kk - 1)
-        span = np.where(kk == 0, 1.0, x[kk] - x[left])
-        w_hi = np.where(kk == 0, 1.0, (v - x[left]) / span)
-        np.add.at(B[:, n], kk, count * w_hi)
-        np.add.at(B[:, n], left, count * (1.0 - w_hi))
-        _fix_column(B[:, n], x, a)
+        _fix_column(B[:, n], x, x[n])
     return B
 
 

@@ -36,6 +36,8 @@ __all__ = ["solve_resolved", "resolved_rhs", "active_states", "measured_parts"]
 STEADY_RTOL = 1e-7      # |d ln N/dt| t and |d ln <a>/dt| t below this: steady
 _CHECK_EVERY = 10       # steps between two steady-state checks
 DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`_BandedBDF`)
+KEEP_GAMMA = 0.3        # factors kept while |c / c_LU - 1| is below this (`_BandedBDF`)
+KEEP_STEPS = 20         # ... and for at most this many steps
 
 
 def resolved_rhs(model: sr.ResolvedModel, x):
@@ -63,25 +65,74 @@ def resolved_rhs(model: sr.ResolvedModel, x):
 
 class _BandedBDF(BDF):
     """scipy's BDF with its sparse LU factors ordered by minimum degree on the structure of
-    A^T + A, the diagonal preferred as pivot. The states run cell by cell, so I - c J is
-    block banded (a dense block of the collisions per cell, the S transport and the
-    fragments coupling cells at most two apart) and nearly symmetric in structure; SuperLU's
-    default (COLAMD, strict partial pivoting) fills it in 2 to 6 times as much on the long
-    steps near the steady state. A diagonal entry is taken as pivot down to DIAG_PIVOT of
-    the largest in its column; the residual of a solve stays at 1e-10 relative (the Newton
-    iteration corrects it in any case). Measured per factorization on the study's rows
-    (one thread): 8.6 ms against 17 ms at the base point (96 pivots), 70 ms against 174 ms
-    at erosion with zeta in Eq. 17, gamma 12 (176 pivots)."""
+    A^T + A, the diagonal preferred as pivot, and kept across changes of step size and
+    order while they are close to the matrix the step needs.
+
+    Ordering: the states run cell by cell, so I - c J is block banded (a dense block of the
+    collisions per cell, the S transport and the fragments coupling cells at most two apart)
+    and nearly symmetric in structure; SuperLU's default (COLAMD, strict partial pivoting)
+    fills it in 2 to 6 times as much on the long steps near the steady state. A diagonal
+    entry is taken as pivot down to DIAG_PIVOT of the largest in its column; the residual of
+    a solve stays at 1e-10 relative (the Newton iteration corrects it in any case). Measured
+    per factorization on the study's rows (one thread): 8.6 ms against 17 ms at the base
+    point (96 pivots), 70 ms against 174 ms at erosion with zeta in Eq. 17, gamma 12 (176
+    pivots).
+
+    Reuse: scipy factors I - c J anew after every change of c = h / alpha_q (52 of the
+    warm solve's 274 steps at the base point). The factors of I - c' J instead serve the
+    Newton iteration of the steps after, while |c / c' - 1| < KEEP_GAMMA and for at most
+    KEEP_STEPS steps (CVODE's rules, dgmax and msbp), each correction scaled by
+    2 / (1 + c / c') (CVODE's, for a matrix whose c is stale). The iteration's fixed point
+    is the BDF step whatever the matrix: what the stale factors change is how fast it
+    converges; one that does not converge falls back on scipy's own path (a fresh Jacobian
+    and factors, then a shorter step)."""
 
     def __init__(self, *args, **kwargs):
+        self._lu = None
+        self._c_lu = None           # c of the factors, set at their first solve
+        self._age = 0               # steps since they were made
+        self._t_seen = None         # the time of the last right-hand side
         super().__init__(*args, **kwargs)
+        fun = self.fun
+
+        def seen(t, y):
+            self._t_seen = t
+            return fun(t, y)
 
         def lu(A):
             self.nlu += 1
+            self._c_lu, self._age = None, 0
             return splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A",
                         diag_pivot_thresh=DIAG_PIVOT)
 
-        self.lu = lu
+        def solve_lu(LU, b):
+            # the Newton iteration has just evaluated f at t + h: c = h / alpha_q
+            c = (self._t_seen - self.t) / self.alpha[self.order]
+            if self._c_lu is None:
+                self._c_lu = c
+            dy = LU.solve(b)
+            ratio = c / self._c_lu
+            return dy if ratio == 1.0 else dy * (2.0 / (1.0 + ratio))
+
+        self.fun, self.lu, self.solve_lu = seen, lu, solve_lu
+
+    @property
+    def LU(self):
+        return self._lu
+
+    @LU.setter
+    def LU(self, value):
+        # scipy drops the factors after each change of step size or order: kept while the
+        # next step's c is close to theirs
+        if value is None and self._lu is not None and self._c_lu is not None:
+            c_next = self.direction * self.h_abs / self.alpha[self.order]
+            if abs(c_next / self._c_lu - 1.0) < KEEP_GAMMA and self._age < KEEP_STEPS:
+                return
+        self._lu = value
+
+    def _step_impl(self):
+        self._age += 1
+        return super()._step_impl()
 
 
 def active_states(model: sr.ResolvedModel) -> np.ndarray:

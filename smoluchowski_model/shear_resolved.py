@@ -137,7 +137,9 @@ class ResolvedModel:
     pair_rate [parts, M, P]: per kernel part the rate coefficients (half on the diagonal, over
     the larger of the two sizes' cell probabilities); maps: per kernel part [M, K, K]
     formation maps; out_mass [P]: the mass of a pair whose product leaves the grid (0 on
-    it); x [K] pivots.
+    it); pair_base [parts, P] and cell_factor [parts, M]: pair_rate's factors that do not
+    depend on the cell and on the pair (pair_rate = cell_factor pair_base / max Pa); x [K]
+    pivots.
     """
 
     grid: Grid
@@ -151,25 +153,26 @@ class ResolvedModel:
     pair_rate: np.ndarray
     maps: tuple
     out_mass: np.ndarray
-
-    @functools.cached_property
-    def live_pairs(self):
-        """(ptr [M + 1], pairs): per cell the pairs whose rate is not zero there."""
-        live = np.any(self.pair_rate > 0, axis=0)                      # [M, P]
-        ptr = np.concatenate([[0], np.cumsum(live.sum(1))]).astype(np.int64)
-        return ptr, np.nonzero(live)[1].astype(np.int64)
+    pair_base: np.ndarray | None = None
+    cell_factor: np.ndarray | None = None
 
     @functools.cached_property
     def packed_pairs(self):
-        """The live pairs of every cell laid out in the order `_pair_rates` walks them:
-        (ptr [M + 1], i, j, t, w_lo, w_hi, out_mass [Q] and rates [Q, D], Q live pairs in
-        all), so that the pass reads each array once, front to back."""
-        ptr, p = self.live_pairs
+        """The pairs in the order `_pair_rates` walks them: (ends [M], i, j, t, w_lo, w_hi,
+        out_mass [Q], base [Q, D], factor [M, D], 1 / Pa [M, K]). The Q pairs of a non-zero rate
+        run by the last cell both sizes reach, from the highest down, so that the pairs live
+        in cell m (both sizes below their barriers there) are the first ends[m]: every cell
+        walks one short list, which stays in the cache, and builds its rates from it."""
         ip, jp, t, w_lo, w_hi, _ = self.pairs
-        m = np.repeat(np.arange(self.M), np.diff(ptr))
-        rates = np.ascontiguousarray(self.pair_rate[:, m, p].T)
-        return (ptr, ip[p].copy(), jp[p].copy(), t[p].copy(), w_lo[p].copy(),
-                w_hi[p].copy(), self.out_mass[p].copy(), rates)
+        reach = np.minimum(self.last[ip], self.last[jp])
+        p = np.flatnonzero(np.any(self.pair_base > 0, axis=0))
+        p = p[np.argsort(-reach[p], kind="stable")]
+        ends = np.array([np.count_nonzero(reach[p] >= m) for m in range(self.M)], np.int64)
+        return (ends, ip[p].copy(), jp[p].copy(), t[p].copy(), w_lo[p].copy(),
+                w_hi[p].copy(), self.out_mass[p].copy(),
+                np.ascontiguousarray(self.pair_base[:, p].T),
+                np.ascontiguousarray(self.cell_factor.T),
+                1.0 / np.where(self.Pa > 0, self.Pa, np.inf))
 
     @property
     def K(self) -> int:
@@ -246,16 +249,42 @@ def _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale):
     return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), absorb)
 
 
-def _bracket(centres, s):
-    """(cells, weights): linear weights of the point s on the two neighbouring centres
-    that bracket it (one cell, weight 1, beyond the first or last centre)."""
-    j = int(np.searchsorted(centres, s))
-    if j == 0:
-        return np.array([0]), np.array([1.0])
-    if j >= centres.size:
-        return np.array([centres.size - 1]), np.array([1.0])
-    w = (s - centres[j - 1]) / (centres[j] - centres[j - 1])
-    return np.array([j - 1, j]), np.array([1.0 - w, w])
+def _fragment_entries(B, absorb, barrier, last, centre):
+    """(rows, cols, values) of the first passages into the transport matrix: each parent a's
+    absorbing flux (its entries of `absorb`, cell and coefficient) leaves its barrier's cell
+    and puts B[k, a] fragments of each size k in the two cells of k whose centres bracket
+    the barrier (linear weights), all parents and fragments at once."""
+    K = B.shape[0]
+    parents = np.flatnonzero(np.any(absorb[:, :, 1] != 0, axis=1))
+    k, a = np.nonzero(B[:, parents])
+    a = parents[a]
+    # the bracketing cells of k around barrier[a] and their weights (one cell, weight 1,
+    # beyond the first or last centre of k), searched once per fragment size
+    lo = np.zeros(k.size, np.int64)
+    w_hi = np.zeros(k.size)
+    for kk in np.unique(k):
+        sel = np.flatnonzero(k == kk)
+        cen = centre[: last[kk] + 1, kk]
+        j = np.searchsorted(cen, barrier[a[sel]])
+        inner = (j > 0) & (j < cen.size)
+        jj = np.clip(j, 1, max(cen.size - 1, 1))
+        lo[sel] = np.where(j >= cen.size, cen.size - 1, np.where(inner, j - 1, 0))
+        if cen.size > 1:
+            w_hi[sel] = np.where(inner, (barrier[a[sel]] - cen[jj - 1])
+                                 / (cen[jj] - cen[jj - 1]), 0.0)
+    rows, cols, vals = [], [], []
+    for e in range(absorb.shape[1]):
+        cell = absorb[a, e, 0].astype(np.int64)
+        coef = absorb[a, e, 1] * B[k, a]
+        two = w_hi > 0
+        rows += [lo * K + k, (lo[two] + 1) * K + k[two]]
+        cols += [cell * K + a, cell[two] * K + a[two]]
+        vals += [(1.0 - w_hi) * coef, w_hi[two] * coef[two]]
+        # and the flux leaves the parent's last cell
+        rows.append(last[parents] * K + parents)
+        cols.append(absorb[parents, e, 0].astype(np.int64) * K + parents)
+        vals.append(-absorb[parents, e, 1])
+    return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
 
 
 def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "ghost",
@@ -296,24 +325,10 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     # shared between its two cells whose centres bracket that shear (linear weights, so
     # that the fragments start at the barrier on average, not at a cell's centre)
     B = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
-    fr, fc, fv = [], [], []
-    for a in range(K):
-        if not np.any(absorb[a, :, 1]):
-            continue
-        here = last[a] * K + a
-        for cell, coef in absorb[a]:
-            col = int(cell) * K + a
-            for k in np.flatnonzero(B[:, a]):
-                cells_k, w = _bracket(centre[: last[k] + 1, k], barrier[a])
-                fr.append(cells_k * K + k)
-                fc.append(np.full(cells_k.size, col))
-                fv.append(w * B[k, a] * coef)
-            fr.append([here])
-            fc.append([col])
-            fv.append([-coef])
-    rows = np.concatenate([r] + [np.asarray(q) for q in fr])
-    cols = np.concatenate([c] + [np.asarray(q) for q in fc])
-    vals = np.concatenate([v] + [np.asarray(q, float) for q in fv])
+    fr, fc, fv = _fragment_entries(B, absorb, barrier, last, centre)
+    rows = np.concatenate([r, fr])
+    cols = np.concatenate([c, fc])
+    vals = np.concatenate([v, fv])
     n = cells.M * K
     A = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
     # collisions: pairs ip <= jp, their product on the grid (fixed-pivot weights) or off it
@@ -325,10 +340,12 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     Pmax = np.maximum(Pa[:, ip], Pa[:, jp])
     live = (Pa[:, ip] > 0) & (Pa[:, jp] > 0)
     inv = np.where(live, 1.0 / np.where(live, Pmax, 1.0), 0.0)
-    pair_rate, maps = [], []
+    pair_rate, maps, pair_base, cell_factor = [], [], [], []
     for driver, m in parts.parts:
         fac = cells.s_mean / law.mean if driver == SHEAR else np.ones(cells.M)
-        pair_rate.append(fac[:, None] * (half * m[ip, jp])[None, :] * inv)
+        pair_base.append(half * m[ip, jp])
+        cell_factor.append(fac)
+        pair_rate.append(fac[:, None] * pair_base[-1][None, :] * inv)
         base = law.collision_weighted if driver == SHEAR else law
         maps.append(cell_formation_maps(B, base, cells.edges, s_crit))
     out_mass = np.where(inside, 0.0, x[ip] + x[jp])
@@ -337,32 +354,38 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     return ResolvedModel(grid=grid, cells=cells, barrier=barrier, last=last, Pa=Pa, A=A,
                          absorb=absorb, pairs=pairs,
                          pair_rate=np.ascontiguousarray(np.stack(pair_rate)),
-                         maps=tuple(maps), out_mass=out_mass)
+                         maps=tuple(maps), out_mass=out_mass, pair_base=np.stack(pair_base),
+                         cell_factor=np.stack(cell_factor))
 
 
 @jit
-def _pair_rates(N, ptr, ip, jp, t, w_lo, w_hi, out_mass, rates, gain, loss):
+def _pair_rates(N, ends, ip, jp, t, w_lo, w_hi, out_mass, base, factor, inv_pa, gain, loss):
     """One pass over cells and their live pairs (both sizes below their barriers there,
-    `ResolvedModel.packed_pairs`): gain before formation break-up per kernel part
-    [D, M, K], loss rate per aggregate [M, K]; returns the mass leaving the grid per
-    time."""
-    Q, D = rates.shape
+    the first ends[m] of `ResolvedModel.packed_pairs`), each pair's rate per kernel part
+    factor[m, d] base[q, d] min(inv_pa[m, i], inv_pa[m, j]) (over the larger of the two
+    sizes' cell probabilities): gain before formation break-up per
+    kernel part [D, M, K], loss rate per aggregate [M, K]; returns the mass leaving the
+    grid per time."""
+    Q, D = base.shape
     M, K = N.shape
     lost = 0.0
     for m in range(M):
         n = N[m]
+        ia = inv_pa[m]
         lo = loss[m]
-        for q in range(ptr[m], ptr[m + 1]):
+        fm = factor[m]
+        for q in range(ends[m]):
             i = ip[q]
             j = jp[q]
             a = n[i]
             b = n[j]
             ab = a * b
+            inv = min(ia[i], ia[j])
             ctot = 0.0
             k = t[q]
             hi = min(k + 1, K - 1)
             for d in range(D):
-                c = rates[q, d]
+                c = fm[d] * base[q, d] * inv
                 ctot += c
                 R = c * ab
                 gain[d, m, k] += R * w_lo[q]
@@ -384,7 +407,7 @@ def collisions(model: ResolvedModel, N: np.ndarray):
     lost = _pair_rates(np.ascontiguousarray(N), *model.packed_pairs, g, loss)
     gain = np.zeros((M, K))
     for d, Phi in enumerate(model.maps):
-        gain += np.einsum("ikl,il->ik", Phi, g[d])
+        gain += (Phi @ g[d][:, :, None])[:, :, 0]       # per cell Phi g (matmul: 2x einsum)
     return gain, loss, lost
 
 

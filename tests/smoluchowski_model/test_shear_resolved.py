@@ -50,6 +50,51 @@ def test_every_linear_term_conserves_mass(model):
     np.testing.assert_allclose(x @ model.A, 0.0, atol=1e-9 * np.abs(model.A).max())
 
 
+def _bracket(centres, s):
+    """The cells whose centres bracket s, with linear weights (one cell beyond the ends)."""
+    j = int(np.searchsorted(centres, s))
+    if j == 0:
+        return np.array([0]), np.array([1.0])
+    if j >= centres.size:
+        return np.array([centres.size - 1]), np.array([1.0])
+    w = (s - centres[j - 1]) / (centres[j] - centres[j - 1])
+    return np.array([j - 1, j]), np.array([1.0 - w, w])
+
+
+@pytest.mark.parametrize("scene", [QUICK, load_scene("paper").updated(
+    {"meanfield.closure": "first_passage", "aggregates.rule": "erosion"})])
+def test_first_passage_fragments_enter_as_one_parent_and_fragment_at_a_time(scene):
+    """The fragment entries of the transport matrix, built for all parents at once, are
+    those of a loop over each parent, its absorbing cells and each fragment size."""
+    from compare.physics import fragments as frag_laws
+    from smoluchowski_model.closures import daughters_on_grid
+
+    m = sr.build_resolved(scene, sectional_grid(400), n_cells=24)
+    _, _, centre = sr._domains(m.cells, sh.shear_law(scene), m.barrier)
+    B = daughters_on_grid(m.grid, frag_laws.law_kwargs_from_scene(scene))
+    K = m.K
+    rows, cols, vals = [], [], []
+    for a in range(K):
+        if not np.any(m.absorb[a, :, 1]):
+            continue
+        for cell, coef in m.absorb[a]:
+            col = int(cell) * K + a
+            for k in np.flatnonzero(B[:, a]):
+                cells_k, w = _bracket(centre[: m.last[k] + 1, k], m.barrier[a])
+                rows += list(cells_k * K + k)
+                cols += [col] * cells_k.size
+                vals += list(w * B[k, a] * coef)
+            rows.append(m.last[a] * K + a)
+            cols.append(col)
+            vals.append(-coef)
+    n = m.M * K
+    want = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).toarray()
+    r, c, v = sr._fragment_entries(B, m.absorb, m.barrier, m.last, centre)
+    got = sp.coo_matrix((v, (r, c)), shape=(n, n)).toarray()
+    assert np.count_nonzero(want) > 10 * K
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
 def test_collisions_conserve_mass_with_what_leaves_the_grid(model):
     rng = np.random.default_rng(3)
     N = rng.random((model.M, model.K)) * model.Pa
@@ -152,3 +197,29 @@ def test_the_size_only_solvers_refuse_first_passage_instead_of_dropping_its_brea
 
     with pytest.raises(UsageError, match="'first_passage' is a balance in size x shear"):
         steady_state(QUICK)
+
+
+def test_the_integrator_keeps_its_factors_across_step_changes_and_stays_exact():
+    """`_BandedBDF` on a stiff linear system with a known solution, y' = A y with rates
+    1 to 1e5 coupled in a chain: the solution is exp(A t) y0 to the tolerance, and it
+    factors I - c J far less often than scipy's BDF, which refactors at every change of
+    step size."""
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import expm
+
+    from smoluchowski_model.resolved_solve import _BandedBDF
+
+    n = 40
+    rates = np.geomspace(1.0, 1e5, n)
+    A = sp.diags([-rates, rates[:-1] * 0.5], [0, -1], format="csc")
+    y0 = np.linspace(1.0, 2.0, n)
+    t_end = 10.0
+    exact = expm(A.toarray() * t_end) @ y0
+    out = {}
+    for method in ("BDF", _BandedBDF):
+        sol = solve_ivp(lambda t, y: A @ y, (0.0, t_end), y0, method=method,
+                        jac=lambda t, y: A, rtol=1e-8, atol=1e-12)
+        assert sol.success
+        out[method if isinstance(method, str) else "banded"] = sol
+        np.testing.assert_allclose(sol.y[:, -1], exact, rtol=1e-5, atol=1e-10)
+    assert out["banded"].nlu < 0.7 * out["BDF"].nlu, (out["banded"].nlu, out["BDF"].nlu)
