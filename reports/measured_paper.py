@@ -2,7 +2,7 @@
 
 For each variant of the base point (scene `paper`: large-scale, uniform, erosion with the
 zeta-free threshold, and erosion with zeta in Eq. 17, whose aggregates reach ~5000
-primaries: its grid is sectional past the tallies, `compare.analysis.measured_meanfield`) the
+primaries: its four solves run on the sectional grid, `compare.analysis.measured_meanfield`) the
 particle realizations are run (or read) through `compare.analysis.runner.run_particle` into
 reports/out/measured_paper/<variant>/, and `compare.analysis.decompose.decompose` solves the mean
 field with kernel {theory, measured} x closure {theory, measured}, the measured ones net of

@@ -142,50 +142,52 @@ def test_each_cell_is_the_solve_it_names(result, folder):
 
 
 def test_past_the_discrete_grid_the_cells_are_solved_on_a_sectional_one(folder, monkeypatch):
-    """With the discrete grid capped below the automatic end (MAX_DISCRETE 32 here, where
-    the runs' tallies need 64), the grid keeps every size to the tallies' last and goes on
-    with sectional pivots to the automatic grid's first end: each cell is the solve on that
-    grid of what it names, every measured column carries its parent's mass on the pivots,
-    the TV distance places the pivots as the agreement page does, and the theory cell
-    agrees with the discrete grid's to 1 %."""
+    """With the discrete grid capped below the automatic end (MAX_DISCRETE 16 here, where
+    the runs' tallies need 64), the tallies stop there and the four cells run on the scene's
+    sectional grid to the automatic grid's first end: each cell is the solve on that grid
+    of what it names, every measured column carries its parent's mass on the pivots, the
+    TV distance places the pivots as the agreement page does, and both the theory cell and
+    the measured one agree with the discrete grid's."""
     import smoluchowski_model as sm
     from smoluchowski_model.grid import auto_max_size, grid_from_scene
 
     _, runs = folder
-    auto = TINY.updated({"meanfield.max_size": "auto"})
+    auto = TINY.updated({"meanfield.max_size": "auto", "meanfield.discrete_below": 8})
     discrete = decompose.decompose(auto, runs, case_timeout=None, n_boot=50,
                                    steady_limit=LIMIT)
     assert discrete.scene.meanfield.grid == "discrete"
     assert discrete.scene.meanfield.max_size == 64
-    monkeypatch.setattr(mmf, "MAX_DISCRETE", 32)
-    hybrid = decompose.decompose(auto, runs, case_timeout=None, n_boot=50, steady_limit=LIMIT)
-    mf = hybrid.scene.meanfield
-    assert (mf.grid, mf.discrete_below, mf.max_size) == ("sectional", 32, auto_max_size(auto))
-    grid = grid_from_scene(hybrid.scene)
+    monkeypatch.setattr(mmf, "MAX_DISCRETE", 16)
+    sectional = decompose.decompose(auto, runs, case_timeout=None, n_boot=50,
+                                    steady_limit=LIMIT)
+    mf = sectional.scene.meanfield
+    assert (mf.grid, mf.discrete_below, mf.max_size) == ("sectional", 8, auto_max_size(auto))
+    grid = grid_from_scene(sectional.scene)
     x = grid.x
-    m = hybrid.measured
+    m = sectional.measured
     assert m["kernel"].shape == (grid.K, grid.K) and m["rate"].shape == (grid.K,)
+    assert x[x <= 16].size < 16                   # the tallies' sizes are not all pivots
     breaks = m["rate"] > 0
-    assert breaks[32:].all()
     np.testing.assert_allclose((x @ m["daughters"])[breaks], x[breaks], rtol=1e-9)
     np.testing.assert_allclose(x @ m["formation"], x, rtol=1e-9)
-    assert "every size to 32" in hybrid.table() and f"{grid.K} pivots" in hybrid.table()
+    assert f"the sectional grid to {mf.max_size} ({grid.K} pivots" in sectional.table()
     closure = sm.MeasuredClosure(m["rate"], m["daughters"], m["formation"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for cell, kwargs in {("theory", "theory"): {},
                              ("measured", "measured"): {"kernel": m["kernel"],
                                                         "closure": closure}}.items():
-            ds = sm.solve(hybrid.scene, steady_limit=LIMIT, **kwargs)
-            c = hybrid.cell(*cell)
+            ds = sm.solve(sectional.scene, steady_limit=LIMIT, **kwargs)
+            c = sectional.cell(*cell)
             assert ds.attrs["steady"] == 1 and c.steady, cell
             assert c.alpha_inf == pytest.approx(ds.attrs["alpha_inf"], rel=1e-9), cell
             if cell == ("theory", "theory"):
-                comp = compare_scene(hybrid.scene, runs, ds, n_boot=50)
+                comp = compare_scene(sectional.scene, runs, ds, n_boot=50)
                 page_tv = float(comp.verdicts[2].statistic.split()[2].rstrip(","))
                 assert c.tv_distance == pytest.approx(page_tv, abs=5e-4)
-    assert hybrid.cell("theory", "theory").alpha_inf == pytest.approx(
-        discrete.cell("theory", "theory").alpha_inf, rel=0.01)
+    for cell in (("theory", "theory"), ("measured", "measured")):
+        assert sectional.cell(*cell).alpha_inf == pytest.approx(
+            discrete.cell(*cell).alpha_inf, rel=0.01), cell
 
 
 def test_files_round_trip_and_hold_the_scene(result, tmp_path):

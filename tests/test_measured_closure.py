@@ -171,64 +171,94 @@ def test_unmeasured_large_sizes_no_longer_run_away(quick, theory):
 
 
 # ------------------------------------------------------------------ onto a sectional grid
-EXACT = 64
-
-
 @pytest.fixture(scope="module")
 def sectional(quick):
-    """The quick scene on a grid exact to EXACT, sectional on to 20 S, and its theory."""
+    """The quick scene on a sectional grid exact to 16, to 20 S, and its theory."""
     from smoluchowski_model.grid import grid_from_scene
 
-    scene = quick.updated({"meanfield.grid": "sectional", "meanfield.discrete_below": EXACT,
+    scene = quick.updated({"meanfield.grid": "sectional", "meanfield.discrete_below": 16,
                            "meanfield.max_size": 20 * S})
     grid = grid_from_scene(scene)
     return scene, grid, theory_breakup(scene, grid)
 
 
+def test_sizes_spread_on_pivots_keep_number_and_mass(sectional):
+    from compare.analysis.measured_closure import spread_matrix
+
+    _, grid, _ = sectional
+    W = spread_matrix(grid, S)
+    s = np.arange(1, S + 1.0)
+    np.testing.assert_allclose(W.sum(0), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(grid.x @ W, s, rtol=1e-14)
+    on = grid.x[grid.x <= S].astype(int) - 1            # a size at a pivot stays there
+    np.testing.assert_array_equal(W[:, on], np.eye(grid.K)[:, : on.size])
+    assert (W >= 0).all() and ((W > 0).sum(0) <= 2).all()
+    with pytest.raises(ValueError, match="do not all lie on the grid"):
+        spread_matrix(grid, grid.max_size + 1)
+
+
 @pytest.mark.parametrize("factor", [1.0, 2.5])
-def test_on_a_sectional_grid_the_tallies_keep_their_sizes_and_the_theory_goes_on(
+def test_on_a_sectional_grid_pivots_take_their_sizes_and_the_theory_goes_on(
         quick, theory, sectional, factor):
-    """Tallies of the theory's own closure at `factor` times its level, up to size 30: on a
-    grid exact to 64 and sectional past it, the sizes to 64 are the discrete closure's and
-    every pivot past it is the sectional theory's at the factor; with factor 1 the whole
-    closure is the theory's own on the sectional grid, an independent build of it."""
+    """Tallies of the theory's closure at `factor` times its level up to size 30, on a grid
+    exact to 16 and geometric past it: each pivot to the closure's last size takes its
+    size's rate, its fragments keep their number and mass on the pivots, and every pivot
+    past it breaks as the sectional theory at the factor."""
     from compare.analysis.measured_closure import on_sectional_grid
 
-    scene, grid, th_k = sectional
+    _, grid, th_k = sectional
     N, K, V = _population(quick)
     mb, F = tallies(theory, N, K, V, factor=factor, upto=30)
     rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
-    r_k, D_k, Phi_k = on_sectional_grid(rate, D, Phi, info, th_k, EXACT)
+    top = info["theory_beyond_size"]
+    r_k, D_k, Phi_k = on_sectional_grid(rate, D, Phi, info, th_k, grid)
     x = grid.x
-    assert grid.K < 20 * S and x[EXACT - 1] == EXACT and x[EXACT] > EXACT + 1
-    np.testing.assert_array_equal(r_k[:EXACT], rate[:EXACT])
-    np.testing.assert_array_equal(D_k[:EXACT, :EXACT], D[:EXACT, :EXACT])
-    np.testing.assert_array_equal(Phi_k[:EXACT, :EXACT], Phi[:EXACT, :EXACT])
-    np.testing.assert_allclose(r_k[EXACT:], factor * th_k.rate[EXACT:], rtol=1e-12)
-    np.testing.assert_array_equal(D_k[:, EXACT:], th_k.binary[:, EXACT:])
+    on = x <= top
+    assert 16 < top and x[on].size < top                 # pivots past 16 skip sizes
+    np.testing.assert_array_equal(r_k[on], rate[x[on].astype(int) - 1])
+    np.testing.assert_allclose(D_k[:, on].sum(0), D[:, x[on].astype(int) - 1].sum(0),
+                               rtol=1e-12)               # the fragments' number
+    np.testing.assert_allclose(r_k[~on], factor * th_k.rate[~on], rtol=1e-12)
+    np.testing.assert_array_equal(D_k[:, ~on], th_k.binary[:, ~on])
     breaks = r_k > 0
     np.testing.assert_allclose((x @ D_k)[breaks], x[breaks], rtol=1e-10)
     np.testing.assert_allclose(x @ Phi_k, x, rtol=1e-10)
-    if factor == 1.0:
-        # back to the theory: F3 past the top of the tallies (below it the tallies' own
-        # per-class pooled rates, which hold F1 too), F1 wholly
-        top = info["theory_beyond_size"]
-        np.testing.assert_allclose(r_k[top:], th_k.rate[top:], rtol=1e-12)
-        np.testing.assert_allclose(Phi_k[:, top:], th_k.formation[:, top:], rtol=1e-9,
-                                   atol=1e-14)
+    # F1 past it at the same level: stable with (1 - p1)^ratio, p1 the theory's
+    np.testing.assert_allclose(np.diag(Phi_k)[~on],
+                               np.diag(th_k.formation)[~on] ** info["ratio_to_theory"],
+                               rtol=1e-6, atol=1e-300)
+    with pytest.raises(ValueError, match="must lie on the per-size closure"):
+        on_sectional_grid(rate[:top - 1], D, Phi, info, th_k, grid)
 
 
-def test_a_sectional_grid_that_drops_measured_sizes_is_refused(quick, theory, sectional):
+def test_the_theory_s_own_tallies_on_a_sectional_grid_give_its_steady_state(quick, theory,
+                                                                           sectional):
+    """Tallies of the theory's own steady state to size 25, continued past them and spread
+    on the sectional grid: the mean field on that grid with them is steady at the theory's
+    alpha_inf there, and at the same closure's on the discrete grid
+    (`test_unmeasured_large_sizes_no_longer_run_away`)."""
+    import smoluchowski_model as sm
     from compare.analysis.measured_closure import on_sectional_grid
 
-    _, _, th_k = sectional
-    N, K, V = _population(quick)
-    mb, F = tallies(theory, N, K, V, upto=30)
-    rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
-    with pytest.raises(ValueError, match="must keep every size up to"):
-        on_sectional_grid(rate, D, Phi, info, th_k, info["theory_beyond_size"] - 1)
-    with pytest.raises(ValueError, match="must keep every size up to"):
-        on_sectional_grid(rate, D, Phi, info, th_k, EXACT + 1)     # the grid is exact to 64
+    scene, grid, th_k = sectional
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        tt = sm.solve(quick, steady_limit=10 * quick.run.t_end)
+        N = tt[names.STEADY_DISTRIBUTION].values
+        _, K, V = _population(quick)
+        mb, F = tallies(theory, N, K, V, upto=25)
+        rate, D, Phi, info = measured_closure_on_grid(mb, theory, F)
+        closure = sm.MeasuredClosure(*on_sectional_grid(rate, D, Phi, info, th_k, grid))
+        on_discrete = sm.solve(quick, closure=sm.MeasuredClosure(rate, D, Phi),
+                               steady_limit=10 * quick.run.t_end)
+        theirs = sm.solve(scene, steady_limit=10 * quick.run.t_end)
+        ours = sm.solve(scene, closure=closure, steady_limit=10 * quick.run.t_end)
+    assert ours.attrs["steady"] == 1 and theirs.attrs["steady"] == 1
+    assert ours.attrs["alpha_inf"] == pytest.approx(theirs.attrs["alpha_inf"], rel=0.05)
+    # the same closure on the two grids: 6.4164 and 6.4194 when written (the sectional
+    # grid's own error, that of the theory on it: 6.6135 against 6.6147)
+    assert ours.attrs["alpha_inf"] == pytest.approx(on_discrete.attrs["alpha_inf"], rel=0.005)
+    assert ours.attrs["tau_inf"] == pytest.approx(on_discrete.attrs["tau_inf"], rel=0.02)
 
 
 def test_a_closure_and_kernel_given_per_pivot_solve_as_the_named_ones(sectional):

@@ -22,8 +22,10 @@ solves are `compare.analysis.measured_meanfield` restricted to these cells, on t
 (the tallies are per size) with the automatic grid's first end when max_size is "auto", or
 twice the largest aggregate of the runs if that is less (the measured kernel is 0 beyond the
 pairs the runs saw; a theoretical cell that loses mass past the end says so in its note).
-Where that end passes `measured_meanfield.MAX_DISCRETE`, the grid keeps every size up to the
-tallies' last and continues with sectional pivots to the automatic grid's first end.
+Where that end passes `measured_meanfield.MAX_DISCRETE`, the tallies stop there and the four
+solves run on the scene's sectional grid to the automatic grid's first end, the per-size
+tallies spread on its pivots by the fixed-pivot weights
+(`compare.analysis.measured_closure.on_sectional_grid`).
 
 `compare decompose SCENE` runs it on the particle results `compare run` wrote into the
 output folder and writes `decomposition_<hash>.md`, `.csv` and `.nc` there (<hash>: the
@@ -194,10 +196,11 @@ class Decomposition:
         mf = self.scene.meanfield
         if mf.grid == "discrete":
             return f"the discrete grid to {mf.max_size}"
-        return (f"a grid with every size to {mf.discrete_below} (past the tallies' last "
-                f"size: beyond it the measured closure and kernel are the theory's at one "
-                f"level) and sectional pivots (ratio {mf.grid_ratio:g}) on to {mf.max_size}, "
-                f"{self.breakup_info.get('grid_pivots', '?')} pivots")
+        b = self.breakup_info
+        return (f"the sectional grid to {mf.max_size} ({b.get('grid_pivots', '?')} pivots: "
+                f"every size to {mf.discrete_below}, then ratio {mf.grid_ratio:g}), the "
+                f"tallies per size to {b.get('tallies_grid', '?')} spread on its pivots by "
+                f"the fixed-pivot weights")
 
     def _continued(self) -> str:
         """Where the measured closure is continued by the theory's, and at what level."""

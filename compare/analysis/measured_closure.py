@@ -28,10 +28,12 @@ whose fragments the runs did not tally in full (beyond their pair size cap), whi
 as the theory's binary law.
 
 Past the largest size whose fragments the runs tallied, then, nothing of the closure is
-per size: it is the theory's at one level. `on_sectional_grid` carries it onto a sectional
-grid that keeps every size up to there and continues with geometric pivots, so a mean field
-whose aggregates outgrow any dense discrete grid (erosion with zeta in Eq. 17) is solved on
-the same closure without the grid's end.
+per size: it is the theory's at one level. `on_sectional_grid` carries the whole closure onto
+a sectional grid: each pivot up to there takes its size's rate, its fragments spread on the
+pivots by the fixed-pivot weights (number and mass kept), and the pivots past it the
+theory's closure at the same level. A mean field whose aggregates outgrow any dense discrete
+grid (erosion with zeta in Eq. 17) is then solved on the same closure without the grid's
+end.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from compare.analysis.measure import (
 from compare.base.scene import Scene
 
 __all__ = ["TheoryBreakup", "theory_breakup", "formations", "measured_closure_on_grid",
-           "on_sectional_grid"]
+           "on_sectional_grid", "spread_matrix"]
 
 MIN_CLASS_EVENTS = 20     # break-up events that make a size class dense
 TAIL_CLASSES = 2          # dense classes whose events set the ratio to the theory
@@ -65,7 +67,6 @@ class TheoryBreakup:
     rate: np.ndarray
     formation: np.ndarray
     binary: np.ndarray
-    grid_x: np.ndarray | None = None      # the pivots (None: 1..K)
 
     @property
     def formation_break(self) -> np.ndarray:
@@ -86,8 +87,7 @@ def theory_breakup(scene: Scene, max_size) -> TheoryBreakup:
     scene = scene.updated({"run.fragmentation": True})
     c = build_closure(scene, grid, (SHEAR,), "formation_crossing")
     binary = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
-    return TheoryBreakup(np.asarray(c.rate, float), np.asarray(c.maps[SHEAR], float), binary,
-                         np.asarray(grid.x, float))
+    return TheoryBreakup(np.asarray(c.rate, float), np.asarray(c.maps[SHEAR], float), binary)
 
 
 def formations(mk: MeasuredKernel) -> np.ndarray:
@@ -167,30 +167,43 @@ def _scaled_formation(Phi, theory: TheoryBreakup, ratio: float, beyond) -> np.nd
     return (1.0 - w)[None, :] * Phi + w[None, :] * theory.formation
 
 
-def on_sectional_grid(rate, D, Phi, info: dict, theory: TheoryBreakup, exact: int):
+def on_sectional_grid(rate, D, Phi, info: dict, theory: TheoryBreakup, grid):
     """(rate [K], daughters [K, K], formation map [K, K]): the closure of
-    `measured_closure_on_grid` (discrete arrays, `info` its info) on the sectional grid of
-    `theory`, which keeps every size up to `exact` and has K pivots. Sizes up to `exact`
-    keep their measured values; the pivots past it take the theory's closure at the
-    measured ratio, which is what the discrete closure is past its `theory_beyond_size`
-    (`exact` must reach that far, so that no measured value is dropped)."""
-    exact = int(exact)
+    `measured_closure_on_grid` (per size 1..S, `info` its info) on the sectional `grid` of
+    `theory` (K pivots). A pivot at or below the measured closure's last size (its
+    `theory_beyond_size`) takes its size's measured rate, and its fragments and formation
+    map spread on the pivots by the fixed-pivot weights, which keep number and mass; a
+    pivot past it takes the theory's closure at the measured ratio, which is what the
+    per-size closure is there."""
     top = int(info["theory_beyond_size"])
     ratio = float(info["ratio_to_theory"])
-    x = np.arange(1.0, theory.rate.size + 1) if theory.grid_x is None \
-        else np.asarray(theory.grid_x, float)
-    if not (top <= exact <= np.asarray(rate).size and np.array_equal(x[:exact],
-                                                                      np.arange(1, exact + 1))):
-        raise ValueError(f"the sectional grid must keep every size up to {exact}, at least "
-                         f"to the measured closure's last size {top}, and no further than "
-                         f"the discrete closure's {np.asarray(rate).size}")
+    rate = np.asarray(rate, float)
+    x = np.asarray(grid.x, float)
+    if not 1 <= top <= min(rate.size, grid.max_size):
+        raise ValueError(f"the measured closure's last size {top} must lie on the per-size "
+                         f"closure (1..{rate.size}) and the grid (1..{grid.max_size})")
     K = x.size
-    beyond = np.arange(K) >= exact
-    rate_k = np.where(beyond, ratio * theory.rate, 0.0)
-    rate_k[:exact] = np.asarray(rate, float)[:exact]
+    W = spread_matrix(grid, top)
+    measured = x <= top
+    sizes = x[measured].astype(np.int64) - 1
+    rate_k = ratio * theory.rate
+    rate_k[measured] = rate[sizes]
     D_k = np.array(theory.binary, float)
-    D_k[:, :exact] = 0.0
-    D_k[:exact, :exact] = np.asarray(D, float)[:exact, :exact]
+    D_k[:, measured] = W @ np.asarray(D, float)[:top, sizes]
     Phi_k = np.eye(K)
-    Phi_k[:exact, :exact] = np.asarray(Phi, float)[:exact, :exact]
-    return rate_k, D_k, _scaled_formation(Phi_k, theory, ratio, beyond)
+    Phi_k[:, measured] = W @ np.asarray(Phi, float)[:top, sizes]
+    return rate_k, D_k, _scaled_formation(Phi_k, theory, ratio, ~measured)
+
+
+def spread_matrix(grid, max_size: int) -> np.ndarray:
+    """W [K, max_size]: size s (column s - 1) on the pivots of `grid` by the fixed-pivot
+    weights (`smoluchowski_model.grid.Grid.locate`): every column holds number 1 and mass s."""
+    s = np.arange(1, int(max_size) + 1, dtype=float)
+    t, w_lo, w_hi, inside = grid.locate(s)
+    if not inside.all():
+        raise ValueError(f"sizes up to {max_size} do not all lie on the grid (1..{grid.max_size})")
+    W = np.zeros((grid.K, s.size))
+    cols = np.arange(s.size)
+    np.add.at(W, (t, cols), w_lo)
+    np.add.at(W, (np.minimum(t + 1, grid.K - 1), cols), w_hi)
+    return W

@@ -192,30 +192,26 @@ def solve_with_timeout(scene, kernel, closure, limit, timeout):
     return out
 
 
-def _past_the_discrete_grid(scene: Scene, K_meas, kinfo, closure, binfo, *, cap: int,
-                            shape: str):
-    """(scene, K, closure) on a sectional grid for runs whose aggregates
-    outgrow MAX_DISCRETE: every size up to `exact`, the first multiple of 256 past both the
-    measured closure's last size and the pair size cap, then the scene's geometric pivots
-    to the automatic grid's first end. Past `exact` the measured kernel is the theory's at
-    the measured level and the measured closure the theory's at its ratio
-    (`compare.analysis.measured_closure.on_sectional_grid`): nothing measured is dropped,
-    and the mass that outgrew the discrete grid stays on the grid (`auto_max_size`)."""
+def _past_the_discrete_grid(scene: Scene, K_meas, kinfo, closure, binfo, *, shape: str):
+    """(scene, K, closure) on the scene's sectional grid, to the automatic grid's first end,
+    for runs whose aggregates outgrow MAX_DISCRETE: the measured kernel at the pivots within
+    the tallies' grid and the theory's at the measured level beyond; the measured closure
+    with its fragments spread on the pivots by the fixed-pivot weights, and the theory's at
+    its ratio past its last size (`compare.analysis.measured_closure.on_sectional_grid`)."""
     from compare.analysis.measured_closure import on_sectional_grid
-    from smoluchowski_model.grid import DISCRETE_BUCKET, auto_max_size, grid_from_scene
+    from smoluchowski_model.grid import auto_max_size, grid_from_scene
     from smoluchowski_model.kernels import scene_kernel
 
     S = int(scene.meanfield.max_size)
-    top = max(int(binfo["theory_beyond_size"]), min(cap, S - 1) + 1)
-    exact = min(S, -(-top // DISCRETE_BUCKET) * DISCRETE_BUCKET)
     end = max(int(auto_max_size(scene)), S)
-    scene = scene.updated({"meanfield.grid": "sectional", "meanfield.discrete_below": exact,
-                           "meanfield.max_size": end})
+    scene = scene.updated({"meanfield.grid": "sectional", "meanfield.max_size": end})
     grid = grid_from_scene(scene)
     K = scene_kernel(shape, scene, grid.x).matrix * kinfo["overall_ratio"]
-    K[:exact, :exact] = K_meas[:exact, :exact]
-    closure = on_sectional_grid(*closure, binfo, theory_breakup(scene, grid), exact)
-    binfo["exact_to_size"], binfo["grid_pivots"] = int(exact), int(grid.K)
+    on = np.flatnonzero(grid.x <= S)
+    sizes = grid.x[on].astype(np.int64) - 1
+    K[np.ix_(on, on)] = np.asarray(K_meas)[np.ix_(sizes, sizes)]
+    closure = on_sectional_grid(*closure, binfo, theory_breakup(scene, grid), grid)
+    binfo["tallies_grid"], binfo["grid_pivots"] = S, int(grid.K)
     return scene, K, closure
 
 
@@ -295,7 +291,7 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
                                                    formations(mk), tallied_upto=cap + 1)
     if wanted is not None and wanted > MAX_DISCRETE:
         scene, K_meas, (rate, D, Phi) = _past_the_discrete_grid(
-            scene, K_meas, kinfo, (rate, D, Phi), binfo, cap=cap, shape=shape)
+            scene, K_meas, kinfo, (rate, D, Phi), binfo, shape=shape)
     measured_closure = (rate, D, Phi)  # a MeasuredClosure in the solving process
 
     cases = [("measured", "measured", K_meas, measured_closure)]
