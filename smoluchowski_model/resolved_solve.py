@@ -35,8 +35,8 @@ __all__ = ["solve_resolved", "resolved_rhs", "active_states", "measured_parts"]
 
 STEADY_RTOL = 1e-7      # |d ln N/dt| t and |d ln <a>/dt| t below this: steady
 _CHECK_EVERY = 10       # steps between two steady-state checks
-DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`_BandedBDF`)
-KEEP_GAMMA = 0.3        # factors kept while |c / c_LU - 1| is below this (`_BandedBDF`)
+DIAG_PIVOT = 0.01       # SuperLU's diag_pivot_thresh (`BandedBDF`)
+KEEP_GAMMA = 0.3        # factors kept while |c / c_LU - 1| is below this (`BandedBDF`)
 KEEP_STEPS = 20         # ... and for at most this many steps
 
 
@@ -63,7 +63,7 @@ def resolved_rhs(model: sr.ResolvedModel, x):
     return f, jac
 
 
-class _BandedBDF(BDF):
+class BandedBDF(BDF):
     """scipy's BDF with its sparse LU factors ordered by minimum degree on the structure of
     A^T + A, the diagonal preferred as pivot, and kept across changes of step size and
     order while they are close to the matrix the step needs.
@@ -202,7 +202,7 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
 
     steady.terminal = True
     atol = 1e-12 * float(np.abs(y0[:-1]).max())
-    sol = solve_ivp(f, (0.0, limit), y0, method=_BandedBDF, jac=jac, rtol=rtol,
+    sol = solve_ivp(f, (0.0, limit), y0, method=BandedBDF, jac=jac, rtol=rtol,
                     atol=atol, events=steady, dense_output=True)
     if sol.status < 0:
         raise SolverError(f"first-passage mean field of scene {scene.name!r}: {sol.message}")

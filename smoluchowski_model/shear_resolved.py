@@ -187,7 +187,7 @@ class ResolvedModel:
         return self.grid.x
 
 
-def _domains(cells: ShearCells, law, barrier):
+def cell_domains(cells: ShearCells, law, barrier):
     """(last [K], Pa [M, K], centre [M, K]): each size's cells below its barrier."""
     e = cells.edges
     M = cells.M
@@ -249,7 +249,7 @@ def _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale):
     return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), absorb)
 
 
-def _fragment_entries(B, absorb, barrier, last, centre):
+def fragment_entries(B, absorb, barrier, last, centre):
     """(rows, cols, values) of the first passages into the transport matrix: each parent a's
     absorbing flux (its entries of `absorb`, cell and coefficient) leaves its barrier's cell
     and puts B[k, a] fragments of each size k in the two cells of k whose centres bracket
@@ -314,7 +314,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     barrier = np.where(np.isfinite(s_crit), passage.checked_level(law, s_crit, dt, tau_f),
                        np.inf)
     cells = shear_cells(law, n_cells)
-    last, Pa, centre = _domains(cells, law, barrier)
+    last, Pa, centre = cell_domains(cells, law, barrier)
     D_edge = passage.shear_diffusivity(law, cells.edges, tau_f)
     tau_scale = np.ones(K)
     if sweeping:      # S seen along each size's settling path decorrelates faster
@@ -325,7 +325,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     # shared between its two cells whose centres bracket that shear (linear weights, so
     # that the fragments start at the barrier on average, not at a cell's centre)
     B = daughters_on_grid(grid, frag_laws.law_kwargs_from_scene(scene))
-    fr, fc, fv = _fragment_entries(B, absorb, barrier, last, centre)
+    fr, fc, fv = fragment_entries(B, absorb, barrier, last, centre)
     rows = np.concatenate([r, fr])
     cols = np.concatenate([c, fc])
     vals = np.concatenate([v, fv])

@@ -70,7 +70,7 @@ def test_first_passage_fragments_enter_as_one_parent_and_fragment_at_a_time(scen
     from smoluchowski_model.closures import daughters_on_grid
 
     m = sr.build_resolved(scene, sectional_grid(400), n_cells=24)
-    _, _, centre = sr._domains(m.cells, sh.shear_law(scene), m.barrier)
+    _, _, centre = sr.cell_domains(m.cells, sh.shear_law(scene), m.barrier)
     B = daughters_on_grid(m.grid, frag_laws.law_kwargs_from_scene(scene))
     K = m.K
     rows, cols, vals = [], [], []
@@ -89,7 +89,7 @@ def test_first_passage_fragments_enter_as_one_parent_and_fragment_at_a_time(scen
             vals.append(-coef)
     n = m.M * K
     want = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).toarray()
-    r, c, v = sr._fragment_entries(B, m.absorb, m.barrier, m.last, centre)
+    r, c, v = sr.fragment_entries(B, m.absorb, m.barrier, m.last, centre)
     got = sp.coo_matrix((v, (r, c)), shape=(n, n)).toarray()
     assert np.count_nonzero(want) > 10 * K
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
@@ -200,14 +200,14 @@ def test_the_size_only_solvers_refuse_first_passage_instead_of_dropping_its_brea
 
 
 def test_the_integrator_keeps_its_factors_across_step_changes_and_stays_exact():
-    """`_BandedBDF` on a stiff linear system with a known solution, y' = A y with rates
+    """`BandedBDF` on a stiff linear system with a known solution, y' = A y with rates
     1 to 1e5 coupled in a chain: the solution is exp(A t) y0 to the tolerance, and it
     factors I - c J far less often than scipy's BDF, which refactors at every change of
     step size."""
     from scipy.integrate import solve_ivp
     from scipy.linalg import expm
 
-    from smoluchowski_model.resolved_solve import _BandedBDF
+    from smoluchowski_model.resolved_solve import BandedBDF
 
     n = 40
     rates = np.geomspace(1.0, 1e5, n)
@@ -216,7 +216,7 @@ def test_the_integrator_keeps_its_factors_across_step_changes_and_stays_exact():
     t_end = 10.0
     exact = expm(A.toarray() * t_end) @ y0
     out = {}
-    for method in ("BDF", _BandedBDF):
+    for method in ("BDF", BandedBDF):
         sol = solve_ivp(lambda t, y: A @ y, (0.0, t_end), y0, method=method,
                         jac=lambda t, y: A, rtol=1e-8, atol=1e-12)
         assert sol.success
