@@ -203,8 +203,9 @@ def _past_the_discrete_grid(scene: Scene, K_meas, kinfo, closure, binfo, *, shap
     from smoluchowski_model.kernels import scene_kernel
 
     S = int(scene.meanfield.max_size)
+    scene = scene.updated({"meanfield.grid": "sectional"})
     end = max(int(auto_max_size(scene)), S)
-    scene = scene.updated({"meanfield.grid": "sectional", "meanfield.max_size": end})
+    scene = scene.updated({"meanfield.max_size": end})
     grid = grid_from_scene(scene)
     K = scene_kernel(shape, scene, grid.x).matrix * kinfo["overall_ratio"]
     on = np.flatnonzero(grid.x <= S)
@@ -259,7 +260,9 @@ def measured_meanfield(scene: Scene, runs: list[xr.Dataset], *,
         from smoluchowski_model.grid import auto_max_size
 
         seen = max(_largest_seen(r) for r in runs)
-        wanted = int(min(auto_max_size(scene), max(2 * seen, 64)))
+        # (the automatic end of the sectional grid: the discrete one's stops at 4096)
+        auto_end = auto_max_size(scene.updated({"meanfield.grid": "sectional"}))
+        wanted = int(min(auto_end, max(2 * seen, 64)))
         scene = scene.updated({"meanfield.max_size": min(wanted, MAX_DISCRETE)})
     S = scene.meanfield.max_size
     x = np.arange(1, S + 1, dtype=float)
