@@ -63,6 +63,36 @@ def variant_table(name: str, realizations: int, out: Path | None = None, *,
     return "\n".join(line for line in lines if not line.startswith("Regenerate:")).strip()
 
 
+def shares_table(names, out: Path | None = None) -> list[str]:
+    """Markdown lines: each computed variant's error of theory x theory and the kernel's and
+    closure's shares of alpha_inf, in primaries and in % of the particles' value."""
+    from compare.analysis.decompose import read_decomposition
+
+    lines = ["| variant | particles alpha_inf | theory x theory | kernel's share | closure's "
+             "share | interaction | left with both measured | grid |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name in names:
+        scene = load_scene("paper").updated(VARIANTS[name])
+        d = read_decomposition(Path(OUT if out is None else out) / name, scene)
+        if d is None:
+            continue
+        a = d.alpha_particle.value
+        sh = d.shares()
+
+        def cell(key, sh=sh, a=a):
+            v = sh[key]["alpha_inf"]
+            return f"{v:+.3g} ({100 * v / a:+.1f}%)"
+
+        mf = d.scene.meanfield
+        grid = (f"discrete to {mf.max_size}" if mf.grid == "discrete"
+                else f"sectional to {mf.max_size}")
+        lines.append(f"| {name} | {a:.4g} ± {d.alpha_particle.stderr:.2g} | "
+                     f"{d.cell('theory', 'theory').alpha_inf:.4g} | {cell('kernel')} | "
+                     f"{cell('closure')} | {cell('interaction')} | "
+                     f"{cell('left with both measured')} | {grid} |")
+    return lines if len(lines) > 2 else []
+
+
 def main(argv=None) -> int:
     p = Parser(prog="python -m reports.measured_paper",
                description=__doc__.splitlines()[0])
@@ -79,14 +109,25 @@ def main(argv=None) -> int:
     parts = ["# The measured mean field at the paper's base point", "",
              "Scene `paper` (gamma 8, N0 100000, df 2, dt 0.01, W1 0.1, t_end 500), "
              f"{args.realizations} particle realizations per variant (seeds 0 ..), mean field "
-             "on the discrete grid, kernel `ghost` and closure `formation_crossing` as theory, "
+             "on the discrete grid (on the sectional grid where the automatic end passes "
+             "4096 sizes, the per-size tallies spread on its pivots: erosion with zeta in Eq. "
+             "17), kernel `ghost` and closure `formation_crossing` as theory, "
              "the measured ones from the runs' tallies net of sibling re-merges, the "
              "measured closure continued past its last dense size class by the theory's at "
              "the tallies' level (docs/meanfield.md, \"The measured closure past the "
              "tallies\"). Regenerate: `python -m reports.measured_paper`.", ""]
-    for name in names:
-        parts += [f"## {name}", "", variant_table(name, args.realizations,
-                                                  compute=not args.page), ""]
+    tables = [variant_table(name, args.realizations, compute=not args.page)
+              for name in names]
+    summary = shares_table(names)
+    if summary:
+        parts += ["## The shares of alpha_inf at a glance", "",
+                  "From the four tables below: the error of the theory's mean field is "
+                  "theory x theory minus the particles; the kernel's share is measured kernel "
+                  "x theory closure minus theory x theory, the closure's share theory kernel x "
+                  "measured closure minus theory x theory (in brackets: % of the particles' "
+                  "alpha_inf).", ""] + summary + [""]
+    for name, table in zip(names, tables):
+        parts += [f"## {name}", "", table, ""]
     parts += provenance(load_scene("paper"), command="python -m reports.measured_paper",
                         seeds=list(range(args.realizations)))
     if set(names) == set(VARIANTS):

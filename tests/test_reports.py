@@ -432,3 +432,31 @@ def test_dt_convergence_page_computes_only_missing_rows(tmp_path, monkeypatch):
                                         + "\n")
     dc.main(tmp_path)
     assert calls == [planned[-1]]
+
+
+def test_measured_paper_summary_gives_each_variants_shares(tmp_path, monkeypatch):
+    """The page's summary reads each variant's decomposition file and gives the kernel's
+    share (measured kernel x theory closure - theory x theory), the closure's (theory kernel
+    x measured closure - theory x theory) and what is left against the particles, in
+    primaries and in % of the particles' alpha_inf, with the grid the cells ran on."""
+    from compare.analysis.decompose import PARTS, Cell, Decomposition
+    from compare.analysis.observables import Estimate
+    from compare.base.scene import load_scene
+    from reports import measured_paper as mp
+
+    values = {("theory", "theory"): 30.0, ("measured", "theory"): 33.0,
+              ("theory", "measured"): 36.0, ("measured", "measured"): 38.5}
+    scene = load_scene("paper").updated(mp.VARIANTS["uniform"])
+    cells = {(k, c): Cell(k, c, values[(k, c)], 170.0, 0.1, 0.09, 0.11, 0.001, 1.0, 40.0,
+                          True) for k in PARTS for c in PARTS}
+    d = Decomposition(scene.updated({"meanfield.grid": "discrete", "meanfield.max_size": 999}),
+                      scene, Estimate(40.0, 0.5, 2, True), Estimate(180.0, 1.0, 2, True),
+                      41.0, 0.002, 1e5, [0, 1], cells)
+    d.write(tmp_path / "uniform")
+    lines = mp.shares_table(["large_scale", "uniform"], out=tmp_path)
+    assert len(lines) == 3                      # header, rule, the one variant computed
+    row = lines[2]
+    assert row.startswith("| uniform | 40 ± 0.5 | 30 |")
+    for text in ("+3 (+7.5%)", "+6 (+15.0%)", "-0.5 (-1.2%)", "-1.5 (-3.8%)",
+                 "discrete to 999"):
+        assert text in row, text
