@@ -211,17 +211,17 @@ def _integrate(scene, model: sr.ResolvedModel, n0, limit, rtol):
 
 def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=None,
                    kernel=None, n_cells=None, snapshots=101, steady_limit=None, rtol=1e-6,
-                   sweeping=False):
+                   sweeping=None):
     """The first-passage mean field of `scene` (meanfield.closure = "first_passage").
 
     dt: the break-up check interval (default run.dt; 0: the continuous limit);
     n_cells: shear cells (default meanfield.shear_cells); kernel: `KernelParts` on the
-    grid's pivots (a measured kernel; default meanfield.kernel); sweeping: each size's S
-    decorrelates as along its settling path (`shear_resolved.build_resolved`; off by
-    default: as a time rescaling it overstates the effect at moderate sizes,
-    docs/meanfield.md). The grid is `grid`, or the automatic one of `solve`, made
-    AUTO_GROWTH times longer while more than rtol of the mass leaves it. Returns the Dataset
-    of `solve` (alpha_inf, tau_inf, steady, ... in attrs), with the steady distribution over
+    grid's pivots (a measured kernel; default meanfield.kernel); sweeping: how each size's
+    S process speeds up with its settling (default meanfield.sweeping,
+    `shear_resolved.build_resolved`, docs/meanfield.md). The grid is `grid`, or the
+    automatic one of `solve`, made AUTO_GROWTH times longer while more than rtol of the
+    mass leaves it. Returns the Dataset of `solve` (alpha_inf, tau_inf, steady, ... in
+    attrs), with the steady distribution over
     S per size as well (`steady_shear_distribution`).
     """
     import xarray as xr
@@ -302,6 +302,8 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
         "n_pivots": int(g.K), "max_size": int(g.max_size),
         "max_size_setting": str(mf.max_size), "grid_extensions": int(k),
         "rtol": float(rtol), "atol": float(mf.atol), "shear_cells": int(n_cells),
+        "sweeping": str({True: "integral", False: "off"}.get(sweeping, sweeping)
+                        if sweeping is not None else mf.sweeping),
         "check_interval": float(run.dt if dt is None else dt),
         "alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
         "steady_time": t_final if steady else float("nan"), "final_time": t_final,

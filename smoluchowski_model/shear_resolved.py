@@ -289,12 +289,14 @@ def fragment_entries(B, absorb, barrier, last, centre):
 
 def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "ghost",
                    n_cells: int = 48, dt: float | None = None,
-                   sweeping: bool = False) -> ResolvedModel:
+                   sweeping: str | bool | None = None) -> ResolvedModel:
     """The size x shear model of `scene` on `grid`.
 
     dt: the break-up check interval (default run.dt; 0 for the continuous limit).
-    n_cells: shear cells on [0, s_top]. sweeping: speed up each size's S process by
-    `passage.sweeping_time_factor` of its settling velocity (the strain along its path).
+    n_cells: shear cells on [0, s_top]. sweeping (default meanfield.sweeping): speed up
+    each size's S process by the first-passage speed-up of its settling velocity
+    (`speedup.speedup_for`, "passage"), by the strain's integral time along its path
+    (`passage.sweeping_time_factor`, "integral"; also True), or not ("off"; also False).
     kernel: a scene kernel name, or `KernelParts` on the grid's pivots (a SHEAR part scales
     with the cell's S, a SETTLING part does not).
     """
@@ -317,9 +319,18 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     last, Pa, centre = cell_domains(cells, law, barrier)
     D_edge = passage.shear_diffusivity(law, cells.edges, tau_f)
     tau_scale = np.ones(K)
-    if sweeping:      # S seen along each size's settling path decorrelates faster
+    if sweeping is None:
+        sweeping = scene.meanfield.sweeping
+    sweeping = {True: "integral", False: "off"}.get(sweeping, sweeping)
+    if sweeping == "integral":    # S seen along each size's path decorrelates faster
         tau_scale = passage.sweeping_time_factor(shear_laws.flow_modes(scene),
                                                  laws.settling_velocity(x), tau_f)
+    elif sweeping == "passage":
+        from .speedup import speedup_for
+
+        tau_scale = speedup_for(scene, laws.settling_velocity(x))
+    elif sweeping != "off":
+        raise ValueError(f"sweeping = {sweeping!r}: must be 'passage', 'integral' or 'off'")
     r, c, v, absorb = _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale)
     # fragments of a first passage: one binary split at the parent's barrier, each fragment
     # shared between its two cells whose centres bracket that shear (linear weights, so

@@ -3,13 +3,17 @@
 process by (meanfield.sweeping = "passage").
 
 The table depends on the flow alone, and only through its shape: kmax2, beta and
-mean_shear tau_f, with the settling speed in units of L / tau_f. The flow of the shipped
-scenes (`paper`, `quick`) has its table in speedup_tables.json, made by
+mean_shear tau_f, with the settling speed in units of L / tau_f; and on the check interval,
+weakly: at the paper's flow g(4.8) is 1.49 with checks every 0.01 tau_f and 1.57 every
+0.0025 (the rough part of S that a finer check sees). It is made at the two check intervals
+MC_DTS and taken at run.dt linearly in sqrt(dt) between them (`speedup_for`; below the
+finer one on to dt = 0, above the coarser one held at its value). The flow of the shipped
+scenes (`paper`, `quick`) has its tables in speedup_tables.json, made by
 
     python -m smoluchowski_model.speedup
 
-(MC_PATHS paths per speed for MC_TIME tau_f, checks every MC_DT tau_f: about 4 minutes on
-one core); any other flow's is computed once and kept on disk (`cache.table`).
+(MC_PATHS paths per speed for MC_TIMES tau_f: about 4 and 8 minutes on one core); any
+other flow's are computed once and kept on disk (`cache.table`).
 """
 
 from __future__ import annotations
@@ -25,30 +29,31 @@ from compare.physics import sweeping
 
 from .cache import source_hash, table
 
-__all__ = ["speedup_table", "speedup_for", "flow_key", "SHIPPED", "MC_DT", "MC_PATHS",
-           "MC_TIME"]
+__all__ = ["speedup_table", "speedup_for", "flow_key", "SHIPPED", "MC_DTS", "MC_PATHS",
+           "MC_TIMES"]
 
 SHIPPED = Path(__file__).with_name("speedup_tables.json")
-MC_DT = 0.01          # the check interval of the Monte Carlo, x tau_f
-MC_PATHS = 2000       # paths per settling speed
-MC_TIME = 100.0       # x tau_f
+MC_DTS = (0.01, 0.0025)   # the check intervals of the Monte Carlo, x tau_f
+MC_TIMES = {0.01: 100.0, 0.0025: 50.0}   # its length at each, x tau_f
+MC_PATHS = 2000           # paths per settling speed
 
 
-def flow_key(scene) -> dict:
-    """What the table depends on: the flow's shape, and the Monte Carlo's code and size."""
+def flow_key(scene, dt: float) -> dict:
+    """What a table depends on: the flow's shape, the check interval, and the Monte
+    Carlo's code and size."""
     f = scene.flow
     return {"kmax2": int(f.kmax2), "beta": float(f.beta),
-            "mean_shear_tau_f": float(f.mean_shear) * float(f.tau_f), "dt": MC_DT,
-            "paths": MC_PATHS, "time": MC_TIME,
+            "mean_shear_tau_f": float(f.mean_shear) * float(f.tau_f), "dt": float(dt),
+            "paths": MC_PATHS, "time": MC_TIMES[dt],
             "source": source_hash("compare.physics.sweeping", "compare.physics.modes")}
 
 
-def _compute(scene) -> dict:
+def _compute(scene, dt: float) -> dict:
     modes = shear_laws.flow_modes(scene)
     law = shear_laws.shear_law(scene)
     tau_f = float(scene.flow.tau_f)
-    W, g, hits = sweeping.passage_speedup(modes, law, MC_DT * tau_f, n_paths=MC_PATHS,
-                                          t_total=MC_TIME)
+    W, g, hits = sweeping.passage_speedup(modes, law, dt * tau_f, n_paths=MC_PATHS,
+                                          t_total=MC_TIMES[dt])
     return {"W": W * tau_f / float(scene.flow.L), "g": g, "passages": hits}
 
 
@@ -61,43 +66,61 @@ def _shipped(key: dict):
     return None
 
 
-def speedup_table(scene):
-    """(W [n] in units of L / tau_f, g [n]): the flow's first-passage speed-up table, the
-    shipped one where the flow has one, else computed once (a warning says so) and kept."""
-    key = flow_key(scene)
+def speedup_table(scene, dt: float = MC_DTS[0]):
+    """(W [n] in units of L / tau_f, g [n]): the flow's first-passage speed-up table at the
+    check interval dt (one of MC_DTS, x tau_f), the shipped one where the flow has one,
+    else computed once (a warning says so) and kept."""
+    key = flow_key(scene, dt)
     found = _shipped(key)
     if found is not None:
         return found
 
     def compute():
         warnings.warn("computing the first-passage speed-up of settling aggregates for this "
-                      "flow (a Monte Carlo of its modes, once per flow: a few minutes; "
-                      "meanfield.sweeping = 'off' or 'integral' skips it)", RuntimeWarning,
-                      stacklevel=4)
-        return _compute(scene)
+                      f"flow at checks every {dt:g} tau_f (a Monte Carlo of its modes, once "
+                      "per flow: minutes; meanfield.sweeping = 'off' or 'integral' skips "
+                      "it)", RuntimeWarning, stacklevel=4)
+        return _compute(scene, dt)
 
     t = table("passage_speedup", key, compute)
     return np.asarray(t["W"], float), np.asarray(t["g"], float)
 
 
-def speedup_for(scene, W) -> np.ndarray:
-    """g at the settling speeds W of the scene's aggregates (`sweeping.speedup_at`)."""
-    Wt, g = speedup_table(scene)
+def speedup_for(scene, W, dt: float | None = None) -> np.ndarray:
+    """g at the settling speeds W of the scene's aggregates, checked every dt (default
+    run.dt): each table's `sweeping.speedup_at`, taken linearly in sqrt(dt) between the
+    two check intervals (module docstring)."""
+    dt = float(scene.run.dt if dt is None else dt) / float(scene.flow.tau_f)
     scale = float(scene.flow.L) / float(scene.flow.tau_f)
-    return sweeping.speedup_at(Wt * scale, g, W)
+    coarse, fine = MC_DTS
+    g = [sweeping.speedup_at(Wt * scale, gt, W)
+         for Wt, gt in (speedup_table(scene, coarse), speedup_table(scene, fine))]
+    u = (np.sqrt(min(max(dt, 0.0), coarse)) - np.sqrt(fine)) / (np.sqrt(coarse) - np.sqrt(fine))
+    return g[1] + u * (g[0] - g[1])
 
 
-def main() -> int:
-    """Write speedup_tables.json: the table of the shipped scenes' flow."""
+def main(argv=None) -> int:
+    """Write speedup_tables.json: the tables of the shipped scenes' flow at the check
+    intervals given (default every one of MC_DTS), keeping the others there."""
+    import argparse
+
     from compare.base.scene import load_scene
 
+    p = argparse.ArgumentParser(prog="python -m smoluchowski_model.speedup",
+                                description=main.__doc__.splitlines()[0])
+    p.add_argument("--dt", type=float, action="append", choices=MC_DTS)
+    dts = p.parse_args(argv).dt or list(MC_DTS)
     scene = load_scene("paper")
-    t = _compute(scene)
-    entry = {"key": flow_key(scene), "W": t["W"].tolist(), "g": t["g"].tolist(),
-             "passages": np.asarray(t["passages"]).astype(int).tolist(),
-             "levels": list(sweeping.LEVELS)}
-    SHIPPED.write_text(json.dumps([entry], indent=1) + "\n")
-    print(f"wrote {SHIPPED}: g = {np.round(t['g'], 3).tolist()}")
+    entries = json.loads(SHIPPED.read_text()) if SHIPPED.exists() else []
+    for dt in dts:
+        t = _compute(scene, dt)
+        key = flow_key(scene, dt)
+        entries = [e for e in entries if e["key"] != key]
+        entries.append({"key": key, "W": t["W"].tolist(), "g": t["g"].tolist(),
+                        "passages": np.asarray(t["passages"]).astype(int).tolist(),
+                        "levels": list(sweeping.LEVELS)})
+        SHIPPED.write_text(json.dumps(entries, indent=1) + "\n")
+        print(f"wrote {SHIPPED} (dt {dt:g}): g = {np.round(t['g'], 3).tolist()}", flush=True)
     return 0
 
 

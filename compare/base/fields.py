@@ -74,6 +74,8 @@ FIELDS: dict[str, tuple[str, str]] = {
     "meanfield.shear_cells": ("1 (cells)", "the first_passage closure (F4) only: cells of the "
                               "shear rate S on [0, s_top] per size in the size x shear "
                               "balance"),
+    "meanfield.sweeping": ("-", "the first_passage closure (F4) only: the speed-up of each "
+                           "size's S process with its settling speed"),
     "meanfield.solver": ("-", "the time integrator of the Smoluchowski equation"),
     "meanfield.rtol": ("1", "the relative tolerance of the time integration and of the "
                        "steady solve"),
@@ -131,6 +133,14 @@ CHOICES: dict[str, dict[str, str]] = {
     "meanfield.grid": {
         "discrete": "every size 1 .. max_size",
         "sectional": "every size below discrete_below, then geometric pivots (grid_ratio)",
+    },
+    "meanfield.sweeping": {
+        "passage": "g(W) from a Monte Carlo of the flow: mean first-passage times along "
+                   "advected paths settling at W against those at rest "
+                   "(smoluchowski_model.speedup)",
+        "integral": "the strain's integral time along a straight settling path "
+                    "(compare.physics.passage.sweeping_time_factor; overstates at moderate W)",
+        "off": "every size's S process as at a fixed point",
     },
     "meanfield.solver": {
         "auto": "the NDF integrator (as ndf)",

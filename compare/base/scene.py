@@ -54,6 +54,7 @@ CLOSURES = ("none", "formation", "renewal", "crossing", "formation_renewal", "fo
             "first_passage", "measured")
 THEORETICAL_CLOSURES = tuple(c for c in CLOSURES if c not in ("none", "measured"))
 GRIDS = ("discrete", "sectional")
+SWEEPING = ("passage", "integral", "off")
 SOLVERS = ("auto", "ndf", "kvaerno5", "kencarp4")
 
 
@@ -190,6 +191,10 @@ class MeanField(Section):
                                       doc="F2 decorrelation time of S (unset: from the flow)")
     shear_cells: int = spec(48, kind="int", lo=8, hi=1024,
                             doc="first_passage: cells of the shear rate S per size")
+    sweeping: str = spec("passage", kind="str", choices=SWEEPING,
+                         doc="first_passage: how much faster a settling aggregate's S "
+                             "passes its barrier (passage: the flow's Monte Carlo; "
+                             "integral: the strain's integral time; off)")
     solver: str = spec("auto", kind="str", choices=SOLVERS, doc="time integrator")
     rtol: float = spec(1e-8, kind="float", lo=0.0, hi=1.0, lo_open=True, doc="relative tol")
     atol: float = spec(1e-14, kind="float", lo=0.0, lo_open=True, doc="absolute tolerance")
@@ -329,6 +334,7 @@ class Scene:
         # used by the first_passage closure only: the other closures keep their hash
         if data["meanfield"].get("closure") != "first_passage":
             data["meanfield"].pop("shear_cells", None)
+            data["meanfield"].pop("sweeping", None)
         for section in without:
             data.pop(section)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
