@@ -29,8 +29,8 @@ from compare.physics import sweeping
 
 from .cache import source_hash, table
 
-__all__ = ["speedup_table", "speedup_for", "flow_key", "SHIPPED", "MC_DTS", "MC_PATHS",
-           "MC_TIMES"]
+__all__ = ["speedup_table", "speedup_for", "shipped_table", "flow_key", "SHIPPED", "MC_DTS",
+           "MC_PATHS", "MC_TIMES"]
 
 SHIPPED = Path(__file__).with_name("speedup_tables.json")
 MC_DTS = (0.01, 0.0025)   # the check intervals of the Monte Carlo, x tau_f
@@ -57,7 +57,8 @@ def _compute(scene, dt: float) -> dict:
     return {"W": W * tau_f / float(scene.flow.L), "g": g, "passages": hits}
 
 
-def _shipped(key: dict):
+def shipped_table(key: dict):
+    """(W, g) of the table in speedup_tables.json made for `key`, or None."""
     if not SHIPPED.exists():
         return None
     for entry in json.loads(SHIPPED.read_text()):
@@ -71,7 +72,7 @@ def speedup_table(scene, dt: float = MC_DTS[0]):
     check interval dt (one of MC_DTS, x tau_f), the shipped one where the flow has one,
     else computed once (a warning says so) and kept."""
     key = flow_key(scene, dt)
-    found = _shipped(key)
+    found = shipped_table(key)
     if found is not None:
         return found
 
