@@ -20,8 +20,9 @@ amplitudes and projection as the particle engine); each is advected by the flow 
 at W (dx/dt = u - W e_2: a tracer, inertia left out; without the advection the speed-up is
 larger, 1.17 against 1.08 at W = 1.2 in the paper's flow). Trials start at every `epoch`
 from the paths then below b, each ending at its first passage: T is the time at risk over
-the passages. At W = 0 g is 1 by construction, and the table's error is statistical (about
-1 / sqrt(passages) per entry).
+the passages. T(b; 0) pools the paths up to REF_SPEED, whose speed-up (growing like W^2) is
+below the sampling error; the table's error is statistical (about 1 / sqrt(passages) per
+entry).
 
 The earlier estimate, the strain's integral time along the path
 (`passage.sweeping_time_factor`), counts the excursions' shorter life as a faster process
@@ -38,10 +39,11 @@ import numpy as np
 
 from compare.physics.modes import FlowModes, ou_coefficients, project, random_amplitudes
 
-__all__ = ["LEVELS", "W_STEPS", "passage_speedup", "speedup_at"]
+__all__ = ["LEVELS", "W_STEPS", "REF_SPEED", "passage_speedup", "speedup_at"]
 
 LEVELS = (0.1, 0.03, 0.01)          # upper quantiles of the law of S: the barriers b
 W_STEPS = (0.0, 0.075, 0.15, 0.3, 0.6, 1.2, 2.4, 4.8, 9.6, 19.2, 38.4)   # x L / (4 tau_f)
+REF_SPEED = 0.15     # x L / (4 tau_f): the paths up to this speed are the reference at rest
 
 
 def _strain_norm(w_imag, kappa):
@@ -93,7 +95,11 @@ def passage_speedup(modes: FlowModes, law, dt: float, *, W=None, n_paths: int = 
         xi = rng.standard_normal((modes.M, 3)) + 1j * rng.standard_normal((modes.M, 3))
         u_hat = project(modes.k, decay * u_hat + noise[:, None] * xi)
     T = risk / np.maximum(hits, 1.0)
-    g = (T[:, :1] / T).mean(0)
+    # the reference: every path slow enough that its speed-up is below the sampling error
+    # (g - 1 grows like W^2: 0.2 % at REF_SPEED in the paper's flow), pooled
+    ref = W <= REF_SPEED * modes.L / (4.0 * tau_f)
+    T0 = risk[:, ref].sum(1) / np.maximum(hits[:, ref].sum(1), 1.0)
+    g = (T0[:, None] / T).mean(0)
     return W, g, hits
 
 

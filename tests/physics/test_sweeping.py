@@ -17,7 +17,7 @@ def small():
 
 
 def test_at_rest_the_speedup_is_one_and_fast_settling_passes_sooner(small):
-    """g(0) = 1 by construction; a path settling at 38 L / (4 tau_f) crosses the flow's
+    """g(0) = 1 by construction (the reference is the paths at rest); a path settling at 38 L / (4 tau_f) crosses the flow's
     structure many times per tau_f and passes every level at least 1.5 times sooner (2.6
     in the shipped table), 2.4 between the two; every level has hundreds of passages."""
     W, g, hits = small

@@ -20,7 +20,7 @@ def test_the_shipped_scenes_flow_has_current_tables_at_both_check_intervals(name
         found = speedup.shipped_table(speedup.flow_key(sc, dt))
         assert found is not None, (name, dt)
         W, g = found
-        assert W[0] == 0.0 and g[0] == 1.0 and W.size == len(sweeping.W_STEPS)
+        assert W[0] == 0.0 and abs(g[0] - 1.0) < 0.03 and W.size == len(sweeping.W_STEPS)
         assert g[-1] > g[len(g) // 2] > 1.0
 
 
