@@ -23,7 +23,12 @@ __all__ = ["main", "DTS", "VARIANTS", "CLOSURES_COMPARED", "planned_rows", "solv
 DTS = (0.02, 0.01, 0.005, 0.0025, 0.00125, 0.000625)
 VARIANTS = {"large_scale": {"aggregates.rule": "large_scale"},
             "erosion_zeta0": {"aggregates.rule": "erosion", "aggregates.zeta_threshold": 0.0}}
-CLOSURES_COMPARED = ("formation_crossing", "first_passage")
+CLOSURES_COMPARED = ("formation_crossing", "first_passage", "first_passage_unswept")
+# a label of CLOSURES_COMPARED -> (closure, scene changes): first_passage without the speed-up
+# of settling aggregates (meanfield.sweeping = "off", the closure before it)
+SETTINGS = {"formation_crossing": ("formation_crossing", {}),
+            "first_passage": ("first_passage", {}),
+            "first_passage_unswept": ("first_passage", {"meanfield.sweeping": "off"})}
 FIELDS = ("variant", "closure", "dt", "alpha_inf", "tau_inf", "steady", "wall_s", "version")
 CSV_NAME, PAGE_NAME = "dt_convergence.csv", "dt_convergence.md"
 
@@ -35,12 +40,13 @@ def solve_row(variant: str, closure: str, dt: float) -> dict:
     from reports.study.rows import code_version
     from smoluchowski_model.resolved_solve import solve_resolved
 
-    scene = load_scene("paper").updated({**VARIANTS[variant], "meanfield.closure": closure,
-                                         "run.dt": dt if dt > 0 else 0.01})
+    name, changes = SETTINGS[closure]
+    scene = load_scene("paper").updated({**VARIANTS[variant], "meanfield.closure": name,
+                                         "run.dt": dt if dt > 0 else 0.01, **changes})
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        ds = solve_resolved(scene, dt=dt) if closure == "first_passage" else sm.solve(scene)
+        ds = solve_resolved(scene, dt=dt) if name == "first_passage" else sm.solve(scene)
     steady = int(ds.attrs["steady"])
     # not steady by the solver's criterion: the values at its last time (100 t_end)
     alpha = ds.attrs["alpha_inf"] if steady else ds.attrs["final_mean_size"]
@@ -54,7 +60,7 @@ def solve_row(variant: str, closure: str, dt: float) -> dict:
 def planned_rows():
     for variant in VARIANTS:
         for closure in CLOSURES_COMPARED:
-            for dt in DTS + ((0.0,) if closure == "first_passage" else ()):
+            for dt in DTS + ((0.0,) if closure.startswith("first_passage") else ()):
                 yield variant, closure, dt
 
 
@@ -95,7 +101,9 @@ def render(out: Path, rows: dict) -> Path:
     lines = ["# The mean field's dt -> 0 limit", "",
              "Scene `paper` (gamma 8, N0 1e5, df 2, W1 0.1, kernel `ghost`), run.dt the "
              "break-up check interval; `first_passage` at dt = 0 is the continuous first "
-             "passage. Regenerate: `python -m reports.dt_convergence` (rows in "
+             "passage; `first_passage_unswept` is it without the speed-up of settling "
+             "aggregates (meanfield.sweeping = \"off\"). Regenerate: "
+             "`python -m reports.dt_convergence` (rows in "
              f"`{CSV_NAME}`, computed only where missing).", ""]
     for variant in VARIANTS:
         for q in ("alpha_inf", "tau_inf"):

@@ -328,7 +328,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     elif sweeping == "passage":
         from .speedup import speedup_for
 
-        tau_scale = speedup_for(scene, laws.settling_velocity(x))
+        tau_scale = speedup_for(scene, laws.settling_velocity(x), dt)
     elif sweeping != "off":
         raise ValueError(f"sweeping = {sweeping!r}: must be 'passage', 'integral' or 'off'")
     r, c, v, absorb = _transport(cells, law, D_edge, barrier, last, Pa, centre, tau_scale)

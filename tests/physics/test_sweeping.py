@@ -17,9 +17,10 @@ def small():
 
 
 def test_at_rest_the_speedup_is_one_and_fast_settling_passes_sooner(small):
-    """g(0) = 1 by construction (the reference is the paths at rest); a path settling at 38 L / (4 tau_f) crosses the flow's
-    structure many times per tau_f and passes every level at least 1.5 times sooner (2.6
-    in the shipped table), 2.4 between the two; every level has hundreds of passages."""
+    """g(0) = 1 by construction (the reference is the paths at rest); a path settling at
+    38 L / (4 tau_f) crosses the flow's structure many times per tau_f and passes every
+    level at least 1.5 times sooner (2.9 in the shipped table), 2.4 between the two; every
+    level has hundreds of passages."""
     W, g, hits = small
     assert g[0] == 1.0
     assert hits.min() > 150
