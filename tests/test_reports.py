@@ -419,7 +419,7 @@ def test_dt_convergence_page_computes_only_missing_rows(tmp_path, monkeypatch):
     monkeypatch.setattr(dc, "solve_row", fake)
     page = dc.main(tmp_path).read_text()
     planned = list(dc.planned_rows())
-    assert len(calls) == len(planned) == 2 * (2 * len(dc.DTS) + 1)
+    assert len(calls) == len(planned) == 2 * (3 * len(dc.DTS) + 2)
     # the crossing law falls by 2^-0.1 - 1 = -6.7 % per halving; first passage at dt = 0
     assert "-6.7%, -6.7%" in page
     fp_alpha = next(line for line in page.splitlines()
