@@ -18,6 +18,7 @@ other flow's are computed once and kept on disk (`cache.table`).
 
 from __future__ import annotations
 
+import functools
 import json
 import warnings
 from pathlib import Path
@@ -61,10 +62,16 @@ def shipped_table(key: dict):
     """(W, g) of the table in speedup_tables.json made for `key`, or None."""
     if not SHIPPED.exists():
         return None
-    for entry in json.loads(SHIPPED.read_text()):
+    for entry in _entries(SHIPPED.stat().st_mtime_ns):
         if entry["key"] == key:
             return np.asarray(entry["W"], float), np.asarray(entry["g"], float)
     return None
+
+
+@functools.lru_cache(maxsize=4)
+def _entries(mtime_ns: int) -> list:
+    """The shipped file's entries, read once per version of the file."""
+    return json.loads(SHIPPED.read_text())
 
 
 def speedup_table(scene, dt: float = MC_DTS[0]):
