@@ -18,7 +18,7 @@ quantiles `LEVELS` of the law of S, where the barriers of the aggregates that br
 The paths share one realization of the flow (`compare.physics.modes`: the same modes, OU
 amplitudes and projection as the particle engine); each is advected by the flow and settles
 at W (dx/dt = u - W e_2: a tracer, inertia left out; without the advection the speed-up is
-larger, 1.17 against 1.08 at W = 1.2 in the paper's flow). Trials start at every `epoch`
+larger, 1.17 against 1.14 at W = 1.2 in the paper's flow). Trials start at every `epoch`
 from the paths then below b, each ending at its first passage: T is the time at risk over
 the passages. T(b; 0) pools the paths up to REF_SPEED, whose speed-up (growing like W^2) is
 below the sampling error; the table's error is statistical (about 1 / sqrt(passages) per
@@ -27,7 +27,7 @@ entry).
 The earlier estimate, the strain's integral time along the path
 (`passage.sweeping_time_factor`), counts the excursions' shorter life as a faster process
 altogether and overstates the speed-up at moderate W (1.27 at W = 0.6 in the paper's flow,
-where the first passages are 1.5 % sooner).
+where the first passages are 4 % sooner).
 
 Positions are not wrapped into the box: the flow is periodic, and the phases are taken of
 the unwrapped positions, so nothing depends on where a path stands.
