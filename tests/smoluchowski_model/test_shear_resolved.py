@@ -139,7 +139,8 @@ def test_the_chain_first_passage_converges_to_eq_p2():
     grid = sectional_grid(400)
     errs = []
     for cells in (24, 48, 96):
-        m = sr.build_resolved(QUICK.updated({"run.dt": 0.01}), grid, n_cells=cells, dt=0.0)
+        m = sr.build_resolved(QUICK.updated({"run.dt": 0.01}), grid, n_cells=cells, dt=0.0,
+                              sweeping="off")     # the chain at rest against Eq. P2
         a = int(np.searchsorted(grid.x, 60))       # threshold near the bulk of S
         ref = ps.stationary_start_mean(law, m.barrier[a])
         errs.append(abs(_chain_mean_passage(m, a) / ref - 1.0))
