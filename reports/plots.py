@@ -292,10 +292,12 @@ def particle_fragments(runs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def meanfield_fragments(comp, *, nmax: int = 40) -> tuple[np.ndarray, np.ndarray] | None:
     """(n, % of the mean field's break-up events at its steady state with n fragments), from
     its closure and the shared cascade law (`smoluchowski_model.events`); None without a
-    steady mean field or with a closure that does not resolve the shear."""
+    steady mean field, or with a closure whose events that law does not give: measured
+    (tallies, not shear), first_passage (break-ups of the size x shear balance, not a rate
+    per size)."""
     mf = comp.meanfield
     if mf is None or not bool(mf.attrs.get("steady", True)) \
-            or comp.scene.meanfield.closure in ("measured",):
+            or comp.scene.meanfield.closure in ("measured", "first_passage"):
         return None
     from smoluchowski_model.events import fragments_per_event
 

@@ -460,3 +460,20 @@ def test_measured_paper_summary_gives_each_variants_shares(tmp_path, monkeypatch
     for text in ("+3 (+7.5%)", "+6 (+15.0%)", "-0.5 (-1.2%)", "-1.5 (-3.8%)",
                  "discrete to 999"):
         assert text in row, text
+
+
+def test_the_fragments_figure_leaves_out_a_mean_field_whose_events_are_not_per_size():
+    """A first_passage or measured mean field has no law of fragments per event from the
+    size-only cascade (`smoluchowski_model.events` refuses to build it): the scene page's
+    fragments figure shows the particles alone instead of failing the page."""
+    from types import SimpleNamespace
+
+    import xarray as xr
+
+    from compare.base.scene import load_scene
+    from reports import plots
+
+    for closure in ("first_passage", "measured"):
+        comp = SimpleNamespace(scene=load_scene("quick").updated(
+            {"meanfield.closure": closure}), meanfield=xr.Dataset(attrs={"steady": 1}))
+        assert plots.meanfield_fragments(comp) is None
