@@ -12,8 +12,9 @@ scenes (`paper`, `quick`) has its tables in speedup_tables.json, made by
 
     python -m smoluchowski_model.speedup
 
-(MC_PATHS paths per speed for MC_TIMES tau_f: about 4 and 8 minutes on one core); any
-other flow's are computed once and kept on disk (`cache.table`).
+(MC_PATHS paths per speed for MC_TIMES tau_f: about 4 and 10 minutes on one core); any
+other flow's are computed once, smaller (COMPUTED_PATHS for COMPUTED_TIMES: about 1.5
+minutes), and kept on disk (`cache.table`).
 """
 
 from __future__ import annotations
@@ -31,30 +32,36 @@ from compare.physics import sweeping
 from .cache import source_hash, table
 
 __all__ = ["speedup_table", "speedup_for", "shipped_table", "flow_key", "SHIPPED", "MC_DTS",
-           "MC_PATHS", "MC_TIMES"]
+           "MC_PATHS", "MC_TIMES", "COMPUTED_PATHS", "COMPUTED_TIMES"]
 
 SHIPPED = Path(__file__).with_name("speedup_tables.json")
 MC_DTS = (0.01, 0.0025)   # the check intervals of the Monte Carlo, x tau_f
-MC_TIMES = {0.01: 100.0, 0.0025: 50.0}   # its length at each, x tau_f
-MC_PATHS = 2000           # paths per settling speed
+MC_TIMES = {0.01: 100.0, 0.0025: 50.0}   # its length at each, x tau_f (shipped tables)
+MC_PATHS = 2000           # paths per settling speed (shipped tables)
+# a flow without a shipped table: a quarter of the paths for half the time (about 1.5 min
+# on one core for both check intervals; 2 to 4 % sampling error on g instead of 1 to 2 %)
+COMPUTED_PATHS = 500
+COMPUTED_TIMES = {0.01: 50.0, 0.0025: 25.0}
 
 
-def flow_key(scene, dt: float) -> dict:
+def flow_key(scene, dt: float, *, shipped: bool = True) -> dict:
     """What a table depends on: the flow's shape, the check interval, and the Monte
-    Carlo's code and size."""
+    Carlo's code and size (the shipped tables' or the smaller one of a computed table)."""
     f = scene.flow
+    paths, time = (MC_PATHS, MC_TIMES[dt]) if shipped else (COMPUTED_PATHS, COMPUTED_TIMES[dt])
     return {"kmax2": int(f.kmax2), "beta": float(f.beta),
             "mean_shear_tau_f": float(f.mean_shear) * float(f.tau_f), "dt": float(dt),
-            "paths": MC_PATHS, "time": MC_TIMES[dt],
+            "paths": paths, "time": time,
             "source": source_hash("compare.physics.sweeping", "compare.physics.modes")}
 
 
-def _compute(scene, dt: float) -> dict:
+def _compute(scene, dt: float, *, shipped: bool = True) -> dict:
     modes = shear_laws.flow_modes(scene)
     law = shear_laws.shear_law(scene)
     tau_f = float(scene.flow.tau_f)
-    W, g, hits = sweeping.passage_speedup(modes, law, dt * tau_f, n_paths=MC_PATHS,
-                                          t_total=MC_TIMES[dt])
+    key = flow_key(scene, dt, shipped=shipped)
+    W, g, hits = sweeping.passage_speedup(modes, law, dt * tau_f, n_paths=key["paths"],
+                                          t_total=key["time"])
     return {"W": W * tau_f / float(scene.flow.L), "g": g, "passages": hits}
 
 
@@ -78,19 +85,18 @@ def speedup_table(scene, dt: float = MC_DTS[0]):
     """(W [n] in units of L / tau_f, g [n]): the flow's first-passage speed-up table at the
     check interval dt (one of MC_DTS, x tau_f), the shipped one where the flow has one,
     else computed once (a warning says so) and kept."""
-    key = flow_key(scene, dt)
-    found = shipped_table(key)
+    found = shipped_table(flow_key(scene, dt))
     if found is not None:
         return found
 
     def compute():
         warnings.warn("computing the first-passage speed-up of settling aggregates for this "
                       f"flow at checks every {dt:g} tau_f (a Monte Carlo of its modes, once "
-                      "per flow: minutes; meanfield.sweeping = 'off' or 'integral' skips "
-                      "it)", RuntimeWarning, stacklevel=4)
-        return _compute(scene, dt)
+                      "per flow: about a minute; meanfield.sweeping = 'off' or 'integral' "
+                      "skips it)", RuntimeWarning, stacklevel=4)
+        return _compute(scene, dt, shipped=False)
 
-    t = table("passage_speedup", key, compute)
+    t = table("passage_speedup", flow_key(scene, dt, shipped=False), compute)
     return np.asarray(t["W"], float), np.asarray(t["g"], float)
 
 

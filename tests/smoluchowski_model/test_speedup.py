@@ -64,3 +64,28 @@ def test_the_closure_slows_nothing_at_rest_and_breaks_giants_sooner():
 
     with pytest.raises(ValueError, match="sweeping = 'fast'"):
         build_resolved(sc, sectional_grid(200), n_cells=8, sweeping="fast")
+
+
+def test_a_flow_without_a_shipped_table_computes_a_smaller_one_once(monkeypatch, tmp_path):
+    """Another flow (kmax2 = 2) has no shipped table: one is computed with the smaller
+    Monte Carlo, with a warning, and read from the cache the second time."""
+    import warnings
+
+    monkeypatch.setenv("AGGFRAG_CACHE_DIR", str(tmp_path))
+    sizes = []
+    real = sweeping.passage_speedup
+
+    def small(modes, law, dt, *, n_paths, t_total, **kw):
+        sizes.append((n_paths, t_total))
+        return real(modes, law, dt, n_paths=20, t_total=2.0, **kw)     # fast stand-in
+
+    monkeypatch.setattr(sweeping, "passage_speedup", small)
+    sc = load_scene("paper").updated({"flow.kmax2": 2})
+    with pytest.warns(RuntimeWarning, match="computing the first-passage speed-up"):
+        W, g = speedup.speedup_table(sc, 0.01)
+    assert sizes == [(speedup.COMPUTED_PATHS, speedup.COMPUTED_TIMES[0.01])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        W2, g2 = speedup.speedup_table(sc, 0.01)
+    assert len(sizes) == 1
+    np.testing.assert_array_equal(g, g2)
