@@ -185,7 +185,11 @@ def _closure_reason(medians: dict) -> list[str]:
             f"their threshold, never an existing one (docs/meanfield.md#f1-formation), so "
             f"the mean field grows too large (median {medians['formation']:+.0%}); letting "
             f"existing aggregates break as well brings the median to {others}. "
-            f"`formation_crossing` is the particle model's own mechanism (a check every dt)."]
+            f"`formation_crossing` is the particle model's own mechanism (a check every dt)"
+            + ("; `first_passage` breaks an aggregate when the shear it sees first passes its "
+               "threshold, each size's shear process sped up by the flow's first-passage "
+               "speed-up at its settling speed (meanfield.sweeping = \"passage\", "
+               "docs/meanfield.md#f4-first-passage)." if "first_passage" in medians else ".")]
 
 
 def _df_tau_reason(data: Data, closure: str) -> list[str]:
