@@ -12,9 +12,10 @@ scenes (`paper`, `quick`) has its tables in speedup_tables.json, made by
 
     python -m smoluchowski_model.speedup
 
-(MC_PATHS paths per speed for MC_TIMES tau_f: about 4 and 10 minutes on one core); any
-other flow's are computed once, smaller (COMPUTED_PATHS for COMPUTED_TIMES: about 1.5
-minutes), and kept on disk (`cache.table`).
+(MC_PATHS paths per speed in each of MC_FLOWS independent flows for MC_TIMES tau_f: about
+4 and 10 minutes on one core); any other flow's are computed once, smaller (COMPUTED_PATHS
+in COMPUTED_FLOWS flows for COMPUTED_TIMES: about 1.5 minutes), and kept on disk
+(`cache.table`).
 """
 
 from __future__ import annotations
@@ -32,26 +33,30 @@ from compare.physics import sweeping
 from .cache import source_hash, table
 
 __all__ = ["speedup_table", "speedup_for", "shipped_table", "flow_key", "SHIPPED", "MC_DTS",
-           "MC_PATHS", "MC_TIMES", "COMPUTED_PATHS", "COMPUTED_TIMES"]
+           "MC_PATHS", "MC_TIMES", "MC_FLOWS", "COMPUTED_PATHS", "COMPUTED_TIMES",
+           "COMPUTED_FLOWS"]
 
 SHIPPED = Path(__file__).with_name("speedup_tables.json")
 MC_DTS = (0.01, 0.0025)   # the check intervals of the Monte Carlo, x tau_f
 MC_TIMES = {0.01: 100.0, 0.0025: 50.0}   # its length at each, x tau_f (shipped tables)
-MC_PATHS = 2000           # paths per settling speed (shipped tables)
+MC_PATHS = 500            # paths per settling speed and flow (shipped tables) ...
+MC_FLOWS = 4              # ... in this many independent flows
 # a flow without a shipped table: a quarter of the paths for half the time (about 1.5 min
 # on one core for both check intervals; 2 to 4 % sampling error on g instead of 1 to 2 %)
-COMPUTED_PATHS = 500
+COMPUTED_PATHS = 250
 COMPUTED_TIMES = {0.01: 50.0, 0.0025: 25.0}
+COMPUTED_FLOWS = 2
 
 
 def flow_key(scene, dt: float, *, shipped: bool = True) -> dict:
     """What a table depends on: the flow's shape, the check interval, and the Monte
     Carlo's code and size (the shipped tables' or the smaller one of a computed table)."""
     f = scene.flow
-    paths, time = (MC_PATHS, MC_TIMES[dt]) if shipped else (COMPUTED_PATHS, COMPUTED_TIMES[dt])
+    paths, time, flows = (MC_PATHS, MC_TIMES[dt], MC_FLOWS) if shipped else \
+        (COMPUTED_PATHS, COMPUTED_TIMES[dt], COMPUTED_FLOWS)
     return {"kmax2": int(f.kmax2), "beta": float(f.beta),
             "mean_shear_tau_f": float(f.mean_shear) * float(f.tau_f), "dt": float(dt),
-            "paths": paths, "time": time,
+            "paths": paths, "time": time, "flows": flows,
             "source": source_hash("compare.physics.sweeping", "compare.physics.modes")}
 
 
@@ -61,7 +66,7 @@ def _compute(scene, dt: float, *, shipped: bool = True) -> dict:
     tau_f = float(scene.flow.tau_f)
     key = flow_key(scene, dt, shipped=shipped)
     W, g, hits = sweeping.passage_speedup(modes, law, dt * tau_f, n_paths=key["paths"],
-                                          t_total=key["time"])
+                                          t_total=key["time"], n_flows=key["flows"])
     return {"W": W * tau_f / float(scene.flow.L), "g": g, "passages": hits}
 
 

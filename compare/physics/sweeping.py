@@ -15,8 +15,10 @@ the flow:
 T(b; W) the mean time for S seen along a path settling at W, started from its stationary
 law below b, to be first seen above b at checks every `dt`; the levels are the upper
 quantiles `LEVELS` of the law of S, where the barriers of the aggregates that break lie.
-The paths share one realization of the flow (`compare.physics.modes`: the same modes, OU
-amplitudes and projection as the particle engine); each is advected by the flow and settles
+The paths run in `n_flows` independent realizations of the flow (`compare.physics.modes`:
+the same modes, OU amplitudes and projection as the particle engine; its three largest
+modes hold most of the strain, so one realization over 100 tau_f leaves g(4.8) uncertain by
+about 4 %, whatever the number of paths); each is advected by the flow and settles
 at W (dx/dt = u - W e_2: a tracer, inertia left out; without the advection the speed-up is
 larger, 1.17 against 1.14 at W = 1.2 in the paper's flow). Trials start at every `epoch`
 from the paths then below b, each ending at its first passage: T is the time at risk over
@@ -55,17 +57,34 @@ def _strain_norm(w_imag, kappa):
 
 def passage_speedup(modes: FlowModes, law, dt: float, *, W=None, n_paths: int = 1000,
                     t_total: float = 100.0, epoch: float = 10.0, levels=LEVELS,
-                    seed: int = 0):
+                    seed: int = 0, n_flows: int = 1):
     """(W [n], g [n], passages [len(levels), n]): the speed-up g(W) of first passage along
-    paths settling at each W (default `W_STEPS` x L / (4 tau_f)), `n_paths` paths each, for
-    `t_total` (in tau_f) at checks every dt (module docstring). law: the law of S of the
-    modes (`compare.physics.shear.ShearLaw`)."""
+    paths settling at each W (default `W_STEPS` x L / (4 tau_f)), `n_paths` paths each in
+    each of `n_flows` independent realizations of the flow, for `t_total` (in tau_f) at
+    checks every dt (module docstring; the times at risk and passages summed over the
+    flows). law: the law of S of the modes (`compare.physics.shear.ShearLaw`)."""
     tau_f = float(modes.tau_f)
     if not 0.0 < dt <= 0.1 * tau_f:
         raise ValueError(f"dt = {dt!r} is out of range: 0 < dt <= 0.1 tau_f")
     W = np.asarray(W_STEPS, float) * modes.L / (4.0 * tau_f) if W is None \
         else np.asarray(W, float)
-    rng = np.random.default_rng(seed)
+    risk, hits = 0.0, 0.0
+    for flow in range(int(n_flows)):
+        r, h = _one_flow(modes, law, dt, W, n_paths, t_total, epoch, levels,
+                         np.random.default_rng([seed, flow]))
+        risk, hits = risk + r, hits + h
+    T = risk / np.maximum(hits, 1.0)
+    # the reference: every path slow enough that its speed-up is below the sampling error
+    # (g - 1 grows like W^2: 0.2 % at REF_SPEED in the paper's flow), pooled
+    ref = W <= REF_SPEED * modes.L / (4.0 * tau_f)
+    T0 = risk[:, ref].sum(1) / np.maximum(hits[:, ref].sum(1), 1.0)
+    g = (T0[:, None] / T).mean(0)
+    return W, g, hits
+
+
+def _one_flow(modes, law, dt, W, n_paths, t_total, epoch, levels, rng):
+    """(time at risk, passages) [len(levels), len(W)] in one realization of the flow."""
+    tau_f = float(modes.tau_f)
     kappa = np.asarray(modes.kappa, float)
     nW = W.size
     x = rng.random((nW * n_paths, 3)) * modes.L
@@ -94,13 +113,7 @@ def passage_speedup(modes: FlowModes, law, dt: float, *, W=None, n_paths: int = 
         x[:, 1] -= fall
         xi = rng.standard_normal((modes.M, 3)) + 1j * rng.standard_normal((modes.M, 3))
         u_hat = project(modes.k, decay * u_hat + noise[:, None] * xi)
-    T = risk / np.maximum(hits, 1.0)
-    # the reference: every path slow enough that its speed-up is below the sampling error
-    # (g - 1 grows like W^2: 0.2 % at REF_SPEED in the paper's flow), pooled
-    ref = W <= REF_SPEED * modes.L / (4.0 * tau_f)
-    T0 = risk[:, ref].sum(1) / np.maximum(hits[:, ref].sum(1), 1.0)
-    g = (T0[:, None] / T).mean(0)
-    return W, g, hits
+    return risk, hits
 
 
 def speedup_at(W_table, g_table, W):

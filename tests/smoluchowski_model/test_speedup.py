@@ -75,15 +75,16 @@ def test_a_flow_without_a_shipped_table_computes_a_smaller_one_once(monkeypatch,
     sizes = []
     real = sweeping.passage_speedup
 
-    def small(modes, law, dt, *, n_paths, t_total, **kw):
-        sizes.append((n_paths, t_total))
-        return real(modes, law, dt, n_paths=20, t_total=2.0, **kw)     # fast stand-in
+    def small(modes, law, dt, *, n_paths, t_total, n_flows, **kw):
+        sizes.append((n_paths, t_total, n_flows))
+        return real(modes, law, dt, n_paths=20, t_total=2.0, n_flows=1, **kw)   # fast stand-in
 
     monkeypatch.setattr(sweeping, "passage_speedup", small)
     sc = load_scene("paper").updated({"flow.kmax2": 2})
     with pytest.warns(RuntimeWarning, match="computing the first-passage speed-up"):
         W, g = speedup.speedup_table(sc, 0.01)
-    assert sizes == [(speedup.COMPUTED_PATHS, speedup.COMPUTED_TIMES[0.01])]
+    assert sizes == [(speedup.COMPUTED_PATHS, speedup.COMPUTED_TIMES[0.01],
+                      speedup.COMPUTED_FLOWS)]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         W2, g2 = speedup.speedup_table(sc, 0.01)
