@@ -302,8 +302,7 @@ def solve_resolved(scene, *, t_end=None, grid: Grid | None = None, law=None, dt=
         "n_pivots": int(g.K), "max_size": int(g.max_size),
         "max_size_setting": str(mf.max_size), "grid_extensions": int(k),
         "rtol": float(rtol), "atol": float(mf.atol), "shear_cells": int(n_cells),
-        "sweeping": str({True: "integral", False: "off"}.get(sweeping, sweeping)
-                        if sweeping is not None else mf.sweeping),
+        "sweeping": sr.sweeping_mode(scene, sweeping),
         "check_interval": float(run.dt if dt is None else dt),
         "alpha_inf": alpha, "tau_inf": tau, "steady": int(steady),
         "steady_time": t_final if steady else float("nan"), "final_time": t_final,

@@ -153,8 +153,8 @@ class ResolvedModel:
     pair_rate: np.ndarray
     maps: tuple
     out_mass: np.ndarray
-    pair_base: np.ndarray | None = None
-    cell_factor: np.ndarray | None = None
+    pair_base: np.ndarray
+    cell_factor: np.ndarray
 
     @functools.cached_property
     def packed_pairs(self):
@@ -167,7 +167,7 @@ class ResolvedModel:
         reach = np.minimum(self.last[ip], self.last[jp])
         p = np.flatnonzero(np.any(self.pair_base > 0, axis=0))
         p = p[np.argsort(-reach[p], kind="stable")]
-        ends = np.array([np.count_nonzero(reach[p] >= m) for m in range(self.M)], np.int64)
+        ends = np.searchsorted(-reach[p], -np.arange(self.M), side="right").astype(np.int64)
         return (ends, ip[p].copy(), jp[p].copy(), t[p].copy(), w_lo[p].copy(),
                 w_hi[p].copy(), self.out_mass[p].copy(),
                 np.ascontiguousarray(self.pair_base[:, p].T),
@@ -287,6 +287,14 @@ def fragment_entries(B, absorb, barrier, last, centre):
     return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
 
 
+def sweeping_mode(scene, sweeping=None) -> str:
+    """The sweeping a model of `scene` uses: `sweeping` ("passage", "integral", "off"; True
+    and False for the last two), or meanfield.sweeping when None."""
+    if sweeping is None:
+        return str(scene.meanfield.sweeping)
+    return {True: "integral", False: "off"}.get(sweeping, sweeping)
+
+
 def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "ghost",
                    n_cells: int = 48, dt: float | None = None,
                    sweeping: str | bool | None = None) -> ResolvedModel:
@@ -319,9 +327,7 @@ def build_resolved(scene, grid: Grid, *, law=None, kernel: str | KernelParts = "
     last, Pa, centre = cell_domains(cells, law, barrier)
     D_edge = passage.shear_diffusivity(law, cells.edges, tau_f)
     tau_scale = np.ones(K)
-    if sweeping is None:
-        sweeping = scene.meanfield.sweeping
-    sweeping = {True: "integral", False: "off"}.get(sweeping, sweeping)
+    sweeping = sweeping_mode(scene, sweeping)
     if sweeping == "integral":    # S seen along each size's path decorrelates faster
         tau_scale = passage.sweeping_time_factor(shear_laws.flow_modes(scene),
                                                  laws.settling_velocity(x), tau_f)

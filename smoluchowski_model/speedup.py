@@ -4,7 +4,7 @@ process by (meanfield.sweeping = "passage").
 
 The table depends on the flow alone, and only through its shape: kmax2, beta and
 mean_shear tau_f, with the settling speed in units of L / tau_f; and on the check interval,
-weakly: at the paper's flow g(4.8) is 1.49 with checks every 0.01 tau_f and 1.57 every
+weakly: at the paper's flow g(4.8) is 1.62 with checks every 0.01 tau_f and 1.68 every
 0.0025 (the rough part of S that a finer check sees). It is made at the two check intervals
 MC_DTS and taken at run.dt linearly in sqrt(dt) between them (`speedup_for`; below the
 finer one on to dt = 0, above the coarser one held at its value). The flow of the shipped
