@@ -35,6 +35,7 @@ from compare.base.jit import jit, pjit, prange
 
 from . import flow, fragment, merge, motion, neighbours
 from .initial import place
+from .streams import Streams
 from .tallies import Tallies
 from .time_grid import TimeGrid
 
@@ -67,14 +68,6 @@ class StepTooLong(RuntimeError):
     def __init__(self, message: str, *, time: float, largest: int, radius: float):
         super().__init__(message)
         self.time, self.largest, self.radius = time, largest, radius
-
-
-def _generator(seed: int, purpose: int, step: int = 0) -> np.random.Generator:
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, purpose, step])))
-
-
-def _numba_seed(seed: int, step: int) -> int:
-    return int(np.random.SeedSequence([seed, _BREAK, step]).generate_state(1)[0])
 
 
 @dataclass(frozen=True)
@@ -174,6 +167,10 @@ class Simulation:
         self.N0 = p.N0
         self.L = scene.flow.L
         self.modes = flow.modes_from_scene(scene)
+        # the flow's per-step work and the run's random streams (`streams`: the
+        # generator of SeedSequence([seed, purpose, step]), reseeded in place)
+        self.flow = flow.StepFlow(self.modes, self.time_grid.h)
+        self.streams = Streams()
         self.skips = skips
         self.tables = motion.SizeTables.build(scene, self.time_grid.h, self.N0,
                                               inertialess=skips.inertialess)
@@ -212,14 +209,14 @@ class Simulation:
         self.timers = dict(flow=0.0, fragmentation=0.0, motion=0.0, collisions=0.0, other=0.0)
         self._warned_big = False
         # paper Sec. 2.6: uniform positions, velocities of the fluid, a stationary flow
-        rng = _generator(self.seed, _INIT)
+        rng = self.streams.generator(self.seed, _INIT)
         self.v_hat = flow.stationary_amplitudes(self.modes, rng)
         # slots in use (a = 0: dead until the next build)
         self.n, given_v = place(initial, rng, self.x, self.a, N0=self.N0, a0=p.a0, L=self.L,
                                 r0=float(self.tables.r[p.a0]), seed=self.seed)
         self.n_live = self.n
-        u_hat = flow.projected(self.modes, self.v_hat)
-        flow.velocity(self.modes, u_hat, self.x, out=self.v, lo=0, hi=self.n)
+        self.flow.set(self.v_hat)
+        self.flow.velocity(self.x, self.v, 0, self.n)
         if given_v is not None:
             self.v[: self.n] = given_v
         self.tallies = Tallies.start(self.N0, p.a0)
@@ -261,18 +258,18 @@ class Simulation:
         tg, tal = self.time_grid, self.tallies
         h, t, n = tg.h, self.time, self.n
         t0 = clock()
-        u_hat = flow.projected(self.modes, self.v_hat)
-        flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=0, hi=n)
+        # the amplitudes projected, and the bound of |grad u| over the box: of S (break-up)
+        # and of relative motion (contacts)
+        grad_bound = self.flow.set(self.v_hat)
+        self.flow.velocity(self.x, self.u, 0, n)
         t1 = clock()
         T["flow"] += t1 - t0
-        # bound of |grad u| over the box: of S (break-up) and of relative motion (contacts)
-        grad_bound = flow.shear_bound(self.modes, u_hat)
         if self.fragmentation and self.step > 0:
             bound = grad_bound if self.skips.shear_bound else math.inf
             if audit is None:
-                self._break_up(u_hat, bound, t)
+                self._break_up(bound, t)
             else:
-                audit(self, u_hat, bound, lambda: self._break_up(u_hat, bound, t))
+                audit(self, self.flow.u_hat.copy(), bound, lambda: self._break_up(bound, t))
             n = self.n
         t2 = clock()
         T["fragmentation"] += t2 - t1
@@ -300,12 +297,12 @@ class Simulation:
             _wrap_positions(self.x, self.dx, self.a, n, self.L)
         t5 = clock()
         T["collisions"] += t5 - t4
-        self.v_hat = flow.ou_step(self.v_hat, self.modes, h, _generator(self.seed, _OU, s))
+        self.v_hat = self.flow.ou_step(self.v_hat, self.streams.generator(self.seed, _OU, s))
         self.step += 1
         self.counters["steps"] += 1
         T["other"] += clock() - t5
 
-    def _break_up(self, u_hat, bound, t) -> None:
+    def _break_up(self, bound, t) -> None:
         n = self.n
         s_crit = self.tables.s_crit
         # smallest size that may break anywhere in the box now (S_crit falls with a)
@@ -320,7 +317,7 @@ class Simulation:
             return
         c["breakup_passes"] += 1
         c["shear_points"] += rows.shape[0]
-        S = flow.shear(self.modes, u_hat, self.x, rows)
+        S = self.flow.shear(self.x, rows)
         breaks = S > s_crit[self.a[rows]]
         if not breaks.any():
             return
@@ -335,7 +332,8 @@ class Simulation:
             rows = new_index[rows]
         n_new, parents, n_frag, sizes = fragment.break_up(
             self.fragment_law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
-            self.L, _numba_seed(self.seed, self.step), t, tal.count, tal.exposure, tal.last)
+            self.L, self.streams.word(self.seed, _BREAK, self.step), t, tal.count,
+            tal.exposure, tal.last)
         tal.add_breakups(parents, n_frag, sizes)
         ids = self.fam_next + np.arange(rows.shape[0])
         self.fam_next += rows.shape[0]
@@ -345,7 +343,7 @@ class Simulation:
         fam[1, n:n_new] = self.step
         fam[2, n:n_new] = np.repeat(parents, n_frag - 1)
         # fragments need the fluid velocity at their own positions for the coming step
-        flow.velocity(self.modes, u_hat, self.x, out=self.u, lo=n, hi=n_new)
+        self.flow.velocity(self.x, self.u, n, n_new)
         # the fragments are dynamic until the next build, with their parent's reference
         # position and its drift plus their offset from it; a listed parent stays listed (same
         # position, smaller extent)

@@ -34,6 +34,7 @@ __all__ = [
     "velocity",
     "shear",
     "velocity_gradient",
+    "StepFlow",
 ]
 
 # points per block of the phase-factor evaluation
@@ -84,7 +85,8 @@ def shear_bound(modes: FlowModes, u_hat: np.ndarray) -> float:
     it cannot break at this step, and their gradient is not needed.
     """
     kn = np.sqrt((modes.k.astype(float) ** 2).sum(1))
-    un = np.sqrt((np.abs(u_hat) ** 2).sum(1))
+    u_hat = np.asarray(u_hat)
+    un = np.sqrt((u_hat.real ** 2 + u_hat.imag ** 2).sum(1))
     return float(2.0 * (2.0 * np.pi / modes.L) * (kn * un).sum()) * (1.0 + 1e-12)
 
 
@@ -405,3 +407,110 @@ def velocity_gradient(modes: FlowModes, u_hat: np.ndarray, x: np.ndarray):
     kk, ur, ui, w, K = _mode_arrays(modes, u_hat)
     _gradient_kernel(x, rows, kk, ur, ui, w, K, S, G)
     return S, G
+
+
+@jit
+def _block_sum(a, lo, n):
+    """a[lo:lo + n].sum() for n <= 128 in NumPy's order (its pairwise sum's leaf: 8 running
+    sums, then the rest), so that a bound summed here has np.sum's bits."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@jit
+def _amplitudes(v, unit, kn, u_hat, ur, ui, terms):
+    """u_hat = (I - k k^T / |k|^2) v (`projected`), ur + i ui = 2 u_hat (the kernels'
+    inputs), and the terms |k| |u_k| of `shear_bound`'s sum, in NumPy's order of operations;
+    returns their sum when there are at most 128 (else -1: the caller sums them)."""
+    M = v.shape[0]
+    for m in range(M):
+        dr = 0.0
+        di = 0.0
+        for c in range(3):
+            dr += v[m, c].real * unit[m, c]
+            di += v[m, c].imag * unit[m, c]
+        sq = 0.0
+        for c in range(3):
+            re = v[m, c].real - unit[m, c] * dr
+            im = v[m, c].imag - unit[m, c] * di
+            u_hat[m, c] = complex(re, im)
+            ur[m, c] = 2.0 * re
+            ui[m, c] = 2.0 * im
+            sq += re * re + im * im
+        terms[m] = kn[m] * math.sqrt(sq)
+    return _block_sum(terms, 0, M) if M <= 128 else -1.0
+
+
+@jit
+def _ou_update(v, decay, noise, z, out):
+    """out = v decay + noise (z_r + i z_i) (`ou_step`)."""
+    for m in range(v.shape[0]):
+        for c in range(3):
+            out[m, c] = complex(v[m, c].real * decay + noise[m] * z[m, c, 0],
+                                v[m, c].imag * decay + noise[m] * z[m, c, 1])
+
+
+class StepFlow:
+    """A run's flow work per step, with the inputs of the kernels made once: `set` projects
+    the amplitudes and bounds S over the box in one compiled call, then `velocity` and
+    `shear` evaluate the flow at points and `ou_step` moves the amplitudes on. The same bits
+    as `projected`, `shear_bound`, `velocity`, `shear` and `ou_step`
+    (tests/particle_model/test_flow.py), without their per-call NumPy work (about 30 us a
+    step)."""
+
+    def __init__(self, modes: FlowModes, h: float):
+        self.modes = modes
+        k = np.asarray(modes.k, dtype=float)
+        self.k = np.ascontiguousarray(modes.k, dtype=np.int64)
+        self.unit = np.ascontiguousarray(k / np.sqrt((k * k).sum(-1, keepdims=True)))
+        self.kn = np.sqrt((k ** 2).sum(1))
+        self.w = 2.0 * np.pi / modes.L
+        self.K = _kmax(modes)
+        self.decay, self.noise = ou_coefficients(modes, h)
+        M = self.k.shape[0]
+        self.u_hat = np.zeros((M, 3), np.complex128)
+        self.ur = np.zeros((M, 3))
+        self.ui = np.zeros((M, 3))
+        self._terms = np.zeros(M)
+        self._z_shape = (M, 3, 2)
+
+    def set(self, v_hat: np.ndarray) -> float:
+        """Project v_hat into `u_hat` (kept until the next call); returns the box-wide bound
+        of S for it."""
+        s = _amplitudes(v_hat, self.unit, self.kn, self.u_hat, self.ur, self.ui, self._terms)
+        if s < 0.0:
+            s = self._terms.sum()
+        return float(2.0 * (2.0 * np.pi / self.modes.L) * s) * (1.0 + 1e-12)
+
+    def velocity(self, x: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
+        """u at x[lo:hi] into out[lo:hi], for the amplitudes of the last `set`."""
+        _velocity_kernel(x, lo, hi, self.k, self.ur, self.ui, self.w, self.K, out)
+
+    def shear(self, x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """S at x[rows], for the amplitudes of the last `set`."""
+        S = np.empty(rows.shape[0])
+        _gradient_kernel(x, rows, self.k, self.ur, self.ui, self.w, self.K, S,
+                         np.empty((0, 3, 3)))
+        return S
+
+    def ou_step(self, v_hat: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The exact OU update over the step (a new array)."""
+        out = np.empty_like(v_hat)
+        _ou_update(v_hat, self.decay, self.noise, rng.standard_normal(self._z_shape), out)
+        return out
