@@ -135,6 +135,38 @@ def _compact(x, v, u, a, n):
 
 
 @jit
+def _fragment_slots(rows, n_frag, parents, n, fam, fam_next, step, x, xref, acc_e, dyn,
+                    dyn_list, n_dyn, L, state):
+    """After a break-up pass: each event q (aggregate rows[q], its n_frag[q] - 1 new
+    fragments from slot n on, in event order) gets the family fam_next + q of this step and
+    its parent's size; each new fragment its parent's reference position, its drift plus
+    its offset from the parent (minimum image), and the dynamic `state`. Returns the new
+    number of dynamic slots."""
+    j = n
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        fam[0, i] = fam_next + q
+        fam[1, i] = step
+        fam[2, i] = parents[q]
+        for _ in range(n_frag[q] - 1):
+            fam[0, j] = fam_next + q
+            fam[1, j] = step
+            fam[2, j] = parents[q]
+            sq = 0.0
+            for d in range(3):
+                off = x[j, d] - x[i, d]
+                off -= L * np.rint(off / L)
+                sq += off * off
+                xref[j, d] = xref[i, d]
+            acc_e[j] = acc_e[i] + math.sqrt(sq)
+            dyn[j] = state
+            dyn_list[n_dyn] = j
+            n_dyn += 1
+            j += 1
+    return n_dyn
+
+
+@jit
 def _sibling_merges(slots, m, fam, step, window, since, same):
     """same[k]: merge k (slots[0, k] kept, slots[1, k] absorbed) joins two fragments of one
     break-up event at most window - 1 steps old and of step >= since. In merge order, so
@@ -333,35 +365,20 @@ class Simulation:
         n_new, parents, n_frag, sizes = fragment.break_up(
             self.fragment_law, rows, S[breaks], self.x, self.v, self.a, n, self.tables,
             self.L, self.streams.word(self.seed, _BREAK, self.step), t, tal.count,
-            tal.exposure, tal.last)
+            tal.exposure, tal.last, falling=self._falling_s_crit)
         tal.add_breakups(parents, n_frag, sizes)
-        ids = self.fam_next + np.arange(rows.shape[0])
-        self.fam_next += rows.shape[0]
-        fam = self.fam
-        fam[0, rows], fam[1, rows], fam[2, rows] = ids, self.step, parents
-        fam[0, n:n_new] = np.repeat(ids, n_frag - 1)
-        fam[1, n:n_new] = self.step
-        fam[2, n:n_new] = np.repeat(parents, n_frag - 1)
         # fragments need the fluid velocity at their own positions for the coming step
         self.flow.velocity(self.x, self.u, n, n_new)
         # the fragments are dynamic until the next build, with their parent's reference
         # position and its drift plus their offset from it; a listed parent stays listed (same
         # position, smaller extent)
-        self._add_fragments(np.repeat(rows, n_frag - 1), n, n_new)
+        state = neighbours.SEARCHED if self.nb.usable() else neighbours.ALL_PAIRS
+        self.n_dyn = _fragment_slots(rows, n_frag, parents, n, self.fam, self.fam_next,
+                                     self.step, self.x, self.xref, self.acc_e, self.dyn,
+                                     self.dyn_list, self.n_dyn, self.L, state)
+        self.fam_next += rows.shape[0]
         self.n_live += n_new - n
         self.n = n_new
-
-    def _add_fragments(self, parents, lo, hi) -> None:
-        new = np.arange(lo, hi)
-        if new.shape[0] == 0:
-            return
-        off = self.x[new] - self.x[parents]
-        off -= self.L * np.round(off / self.L)
-        self.xref[new] = self.xref[parents]
-        self.acc_e[new] = self.acc_e[parents] + np.sqrt((off ** 2).sum(1))
-        self.dyn[new] = neighbours.SEARCHED if self.nb.usable() else neighbours.ALL_PAIRS
-        self.dyn_list[self.n_dyn:self.n_dyn + new.shape[0]] = new
-        self.n_dyn += new.shape[0]
 
     def _compact_slots(self) -> None:
         """Drop the dead slots now; the candidate list is rebuilt at the next contact search."""

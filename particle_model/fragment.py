@@ -25,7 +25,7 @@ from compare.physics.aggregates import max_stable_size
 from .sampling import sample_cascade
 from .tallies import retally
 
-__all__ = ["break_up", "scene_law"]
+__all__ = ["break_up", "scene_law", "stable_sizes"]
 
 
 @jit
@@ -88,15 +88,20 @@ def _break_kernel(rows, ms, x, v, a, n, code, c, sigma, r, L, seed, t, count, ex
     return n
 
 
-def break_up(scene_law, rows, S, x, v, a, n, tables, L, seed, t, count, exposure, last):
+def break_up(scene_law, rows, S, x, v, a, n, tables, L, seed, t, count, exposure, last,
+             falling=None):
     """Break the aggregates rows (S[q] > S_crit at row q) in place; returns
     (n_new, parent sizes, fragments per event, concatenated fragment sizes).
 
     scene_law = (code, c, sigma, gamma, df, zeta_break). x, v, a need room for n_new rows
-    (at most N0, the number of primaries).
-    """
+    (at most N0, the number of primaries). falling: -tables.s_crit[2:], when the caller
+    keeps it, so that m*(S) is read from the thresholds (`stable_sizes`) instead of
+    computed."""
     code, c, sigma, gamma, df, zeta = scene_law
-    ms = np.atleast_1d(max_stable_size(S, gamma, df, zeta)).astype(np.int64)
+    if falling is None:
+        ms = np.atleast_1d(max_stable_size(S, gamma, df, zeta)).astype(np.int64)
+    else:
+        ms = stable_sizes(falling, S)
     rows = np.ascontiguousarray(rows, dtype=np.int64)
     ev_parent = np.empty(rows.shape[0], dtype=np.int64)
     ev_n = np.empty(rows.shape[0], dtype=np.int64)
@@ -104,6 +109,15 @@ def break_up(scene_law, rows, S, x, v, a, n, tables, L, seed, t, count, exposure
     n_new = _break_kernel(rows, ms, x, v, a, n, code, c, sigma, tables.r, L, seed, t, count,
                           exposure, last, ev_parent, ev_n, frag_sizes)
     return n_new, ev_parent, ev_n, frag_sizes[:int(ev_n.sum())]
+
+
+def stable_sizes(falling, S):
+    """m*(S) of `max_stable_size` from the thresholds: one plus the number of sizes a >= 2
+    with S_crit(a) >= S, falling = -S_crit(a) for a = 2.. (rising: S_crit falls with a).
+    The same sizes as the formula's, since both apply the test S > S_crit(a) of Eq. 17 to
+    the same thresholds (tests/particle_model/test_fragment.py); capped at the table's
+    largest size, which no fragment of a breaking aggregate reaches."""
+    return 1 + np.searchsorted(falling, -np.asarray(S, dtype=float), side="right")
 
 
 def scene_law(scene):
