@@ -118,3 +118,29 @@ def test_ou_amplitudes_are_stationary_with_autocorrelation_exp_minus_t_over_tau(
         se = per_series.std(ddof=1) / math.sqrt(per_series.size)
         expected = math.exp(-lag_t / scene.flow.tau_f)
         assert abs(per_series.mean() - expected) < 4.0 * se + 1e-3, lag_t
+
+
+@pytest.mark.parametrize("kmax2", [3, 9, 60])
+def test_the_step_flow_gives_the_bits_of_the_plain_functions(kmax2):
+    """StepFlow (one compiled call per step) against projected, shear_bound, velocity, shear
+    and ou_step, bit for bit; kmax2 = 60 (967 modes) sums the bound's terms past NumPy's
+    128-term block."""
+    scene = _scene(kmax2)
+    modes = flow.modes_from_scene(scene)
+    h = scene.run.dt
+    step = flow.StepFlow(modes, h)
+    rng = np.random.default_rng(11)
+    x = rng.uniform(0.0, scene.flow.L, (300, 3))
+    rows = np.arange(1, 300, 7)
+    for trial in range(40):
+        v = flow.stationary_amplitudes(modes, rng)
+        u_hat = flow.projected(modes, v)
+        assert step.set(v) == flow.shear_bound(modes, u_hat)
+        assert np.array_equal(step.u_hat, u_hat)
+        if trial % 10 == 0:
+            out = np.zeros((300, 3))
+            step.velocity(x, out, 0, 300)
+            assert np.array_equal(out, flow.velocity(modes, u_hat, x))
+            assert np.array_equal(step.shear(x, rows), flow.shear(modes, u_hat, x, rows))
+        ours, ref = np.random.default_rng(trial), np.random.default_rng(trial)
+        assert np.array_equal(step.ou_step(v, ours), flow.ou_step(v, modes, h, ref))

@@ -92,3 +92,24 @@ def test_same_seed_same_fragments_other_seed_other_fragments():
     three = _break_all(scene, 30, 200, S0, seed=6)
     assert np.array_equal(one["sizes"], two["sizes"]) and np.array_equal(one["x"], two["x"])
     assert not np.array_equal(one["sizes"], three["sizes"])
+
+
+@pytest.mark.parametrize("updates", [{}, {"aggregates.df": 1.5},
+                                     {"aggregates.rule": "erosion", "aggregates.zeta": 0.3,
+                                      "aggregates.df": 2.9}])
+def test_stable_sizes_from_the_thresholds_are_max_stable_size(updates):
+    """m*(S) read from the engine's thresholds against the formula with its exact
+    correction (`laws.max_stable_size`), at shears on, just above and just below the
+    thresholds of many sizes and between them."""
+    scene = Scene(name="test").updated(updates)
+    g = scene.aggregates
+    N0 = 20_000
+    tables = motion.SizeTables.build(scene, scene.run.dt, N0)
+    s_crit = tables.s_crit
+    rng = np.random.default_rng(3)
+    a = rng.integers(2, N0 // 2, 5000)     # m* stays inside the table
+    S = np.concatenate([s_crit[a], np.nextafter(s_crit[a], np.inf),
+                        np.nextafter(s_crit[a], 0.0),
+                        s_crit[a] * rng.uniform(1.0, 4.0, a.shape[0])])
+    ours = fragment.stable_sizes(-s_crit[2:], S)
+    assert np.array_equal(ours, laws.max_stable_size(S, g.gamma, g.df, g.zeta_break))
