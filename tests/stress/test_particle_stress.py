@@ -96,10 +96,10 @@ def checked_breakups(monkeypatch):
     seen = _Audit(passes=0, events=0, checked=0)
     original_split = fragment.break_up
 
-    def split(law, rows, S, x, v, a, *rest):
+    def split(law, rows, S, x, v, a, *rest, **kw):
         code, c, sigma, gamma, df, zeta = law
         parents = a[rows].copy()
-        out = original_split(law, rows, S, x, v, a, *rest)
+        out = original_split(law, rows, S, x, v, a, *rest, **kw)
         n_new, ev_parent, ev_n, sizes = out
         assert np.array_equal(ev_parent, parents)
         assert (S > laws.critical_shear(parents.astype(float), gamma, df, zeta)).all()
