@@ -375,3 +375,14 @@ def test_lowrank_benchmark_measures_every_size_and_rank_and_fits_the_slopes():
                          "rank, K 256", "rank, K 512"}
     text = lr.markdown([], None, rows, fits, None)
     assert "| 512 | 2 |" in text and "fitted slopes: K, rank 1" in text
+
+
+def test_step_overhead_benchmark_times_each_piece_against_the_same_bits():
+    """Each piece of the step's fixed work is timed against its plain NumPy form, which
+    must give the same bits (streams, projection and bound, OU update, m*)."""
+    from reports.benchmarks import step_overhead
+
+    rows = step_overhead.measure(repeats=20)
+    assert len(rows) == 5
+    assert all(r["same"] for r in rows), [r["name"] for r in rows if not r["same"]]
+    assert all(r["old"] > 0.0 and r["new"] > 0.0 for r in rows)

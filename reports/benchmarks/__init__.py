@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ("particle", "particle_run", "threads", "cluster_env", "smoluchowski",
+MODULES = ("particle", "particle_run", "step_overhead", "threads", "cluster_env", "smoluchowski",
            "smoluchowski_lowrank", "first_passage")
 
 
