@@ -79,9 +79,16 @@ def shear_bound(modes: FlowModes, u_hat: np.ndarray) -> float:
     it cannot break at this step, and their gradient is not needed.
     """
     kn = np.sqrt((modes.k.astype(float) ** 2).sum(1))
-    u_hat = np.asarray(u_hat)
-    un = np.sqrt((u_hat.real ** 2 + u_hat.imag ** 2).sum(1))
-    return float(2.0 * (2.0 * np.pi / modes.L) * (kn * un).sum()) * (1.0 + 1e-12)
+    terms = np.empty(kn.shape[0])
+    u_hat = np.ascontiguousarray(u_hat, dtype=np.complex128)
+    return _scaled_bound(_bound_terms(u_hat, kn, terms), terms, modes.L)
+
+
+def _scaled_bound(s: float, terms: np.ndarray, L: float) -> float:
+    """2 (2 pi / L) sum_k |k| |u_k| (with a margin for its round-off) from `_bound_terms`."""
+    if s < 0.0:
+        s = terms.sum()
+    return float(2.0 * (2.0 * np.pi / L) * s) * (1.0 + 1e-12)
 
 
 def _mode_arrays(modes: FlowModes, u_hat: np.ndarray):
@@ -148,27 +155,37 @@ def _block_sum(a, lo, n):
 
 
 @jit
-def _amplitudes(v, unit, kn, u_hat, ur, ui, terms):
-    """u_hat = (I - k k^T / |k|^2) v (`projected`), ur + i ui = 2 u_hat (the kernels'
-    inputs), and the terms |k| |u_k| of `shear_bound`'s sum, in NumPy's order of operations;
-    returns their sum when there are at most 128 (else -1: the caller sums them)."""
-    M = v.shape[0]
+def _bound_terms(u_hat, kn, terms):
+    """The terms |k| |u_k| of `shear_bound`'s sum into terms; returns their sum in NumPy's
+    order when there are at most 128 (else -1: `_scaled_bound` sums them)."""
+    M = u_hat.shape[0]
     for m in range(M):
+        sq = 0.0
+        for c in range(3):
+            re = u_hat[m, c].real
+            im = u_hat[m, c].imag
+            sq += re * re + im * im
+        terms[m] = kn[m] * math.sqrt(sq)
+    return _block_sum(terms, 0, M) if M <= 128 else -1.0
+
+
+@jit
+def _amplitudes(v, unit, kn, u_hat, ur, ui, terms):
+    """u_hat = (I - k k^T / |k|^2) v in NumPy's order of operations (`projected`), ur + i ui
+    = 2 u_hat (the kernels' inputs), and `_bound_terms` of u_hat."""
+    for m in range(v.shape[0]):
         dr = 0.0
         di = 0.0
         for c in range(3):
             dr += v[m, c].real * unit[m, c]
             di += v[m, c].imag * unit[m, c]
-        sq = 0.0
         for c in range(3):
             re = v[m, c].real - unit[m, c] * dr
             im = v[m, c].imag - unit[m, c] * di
             u_hat[m, c] = complex(re, im)
             ur[m, c] = 2.0 * re
             ui[m, c] = 2.0 * im
-            sq += re * re + im * im
-        terms[m] = kn[m] * math.sqrt(sq)
-    return _block_sum(terms, 0, M) if M <= 128 else -1.0
+    return _bound_terms(u_hat, kn, terms)
 
 
 @jit
@@ -184,7 +201,7 @@ class StepFlow:
     """A run's flow work per step, with the inputs of the kernels made once: `set` projects
     the amplitudes and bounds S over the box in one compiled call, then `velocity` and
     `shear` evaluate the flow at points and `ou_step` moves the amplitudes on. The same bits
-    as `projected`, `shear_bound`, `velocity`, `shear` and `ou_step`
+    as `projected`, `shear_bound` (one code for the bound), `velocity`, `shear` and `ou_step`
     (tests/particle_model/test_flow.py), without their per-call NumPy work (about 30 us a
     step)."""
 
@@ -208,9 +225,7 @@ class StepFlow:
         """Project v_hat into `u_hat` (kept until the next call); returns the box-wide bound
         of S for it."""
         s = _amplitudes(v_hat, self.unit, self.kn, self.u_hat, self.ur, self.ui, self._terms)
-        if s < 0.0:
-            s = self._terms.sum()
-        return float(2.0 * (2.0 * np.pi / self.modes.L) * s) * (1.0 + 1e-12)
+        return _scaled_bound(s, self._terms, self.modes.L)
 
     def velocity(self, x: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
         """u at x[lo:hi] into out[lo:hi], for the amplitudes of the last `set`."""
@@ -219,8 +234,7 @@ class StepFlow:
     def shear(self, x: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """S at x[rows], for the amplitudes of the last `set`."""
         S = np.empty(rows.shape[0])
-        gradient_sum(x, rows, self.k, self.ur, self.ui, self.w, self.K, S,
-                         np.empty((0, 3, 3)))
+        gradient_sum(x, rows, self.k, self.ur, self.ui, self.w, self.K, S, np.empty((0, 3, 3)))
         return S
 
     def ou_step(self, v_hat: np.ndarray, rng: np.random.Generator) -> np.ndarray:

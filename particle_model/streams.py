@@ -19,7 +19,7 @@ import numpy as np
 
 from compare.base.jit import jit
 
-__all__ = ["Streams", "seed_words"]
+__all__ = ["Streams"]
 
 _MASK = 0xFFFFFFFF
 _MASK64 = (1 << 64) - 1
@@ -95,7 +95,7 @@ def _in_range(*values) -> bool:
     return True
 
 
-def seed_words(seed: int, purpose: int, step: int) -> list[int]:
+def _seed_words(seed: int, purpose: int, step: int) -> list[int]:
     """SeedSequence([seed, purpose, step]).generate_state(4, np.uint64) as ints: the words
     PCG64 seeds itself from."""
     if _in_range(seed, purpose, step):
@@ -126,7 +126,7 @@ class Streams:
         self._gen = np.random.Generator(self._bits)
 
     def generator(self, seed: int, purpose: int, step: int = 0) -> np.random.Generator:
-        self._bits.state = _pcg64_state(seed_words(int(seed), int(purpose), int(step)))
+        self._bits.state = _pcg64_state(_seed_words(int(seed), int(purpose), int(step)))
         return self._gen
 
     @staticmethod

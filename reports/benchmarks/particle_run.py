@@ -29,7 +29,6 @@ import time
 
 import numpy as np
 
-from compare.base.io import write_text
 from compare.base.scene import load_scene
 
 TARGETS = dict(paper_cpu=40.0, quick_ratio=2.5, fixed_us=15.0)
@@ -151,14 +150,10 @@ def fixed_cost(seed=0, steps=2000):
 
 
 def main(out_dir=None, *, t_end=500.0, paper=True):
-    import numba
+    from reports.benchmarks import one_numba_thread
 
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
+    with one_numba_thread():
         return _main(out_dir, t_end=t_end, paper=paper)
-    finally:
-        numba.set_num_threads(threads)
 
 
 def _main(out_dir, *, t_end, paper):
@@ -199,15 +194,9 @@ def _main(out_dir, *, t_end, paper):
     fixed = fixed_cost()
     lines.append(f"- fixed cost of a step (N0 = 200): {fixed * 1e6:.0f} us (target <= "
                  f"{TARGETS['fixed_us']:g})")
-    text = "\n".join(lines)
-    print(text, flush=True)
-    if out_dir is not None:
-        from pathlib import Path
+    from reports.benchmarks import publish
 
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text(out / "particle_run.md", text + "\n")
-    return text
+    return publish("\n".join(lines), out_dir, "particle_run.md")
 
 
 if __name__ == "__main__":

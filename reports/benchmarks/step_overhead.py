@@ -18,7 +18,6 @@ import time
 
 import numpy as np
 
-from compare.base.io import write_text
 from compare.base.scene import load_scene
 
 
@@ -73,9 +72,11 @@ def measure(repeats: int = 20_000) -> list[dict]:
 
     step = flow.StepFlow(modes, h)
 
-    def old_flow():
+    def old_flow():     # the NumPy calls each step made before StepFlow
         u_hat = flow.projected(modes, v)
-        return u_hat, flow.shear_bound(modes, u_hat)
+        kn = np.sqrt((modes.k.astype(float) ** 2).sum(1))
+        un = np.sqrt((u_hat.real ** 2 + u_hat.imag ** 2).sum(1))
+        return u_hat, float(2.0 * (2.0 * np.pi / modes.L) * (kn * un).sum()) * (1.0 + 1e-12)
 
     def new_flow():
         bound = step.set(v)
@@ -107,17 +108,12 @@ def measure(repeats: int = 20_000) -> list[dict]:
 
 
 def main(out_dir=None, *, repeats: int = 20_000) -> str:
-    import numba
-
+    from reports.benchmarks import one_numba_thread, publish
     from reports.benchmarks.particle_run import fixed_cost
 
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
+    with one_numba_thread():
         rows = measure(repeats)
         fixed = fixed_cost()
-    finally:
-        numba.set_num_threads(threads)
     lines = [f"The particle step's fixed work, one Numba thread, CPU time (load average "
              f"{os.getloadavg()[0]:.1f})", "",
              "| piece | NumPy way (us) | engine (us) | ratio | same bits |",
@@ -126,15 +122,7 @@ def main(out_dir=None, *, repeats: int = 20_000) -> str:
         lines.append(f"| {r['name']} | {r['old'] * 1e6:.2f} | {r['new'] * 1e6:.2f} | "
                      f"{r['old'] / r['new']:.1f}x | {'yes' if r['same'] else 'NO'} |")
     lines += ["", f"- fixed cost of a whole step (N0 = 200): {fixed * 1e6:.0f} us"]
-    text = "\n".join(lines)
-    print(text, flush=True)
-    if out_dir is not None:
-        from pathlib import Path
-
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text(out / "step_overhead.md", text + "\n")
-    return text
+    return publish("\n".join(lines), out_dir, "step_overhead.md")
 
 
 if __name__ == "__main__":

@@ -135,7 +135,11 @@ def test_the_step_flow_gives_the_bits_of_the_plain_functions(kmax2):
     for trial in range(40):
         v = flow.stationary_amplitudes(modes, rng)
         u_hat = flow.projected(modes, v)
-        assert step.set(v) == flow.shear_bound(modes, u_hat)
+        kn = np.sqrt((modes.k.astype(float) ** 2).sum(1))
+        plain = np.sqrt((u_hat.real ** 2 + u_hat.imag ** 2).sum(1))
+        numpy_bound = float(2.0 * (2.0 * np.pi / modes.L) * (kn * plain).sum()) * (1.0 + 1e-12)
+        assert flow.shear_bound(modes, u_hat) == numpy_bound
+        assert step.set(v) == numpy_bound
         assert np.array_equal(step.u_hat, u_hat)
         if trial % 10 == 0:
             out = np.zeros((300, 3))
