@@ -305,5 +305,5 @@ def test_run_benchmark_phases_add_up():
     assert pr.fixed_cost(steps=10) > 0
     # the flow work counts every aggregate of every step: N0 primaries less the merges so far
     assert dense["aggregate_steps"] == pytest.approx(19 * 100_000, rel=0.01)
-    floor, (cu, cs) = pr.flow_floor(load_scene("paper"), 1_000_000, 10, n=2000, repeats=2)
+    floor, (cu, cs) = pr.flow_floor(load_scene("paper"), 1_000_000, 10, n=2000, repeats=9)
     assert floor == pytest.approx(1_000_000 * cu + 10 * cs) and 0 < cu < cs
