@@ -1,11 +1,12 @@
-"""Fixtures shared by the test files: the command line in a fresh process and the check of
-its one-line errors; the property tests draw the same examples on every run (a fixed seed,
-like every statistical test here)."""
+"""Fixtures shared by the test files: the command line in a fresh process or in this one,
+and the check of its one-line errors; the property tests draw the same examples on every
+run (a fixed seed, like every statistical test here)."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 from hypothesis import settings
@@ -36,6 +37,25 @@ def compare_cli():
         return subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=cwd,
                               env=one_thread_env() if env is None else env,
                               capture_output=True, text=True, timeout=timeout, **kw)
+    return run
+
+
+@pytest.fixture
+def compare_inline(monkeypatch, capsys):
+    """compare_inline(args, cwd): `compare args` run in this process, in folder `cwd`, its
+    exit status and output as `compare_cli` gives them (returncode, stdout, stderr). For the
+    many cases of one refusal; `compare_cli` checks the same path in a fresh process."""
+    from compare import cli
+
+    def run(args, cwd):
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            code = cli.main([str(a) for a in args])
+        except SystemExit as exc:           # argparse's own exit
+            code = exc.code if isinstance(exc.code, int) else 1
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
     return run
 
 

@@ -37,10 +37,10 @@ NEEDLES = {"empty.toml": "empty", "corrupt.toml": "not valid TOML",
 @pytest.mark.parametrize("name", sorted(BAD_TOML))
 @pytest.mark.parametrize("command", ["show", "run"])
 def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tmp_path,
-                                                               compare_cli, one_line_error):
+                                                               compare_inline, one_line_error):
     (tmp_path / name).write_text(BAD_TOML[name])
     before = sorted(p.name for p in tmp_path.rglob("*"))
-    proc = compare_cli([command, name], tmp_path)
+    proc = compare_inline([command, name], tmp_path)
     assert proc.returncode == 2
     one_line_error(proc, NEEDLES[name])
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
@@ -55,12 +55,22 @@ def test_bad_scene_files_are_one_line_errors_and_write_nothing(name, command, tm
     (["run", "paper", "--set", "run.dt=0"], "run.dt"),
     (["sweep", "no_such_sweep"], "no_such_sweep"),
 ])
-def test_bad_arguments_are_one_line_errors(args, needle, tmp_path, compare_cli,
+def test_bad_arguments_are_one_line_errors(args, needle, tmp_path, compare_inline,
                                            one_line_error):
-    proc = compare_cli(args, tmp_path)
+    proc = compare_inline(args, tmp_path)
     assert proc.returncode == 2
     one_line_error(proc, needle)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["show", "run"])
+def test_a_fresh_process_refuses_a_bad_scene_file_the_same_way(command, tmp_path,
+                                                                compare_cli, one_line_error):
+    (tmp_path / "nan.toml").write_text(BAD_TOML["nan.toml"])
+    proc = compare_cli([command, "nan.toml", "--set", "run.dt=0"], tmp_path)
+    assert proc.returncode == 2
+    one_line_error(proc, NEEDLES["nan.toml"])
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["nan.toml"]
 
 
 @pytest.mark.parametrize("error, code, prefix", [

@@ -130,7 +130,19 @@ def test_sweep_help_explains_a_dask_cluster_step_by_step():
     (["sweep", "gamma", "--scene", "paper"], "take no --scene"),
     (["sweep", "aggregates.gamma", "4", "--model", "meanfield"], "--model"),
 ])
-def test_bad_options_are_one_line_errors(args, needle, tmp_path, compare_cli, one_line_error):
+def test_bad_options_are_one_line_errors(args, needle, tmp_path, compare_inline,
+                                        one_line_error):
+    proc = compare_inline(args, tmp_path)
+    assert proc.returncode == 2
+    one_line_error(proc, needle)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,needle", [(["run", "quick", "--realizations", "two"],
+                                          "--realizations"),
+                                         (["frobnicate"], "frobnicate")])
+def test_a_fresh_process_refuses_bad_options_the_same_way(args, needle, tmp_path,
+                                                          compare_cli, one_line_error):
     proc = compare_cli(args, tmp_path)
     assert proc.returncode == 2
     one_line_error(proc, needle)

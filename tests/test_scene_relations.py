@@ -100,9 +100,8 @@ def _refusing_cases():
             yield command, case
 
 
-@pytest.mark.parametrize("command,case", list(_refusing_cases()))
-def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case, compare_cli,
-                                                       one_line_error):
+def _refusal(tmp_path, command, case):
+    """(arguments, needles) of one refusing case, its scene written into tmp_path."""
     if case < len(RUNNABLE):
         changes, refused, needles = RUNNABLE[case]
         sets = [x for k, v in changes.items() for x in ("--set", f"{k}={v}")]
@@ -112,6 +111,23 @@ def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case, 
         sets, name = [], _toml(tmp_path, changes)
     args = [a.format(scene=name) for a in COMMANDS[command]] + sets + ["--out", "o",
                                                                          "--quiet"]
+    return args, needles
+
+
+@pytest.mark.parametrize("command,case", list(_refusing_cases()))
+def test_the_command_line_refuses_before_anything_runs(tmp_path, command, case,
+                                                       compare_inline, one_line_error):
+    args, needles = _refusal(tmp_path, command, case)
+    proc = compare_inline(args, tmp_path)
+    assert proc.returncode == 2, (args, proc.stderr)
+    one_line_error(proc, *needles)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_a_fresh_process_refuses_the_same_way(tmp_path, command, compare_cli, one_line_error):
+    """The first schema case of each command, in a fresh process."""
+    args, needles = _refusal(tmp_path, command, len(RUNNABLE))
     proc = compare_cli(args, tmp_path)
     assert proc.returncode == 2, (args, proc.stderr)
     one_line_error(proc, *needles)
