@@ -3,8 +3,9 @@
 Contacts are merged in time order (ties by index): the aggregate keeps the lower slot,
 a = a_i + a_j, its line is the centre of mass of the two lines (so mass, periodic centre of
 mass and momentum are conserved), and it is searched again against everybody for the rest of
-the step, so chain merges happen in the same step. The first contacts come from the search
-of `collide`.
+the step, so chain merges happen in the same step: the dynamic slots unchanged since the
+step's start through their x3 order, within reach (`_meet_dynamic`). The first contacts come
+from the search of `collide`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,77 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
         heapq.heappush(heap, (sk, lo, hi, ver[lo], ver[hi]))
 
 
+# the x3 window of `_meet_dynamic` is widened by this fraction (and of L): far above the
+# round-off of the contact test, so that it passes over no pair that can touch
+WINDOW_MARGIN = 1e-9
+
+
+@jit
+def _dynamic_index(dyn_list, n_dyn, alive, x0, dx, a, r):
+    """The live dynamic slots by x3: (x3 sorted, the slots in that order, the largest reach
+    r + |dx| among them)."""
+    slots = np.empty(n_dyn, dtype=np.int64)
+    m = 0
+    for p in range(n_dyn):
+        k = dyn_list[p]
+        if alive[k]:
+            slots[m] = k
+            m += 1
+    z = np.empty(m)
+    reach_max = 0.0
+    for p in range(m):
+        k = slots[p]
+        z[p] = x0[k, 2]
+        reach_max = max(reach_max, r[a[k]] + math.sqrt(dx[k, 0] ** 2 + dx[k, 1] ** 2
+                                                         + dx[k, 2] ** 2))
+    order = np.argsort(z)
+    return z[order], slots[:m][order], reach_max
+
+
+@jit(inline="always")
+def _meet_one(heap, x0, dx, a, r, i, k, L, s, ver, alive, changed):
+    if changed[k] == 0 and k != i and alive[k]:
+        _push_contact(heap, x0, dx, i, k, r[a[i]] + r[a[k]], L, s, ver)
+
+
+@jit(inline="always")
+def _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra, n_extra):
+    """Queue the contacts of the merged slot i with every dynamic slot: those unchanged since
+    the step's start (`index`, `_dynamic_index`) from their x3 order, only within reach in x3
+    (periodic: contact needs |z_k - z_i| <= r_i + r_k + |dx_i| + |dx_k| at the step's start),
+    and those merged since (extra[:n_extra]) one by one."""
+    zs, ks, reach_max = index
+    m = zs.shape[0]
+    reach_i = r[a[i]] + math.sqrt(dx[i, 0] ** 2 + dx[i, 1] ** 2 + dx[i, 2] ** 2)
+    window = (reach_i + reach_max) * (1.0 + WINDOW_MARGIN) + WINDOW_MARGIN * L
+    if 2.0 * window >= L:
+        for o in range(m):
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
+    elif m > 0:
+        zi = x0[i, 2]
+        o0 = np.searchsorted(zs, zi)
+        for step in range(m):           # upwards in x3, past L to the bottom
+            o = (o0 + step) % m
+            dz = zs[o] - zi
+            if dz < 0.0:
+                dz += L
+            if dz > window:
+                break
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
+        for step in range(1, m):        # downwards, past 0 to the top
+            o = (o0 - step) % m
+            dz = zi - zs[o]
+            if dz < 0.0:
+                dz += L
+            if dz > window:
+                break
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
+    for p in range(n_extra):
+        k = extra[p]
+        if k != i and alive[k]:
+            _push_contact(heap, x0, dx, i, k, r[a[i]] + r[a[k]], L, s, ver)
+
+
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
@@ -61,6 +133,12 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
     heapq.heapify(heap)
     buf_s = np.empty(64)
     buf_k = np.empty(64, dtype=np.int64)
+    # the dynamic slots as they stand now, by x3, and those changed by a merge since: 1, or 2
+    # once they are dynamic (in extra)
+    index = _dynamic_index(dyn_list, n_dyn, alive, x0, dx, a, r)
+    changed = np.zeros(n, dtype=np.uint8)
+    extra = np.empty(n, dtype=np.int64)
+    n_extra = 0
     merges = 0
     while len(heap) > 0:
         s, i, j, vi, vj = heapq.heappop(heap)
@@ -134,10 +212,12 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
                     k = pool_k[c]
                     if may_touch(k, pool_d[c], reach_i, need_i, need, skip, P, dyn, alive):
                         _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
-        for p in range(n_dyn):
-            k = dyn_list[p]
-            if k != i and alive[k]:
-                _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
+        changed[i] = max(changed[i], 1)
+        if dyn[i] != LISTED and changed[i] == 1:
+            changed[i] = 2
+            extra[n_extra] = i
+            n_extra += 1
+        _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra, n_extra)
     return merges, n_dyn, pool
 
 

@@ -242,14 +242,21 @@ def _reference_resolve(x0, dx, v, a, L):
         alive[j] = False
 
 
-def test_merging_matches_brute_force_event_driven_reference_with_chains():
-    rng = np.random.default_rng(8)
+@pytest.mark.parametrize("sizes, seed", [([1, 1, 1, 2, 3, 7], 8),
+                                         ([1, 2, 3, 7, 30, 60, 90], 8),
+                                         ([1, 2, 3, 7, 30, 60, 90], 10)],
+                         ids=["small", "large", "large-merged-pairs"])
+def test_merging_matches_brute_force_event_driven_reference_with_chains(sizes, seed):
+    """Chains among listed slots; with large sizes, among dynamic ones too (most merged
+    slots become dynamic): those unchanged since the step's start meet a merged aggregate
+    through their x3 order, and two merged ones meet directly (seed 10 has such a pair)."""
+    rng = np.random.default_rng(seed)
     n = 150
     x0 = rng.uniform(0.0, 1.0, (n, 3))  # crowded in one corner of the box, across faces
     x0 = (x0 - 0.5) % L
     dx = rng.normal(0.0, 0.08, (n, 3))
     v = rng.normal(size=(n, 3))
-    a = rng.choice([1, 1, 1, 2, 3, 7], n)
+    a = rng.choice(sizes, n)
     e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
     nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0, v=v)
     assert not nb.grid.all_pairs
