@@ -39,24 +39,35 @@ def _push_contact(heap, x0, dx, i, k, R, L, s, ver):
 # the x3 window of `_meet_dynamic` is widened by this fraction (and of L): far above the
 # round-off of the contact test, so that it passes over no pair that can touch
 WINDOW_MARGIN = 1e-9
+# a merged aggregate is tested against every dynamic slot until this many merges of the
+# step, and through the dynamic slots' x3 order (sorted then) from there on: a step with few
+# merges does not pay for the sort
+BRUTE_MERGES = 8
+
+
+@jit(inline="always")
+def _folded(z, L):
+    """z folded into [0, L)."""
+    z -= L * math.floor(z / L)
+    return z - L if z >= L else z
 
 
 @jit
-def _dynamic_index(dyn_list, n_dyn, alive, x0, dx, a, r):
-    """The live dynamic slots by x3: (x3 sorted, the slots in that order, the largest reach
-    r + |dx| among them)."""
+def _dynamic_index(dyn_list, n_dyn, alive, ver, x0, dx, a, r, L):
+    """The live dynamic slots not merged in this step (ver 0) by x3 (folded into [0, L)): (x3
+    sorted, the slots in that order, the largest reach r + |dx| among them)."""
     slots = np.empty(n_dyn, dtype=np.int64)
     m = 0
     for p in range(n_dyn):
         k = dyn_list[p]
-        if alive[k]:
+        if alive[k] and ver[k] == 0:
             slots[m] = k
             m += 1
     z = np.empty(m)
     reach_max = 0.0
     for p in range(m):
         k = slots[p]
-        z[p] = x0[k, 2]
+        z[p] = _folded(x0[k, 2], L)
         reach_max = max(reach_max, r[a[k]] + math.sqrt(dx[k, 0] ** 2 + dx[k, 1] ** 2
                                                          + dx[k, 2] ** 2))
     order = np.argsort(z)
@@ -64,15 +75,15 @@ def _dynamic_index(dyn_list, n_dyn, alive, x0, dx, a, r):
 
 
 @jit(inline="always")
-def _meet_one(heap, x0, dx, a, r, i, k, L, s, ver, alive, changed):
-    if changed[k] == 0 and k != i and alive[k]:
+def _meet_one(heap, x0, dx, a, r, i, k, L, s, ver, alive):
+    if ver[k] == 0 and k != i and alive[k]:
         _push_contact(heap, x0, dx, i, k, r[a[i]] + r[a[k]], L, s, ver)
 
 
 @jit(inline="always")
-def _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra, n_extra):
-    """Queue the contacts of the merged slot i with every dynamic slot: those unchanged since
-    the step's start (`index`, `_dynamic_index`) from their x3 order, only within reach in x3
+def _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, index, extra, n_extra):
+    """Queue the contacts of the merged slot i with every dynamic slot: those not merged in
+    this step (ver 0; `index`, `_dynamic_index`) from their x3 order, only within reach in x3
     (periodic: contact needs |z_k - z_i| <= r_i + r_k + |dx_i| + |dx_k| at the step's start),
     and those merged since (extra[:n_extra]) one by one."""
     zs, ks, reach_max = index
@@ -81,26 +92,29 @@ def _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra
     window = (reach_i + reach_max) * (1.0 + WINDOW_MARGIN) + WINDOW_MARGIN * L
     if 2.0 * window >= L:
         for o in range(m):
-            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive)
     elif m > 0:
-        zi = x0[i, 2]
+        zi = _folded(x0[i, 2], L)
         o0 = np.searchsorted(zs, zi)
+        # (entries below o0 lie below zi, the others at or above it)
         for step in range(m):           # upwards in x3, past L to the bottom
             o = (o0 + step) % m
             dz = zs[o] - zi
-            if dz < 0.0:
+            if o < o0:
                 dz += L
             if dz > window:
                 break
-            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
-        for step in range(1, m):        # downwards, past 0 to the top
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive)
+        # downwards, past 0 to the top, as far as o0 itself: an entry the upward scan stopped
+        # at may lie within reach below (no entry is within reach both ways, 2 window < L)
+        for step in range(1, m + 1):
             o = (o0 - step) % m
             dz = zi - zs[o]
-            if dz < 0.0:
+            if o >= o0:
                 dz += L
             if dz > window:
                 break
-            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive, changed)
+            _meet_one(heap, x0, dx, a, r, i, ks[o], L, s, ver, alive)
     for p in range(n_extra):
         k = extra[p]
         if k != i and alive[k]:
@@ -110,7 +124,8 @@ def _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra
 @jit
 def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn,
                     nc, start, zkey, R, adj_start, adj, L, lip, M, P, t0, h, count, exposure,
-                    last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool, after):
+                    last, coll_a, coll_b, coll_i, coll_j, need, skip, cache, pool, after,
+                    brute_merges):
     """Merge the contacts in time order, chaining; returns (merges, dynamic count, candidate
     pool). Merge m joined sizes coll_a[m], coll_b[m] in slots coll_i[m] (kept), coll_j[m]
     (absorbed).
@@ -133,11 +148,11 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
     heapq.heapify(heap)
     buf_s = np.empty(64)
     buf_k = np.empty(64, dtype=np.int64)
-    # the dynamic slots as they stand now, by x3, and those changed by a merge since: 1, or 2
-    # once they are dynamic (in extra)
-    index = _dynamic_index(dyn_list, n_dyn, alive, x0, dx, a, r)
-    changed = np.zeros(n, dtype=np.uint8)
-    extra = np.empty(n, dtype=np.int64)
+    # the dynamic slots not merged in this step by x3 (from the brute_merges-th merge on),
+    # and the merged ones that are dynamic, in extra
+    index = (np.empty(0), np.empty(0, dtype=np.int64), 0.0)
+    indexed = False
+    extra = np.empty(64, dtype=np.int64)
     n_extra = 0
     merges = 0
     while len(heap) > 0:
@@ -163,6 +178,7 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
         a[i] = anew
         a[j] = 0
         alive[j] = 0
+        in_extra = ver[i] > 0 and dyn[i] != LISTED    # merged before in this step, dynamic
         ver[i] += 1
         t = t0 + s * h
         retally(count, exposure, last, ai, -1, t)
@@ -212,12 +228,23 @@ def _resolve_kernel(ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_
                     k = pool_k[c]
                     if may_touch(k, pool_d[c], reach_i, need_i, need, skip, P, dyn, alive):
                         _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
-        changed[i] = max(changed[i], 1)
-        if dyn[i] != LISTED and changed[i] == 1:
-            changed[i] = 2
+        if dyn[i] != LISTED and not in_extra:
+            if n_extra == extra.shape[0]:
+                grown = np.empty(2 * n_extra, dtype=np.int64)
+                grown[:n_extra] = extra
+                extra = grown
             extra[n_extra] = i
             n_extra += 1
-        _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, changed, index, extra, n_extra)
+        if merges < brute_merges:
+            for p in range(n_dyn):
+                k = dyn_list[p]
+                if k != i and alive[k]:
+                    _push_contact(heap, x0, dx, i, k, r[anew] + r[a[k]], L, s, ver)
+            continue
+        if not indexed:
+            index = _dynamic_index(dyn_list, n_dyn, alive, ver, x0, dx, a, r, L)
+            indexed = True
+        _meet_dynamic(heap, x0, dx, a, r, i, L, s, ver, alive, index, extra, n_extra)
     return merges, n_dyn, pool
 
 
@@ -248,5 +275,5 @@ def resolve(nb, x0, dx, v, a, r, dyn, dyn_list, n_dyn, drift, t0, h, count, expo
         ev_s, ev_i, ev_j, x0, dx, v, a, r, e, acc_e, xref, dyn, dyn_list, n_dyn, nc, nb.start,
         nb.zkey, nb.R, nb.adj_start, nb.adj, nb.grid.L, lip, M, max(nb.P, 1e-300), t0, h, count,
         exposure, last, coll_a, coll_b, coll_i, coll_j, nb.need, nb.need_step == nb.steps,
-        nb.cache, nb.pool, columns.CACHE_AFTER)
+        nb.cache, nb.pool, columns.CACHE_AFTER, BRUTE_MERGES)
     return coll_a[:merges], coll_b[:merges], n_dyn

@@ -246,10 +246,14 @@ def _reference_resolve(x0, dx, v, a, L):
                                          ([1, 2, 3, 7, 30, 60, 90], 8),
                                          ([1, 2, 3, 7, 30, 60, 90], 10)],
                          ids=["small", "large", "large-merged-pairs"])
-def test_merging_matches_brute_force_event_driven_reference_with_chains(sizes, seed):
+@pytest.mark.parametrize("brute", [merge.BRUTE_MERGES, 0], ids=["default", "x3-order-only"])
+def test_merging_matches_brute_force_event_driven_reference_with_chains(monkeypatch, sizes,
+                                                                         seed, brute):
     """Chains among listed slots; with large sizes, among dynamic ones too (most merged
-    slots become dynamic): those unchanged since the step's start meet a merged aggregate
-    through their x3 order, and two merged ones meet directly (seed 10 has such a pair)."""
+    slots become dynamic): those not merged in the step meet a merged aggregate through
+    their x3 order (from the first merge on with `brute` 0), and two merged ones meet
+    directly (seed 10 has such a pair)."""
+    monkeypatch.setattr(merge, "BRUTE_MERGES", brute)
     rng = np.random.default_rng(seed)
     n = 150
     x0 = rng.uniform(0.0, 1.0, (n, 3))  # crowded in one corner of the box, across faces
@@ -286,6 +290,35 @@ def test_merging_matches_brute_force_event_driven_reference_with_chains(sizes, s
     assert as_.sum() == M0
     assert np.allclose((as_[:, None] * vs).sum(0), P0, rtol=0, atol=1e-12 * np.abs(P0).max())
     assert np.array_equal(count, np.bincount(as_[live], minlength=K))
+
+
+def test_a_merged_aggregate_meets_a_dynamic_slot_below_all_others_in_x3(monkeypatch):
+    """A listed slot merges with a dynamic one at the step's start and then meets a second
+    dynamic one lying below it in x3, the merged aggregate above both: the x3 order's
+    downward scan must reach past its last entry (a chain the engine once missed)."""
+    monkeypatch.setattr(merge, "BRUTE_MERGES", 0)     # the x3 order from the first merge
+    rng = np.random.default_rng(3)
+    far = rng.uniform(0.0, L, (300, 3))
+    far[:, 0] = rng.uniform(2.0, 4.0, 300)            # primaries at rest, away from the three
+    x0 = np.vstack([[[1.0, 1.0, 0.50], [1.0, 1.0, 0.45], [1.0, 1.0, 0.15]], far])
+    dx = np.zeros_like(x0)
+    dx[0] = [0.0, 0.0, -0.01]                         # the listed one sinks into the first
+    dx[2] = [0.0, 0.0, 0.05]                          # the second one rises into the merged one
+    a = np.ones(x0.shape[0], dtype=np.int64)
+    a[1:3] = 50
+    e = R_TABLE[a] + np.sqrt((dx ** 2).sum(1))
+    nb, xs, dxs, vs, as_, es, dyn, dyn_list, M, drift = _build(x0, dx, a, e, 1.0)
+    assert not nb.grid.all_pairs and dyn_list.shape[0] == 2   # the two large ones are dynamic
+    ref = _reference_resolve(xs, dxs, vs, as_, L)
+    K = 4 * as_.sum()
+    count = np.zeros(K, np.int64)
+    np.add.at(count, as_, 1)
+    dyn_room = np.zeros(as_.shape[0], np.int64)
+    dyn_room[:2] = dyn_list
+    ai, aj, _ = merge.resolve(nb, xs, dxs, vs, as_, R_TABLE, dyn, dyn_room, 2, drift, 0.0, 1.0,
+                              count, np.zeros(K), np.zeros(K))
+    assert sorted(ref[5]) == [(1, 50), (51, 50)]                   # the chain of two
+    assert sorted(zip(ai.tolist(), aj.tolist())) == sorted(ref[5])
 
 
 def test_merge_keeps_the_periodic_centre_of_mass():
