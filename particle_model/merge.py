@@ -3,9 +3,9 @@
 Contacts are merged in time order (ties by index): the aggregate keeps the lower slot,
 a = a_i + a_j, its line is the centre of mass of the two lines (so mass, periodic centre of
 mass and momentum are conserved), and it is searched again against everybody for the rest of
-the step, so chain merges happen in the same step: the dynamic slots unchanged since the
-step's start through their x3 order, within reach (`_meet_dynamic`). The first contacts come
-from the search of `collide`.
+the step, so chain merges happen in the same step: from the step's BRUTE_MERGES-th merge on,
+the dynamic slots not merged in the step through their x3 order, within reach
+(`_meet_dynamic`). The first contacts come from the search of `collide`.
 """
 
 from __future__ import annotations
