@@ -76,8 +76,9 @@ def _dynamic_index(dyn_list, n_dyn, alive, ver, x0, dx, a, r, L):
 
 @jit(inline="always")
 def _meet_one(heap, x0, dx, a, r, i, k, L, s, ver, alive):
-    """Queue the contact of the merged slot i with slot k, unless k merged in this step."""
-    if ver[k] == 0 and k != i and alive[k]:
+    """Queue the contact of the merged slot i with slot k, unless k merged in this step (as i
+    did: ver[i] > 0)."""
+    if ver[k] == 0 and alive[k]:
         _push_contact(heap, x0, dx, i, k, r[a[i]] + r[a[k]], L, s, ver)
 
 

@@ -67,7 +67,7 @@ def test_bad_arguments_are_one_line_errors(args, needle, tmp_path, compare_inlin
 def test_a_fresh_process_refuses_a_bad_scene_file_the_same_way(command, tmp_path,
                                                                 compare_cli, one_line_error):
     (tmp_path / "nan.toml").write_text(BAD_TOML["nan.toml"])
-    proc = compare_cli([command, "nan.toml", "--set", "run.dt=0"], tmp_path)
+    proc = compare_cli([command, "nan.toml"], tmp_path)
     assert proc.returncode == 2
     one_line_error(proc, NEEDLES["nan.toml"])
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["nan.toml"]
